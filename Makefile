@@ -1,0 +1,33 @@
+# Two commands do all set-up: `make reproduce` and `make test`. Both create .venv/ if needed.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-dev
+
+.PHONY: test reproduce install bench lint clean
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): pyproject.toml | $(PY)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[dev]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+reproduce: $(STAMP)
+	$(VENV)/bin/sleighsync simulate --dphi 0 --theta0 0.5 2.5
+	$(VENV)/bin/sleighsync simulate --dphi pi --theta0 0.5 2.5
+
+bench: $(STAMP)
+	$(PY) benchmarks/bench_ensemble.py
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src tests benchmarks
+
+clean:
+	rm -rf $(VENV) .pytest_cache

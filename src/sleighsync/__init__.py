@@ -1,0 +1,16 @@
+"""sleighsync: Chaplygin sleighs on a spring-mounted platform, their dynamics and synchronization.
+
+Front doors: :func:`simulate` (one run: summary + trajectory), :func:`run_ensemble` (many runs,
+one summary row each), :func:`build_system` / :class:`System` (validated parameters).
+"""
+
+from .ensemble import EnsembleResult, run_ensemble
+from .params import MODELS, Forcing, Platform, Sleigh, System, build_system, parse_number
+from .simulate import SimulationResult, Summary, simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "MODELS", "EnsembleResult", "Forcing", "Platform", "SimulationResult", "Sleigh", "Summary",
+    "System", "build_system", "parse_number", "run_ensemble", "simulate", "__version__",
+]

@@ -1,0 +1,59 @@
+"""Command line: ``sleighsync SUBCOMMAND ...``. Thin: parse, call the API, print.
+
+Subcommands live in :mod:`sleighsync.commands`, one module each, every module exposing
+``register(subparsers)``; they are discovered here, so adding a command touches no other file.
+Any ``ValueError`` from the API becomes one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+
+from . import __version__, commands
+
+
+class UsageError(Exception):
+    """Bad command-line usage (reported in one line, exit 2)."""
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2, no usage dump
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = Parser(
+        prog="sleighsync",
+        description="Dynamics and synchronization of Chaplygin sleighs on a spring-mounted "
+                    "platform (the paper's equation sets, fast ensembles, sweeps, analysis).",
+    )
+    parser.add_argument("--version", action="version", version=f"sleighsync {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    sub.required = True
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):
+            continue
+        mod = importlib.import_module(f"{commands.__name__}.{info.name}")
+        mod.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        rc = args.func(args)
+    except (UsageError, ValueError) as exc:
+        print(f"sleighsync: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("sleighsync: interrupted", file=sys.stderr)
+        return 130
+    return int(rc or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,135 @@
+"""Options shared by every command that builds a system (simulate, animate, orbit, ...)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import tempfile
+from typing import Any
+
+from ..ensemble import (DEFAULT_ATOL, DEFAULT_AVERAGE_PERIODS, DEFAULT_METHOD, DEFAULT_RTOL)
+from ..integrate import METHODS
+from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, build_system, parse_number, System
+
+CLI_PARAMS = ("m", "I", "b", "c", "c_r", "B", "phi", "M", "K", "beta", "Omega", "u0", "omega0",
+              "X0", "Y0", "Xdot0", "Ydot0")
+
+
+def number(text: str) -> float:
+    """argparse type: a number or a ``pi`` expression."""
+    try:
+        v = parse_number(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return v
+
+
+def positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def add_system_options(p: argparse.ArgumentParser, *, t_end: float = 1000.0) -> None:
+    g = p.add_argument_group("system")
+    g.add_argument("--n-sleighs", type=positive_int, default=None, metavar="N",
+                   help="number of sleighs (default 2, or the length of --theta0)")
+    g.add_argument("--theta0", type=number, nargs="+", metavar="TH",
+                   help="initial headings [rad], one per sleigh (pi expressions allowed); "
+                        "default 0 for every sleigh")
+    g.add_argument("--dphi", type=number, default=None,
+                   help="torque phase difference [rad]: phi = (0, dphi, 2 dphi, ...); default 0")
+    names = " ".join(CLI_PARAMS)
+    g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help=f"set a parameter (repeatable). NAME one of: {names}. A comma list "
+                        "gives one value per sleigh, e.g. --param B=1,0.8. Defaults are the "
+                        "paper's (all 1).")
+    g.add_argument("--model", choices=MODELS, default="consistent",
+                   help="equation set (default: consistent)")
+    r = p.add_argument_group("integration")
+    r.add_argument("--t-end", type=number, default=t_end, help=f"duration [s] (default {t_end:g})")
+    r.add_argument("--rtol", type=number, default=DEFAULT_RTOL,
+                   help=f"relative tolerance (default {DEFAULT_RTOL:g})")
+    r.add_argument("--atol", type=number, default=DEFAULT_ATOL,
+                   help=f"absolute tolerance (default {DEFAULT_ATOL:g})")
+    r.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
+                   help=f"Runge-Kutta pair (default {DEFAULT_METHOD})")
+    r.add_argument("--average-periods", type=positive_int, default=DEFAULT_AVERAGE_PERIODS,
+                   help="average over the last this-many whole forcing periods "
+                        f"(default {DEFAULT_AVERAGE_PERIODS})")
+
+
+def system_from_args(args: argparse.Namespace) -> System:
+    params: dict[str, Any] = {}
+    for item in args.param:
+        if "=" not in item:
+            raise ValueError(f"--param expects NAME=VALUE, got {item!r}")
+        name, value = item.split("=", 1)
+        name = name.strip()
+        if name not in CLI_PARAMS:
+            raise ValueError(f"--param: unknown parameter `{name}`; allowed: "
+                             f"{', '.join(CLI_PARAMS)}")
+        if name in params:
+            raise ValueError(f"--param: `{name}` given twice")
+        if name in SLEIGH_PARAMS and "," in value:
+            params[name] = [v.strip() for v in value.split(",")]
+        else:
+            params[name] = value.strip()
+    n = args.n_sleighs
+    if args.theta0 is not None:
+        if n is not None and len(args.theta0) != n:
+            raise ValueError(f"--theta0 takes one value per sleigh ({n}), got "
+                             f"{len(args.theta0)}")
+        params["theta0"] = list(args.theta0)
+        n = len(args.theta0)
+    if args.model == "fixed" and n is None:
+        lens = [len(v) for v in params.values() if isinstance(v, list)]
+        n = lens[0] if lens else 1
+    if n is None:
+        lens = [len(v) for v in params.values() if isinstance(v, list)]
+        n = lens[0] if lens else 2
+    if "phi" in params and args.dphi is not None:
+        raise ValueError("give either --dphi or --param phi=..., not both")
+    dphi = args.dphi if args.dphi is not None else (None if "phi" in params else 0.0)
+    for name in params:
+        assert name in ALL_PARAMS
+    return build_system(n_sleighs=n, model=args.model, dphi=dphi, **params)
+
+
+def write_atomic(path: str, write) -> None:
+    """Write via a temporary file in the same folder, fsync, rename: never a partial file."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.splitext(path)[1])
+    os.close(fd)
+    try:
+        write(tmp)
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def dump_json(obj: Any) -> str:
+    def clean(v: Any) -> Any:
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        if hasattr(v, "item"):
+            return clean(v.item())
+        return v
+
+    return json.dumps(clean(obj))

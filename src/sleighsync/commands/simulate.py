@@ -1,0 +1,78 @@
+"""``sleighsync simulate``: one run, its summary, optionally the trajectory as netCDF."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+from ..simulate import DEFAULT_SAMPLE_INTERVAL, simulate
+from ._common import add_system_options, dump_json, number, system_from_args, write_atomic
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "simulate", help="integrate one system and print its summary",
+        description="Integrate N sleighs on the platform and print period averages, the "
+                    "platform amplitude and the invariant residuals (momentum, power, "
+                    "constraint). Example: sleighsync simulate --dphi pi --theta0 0.5 2.5",
+    )
+    add_system_options(p)
+    p.add_argument("--sample-interval", type=number, default=DEFAULT_SAMPLE_INTERVAL,
+                   help="trajectory sample interval [s] for --output "
+                        f"(default {DEFAULT_SAMPLE_INTERVAL:g})")
+    p.add_argument("--output", metavar="FILE.nc", help="write the sampled trajectory (netCDF)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=run)
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "n/a"
+    return f"{v:.10g}"
+
+
+def run(args: argparse.Namespace) -> int:
+    system = system_from_args(args)
+    if args.output is not None and not args.output.endswith(".nc"):
+        raise ValueError(f"--output must name a .nc file, got {args.output!r}")
+    if args.sample_interval <= 0:
+        raise ValueError(f"--sample-interval must be > 0, got {args.sample_interval:g}")
+    t0 = time.perf_counter()
+    res = simulate(system, args.t_end, average_periods=args.average_periods, rtol=args.rtol,
+                   atol=args.atol, method=args.method,
+                   sample_interval=args.sample_interval if args.output else None)
+    wall = time.perf_counter() - t0
+    s = res.summary
+    if args.output:
+        ds = res.trajectory
+        write_atomic(args.output, lambda path: ds.to_netcdf(path, engine="h5netcdf"))
+    if args.json:
+        d = s.to_dict()
+        d["wall_time"] = wall
+        d["method"] = args.method
+        d["rtol"] = args.rtol
+        d["atol"] = args.atol
+        print(dump_json(d))
+        return 0 if s.status == "ok" else 1
+    print(f"model {s.model}, {system.n} sleigh(s), Omega = {system.Omega:.6g} rad/s, "
+          f"t_end = {s.t_end:g} s, status {s.status}, {s.n_steps} steps, {wall:.2f} s wall")
+    w0, w1 = s.average_window
+    print(f"averages over [{w0:.6g}, {w1:.6g}] s ({args.average_periods} forcing periods)")
+    for i in range(system.n):
+        print(f"  sleigh {i + 1}: ubar = {_fmt(s.ubar[i])} m/s, omegabar = "
+              f"{_fmt(s.omegabar[i])} rad/s, thetabar = {_fmt(s.thetabar[i])} rad")
+    if s.heading_difference is not None:
+        print(f"  heading difference thetabar_2 - thetabar_1 = {s.heading_difference:.10g} rad "
+              f"({math.degrees(s.heading_difference):.4f} deg)")
+    print(f"  platform amplitude max|(X, Y)| = {s.platform_amplitude:.6g} m")
+    r = s.residuals
+    print(f"  residuals: momentum {_fmt(r['momentum'])} (relative), power {_fmt(r['power'])} "
+          f"(relative), constraint {_fmt(r['constraint'])} m/s")
+    if args.output:
+        print(f"trajectory written to {args.output}")
+    if s.status != "ok":
+        print(f"sleighsync: warning: the run stopped early: {s.status}", file=sys.stderr)
+        return 1
+    return 0

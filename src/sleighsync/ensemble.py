@@ -1,0 +1,372 @@
+"""Many trajectories at once: one compiled loop, parallel over trajectories, summaries on the fly.
+
+Each trajectory has its own adaptive step and its own status; memory grows with the number of
+trajectories, never with time (unless sampled trajectories are asked for). A trajectory run
+alone and inside a batch takes exactly the same floating-point operations, so its summary is
+bit-for-bit the same, whatever the batch or the thread count.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from typing import Sequence
+
+import numba
+import numpy as np
+import pandas as pd
+from numba import njit, prange
+
+from .integrate import TABLEAUX, make_stepper, pi_control
+from .model import (N_SLEIGH_Q, N_SLEIGH_Y, N_WINDOW_Q, invariants, n_state, n_total,
+                    initial_state, pack_params, rhs)
+from .params import System
+
+_STEPPER = make_stepper(rhs)
+rk_step = _STEPPER.rk_step
+initial_step = _STEPPER.initial_step
+dense_eval = _STEPPER.dense_eval
+
+DEFAULT_METHOD = "dop853"
+DEFAULT_RTOL = 1e-10
+DEFAULT_ATOL = 1e-12
+DEFAULT_MAX_STEPS = 2_000_000
+DEFAULT_AVERAGE_PERIODS = 30
+
+STATUS = {0: "ok", 1: "non-finite state", 2: "step size underflow", 3: "too many steps"}
+
+# per-sleigh summary fields, then global ones (the order of the compiled summary array)
+SLEIGH_FIELDS = ("ubar", "omegabar", "thetabar", "u2bar", "omega2bar", "umin", "umax")
+GLOBAL_FIELDS = ("platform_amplitude", "res_momentum", "res_power", "res_constraint",
+                 "res_momentum_abs", "res_power_abs", "n_steps", "n_rejected", "n_fev",
+                 "t_reached")
+N_SF = len(SLEIGH_FIELDS)
+N_GF = len(GLOBAL_FIELDS)
+
+
+@njit(cache=True)
+def _hermite(y0, v0, y1, v1, h, x):
+    """Cubic Hermite interpolant between two accepted points (for the amplitude maximum)."""
+    x2 = x * x
+    x3 = x2 * x
+    return ((2 * x3 - 3 * x2 + 1) * y0 + (x3 - 2 * x2 + x) * h * v0
+            + (-2 * x3 + 3 * x2) * y1 + (x3 - x2) * h * v1)
+
+
+@njit(cache=True)
+def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order, err_order,
+            dense, P, A_ext, C_ext, D, sample_t, traj, summ, final):
+    """Integrate one trajectory to ``t_end``; averages over ``[t_avg, t_end]``.
+
+    Writes sampled dynamical states into ``traj`` (rows = ``sample_t``), the summary fields
+    into ``summ`` and the final dynamical state into ``final``. Returns the status code.
+    """
+    ny = n_total(n)
+    ns = n_state(n)
+    qs = ns
+    s = B.shape[0]
+    y = y0[:ny].copy()
+    ynew = np.empty(ny)
+    ytmp = np.empty(ny)
+    yout = np.empty(ny)
+    f0 = np.empty(ny)
+    f1 = np.empty(ny)
+    K = np.empty((s + 1, ny))
+    Kx = np.empty((max(A_ext.shape[0], 1), ny))
+    work = np.empty(4 * n)
+    Kcoef = p[3]
+
+    rhs(0.0, y, p, n, f0, work)
+    nfev = 1
+    P0x, P0y, E0, sc0 = invariants(y, p, n)
+    h = initial_step(0.0, y, f0, p, n, ns, order, rtol, atol, ytmp, f1, work)
+    nfev += 1
+    t = 0.0
+    in_window = t_avg <= 0.0
+    nsamp = sample_t.shape[0]
+    isamp = 0
+    while isamp < nsamp and sample_t[isamp] <= 0.0:
+        for j in range(ns):
+            traj[isamp, j] = y[j]
+        isamp += 1
+    err_prev = 1e-4
+    rejected = False
+    status = 0
+    nsteps = 0
+    nrej = 0
+    res_mom = 0.0
+    res_pow = 0.0
+    res_con = 0.0
+    pscale = sc0
+    escale = abs(E0)
+    amp = 0.0
+    for i in range(n):
+        summ[i * 7 + 5] = np.inf
+        summ[i * 7 + 6] = -np.inf
+    if in_window:
+        amp = math.hypot(y[0], y[1])
+        for i in range(n):
+            summ[i * 7 + 5] = y[4 + 5 * i]
+            summ[i * 7 + 6] = y[4 + 5 * i]
+    while t < t_end:
+        target = t_end if in_window else t_avg
+        hh = h
+        land = False
+        if t + hh >= target or t + 1.0000001 * hh >= target:
+            hh = target - t
+            land = True
+        err = rk_step(t, y, f0, hh, p, n, A, B, C, E, E3, K, ytmp, ynew, work, ns,
+                      rtol, atol)
+        nfev += s
+        if not (err == err) or err == np.inf:  # NaN or inf in the trial step
+            err = 1e10
+        accept, hnew = pi_control(err, err_prev, hh, rejected, err_order)
+        if not accept:
+            nrej += 1
+            rejected = True
+            h = hnew
+            if h < 1e-13 * max(1.0, abs(t)):
+                status = 2
+                break
+            continue
+        ok = True
+        for j in range(ny):
+            if not math.isfinite(ynew[j]):
+                ok = False
+        if not ok:
+            status = 1
+            break
+        tnew = target if land else t + hh
+        # samples from the method's dense output (never changes the step sequence)
+        have_ext = False
+        while isamp < nsamp and sample_t[isamp] <= tnew:
+            x = (sample_t[isamp] - t) / hh
+            have_ext = dense_eval(dense, P, A_ext, C_ext, D, t, hh, y, ynew, K, x, p, n,
+                                  yout, ytmp, work, Kx, have_ext)
+            for j in range(ns):
+                traj[isamp, j] = yout[j]
+            isamp += 1
+        if have_ext:
+            nfev += A_ext.shape[0]
+        if in_window:
+            for xi in range(1, 5):
+                x = 0.25 * xi
+                Xh = _hermite(y[0], y[2], ynew[0], ynew[2], hh, x)
+                Yh = _hermite(y[1], y[3], ynew[1], ynew[3], hh, x)
+                amp = max(amp, math.hypot(Xh, Yh))
+            for i in range(n):
+                u = ynew[4 + 5 * i]
+                summ[i * 7 + 5] = min(summ[i * 7 + 5], u)
+                summ[i * 7 + 6] = max(summ[i * 7 + 6], u)
+        for j in range(ny):
+            y[j] = ynew[j]
+            f0[j] = K[s, j]
+        t = tnew
+        nsteps += 1
+        err_prev = max(err, 1e-4)
+        rejected = False
+        h = hnew
+        # invariants: momentum balance, power balance, constraint (slip velocity)
+        Px, Py, En, sc = invariants(y, p, n)
+        qg = qs + N_SLEIGH_Q * n
+        rm = math.hypot(Px - P0x + 2.0 * Kcoef * y[qg], Py - P0y + 2.0 * Kcoef * y[qg + 1])
+        res_mom = max(res_mom, rm)
+        pscale = max(pscale, sc)
+        res_pow = max(res_pow, abs(En - E0 - y[qg + 2]))
+        escale = max(escale, max(abs(En), abs(y[qg + 2])))
+        for i in range(n):
+            res_con = max(res_con, abs(y[qs + N_SLEIGH_Q * i + 5]))
+        if land and not in_window:
+            in_window = True
+            for i in range(n):
+                for k in range(N_WINDOW_Q):
+                    y[qs + N_SLEIGH_Q * i + k] = 0.0
+                summ[i * 7 + 5] = y[4 + 5 * i]
+                summ[i * 7 + 6] = y[4 + 5 * i]
+            amp = math.hypot(y[0], y[1])
+        if nsteps >= max_steps and t < t_end:
+            status = 3
+            break
+    tw = t - t_avg if t_avg > 0.0 else t
+    if tw <= 0.0:
+        tw = np.nan
+    for i in range(n):
+        q = qs + N_SLEIGH_Q * i
+        for k in range(N_WINDOW_Q):
+            summ[i * 7 + k] = y[q + k] / tw if in_window else np.nan
+    g = 7 * n
+    summ[g] = amp if in_window else np.nan
+    summ[g + 1] = res_mom / pscale if pscale > 0 else res_mom
+    summ[g + 2] = res_pow / escale if escale > 0 else res_pow
+    summ[g + 3] = res_con
+    summ[g + 4] = res_mom
+    summ[g + 5] = res_pow
+    summ[g + 6] = nsteps
+    summ[g + 7] = nrej
+    summ[g + 8] = nfev
+    summ[g + 9] = t
+    for j in range(ns):
+        final[j] = y[j]
+    return status
+
+
+@njit(cache=True, parallel=True)
+def run_batch(Pm, Y0, Ns, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order,
+              err_order, dense, P, A_ext, C_ext, D, sample_t, traj, summ, final, status):
+    """``run_one`` for every row, in parallel. Rows are independent: no shared state."""
+    for k in prange(Pm.shape[0]):
+        status[k] = run_one(Pm[k], Y0[k], Ns[k], t_end, t_avg[k], rtol, atol, max_steps, A, B,
+                            C, E, E3, order, err_order, dense, P, A_ext, C_ext, D, sample_t,
+                            traj[k], summ[k], final[k])
+
+
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class EnsembleResult:
+    """Raw arrays of a batch; :meth:`table` gives one row per trajectory."""
+
+    systems: list[System]
+    summary: np.ndarray  # (ntraj, 7 n_max + N_GF)
+    status: np.ndarray  # (ntraj,)
+    final: np.ndarray  # (ntraj, n_state(n_max))
+    sample_t: np.ndarray
+    traj: np.ndarray | None  # (ntraj, nsamp, n_state(n_max)) or None
+    t_end: float
+    t_avg: np.ndarray
+    method: str
+    rtol: float
+    atol: float
+
+    def row(self, k: int) -> dict:
+        """Summary of trajectory ``k`` as a flat dict (per-sleigh fields with 1-based suffixes)."""
+        sysk = self.systems[k]
+        n = sysk.n
+        s = self.summary[k]
+        d: dict = {"n_sleighs": n, "model": sysk.model, "status": STATUS[int(self.status[k])]}
+        for i in range(n):
+            for f, name in enumerate(SLEIGH_FIELDS):
+                d[f"{name}_{i + 1}"] = float(s[7 * i + f])
+        for f, name in enumerate(GLOBAL_FIELDS):
+            v = float(s[7 * n + f])
+            d[name] = int(v) if name in ("n_steps", "n_rejected", "n_fev") else v
+        if n >= 2:
+            d["heading_difference"] = wrap_angle(d["thetabar_2"] - d["thetabar_1"])
+        if sysk.model == "fixed":  # the ground takes up momentum: no balance to check
+            d["res_momentum"] = math.nan
+            d["res_momentum_abs"] = math.nan
+        d["average_window_start"] = float(self.t_avg[k])
+        return d
+
+    def table(self) -> pd.DataFrame:
+        return pd.DataFrame([self.row(k) for k in range(len(self.systems))])
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap to (-pi, pi]."""
+    w = math.remainder(a, 2.0 * math.pi)
+    return math.pi if w == -math.pi else w
+
+
+def average_window_start(system: System, t_end: float, average_periods: int) -> float:
+    """Start of the last ``average_periods`` whole forcing periods before ``t_end``."""
+    if isinstance(average_periods, bool) or int(average_periods) != average_periods \
+            or average_periods < 1:
+        raise ValueError(f"`average_periods` must be an integer >= 1, got {average_periods!r}")
+    t_avg = t_end - average_periods * system.period
+    if t_avg < -1e-12 * t_end:
+        raise ValueError(
+            f"`average_periods` = {average_periods} periods of {system.period:.6g} s do not fit "
+            f"in t_end = {t_end:g} s; allowed: at most {int(t_end // system.period)}"
+        )
+    return max(t_avg, 0.0)
+
+
+def check_run_options(t_end, rtol, atol, method, max_steps) -> None:
+    for name, v in (("t_end", t_end), ("rtol", rtol), ("atol", atol)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"`{name}` must be a finite number > 0, got {v!r}")
+    if t_end <= 0:
+        raise ValueError(f"`t_end` must be > 0, got {t_end:g}")
+    if rtol <= 0 or rtol >= 1:
+        raise ValueError(f"`rtol` must be in (0, 1), got {rtol:g}")
+    if atol <= 0:
+        raise ValueError(f"`atol` must be > 0, got {atol:g}")
+    if method not in TABLEAUX:
+        raise ValueError(f"`method` must be one of {', '.join(TABLEAUX)}; got {method!r}")
+    if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1:
+        raise ValueError(f"`max_steps` must be an integer >= 1, got {max_steps!r}")
+
+
+def run_ensemble(
+    systems: Sequence[System],
+    t_end: float = 1000.0,
+    *,
+    average_periods: int = DEFAULT_AVERAGE_PERIODS,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    method: str = DEFAULT_METHOD,
+    max_steps: int = DEFAULT_MAX_STEPS,
+    sample_interval: float | None = None,
+    threads: int | None = None,
+) -> EnsembleResult:
+    """Integrate every system in ``systems``; one summary row each.
+
+    Parameters
+    ----------
+    systems
+        :class:`System` objects; they may differ in any parameter, the number of sleighs and the
+        equation set.
+    t_end
+        Duration of every run [s].
+    average_periods
+        Averages are taken over the last this-many whole forcing periods.
+    rtol, atol, method, max_steps
+        Integrator options (``method`` one of ``dopri5``, ``dop853``).
+    sample_interval
+        Keep sampled trajectories at this interval [s] (dense output); ``None`` keeps none.
+    threads
+        Number of threads (default: all cores, or ``NUMBA_NUM_THREADS``).
+    """
+    systems = list(systems)
+    if not systems:
+        raise ValueError("`systems` must hold at least one System")
+    check_run_options(t_end, rtol, atol, method, max_steps)
+    tab = TABLEAUX[method]
+    n_max = max(s.n for s in systems)
+    ntraj = len(systems)
+    Pm = np.stack([pack_params(s, n_max) for s in systems])
+    Y0 = np.stack([initial_state(s, n_max) for s in systems])
+    Ns = np.array([s.n for s in systems], dtype=np.int64)
+    t_avg = np.array([average_window_start(s, t_end, average_periods) for s in systems])
+    if sample_interval is not None:
+        if not (isinstance(sample_interval, (int, float)) and math.isfinite(sample_interval)
+                and sample_interval > 0):
+            raise ValueError(f"`sample_interval` must be a number > 0, got {sample_interval!r}")
+        nsamp = int(math.floor(t_end / sample_interval + 1e-9)) + 1
+        sample_t = np.arange(nsamp) * float(sample_interval)
+    else:
+        sample_t = np.zeros(0)
+    nsd = n_state(n_max)
+    traj = np.full((ntraj, len(sample_t), nsd), np.nan)
+    summ = np.full((ntraj, 7 * n_max + N_GF), np.nan)
+    final = np.full((ntraj, nsd), np.nan)
+    status = np.zeros(ntraj, dtype=np.int64)
+    old = numba.get_num_threads()
+    try:
+        if threads is not None:
+            if int(threads) < 1:
+                raise ValueError(f"`threads` must be >= 1, got {threads!r}")
+            numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
+        run_batch(Pm, Y0, Ns, float(t_end), t_avg, float(rtol), float(atol), int(max_steps),
+                  tab.A, tab.B, tab.C, tab.E, tab.E3, tab.order, tab.error_order, tab.dense,
+                  tab.P, tab.A_ext, tab.C_ext, tab.D, sample_t, traj, summ, final, status)
+    finally:
+        numba.set_num_threads(old)
+    return EnsembleResult(systems, summ, status, final, sample_t,
+                          traj if len(sample_t) else None, float(t_end), t_avg, method,
+                          float(rtol), float(atol))
+
+
+def default_threads() -> int:
+    return int(os.environ.get("NUMBA_NUM_THREADS", numba.config.NUMBA_NUM_THREADS))

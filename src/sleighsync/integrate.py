@@ -1,0 +1,296 @@
+"""Explicit embedded Runge-Kutta methods as tableau data, one stepper, one controller.
+
+A method is a :class:`Tableau` (Butcher coefficients, error weights, dense-output data); the
+compiled :func:`rk_step` takes any of them, and :func:`pi_control` is the single step-size
+controller. :func:`make_stepper` binds the stepper to a compiled vector field
+``fun(t, y, p, n, dy, work)``, so the same code serves the model, the variational equations
+and the tests.
+
+Conventions (as Hairer-Norsett-Wanner and SciPy): the error norm is the RMS over the
+error-controlled components of ``err_j / (atol + rtol * max(|y_j|, |y_new_j|))``; a step is
+accepted when the norm is <= 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fractions import Fraction as F
+
+import numpy as np
+from numba import njit
+
+from . import _dop853_tableau as _d8
+
+
+@dataclass(frozen=True, eq=False)
+class Tableau:
+    """An explicit embedded Runge-Kutta pair with FSAL and a dense output.
+
+    ``A`` is (s+1)x(s+1) including the FSAL row (the new point), ``E`` are error weights over the
+    s+1 stages, ``E3`` an optional second estimator (DOP853's combined 5th/3rd-order estimate).
+    Dense output: ``dense == 1`` polynomial ``P`` ((s+1) x q, SciPy's RK45 form); ``dense == 2``
+    DOP853's extra stages ``A_ext``/``C_ext`` and ``D``.
+    """
+
+    name: str
+    order: int
+    error_order: int
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    E: np.ndarray
+    E3: np.ndarray
+    dense: int
+    P: np.ndarray
+    A_ext: np.ndarray
+    C_ext: np.ndarray
+    D: np.ndarray
+
+    @property
+    def stages(self) -> int:
+        return len(self.B)
+
+
+def _arr(rows) -> np.ndarray:
+    return np.array([[float(x) for x in r] for r in rows]) if isinstance(rows[0], (list, tuple)) \
+        else np.array([float(x) for x in rows])
+
+
+def _dopri5() -> Tableau:
+    c = [F(0), F(1, 5), F(3, 10), F(4, 5), F(8, 9), F(1), F(1)]
+    a = [
+        [],
+        [F(1, 5)],
+        [F(3, 40), F(9, 40)],
+        [F(44, 45), F(-56, 15), F(32, 9)],
+        [F(19372, 6561), F(-25360, 2187), F(64448, 6561), F(-212, 729)],
+        [F(9017, 3168), F(-355, 33), F(46732, 5247), F(49, 176), F(-5103, 18656)],
+        [F(35, 384), F(0), F(500, 1113), F(125, 192), F(-2187, 6784), F(11, 84)],
+    ]
+    A = np.zeros((7, 7))
+    for i, row in enumerate(a):
+        A[i, : len(row)] = [float(x) for x in row]
+    b = a[6] + [F(0)]
+    bhat = [F(5179, 57600), F(0), F(7571, 16695), F(393, 640), F(-92097, 339200),
+            F(187, 2100), F(1, 40)]
+    E = [bi - bh for bi, bh in zip(b, bhat)]
+    # Shampine's continuous extension (order 4), as used by SciPy's RK45 and Hairer's DOPRI5
+    P = [
+        [F(1), F(-8048581381, 2820520608), F(8663915743, 2820520608),
+         F(-12715105075, 11282082432)],
+        [F(0)] * 4,
+        [F(0), F(131558114200, 32700410799), F(-68118460800, 10900136933),
+         F(87487479700, 32700410799)],
+        [F(0), F(-1754552775, 470086768), F(14199869525, 1410260304),
+         F(-10690763975, 1880347072)],
+        [F(0), F(127303824393, 49829197408), F(-318862633887, 49829197408),
+         F(701980252875, 199316789632)],
+        [F(0), F(-282668133, 205662961), F(2019193451, 616988883),
+         F(-1453857185, 822651844)],
+        [F(0), F(40617522, 29380423), F(-110615467, 29380423), F(69997945, 29380423)],
+    ]
+    z = np.zeros((1, 1))
+    return Tableau("dopri5", 5, 4, A, _arr(b[:6]), _arr(c), _arr(E), np.zeros(7), 1,
+                   _arr(P), z, np.zeros(1), z)
+
+
+def _dop853() -> Tableau:
+    s = _d8.N_STAGES
+    A = np.array(_d8.A)[: s + 1, : s + 1]
+    C = np.array(_d8.C)[: s + 1]
+    E5 = np.zeros(s + 1)
+    E5[: len(_d8.E5)] = _d8.E5
+    E3 = np.zeros(s + 1)
+    E3[: len(_d8.E3)] = _d8.E3
+    return Tableau("dop853", 8, 7, A, np.array(_d8.B), C, E5, E3, 2, np.zeros((1, 1)),
+                   np.array(_d8.A)[s + 1:], np.array(_d8.C)[s + 1:], np.array(_d8.D))
+
+
+TABLEAUX: dict[str, Tableau] = {"dopri5": _dopri5(), "dop853": _dop853()}
+METHODS = tuple(TABLEAUX)
+
+
+# ---------------------------------------------------------------------------------------------
+@njit(cache=True)
+def pi_control(err, err_prev, h, rejected_before, error_order):
+    """PI step-size controller (Gustafsson; Hairer's DOPRI5 defaults).
+
+    Returns ``(accept, h_next)``. After a rejection the step may not grow.
+    """
+    q = error_order + 1.0
+    beta = 0.04
+    alpha = 1.0 / q - 0.75 * beta
+    safety = 0.9
+    if err <= 1.0:
+        if err == 0.0:
+            fac = 10.0
+        else:
+            fac = safety * err ** (-alpha) * err_prev ** beta
+        fac = min(10.0, max(0.2, fac))
+        if rejected_before:
+            fac = min(1.0, fac)
+        return True, h * fac
+    fac = max(0.2, safety * err ** (-1.0 / q))
+    return False, h * fac
+
+
+
+@dataclass(frozen=True)
+class Stepper:
+    """Compiled stepper, starting-step rule and dense output bound to one vector field."""
+
+    rk_step: object
+    initial_step: object
+    dense_eval: object
+
+
+def make_stepper(fun) -> Stepper:
+    """Compile the stepper for the vector field ``fun(t, y, p, n, dy, work)``.
+
+    The field is bound at compile time (a closure) rather than passed as an argument: Numba
+    then calls it directly and can cache the result on disk; its cache key includes the
+    closure's contents, so steppers for different fields never collide.
+    """
+
+    @njit(cache=True)
+    def rk_step(t, y, f0, h, p, n, A, B, C, E, E3, K, ytmp, ynew, work, n_err, rtol, atol):
+        """One step of size ``h`` from ``(t, y)`` with ``f0 = f(t, y)``.
+
+        Fills the stage derivatives ``K`` (row s is ``f(t + h, ynew)``, the FSAL stage) and ``ynew``.
+        Returns the scaled RMS error norm over the first ``n_err`` components.
+        """
+        s = B.shape[0]
+        ny = y.shape[0]
+        for j in range(ny):
+            K[0, j] = f0[j]
+        for i in range(1, s):
+            for j in range(ny):
+                acc = 0.0
+                for k in range(i):
+                    acc += A[i, k] * K[k, j]
+                ytmp[j] = y[j] + h * acc
+            fun(t + C[i] * h, ytmp, p, n, K[i], work)
+        for j in range(ny):
+            acc = 0.0
+            for k in range(s):
+                acc += B[k] * K[k, j]
+            ynew[j] = y[j] + h * acc
+        fun(t + h, ynew, p, n, K[s], work)
+        use3 = E3[0] != 0.0 or E3[s] != 0.0 or E3[s - 1] != 0.0
+        e5 = 0.0
+        e3 = 0.0
+        for j in range(n_err):
+            sc = atol + rtol * max(abs(y[j]), abs(ynew[j]))
+            acc5 = 0.0
+            acc3 = 0.0
+            for k in range(s + 1):
+                acc5 += E[k] * K[k, j]
+                if use3:
+                    acc3 += E3[k] * K[k, j]
+            acc5 /= sc
+            e5 += acc5 * acc5
+            if use3:
+                acc3 /= sc
+                e3 += acc3 * acc3
+        if use3:
+            if e5 == 0.0 and e3 == 0.0:
+                return 0.0
+            return abs(h) * e5 / np.sqrt((e5 + 0.01 * e3) * n_err)
+        return abs(h) * np.sqrt(e5 / n_err)
+
+
+    @njit(cache=True)
+    def initial_step(t, y, f0, p, n, n_err, order, rtol, atol, ytmp, f1, work):
+        """Hairer's starting step (as SciPy's ``select_initial_step``): one extra evaluation."""
+        d0 = 0.0
+        d1 = 0.0
+        for j in range(n_err):
+            sc = atol + rtol * abs(y[j])
+            d0 += (y[j] / sc) ** 2
+            d1 += (f0[j] / sc) ** 2
+        d0 = np.sqrt(d0 / n_err)
+        d1 = np.sqrt(d1 / n_err)
+        h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+        for j in range(y.shape[0]):
+            ytmp[j] = y[j] + h0 * f0[j]
+        fun(t + h0, ytmp, p, n, f1, work)
+        d2 = 0.0
+        for j in range(n_err):
+            sc = atol + rtol * abs(y[j])
+            d2 += ((f1[j] - f0[j]) / sc) ** 2
+        d2 = np.sqrt(d2 / n_err) / h0
+        if d1 <= 1e-15 and d2 <= 1e-15:
+            h1 = max(1e-6, h0 * 1e-3)
+        else:
+            h1 = (0.01 / max(d1, d2)) ** (1.0 / (order + 1))
+        return min(100 * h0, h1)
+
+
+    @njit(cache=True)
+    def dense_eval(tab_dense, P, A_ext, C_ext, D, t, h, y, ynew, K, x, p, n, out, ytmp, work,
+                   Kx, have_ext):
+        """Dense output at ``t + x h`` for ``x`` in [0, 1] into ``out``.
+
+        ``tab_dense == 1``: ``y + h sum_k K_k sum_r P[k, r] x^(r+1)``. ``tab_dense == 2``: DOP853's
+        7th-order interpolant; its 3 extra stages are evaluated into ``Kx`` once per step (when
+        ``have_ext`` is False) and the function returns True so the caller can reuse them.
+        """
+        ny = y.shape[0]
+        if tab_dense == 1:
+            s1 = P.shape[0]
+            q = P.shape[1]
+            for j in range(ny):
+                acc = 0.0
+                for k in range(s1):
+                    pk = 0.0
+                    xp = x
+                    for r in range(q):
+                        pk += P[k, r] * xp
+                        xp *= x
+                    acc += K[k, j] * pk
+                out[j] = y[j] + h * acc
+            return have_ext
+        s1 = K.shape[0]  # s + 1 stages
+        if not have_ext:
+            for e in range(A_ext.shape[0]):
+                for j in range(ny):
+                    acc = 0.0
+                    for k in range(s1):
+                        acc += A_ext[e, k] * K[k, j]
+                    for k in range(e):
+                        acc += A_ext[e, s1 + k] * Kx[k, j]
+                    ytmp[j] = y[j] + h * acc
+                fun(t + C_ext[e] * h, ytmp, p, n, Kx[e], work)
+        nd = D.shape[0]
+        for j in range(ny):
+            dlt = ynew[j] - y[j]
+            f_old = K[0, j]
+            f_new = K[s1 - 1, j]
+            # F[0..3+nd]: the interpolant's coefficients (Hairer's CONTD8)
+            F0 = dlt
+            F1 = h * f_old - dlt
+            F2 = 2.0 * dlt - h * (f_new + f_old)
+            # Horner-like evaluation of y + F0 x + F1 x(1-x) + F2 x^2(1-x) + ... alternating
+            acc = 0.0
+            for r in range(nd - 1, -1, -1):
+                v = 0.0
+                for k in range(s1):
+                    v += D[r, k] * K[k, j]
+                for k in range(Kx.shape[0]):
+                    v += D[r, s1 + k] * Kx[k, j]
+                acc += h * v
+                if ((nd - 1 - r) % 2) == 0:
+                    acc *= x
+                else:
+                    acc *= 1.0 - x
+            # continue with F2, F1, F0 in the same alternating pattern
+            for r, fr in ((2, F2), (1, F1), (0, F0)):
+                acc += fr
+                if ((nd + 2 - r) % 2) == 0:
+                    acc *= x
+                else:
+                    acc *= 1.0 - x
+            out[j] = y[j] + acc
+        return True
+
+    return Stepper(rk_step, initial_step, dense_eval)

@@ -1,0 +1,295 @@
+"""Vector fields: pure functions ``rhs(t, y, p, n, dy, work)`` compiled with Numba.
+
+Equation sets (``MODEL_IDS``):
+
+``consistent``
+    Newton-Euler with sleigh positions relative to the platform (derivation in ``docs/model.md``).
+    With ``A`` the platform acceleration, ``e1 = (cos th, sin th)``, ``e2 = (-sin th, cos th)``::
+
+        u'   = b w^2 - (c/m) u - A.e1
+        lam  = m (A.e2 + u w + b (tau - c_r w)/I) / (1 + m b^2/I)
+        w'   = (tau - c_r w - b lam) / I
+        M A  = -2K R + sum_i (c u_i e1_i - lam_i e2_i)
+
+    ``lam`` is linear in ``A``, so ``A`` solves one 2x2 system per evaluation: O(N) in sleighs.
+``as-printed``
+    Equations (20)-(25) verbatim: factor 2 on ``A`` in (20) and (25) and on ``lam`` in (23)-(24),
+    torque term ``-(tau - c_r w)/I`` in (25).
+``as-printed-signfix``
+    The same with the torque term of (25) taken as ``+b (tau - c_r w)/I``.
+``fixed``
+    Each sleigh on immovable ground, equations (2)-(3) (with ``c_r`` in (3)); platform held.
+
+State layout, ``n`` sleighs, ``ny = 11 n + 7``::
+
+    0..3                X, Y, Xdot, Ydot
+    4 + 5i + (0..4)     u_i, omega_i, theta_i, x_i, y_i   (x_i, y_i absolute, eqs. (14)-(15))
+    qs + 6i + (0..5)    quadratures: int u, int omega, int theta, int u^2, int omega^2, slip_i
+    qs + 6n + (0..2)    int X, int Y, int power       (qs = 4 + 5n)
+
+``slip_i`` integrates the rate at which the transverse velocity of contact point P_i relative to
+the platform would change if the sleigh moved by Newton's law under the forces the model applies
+(``lam_i e2 - c u_i e1``): zero for a model whose constraint force really enforces (5).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .params import MODELS, System
+
+MODEL_IDS = {name: i for i, name in enumerate(MODELS)}
+CONSISTENT, AS_PRINTED, SIGNFIX, FIXED = (MODEL_IDS[m] for m in MODELS)
+
+N_GLOBAL_P = 5  # model_id, n, M, K, Omega
+N_SLEIGH_P = 7  # m, I, b, c, c_r, B, phi
+SLEIGH_P_NAMES = ("m", "I", "b", "c", "c_r", "B", "phi")
+N_SLEIGH_Y = 5
+N_SLEIGH_Q = 6
+N_GLOBAL_Q = 3
+N_WINDOW_Q = 5  # per-sleigh quadratures that restart at the averaging window
+
+
+@njit(cache=True)
+def n_state(n):
+    """Number of dynamical states (error-controlled): platform 4 + 5 per sleigh."""
+    return 4 + N_SLEIGH_Y * n
+
+
+@njit(cache=True)
+def n_total(n):
+    """Dynamical states plus quadratures."""
+    return n_state(n) + N_SLEIGH_Q * n + N_GLOBAL_Q
+
+
+def pack_params(system: System, n_max: int | None = None) -> np.ndarray:
+    """Flat float64 parameter vector for the compiled kernels."""
+    n = system.n
+    n_max = n if n_max is None else n_max
+    p = np.zeros(N_GLOBAL_P + N_SLEIGH_P * n_max)
+    pl = system.platform
+    p[:N_GLOBAL_P] = (MODEL_IDS[system.model], n, pl.M, pl.K, system.Omega)
+    for i, s in enumerate(system.sleighs):
+        o = N_GLOBAL_P + N_SLEIGH_P * i
+        p[o:o + N_SLEIGH_P] = [getattr(s, k) for k in SLEIGH_P_NAMES]
+    return p
+
+
+def initial_state(system: System, n_max: int | None = None) -> np.ndarray:
+    """Initial state with zero quadratures. Sleighs start at the origin, platform at (X0, Y0)."""
+    n = system.n
+    y = np.zeros(n_total(n if n_max is None else n_max))
+    pl = system.platform
+    if system.model != "fixed":
+        y[:4] = (pl.X0, pl.Y0, pl.Xdot0, pl.Ydot0)
+    for i, s in enumerate(system.sleighs):
+        o = 4 + N_SLEIGH_Y * i
+        y[o:o + 3] = (s.u0, s.omega0, s.theta0)
+        y[o + 3:o + 5] = y[:2]  # each sleigh starts at the platform centre
+    return y
+
+
+@njit(cache=True, fastmath=False)
+def rhs(t, y, p, n, dy, work):
+    """Right-hand side for every equation set. Writes ``dy``; ``work`` is scratch of size 4n.
+
+    Also fills ``work[3n + i]`` with the constraint force ``lam_i`` and returns ``(AX, AY)``.
+    """
+    model = int(p[0])
+    M = p[2]
+    K = p[3]
+    Om = p[4]
+    X = y[0]
+    Y = y[1]
+    VX = y[2]
+    VY = y[3]
+    qs = 4 + 5 * n
+    AX = 0.0
+    AY = 0.0
+    if model == 3:
+        # fixed ground, equations (2)-(3)
+        for i in range(n):
+            o = 5 + 7 * i
+            m = p[o]
+            I = p[o + 1]
+            b = p[o + 2]
+            c = p[o + 3]
+            cr = p[o + 4]
+            tau = p[o + 5] * math.sin(Om * t + p[o + 6])
+            k = 4 + 5 * i
+            u = y[k]
+            w = y[k + 1]
+            th = y[k + 2]
+            ct = math.cos(th)
+            st = math.sin(th)
+            du = b * w * w - c / m * u
+            dw = (-m * b * u * w - cr * w + tau) / (I + m * b * b)
+            work[3 * n + i] = m * (u * w + b * dw)
+            work[i] = ct
+            work[n + i] = st
+            work[2 * n + i] = tau
+            dy[k] = du
+            dy[k + 1] = dw
+            dy[k + 2] = w
+            dy[k + 3] = u * ct - b * w * st
+            dy[k + 4] = u * st + b * w * ct
+        dy[0] = 0.0
+        dy[1] = 0.0
+        dy[2] = 0.0
+        dy[3] = 0.0
+    else:
+        g = 1.0 if model == 0 else 2.0  # the printed factor 2 on A and on lam
+        a11 = M
+        a12 = 0.0
+        a22 = M
+        r1 = -2.0 * K * X
+        r2 = -2.0 * K * Y
+        for i in range(n):
+            o = 5 + 7 * i
+            m = p[o]
+            I = p[o + 1]
+            b = p[o + 2]
+            c = p[o + 3]
+            cr = p[o + 4]
+            tau = p[o + 5] * math.sin(Om * t + p[o + 6])
+            k = 4 + 5 * i
+            u = y[k]
+            w = y[k + 1]
+            th = y[k + 2]
+            ct = math.cos(th)
+            st = math.sin(th)
+            work[i] = ct
+            work[n + i] = st
+            work[2 * n + i] = tau
+            alpha = m * I / (I + m * b * b)
+            s = -1.0 if model == 1 else b  # printed: -(tau - c_r w)/I; derived: +b(...)/I
+            beta = alpha * (u * w + s * (tau - cr * w) / I)
+            work[3 * n + i] = beta
+            # lam = alpha*g*(A.e2) + beta,   e2 = (-st, ct)
+            ga = g * g * alpha
+            a11 += ga * st * st
+            a12 -= ga * st * ct
+            a22 += ga * ct * ct
+            r1 += c * u * ct + g * beta * st
+            r2 += c * u * st - g * beta * ct
+        det = a11 * a22 - a12 * a12
+        AX = (a22 * r1 - a12 * r2) / det
+        AY = (a11 * r2 - a12 * r1) / det
+        for i in range(n):
+            o = 5 + 7 * i
+            m = p[o]
+            I = p[o + 1]
+            b = p[o + 2]
+            c = p[o + 3]
+            cr = p[o + 4]
+            ct = work[i]
+            st = work[n + i]
+            tau = work[2 * n + i]
+            k = 4 + 5 * i
+            u = y[k]
+            w = y[k + 1]
+            alpha = m * I / (I + m * b * b)
+            lam = alpha * g * (-AX * st + AY * ct) + work[3 * n + i]
+            work[3 * n + i] = lam
+            dy[k] = b * w * w - c / m * u - g * (AX * ct + AY * st)
+            dy[k + 1] = (-b * lam - cr * w + tau) / I
+            dy[k + 2] = w
+            dy[k + 3] = VX + u * ct - b * w * st
+            dy[k + 4] = VY + u * st + b * w * ct
+        dy[0] = VX
+        dy[1] = VY
+        dy[2] = AX
+        dy[3] = AY
+    # quadratures
+    power = 0.0
+    for i in range(n):
+        o = 5 + 7 * i
+        m = p[o]
+        b = p[o + 2]
+        c = p[o + 3]
+        cr = p[o + 4]
+        k = 4 + 5 * i
+        u = y[k]
+        w = y[k + 1]
+        q = qs + 6 * i
+        dy[q] = u
+        dy[q + 1] = w
+        dy[q + 2] = y[k + 2]
+        dy[q + 3] = u * u
+        dy[q + 4] = w * w
+        ct = work[i]
+        st = work[n + i]
+        lam = work[3 * n + i]
+        # slip acceleration: Newton's law with the applied forces minus the kinematics
+        dy[q + 5] = lam / m - (-AX * st + AY * ct) - u * w - b * dy[k + 1]
+        power += work[2 * n + i] * w - c * u * u - cr * w * w
+    q = qs + 6 * n
+    dy[q] = X
+    dy[q + 1] = Y
+    dy[q + 2] = power
+    return AX, AY
+
+
+@njit(cache=True)
+def invariants(y, p, n):
+    """Total linear momentum (Px, Py), total energy E, and a momentum scale sum |p_k|.
+
+    Uses the relative-coordinate kinematics: sleigh velocity = V + u e1 + b w e2.
+    On fixed ground (``model == 3``) the platform terms vanish.
+    """
+    M = p[2]
+    K = p[3]
+    VX = y[2]
+    VY = y[3]
+    Px = M * VX
+    Py = M * VY
+    scale = M * math.hypot(VX, VY)
+    E = 0.5 * M * (VX * VX + VY * VY) + K * (y[0] * y[0] + y[1] * y[1])
+    for i in range(n):
+        o = 5 + 7 * i
+        m = p[o]
+        I = p[o + 1]
+        b = p[o + 2]
+        k = 4 + 5 * i
+        u = y[k]
+        w = y[k + 1]
+        th = y[k + 2]
+        ct = math.cos(th)
+        st = math.sin(th)
+        vx = VX + u * ct - b * w * st
+        vy = VY + u * st + b * w * ct
+        Px += m * vx
+        Py += m * vy
+        scale += m * math.hypot(vx, vy)
+        E += 0.5 * m * (vx * vx + vy * vy) + 0.5 * I * w * w
+    return Px, Py, E, scale
+
+
+def vector_field(system: System):
+    """``f(t, y) -> dy`` over the dynamical states only (4 + 5N), for SciPy and checks."""
+    n = system.n
+    p = pack_params(system)
+    ns = n_state(n)
+    full = np.zeros(n_total(n))
+    dfull = np.zeros(n_total(n))
+    work = np.zeros(4 * n)
+
+    def f(t: float, y: np.ndarray) -> np.ndarray:
+        full[:ns] = y
+        rhs(float(t), full, p, n, dfull, work)
+        return dfull[:ns].copy()
+
+    return f
+
+
+def constraint_forces(system: System, t: float, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Constraint forces ``lam_i`` and platform acceleration ``(AX, AY)`` at one state."""
+    n = system.n
+    full = np.zeros(n_total(n))
+    full[: n_state(n)] = y[: n_state(n)]
+    work = np.zeros(4 * n)
+    AX, AY = rhs(float(t), full, pack_params(system), n, np.zeros_like(full), work)
+    return work[3 * n:].copy(), np.array([AX, AY])

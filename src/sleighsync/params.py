@@ -1,0 +1,314 @@
+"""Frozen, validated parameter objects.
+
+Every parameter is declared once, in :data:`SLEIGH_PARAMS` / :data:`PLATFORM_PARAMS` /
+:data:`FORCING_PARAMS`, with its default, bounds, unit and description. That one declaration
+drives validation (``ValueError`` naming the parameter and the allowed range), the CLI's
+``--param NAME=VALUE`` flags, and the metadata written next to results.
+
+Defaults are those of the paper: every physical constant 1, two sleighs, ``phi = (0, dphi)``.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import operator
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Iterable, Sequence
+
+MODELS = ("consistent", "as-printed", "as-printed-signfix", "fixed")
+"""Equation sets: derived consistently (default), printed (18)-(25), printed with the torque sign
+of (25) fixed, and one sleigh per immovable ground, equations (2)-(3)."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """Declaration of one parameter: the single source of truth for validation and the CLI."""
+
+    name: str
+    default: float
+    description: str
+    unit: str = ""
+    low: float | None = None  # lower bound
+    low_open: bool = False  # True: value must be > low; False: >= low
+    angle: bool = False  # accepts ``pi`` expressions; informative only
+
+    def allowed(self) -> str:
+        if self.low is None:
+            return "a finite number"
+        return f"a finite number {'>' if self.low_open else '>='} {self.low:g}"
+
+    def check(self, value: Any, where: str = "") -> float:
+        """Return ``value`` as a float, or raise ``ValueError`` naming the parameter."""
+        label = f"{self.name}{where}"
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            try:
+                value = parse_number(value)
+            except ValueError:
+                raise ValueError(
+                    f"`{label}` must be {self.allowed()}, got {value!r}"
+                ) from None
+        v = float(value)
+        if not math.isfinite(v):
+            raise ValueError(f"`{label}` must be {self.allowed()}, got {v}")
+        if self.low is not None and (v <= self.low if self.low_open else v < self.low):
+            raise ValueError(f"`{label}` must be {self.allowed()}, got {v:g}")
+        return v
+
+
+SLEIGH_PARAMS: dict[str, Param] = {
+    p.name: p
+    for p in (
+        Param("m", 1.0, "sleigh mass", "kg", 0.0, True),
+        Param("I", 1.0, "sleigh moment of inertia about its centre of mass", "kg m^2", 0.0, True),
+        Param("b", 1.0, "distance from the knife-edge contact P to the centre of mass", "m", 0.0),
+        Param("c", 1.0, "viscous damping of the forward speed u", "N s/m", 0.0),
+        Param("c_r", 1.0, "viscous damping of the yaw rate omega", "N m s/rad", 0.0),
+        Param("B", 1.0, "amplitude of the rotor torque tau = B sin(Omega t + phi)", "N m"),
+        Param("phi", 0.0, "phase of the rotor torque", "rad", angle=True),
+        Param("theta0", 0.0, "initial heading", "rad", angle=True),
+        Param("u0", 0.0, "initial forward speed relative to the platform", "m/s"),
+        Param("omega0", 0.0, "initial yaw rate", "rad/s"),
+    )
+}
+
+PLATFORM_PARAMS: dict[str, Param] = {
+    p.name: p
+    for p in (
+        Param("M", 1.0, "platform mass", "kg", 0.0, True),
+        Param("K", 1.0, "stiffness of each of the four springs (restoring force -2K X)", "N/m", 0.0),
+        Param("X0", 0.0, "initial platform displacement X", "m"),
+        Param("Y0", 0.0, "initial platform displacement Y", "m"),
+        Param("Xdot0", 0.0, "initial platform velocity along X", "m/s"),
+        Param("Ydot0", 0.0, "initial platform velocity along Y", "m/s"),
+    )
+}
+
+FORCING_PARAMS: dict[str, Param] = {
+    p.name: p
+    for p in (
+        Param("beta", 1.0, "forcing frequency over platform natural frequency sqrt(K/M)", "",
+              0.0, True),
+        Param("Omega", math.nan, "forcing frequency (overrides beta when given)", "rad/s",
+              0.0, True),
+    )
+}
+
+ALL_PARAMS: dict[str, Param] = {**SLEIGH_PARAMS, **PLATFORM_PARAMS, **FORCING_PARAMS}
+
+
+# --------------------------------------------------------------------------------------------
+# numbers and ``pi`` expressions
+_BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
+           ast.Div: operator.truediv, ast.Pow: operator.pow}
+_UNOPS = {ast.UAdd: operator.pos, ast.USub: operator.neg}
+_NAMES = {"pi": math.pi, "tau": 2 * math.pi, "e": math.e}
+
+
+def parse_number(text: Any) -> float:
+    """Parse a number or a small arithmetic expression in ``pi`` (``"3*pi/2"``, ``"-pi/4"``).
+
+    Raises ``ValueError`` for anything else; never evaluates arbitrary code.
+    """
+    if isinstance(text, bool):
+        raise ValueError(f"not a number: {text!r}")
+    if isinstance(text, (int, float)):
+        return float(text)
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError(f"not a number: {text!r}")
+
+    def ev(node: ast.AST) -> float:
+        if isinstance(node, ast.Expression):
+            return ev(node.body)
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
+                and not isinstance(node.value, bool):
+            return float(node.value)
+        if isinstance(node, ast.Name) and node.id.lower() in _NAMES:
+            return _NAMES[node.id.lower()]
+        if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
+            return _BINOPS[type(node.op)](ev(node.left), ev(node.right))
+        if isinstance(node, ast.UnaryOp) and type(node.op) in _UNOPS:
+            return _UNOPS[type(node.op)](ev(node.operand))
+        raise ValueError(f"not a number: {text!r}")
+
+    try:
+        value = ev(ast.parse(text.strip(), mode="eval"))
+    except (SyntaxError, ZeroDivisionError, OverflowError, TypeError):
+        raise ValueError(f"not a number: {text!r}") from None
+    return float(value)
+
+
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Sleigh:
+    """One Chaplygin sleigh with its rotor torque ``tau = B sin(Omega t + phi)``."""
+
+    m: float = 1.0
+    I: float = 1.0  # noqa: E741 - the paper's symbol
+    b: float = 1.0
+    c: float = 1.0
+    c_r: float = 1.0
+    B: float = 1.0
+    phi: float = 0.0
+    theta0: float = 0.0
+    u0: float = 0.0
+    omega0: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            object.__setattr__(self, f.name, SLEIGH_PARAMS[f.name].check(getattr(self, f.name)))
+
+
+@dataclass(frozen=True)
+class Platform:
+    """The spring-mounted platform: mass ``M``, four springs of stiffness ``K`` each."""
+
+    M: float = 1.0
+    K: float = 1.0
+    X0: float = 0.0
+    Y0: float = 0.0
+    Xdot0: float = 0.0
+    Ydot0: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            object.__setattr__(self, f.name, PLATFORM_PARAMS[f.name].check(getattr(self, f.name)))
+
+
+@dataclass(frozen=True)
+class Forcing:
+    """Forcing frequency: ``Omega`` if given, else ``beta * sqrt(K / M)``."""
+
+    beta: float = 1.0
+    Omega: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "beta", FORCING_PARAMS["beta"].check(self.beta))
+        if self.Omega is not None:
+            object.__setattr__(self, "Omega", FORCING_PARAMS["Omega"].check(self.Omega))
+
+    def frequency(self, platform: Platform) -> float:
+        if self.Omega is not None:
+            return self.Omega
+        if platform.K == 0.0:
+            raise ValueError("`Omega` must be given when K = 0 (beta*sqrt(K/M) would be 0)")
+        return self.beta * math.sqrt(platform.K / platform.M)
+
+
+@dataclass(frozen=True)
+class System:
+    """Sleighs on one platform, the forcing and the equation set. Immutable and validated."""
+
+    sleighs: tuple[Sleigh, ...] = field(default_factory=lambda: (Sleigh(), Sleigh()))
+    platform: Platform = field(default_factory=Platform)
+    forcing: Forcing = field(default_factory=Forcing)
+    model: str = "consistent"
+
+    def __post_init__(self) -> None:
+        sleighs = tuple(self.sleighs)
+        if len(sleighs) < 1:
+            raise ValueError("`n_sleighs` must be an integer >= 1, got 0")
+        for s in sleighs:
+            if not isinstance(s, Sleigh):
+                raise ValueError(f"`sleighs` must hold Sleigh objects, got {type(s).__name__}")
+        object.__setattr__(self, "sleighs", sleighs)
+        if self.model not in MODELS:
+            raise ValueError(f"`model` must be one of {', '.join(MODELS)}; got {self.model!r}")
+        self.Omega  # validates Omega when K = 0
+
+    @property
+    def n(self) -> int:
+        return len(self.sleighs)
+
+    @property
+    def Omega(self) -> float:  # noqa: N802 - the paper's symbol
+        return self.forcing.frequency(self.platform)
+
+    @property
+    def period(self) -> float:
+        return 2.0 * math.pi / self.Omega
+
+    @property
+    def dphi(self) -> float:
+        """phi of sleigh 2 minus phi of sleigh 1 (0 for a single sleigh)."""
+        return self.sleighs[1].phi - self.sleighs[0].phi if self.n > 1 else 0.0
+
+    def with_model(self, model: str) -> "System":
+        return replace(self, model=model)
+
+    def sleigh_values(self, name: str) -> tuple[float, ...]:
+        return tuple(getattr(s, name) for s in self.sleighs)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain metadata: per-sleigh lists, platform and forcing scalars, model, Omega."""
+        d: dict[str, Any] = {"model": self.model, "n_sleighs": self.n}
+        for name in SLEIGH_PARAMS:
+            d[name] = list(self.sleigh_values(name))
+        for name in PLATFORM_PARAMS:
+            d[name] = getattr(self.platform, name)
+        d["beta"] = self.forcing.beta
+        d["Omega"] = self.Omega
+        return d
+
+    @classmethod
+    def paper(cls, dphi: float = 0.0, theta0: Sequence[float] = (0.0, 0.0), **kw: Any) -> "System":
+        """The paper's setup (all constants 1) with ``phi = (0, dphi)`` and given headings."""
+        return build_system(n_sleighs=len(theta0), dphi=dphi, theta0=list(theta0), **kw)
+
+
+def _per_sleigh(name: str, value: Any, n: int) -> list[float]:
+    p = ALL_PARAMS[name]
+    if isinstance(value, str) and "," in value:
+        value = [v for v in value.split(",")]
+    if isinstance(value, (list, tuple)):
+        if len(value) != n:
+            raise ValueError(
+                f"`{name}` takes one value or one per sleigh ({n}), got {len(value)} values"
+            )
+        return [p.check(v, f"[{i + 1}]") for i, v in enumerate(value)]
+    return [p.check(value)] * n
+
+
+def build_system(
+    n_sleighs: int | None = None,
+    model: str = "consistent",
+    dphi: float | str | None = None,
+    **params: Any,
+) -> System:
+    """Build a :class:`System` from flat keyword parameters.
+
+    A per-sleigh parameter takes a scalar (every sleigh) or a list with one value per sleigh;
+    ``dphi`` sets ``phi = (0, dphi, 2 dphi, ...)`` unless ``phi`` is given. Raises
+    ``ValueError`` naming the offending input.
+    """
+    for name in params:
+        if name not in ALL_PARAMS:
+            raise ValueError(
+                f"unknown parameter `{name}`; allowed: {', '.join(ALL_PARAMS)}"
+            )
+    if n_sleighs is None:
+        lengths = {len(v.split(",")) if isinstance(v, str) and "," in v else len(v)
+                   for k, v in params.items()
+                   if k in SLEIGH_PARAMS and (isinstance(v, (list, tuple))
+                                              or (isinstance(v, str) and "," in v))}
+        n_sleighs = lengths.pop() if len(lengths) == 1 else 2
+    if isinstance(n_sleighs, bool) or not isinstance(n_sleighs, (int, float)) \
+            or int(n_sleighs) != n_sleighs or n_sleighs < 1:
+        raise ValueError(f"`n_sleighs` must be an integer >= 1, got {n_sleighs!r}")
+    n = int(n_sleighs)
+    if model not in MODELS:
+        raise ValueError(f"`model` must be one of {', '.join(MODELS)}; got {model!r}")
+    per = {name: _per_sleigh(name, params[name], n) for name in SLEIGH_PARAMS if name in params}
+    if dphi is not None:
+        if "phi" in per:
+            raise ValueError("give either `dphi` or `phi`, not both")
+        d = ALL_PARAMS["phi"].check(dphi) if not isinstance(dphi, str) else parse_number(dphi)
+        if not math.isfinite(d):
+            raise ValueError(f"`dphi` must be a finite number, got {dphi!r}")
+        per["phi"] = [i * d for i in range(n)]
+    sleighs = tuple(
+        Sleigh(**{name: vals[i] for name, vals in per.items()}) for i in range(n)
+    )
+    platform = Platform(**{k: params[k] for k in PLATFORM_PARAMS if k in params})
+    forcing = Forcing(beta=params.get("beta", 1.0), Omega=params.get("Omega"))
+    return System(sleighs=sleighs, platform=platform, forcing=forcing, model=model)

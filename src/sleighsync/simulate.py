@@ -1,0 +1,174 @@
+"""The front door: ``simulate(system)`` -> summary + sampled trajectory (xarray)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from .ensemble import (DEFAULT_ATOL, DEFAULT_AVERAGE_PERIODS, DEFAULT_MAX_STEPS, DEFAULT_METHOD,
+                       DEFAULT_RTOL, EnsembleResult, run_ensemble)
+from .model import N_SLEIGH_Y
+from .params import System
+
+DEFAULT_SAMPLE_INTERVAL = 0.05
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Per-sleigh period averages and the run's invariant residuals.
+
+    ``ubar``, ``omegabar``, ``thetabar``: averages over the last ``average_periods`` whole forcing
+    periods, from quadrature states (``thetabar`` of the continuous, unwrapped heading).
+    ``heading_difference``: ``thetabar_2 - thetabar_1`` wrapped to (-pi, pi] (``None`` for one
+    sleigh). ``platform_amplitude``: max |(X, Y)| over the same window. ``residuals``: momentum
+    (relative to the momentum scale, ``None`` on fixed ground), power (relative to the energy
+    scale) and constraint (largest slip velocity of a contact point, m/s).
+    """
+
+    ubar: tuple[float, ...]
+    omegabar: tuple[float, ...]
+    thetabar: tuple[float, ...]
+    u2bar: tuple[float, ...]
+    omega2bar: tuple[float, ...]
+    umin: tuple[float, ...]
+    umax: tuple[float, ...]
+    heading_difference: float | None
+    platform_amplitude: float
+    residuals: dict[str, float | None]
+    residuals_abs: dict[str, float | None]
+    status: str
+    t_end: float
+    average_window: tuple[float, float]
+    n_steps: int
+    n_rejected: int
+    n_fev: int
+    model: str
+    params: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_row(cls, row: dict, system: System, t_end: float) -> "Summary":
+        n = system.n
+
+        def per(name: str) -> tuple[float, ...]:
+            return tuple(row[f"{name}_{i + 1}"] for i in range(n))
+
+        def opt(v: float) -> float | None:
+            return None if v is None or (isinstance(v, float) and math.isnan(v)) else v
+
+        return cls(
+            ubar=per("ubar"), omegabar=per("omegabar"), thetabar=per("thetabar"),
+            u2bar=per("u2bar"), omega2bar=per("omega2bar"), umin=per("umin"), umax=per("umax"),
+            heading_difference=row.get("heading_difference"),
+            platform_amplitude=row["platform_amplitude"],
+            residuals={"momentum": opt(row["res_momentum"]), "power": row["res_power"],
+                       "constraint": row["res_constraint"]},
+            residuals_abs={"momentum": opt(row["res_momentum_abs"]),
+                           "power": row["res_power_abs"], "constraint": row["res_constraint"]},
+            status=row["status"], t_end=t_end,
+            average_window=(row["average_window_start"], row["t_reached"]),
+            n_steps=row["n_steps"], n_rejected=row["n_rejected"], n_fev=row["n_fev"],
+            model=system.model, params=system.to_dict(),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        for k, v in d.items():
+            if isinstance(v, tuple):
+                d[k] = list(v)
+        return d
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    system: System
+    summary: Summary
+    trajectory: xr.Dataset | None
+
+
+def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
+    """The sampled trajectory ``k`` of an ensemble as an xarray Dataset."""
+    system = res.systems[k]
+    n = system.n
+    tr = res.traj[k]
+    t = res.sample_t
+    good = np.isfinite(tr[:, 0])  # samples beyond a failure stay NaN: drop them
+    tr = tr[good]
+    t = t[good]
+    sl = np.arange(1, n + 1)
+
+    def per(j: int) -> np.ndarray:
+        return np.stack([tr[:, 4 + N_SLEIGH_Y * i + j] for i in range(n)], axis=1)
+
+    phi = np.array(system.sleigh_values("phi"))
+    B = np.array(system.sleigh_values("B"))
+    tau = B[None, :] * np.sin(system.Omega * t[:, None] + phi[None, :])
+    units = {"X": "m", "Y": "m", "Xdot": "m/s", "Ydot": "m/s", "x": "m", "y": "m",
+             "theta": "rad", "u": "m/s", "omega": "rad/s", "tau": "N m"}
+    ds = xr.Dataset(
+        {
+            "X": ("time", tr[:, 0]), "Y": ("time", tr[:, 1]),
+            "Xdot": ("time", tr[:, 2]), "Ydot": ("time", tr[:, 3]),
+            "u": (("time", "sleigh"), per(0)), "omega": (("time", "sleigh"), per(1)),
+            "theta": (("time", "sleigh"), per(2)), "x": (("time", "sleigh"), per(3)),
+            "y": (("time", "sleigh"), per(4)), "tau": (("time", "sleigh"), tau),
+        },
+        coords={"time": ("time", t, {"units": "s"}), "sleigh": sl},
+    )
+    for name, u in units.items():
+        ds[name].attrs["units"] = u
+    ds["x"].attrs["long_name"] = "absolute x of the sleigh's centre of mass"
+    ds["u"].attrs["long_name"] = "forward speed relative to the platform"
+    attrs: dict[str, Any] = {}
+    for key, val in system.to_dict().items():
+        attrs[key] = np.asarray(val) if isinstance(val, list) else val
+    attrs.update(method=res.method, rtol=res.rtol, atol=res.atol, t_end=res.t_end,
+                 average_window_start=float(res.t_avg[k]))
+    ds.attrs.update(attrs)
+    return ds
+
+
+def simulate(
+    system: System,
+    t_end: float = 1000.0,
+    *,
+    average_periods: int = DEFAULT_AVERAGE_PERIODS,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    method: str = DEFAULT_METHOD,
+    max_steps: int = DEFAULT_MAX_STEPS,
+    sample_interval: float | None = DEFAULT_SAMPLE_INTERVAL,
+) -> SimulationResult:
+    """Integrate one system and summarise it.
+
+    Parameters
+    ----------
+    system
+        A :class:`~sleighsync.params.System` (see :func:`~sleighsync.params.build_system`).
+    t_end
+        Duration [s]; the paper uses 1000 s.
+    average_periods
+        Averages over the last this-many whole forcing periods (default 30).
+    rtol, atol, method, max_steps
+        Integrator options; the defaults give ubar to about 1e-10 in 1000 s runs
+        (``docs/performance.md``).
+    sample_interval
+        Interval of the sampled trajectory [s] (dense output; it never changes the steps).
+        ``None``: no trajectory.
+
+    Returns
+    -------
+    SimulationResult
+        ``.summary`` (:class:`Summary`) and ``.trajectory`` (xarray Dataset or ``None``).
+    """
+    if not isinstance(system, System):
+        raise ValueError(f"`system` must be a System, got {type(system).__name__}")
+    res = run_ensemble([system], t_end, average_periods=average_periods, rtol=rtol, atol=atol,
+                       method=method, max_steps=max_steps, sample_interval=sample_interval,
+                       threads=1)
+    summary = Summary.from_row(res.row(0), system, float(t_end))
+    traj = trajectory_dataset(res, 0) if res.traj is not None else None
+    return SimulationResult(system, summary, traj)
