@@ -10,6 +10,10 @@ $(PY):
 	$(PYTHON) -m venv $(VENV)
 
 $(STAMP): pyproject.toml | $(PY)
+	@# ffmpeg (Debian) writes .mp4 animations; everything else comes from PyPI
+	@command -v ffmpeg >/dev/null 2>&1 || { command -v apt-get >/dev/null 2>&1 && \
+	  (apt-get update -qq && apt-get install -y -qq ffmpeg >/dev/null) || \
+	  echo "warning: ffmpeg not installed; .mp4 animations unavailable (gif/html work)"; }
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e ".[dev]"
 	touch $(STAMP)
