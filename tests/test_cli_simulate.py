@@ -1,0 +1,109 @@
+"""`sleighsync simulate`: JSON output, netCDF file, and every bad input -> one line, exit 2."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+import xarray as xr
+
+from sleighsync import build_system, simulate
+from sleighsync.cli import main
+
+EXE = [sys.executable, "-m", "sleighsync"]
+
+
+def test_json_and_netcdf(tmp_path, capsys):
+    out = tmp_path / "run.nc"
+    rc = main(["simulate", "--dphi", "pi", "--theta0", "0.5", "2.5", "--t-end", "200",
+               "--average-periods", "10", "--json", "--output", str(out)])
+    assert rc == 0
+    d = json.loads(capsys.readouterr().out)
+    for key in ("ubar", "omegabar", "thetabar", "heading_difference", "platform_amplitude",
+                "residuals", "model", "params", "t_end", "average_window"):
+        assert key in d
+    assert set(d["residuals"]) == {"momentum", "power", "constraint"}
+    assert len(d["ubar"]) == 2 and d["model"] == "consistent"
+    ref = simulate(build_system(dphi=math.pi, theta0=[0.5, 2.5]), 200.0, average_periods=10,
+                   sample_interval=None).summary
+    assert d["ubar"] == list(ref.ubar)  # the CLI is the API
+    ds = xr.open_dataset(out, engine="h5netcdf")
+    for v in ("X", "Y", "Xdot", "Ydot"):
+        assert ds[v].dims == ("time",)
+    for v in ("x", "y", "theta", "u", "omega", "tau"):
+        assert ds[v].dims == ("time", "sleigh")
+    for name in ("m", "I", "b", "c", "c_r", "B", "phi", "M", "K", "Omega", "beta", "model"):
+        assert name in ds.attrs
+    ds.close()
+
+
+def test_per_sleigh_params_and_n(capsys):
+    rc = main(["simulate", "--n-sleighs", "3", "--param", "B=1,0.5,2", "--param", "K=2",
+               "--t-end", "50", "--average-periods", "5", "--json"])
+    assert rc == 0
+    d = json.loads(capsys.readouterr().out)
+    assert len(d["ubar"]) == 3 and d["params"]["B"] == [1.0, 0.5, 2.0] and d["params"]["K"] == 2
+
+
+BAD = [
+    (["--param", "m=-1"], "`m` must be a finite number > 0"),
+    (["--param", "I=0"], "`I` must be a finite number > 0"),
+    (["--param", "M=0"], "`M` must be a finite number > 0"),
+    (["--param", "b=-0.1"], "`b` must be a finite number >= 0"),
+    (["--param", "c=-1"], "`c` must be a finite number >= 0"),
+    (["--param", "c_r=-1"], "`c_r` must be a finite number >= 0"),
+    (["--param", "K=-1"], "`K` must be a finite number >= 0"),
+    (["--param", "B=nan"], "`B` must be a finite number"),
+    (["--param", "B=inf"], "`B` must be a finite number"),
+    (["--param", "zeta=1"], "unknown parameter `zeta`"),
+    (["--param", "m=abc"], "`m` must be a finite number > 0, got 'abc'"),
+    (["--param", "B=1,2,3", "--n-sleighs", "2"], "one value or one per sleigh (2), got 3"),
+    (["--theta0", "1", "2", "3", "--n-sleighs", "2"], "--theta0 takes one value per sleigh"),
+    (["--t-end", "0"], "`t_end` must be > 0"),
+    (["--t-end=-5"], "`t_end` must be > 0"),
+    (["--n-sleighs", "0"], "--n-sleighs: must be >= 1"),
+    (["--rtol", "0"], "`rtol` must be in (0, 1)"),
+    (["--rtol=-1e-3"], "`rtol` must be in (0, 1)"),
+    (["--model", "nope"], "invalid choice: 'nope'"),
+    (["--dphi", "pie"], "not a number: 'pie'"),
+    (["--t-end", "10", "--average-periods", "5"], "do not fit in t_end"),
+    (["--param", "m"], "--param expects NAME=VALUE"),
+]
+
+
+@pytest.mark.parametrize("args,msg", BAD)
+def test_bad_input_one_line_exit_2(args, msg, capsys):
+    rc = main(["simulate", *args])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert msg in err, err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_bad_input_subprocess_no_traceback():
+    r = subprocess.run([*EXE, "simulate", "--param", "m=-1"], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("kw,msg", [
+    (dict(m=-1.0), "`m`"), (dict(I=0.0), "`I`"), (dict(M=-2.0), "`M`"), (dict(K=-1.0), "`K`"),
+    (dict(c=math.nan), "`c`"), (dict(B=math.inf), "`B`"), (dict(zeta=1.0), "`zeta`"),
+    (dict(b="x"), "`b`"), (dict(theta0=[1, 2, 3]), "one per sleigh (2)"),
+    (dict(n_sleighs=0), "`n_sleighs`"), (dict(model="bogus"), "`model`"),
+])
+def test_api_raises_value_error(kw, msg):
+    with pytest.raises(ValueError, match=msg.replace("(", r"\(").replace(")", r"\)")):
+        kw.setdefault("n_sleighs", 2)
+        build_system(**kw)
+
+
+@pytest.mark.parametrize("kw,msg", [(dict(t_end=0.0), "t_end"), (dict(rtol=0.0), "rtol"),
+                                    (dict(method="euler"), "method"),
+                                    (dict(average_periods=0), "average_periods")])
+def test_api_run_options(kw, msg):
+    t_end = kw.pop("t_end", 100.0)
+    with pytest.raises(ValueError, match=msg):
+        simulate(build_system(), t_end, **kw)

@@ -1,0 +1,116 @@
+"""Tableau identities, convergence orders and dense output against an exact solution."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sleighsync import build_system
+from sleighsync.ensemble import dense_eval, rk_step
+from sleighsync.integrate import TABLEAUX
+from sleighsync.model import initial_state, n_state, pack_params, rhs
+
+
+@pytest.mark.parametrize("name", list(TABLEAUX))
+def test_tableau_identities(name):
+    tab = TABLEAUX[name]
+    s = tab.stages
+    assert abs(tab.B.sum() - 1.0) < 1e-14
+    np.testing.assert_allclose(tab.A[:s, :s].sum(axis=1), tab.C[:s], atol=1e-14)
+    assert abs(tab.E.sum()) < 1e-14  # both weights integrate constants exactly
+    if name == "dopri5":
+        # FSAL: the last row of A is B; order conditions up to 5 for the quadrature part
+        np.testing.assert_allclose(tab.A[s, :s], tab.B, atol=1e-15)
+        c = tab.C[:s]
+        for k in range(5):
+            assert abs(tab.B @ c ** k - 1.0 / (k + 1)) < 1e-14
+        # and two of the tree conditions of order 3 and 4
+        A = tab.A[:s, :s]
+        assert abs(tab.B @ A @ c - 1 / 6) < 1e-14
+        assert abs(tab.B @ (c * (A @ c)) - 1 / 8) < 1e-14
+    else:
+        c = tab.C[:s]
+        for k in range(8):
+            assert abs(tab.B @ c ** k - 1.0 / (k + 1)) < 1e-13
+
+
+def _exact_problem():
+    """Consistent model, one sleigh at theta = 0, no damping along u, no torque:
+    the platform oscillates as X0 cos(w t), w = sqrt(2K/M), and u = X0 w sin(w t)."""
+    sys = build_system(n_sleighs=1, c=0.0, B=0.0, M=1.5, K=1.2, X0=0.3)
+    w = math.sqrt(2 * 1.2 / 1.5)
+    return sys, w
+
+
+def _fixed_step(name, h, t_end):
+    sys, w = _exact_problem()
+    tab = TABLEAUX[name]
+    p = pack_params(sys)
+    y = initial_state(sys)
+    ny = y.size
+    n = 1
+    work = np.zeros(4)
+    f0 = np.zeros(ny)
+    rhs(0.0, y, p, n, f0, work)
+    K = np.zeros((tab.stages + 1, ny))
+    ytmp, ynew = np.zeros(ny), np.zeros(ny)
+    t = 0.0
+    for _ in range(int(round(t_end / h))):
+        rk_step(t, y, f0, h, p, n, tab.A, tab.B, tab.C, tab.E, tab.E3, K, ytmp, ynew, work,
+                n_state(n), 1e-6, 1e-6)
+        y[:] = ynew
+        f0[:] = K[tab.stages]
+        t += h
+    exact = np.array([0.3 * math.cos(w * t), 0.3 * w * math.sin(w * t)])
+    return np.max(np.abs(np.array([y[0], y[4]]) - exact))
+
+
+@pytest.mark.parametrize("name,order,hs", [("dopri5", 5, (0.2, 0.1, 0.05)),
+                                           ("dop853", 8, (0.8, 0.4, 0.2))])
+def test_empirical_order(name, order, hs):
+    errs = [_fixed_step(name, h, 8.0) for h in hs]
+    rates = [math.log2(errs[i] / errs[i + 1]) for i in range(len(errs) - 1)]
+    assert all(abs(r - order) < 0.5 for r in rates), (errs, rates)
+
+
+@pytest.mark.parametrize("name,order", [("dopri5", 4), ("dop853", 7)])
+def test_dense_output_order(name, order):
+    """Mid-step interpolant error shrinks like h^(order+1) (local error of the interpolant)."""
+    sys, w = _exact_problem()
+    tab = TABLEAUX[name]
+    p = pack_params(sys)
+    errs = []
+    hs = (0.4, 0.2) if name == "dopri5" else (1.2, 0.6)
+    for h in hs:
+        y = initial_state(sys)
+        ny = y.size
+        work = np.zeros(4)
+        f0 = np.zeros(ny)
+        rhs(0.0, y, p, 1, f0, work)
+        K = np.zeros((tab.stages + 1, ny))
+        ytmp, ynew, out = np.zeros(ny), np.zeros(ny), np.zeros(ny)
+        Kx = np.zeros((max(tab.A_ext.shape[0], 1), ny))
+        rk_step(0.0, y, f0, h, p, 1, tab.A, tab.B, tab.C, tab.E, tab.E3, K, ytmp, ynew, work,
+                5, 1e-6, 1e-6)
+        dense_eval(tab.dense, tab.P, tab.A_ext, tab.C_ext, tab.D, 0.0, h, y, ynew, K, 0.5, p,
+                   1, out, ytmp, work, Kx, False)
+        errs.append(abs(out[0] - 0.3 * math.cos(w * 0.5 * h)))
+    rate = math.log2(errs[0] / errs[1])
+    assert rate > order + 0.5, (errs, rate)
+
+
+def test_adaptive_error_follows_tolerance():
+    """Tighter rtol gives a proportionally smaller global error on the exact problem."""
+    from sleighsync import simulate
+
+    sys, w = _exact_problem()
+    errs = []
+    for rtol in (1e-6, 1e-9):
+        r = simulate(sys, 20.0, average_periods=1, rtol=rtol, atol=rtol * 1e-2,
+                     sample_interval=20.0)
+        X_end = float(r.trajectory.X.values[-1])
+        errs.append(abs(X_end - 0.3 * math.cos(w * 20.0)))
+    assert errs[1] < errs[0] * 1e-2
+    assert errs[1] < 1e-8
