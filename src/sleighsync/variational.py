@@ -1,0 +1,346 @@
+"""Tangent-linear (variational) equations of the reduced vector field, written by hand.
+
+The reduced state drops the sleigh positions ``x_i, y_i`` (they drift and never feed back)::
+
+    r = [X, Y, Xdot, Ydot, then per sleigh u_i, omega_i, theta_i]      (nr = 4 + 3 n)
+
+:func:`rhs_var` integrates ``r`` together with ``ncol`` tangent columns ``v_k``
+(``dv/dt = J(t, r) v``); the column count is read from the length of the state,
+``len(y) = nr (1 + ncol)``, so the same field serves the bare flow (``ncol = 0``), the monodromy
+(``ncol = nr``) and a monodromy plus one parameter sensitivity (``ncol = nr + 1``, see
+:func:`rhs_var`). The derivative is forward mode through the very formulas of
+:func:`sleighsync.model.rhs` (same models, same parameter vector from
+:func:`sleighsync.model.pack_params`), so it is exact up to round-off.
+
+:func:`flow` integrates it with the project's generic stepper between given times, landing
+exactly on each requested time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .integrate import TABLEAUX, make_stepper, pi_control
+from .model import n_state, n_total, rhs
+
+
+@njit(cache=True)
+def n_reduced(n):
+    """Reduced state size: platform 4 + (u, omega, theta) per sleigh."""
+    return 4 + 3 * n
+
+
+@njit(cache=True, fastmath=False)
+def rhs_var(t, y, p, n, dy, work):
+    """Reduced field plus its tangent-linear columns. ``work``: scratch of size >= 8 n.
+
+    Column ``k < nr`` obeys ``v' = J v``. When ``ncol = nr + 1`` the last column is the
+    sensitivity to a shift ``d`` of every torque phase by ``i d`` (sleigh ``i``, 0-based), that
+    is to ``dphi`` when ``phi = (0, dphi, 2 dphi, ...)``: ``s' = J s + df/dd``.
+    """
+    model = int(p[0])
+    M = p[2]
+    K = p[3]
+    Om = p[4]
+    nr = 4 + 3 * n
+    ncol = y.shape[0] // nr - 1
+    # work layout: ct, st, tau, beta (later lam), dtau/dd, alpha, dbeta/du, dbeta/dw
+    if model == 3:
+        for i in range(n):
+            o = 5 + 7 * i
+            m = p[o]
+            I = p[o + 1]
+            b = p[o + 2]
+            c = p[o + 3]
+            cr = p[o + 4]
+            ph = Om * t + p[o + 6]
+            tau = p[o + 5] * math.sin(ph)
+            dtau = i * p[o + 5] * math.cos(ph)
+            k = 4 + 3 * i
+            u = y[k]
+            w = y[k + 1]
+            J = I + m * b * b
+            dy[k] = b * w * w - c / m * u
+            dy[k + 1] = (-m * b * u * w - cr * w + tau) / J
+            dy[k + 2] = w
+            for col in range(ncol):
+                base = nr * (col + 1)
+                du = y[base + k]
+                dw = y[base + k + 1]
+                dy[base + k] = 2.0 * b * w * dw - c / m * du
+                dwd = (-m * b * (du * w + u * dw) - cr * dw) / J
+                if col == nr:
+                    dwd += dtau / J
+                dy[base + k + 1] = dwd
+                dy[base + k + 2] = dw
+        for col in range(ncol + 1):
+            base = nr * col
+            for j in range(4):
+                dy[base + j] = 0.0
+        return
+    g = 1.0 if model == 0 else 2.0
+    a11 = M
+    a12 = 0.0
+    a22 = M
+    r1 = -2.0 * K * y[0]
+    r2 = -2.0 * K * y[1]
+    for i in range(n):
+        o = 5 + 7 * i
+        m = p[o]
+        I = p[o + 1]
+        b = p[o + 2]
+        cr = p[o + 4]
+        c = p[o + 3]
+        ph = Om * t + p[o + 6]
+        tau = p[o + 5] * math.sin(ph)
+        k = 4 + 3 * i
+        u = y[k]
+        w = y[k + 1]
+        th = y[k + 2]
+        ct = math.cos(th)
+        st = math.sin(th)
+        alpha = m * I / (I + m * b * b)
+        s = -1.0 if model == 1 else b
+        beta = alpha * (u * w + s * (tau - cr * w) / I)
+        work[i] = ct
+        work[n + i] = st
+        work[2 * n + i] = tau
+        work[3 * n + i] = beta
+        work[4 * n + i] = i * p[o + 5] * math.cos(ph)
+        work[5 * n + i] = alpha
+        work[6 * n + i] = alpha * w
+        work[7 * n + i] = alpha * (u - s * cr / I)
+        ga = g * g * alpha
+        a11 += ga * st * st
+        a12 -= ga * st * ct
+        a22 += ga * ct * ct
+        r1 += c * u * ct + g * beta * st
+        r2 += c * u * st - g * beta * ct
+    det = a11 * a22 - a12 * a12
+    AX = (a22 * r1 - a12 * r2) / det
+    AY = (a11 * r2 - a12 * r1) / det
+    dy[0] = y[2]
+    dy[1] = y[3]
+    dy[2] = AX
+    dy[3] = AY
+    for i in range(n):
+        o = 5 + 7 * i
+        m = p[o]
+        I = p[o + 1]
+        b = p[o + 2]
+        c = p[o + 3]
+        cr = p[o + 4]
+        ct = work[i]
+        st = work[n + i]
+        k = 4 + 3 * i
+        w = y[k + 1]
+        u = y[k]
+        lam = work[5 * n + i] * g * (-AX * st + AY * ct) + work[3 * n + i]
+        dy[k] = b * w * w - c / m * u - g * (AX * ct + AY * st)
+        dy[k + 1] = (-b * lam - cr * w + work[2 * n + i]) / I
+        dy[k + 2] = w
+    # tangent columns: differentiate r and the 2x2 matrix, then dA = Amat^-1 (dr - dAmat A)
+    for col in range(ncol):
+        base = nr * (col + 1)
+        sens = col == nr
+        dr1 = -2.0 * K * y[base]
+        dr2 = -2.0 * K * y[base + 1]
+        d11 = 0.0
+        d12 = 0.0
+        d22 = 0.0
+        for i in range(n):
+            o = 5 + 7 * i
+            b = p[o + 2]
+            c = p[o + 3]
+            I = p[o + 1]
+            k = 4 + 3 * i
+            u = y[k]
+            ct = work[i]
+            st = work[n + i]
+            beta = work[3 * n + i]
+            alpha = work[5 * n + i]
+            du = y[base + k]
+            dw = y[base + k + 1]
+            dth = y[base + k + 2]
+            dbeta = work[6 * n + i] * du + work[7 * n + i] * dw
+            if sens:
+                s = -1.0 if model == 1 else b
+                dbeta += alpha * s * work[4 * n + i] / I
+            dct = -st * dth
+            dst = ct * dth
+            dr1 += c * (du * ct + u * dct) + g * (dbeta * st + beta * dst)
+            dr2 += c * (du * st + u * dst) - g * (dbeta * ct + beta * dct)
+            ga = g * g * alpha
+            d11 += 2.0 * ga * st * dst
+            d12 -= ga * (dst * ct + st * dct)
+            d22 += 2.0 * ga * ct * dct
+        e1 = dr1 - (d11 * AX + d12 * AY)
+        e2 = dr2 - (d12 * AX + d22 * AY)
+        dAX = (a22 * e1 - a12 * e2) / det
+        dAY = (a11 * e2 - a12 * e1) / det
+        dy[base] = y[base + 2]
+        dy[base + 1] = y[base + 3]
+        dy[base + 2] = dAX
+        dy[base + 3] = dAY
+        for i in range(n):
+            o = 5 + 7 * i
+            m = p[o]
+            I = p[o + 1]
+            b = p[o + 2]
+            c = p[o + 3]
+            cr = p[o + 4]
+            k = 4 + 3 * i
+            w = y[k + 1]
+            ct = work[i]
+            st = work[n + i]
+            alpha = work[5 * n + i]
+            du = y[base + k]
+            dw = y[base + k + 1]
+            dth = y[base + k + 2]
+            dct = -st * dth
+            dst = ct * dth
+            dbeta = work[6 * n + i] * du + work[7 * n + i] * dw
+            dtau = 0.0
+            if sens:
+                s = -1.0 if model == 1 else b
+                dtau = work[4 * n + i]
+                dbeta += alpha * s * dtau / I
+            dlam = alpha * g * (-dAX * st - AX * dst + dAY * ct + AY * dct) + dbeta
+            dy[base + k] = (2.0 * b * w * dw - c / m * du
+                            - g * (dAX * ct + AX * dct + dAY * st + AY * dst))
+            dy[base + k + 1] = (-b * dlam - cr * dw + dtau) / I
+            dy[base + k + 2] = dw
+
+
+_STEPPER = make_stepper(rhs_var)
+_rk_step = _STEPPER.rk_step
+_initial_step = _STEPPER.initial_step
+
+
+@njit(cache=True)
+def _flow(p, y0, n, t0, times, rtol, atol, max_steps, A, B, C, E, E3, order, err_order, out):
+    """Integrate from ``(t0, y0)`` landing exactly on each of ``times`` (increasing).
+
+    Row ``k`` of ``out`` receives the state at ``times[k]``. Every component (state and tangent
+    columns) is error-controlled, so the monodromy is as accurate as the orbit. Returns
+    ``(status, n_steps)``: status 0 ok, 1 non-finite, 2 step underflow, 3 too many steps.
+    """
+    ny = y0.shape[0]
+    s = B.shape[0]
+    y = y0.copy()
+    ynew = np.empty(ny)
+    ytmp = np.empty(ny)
+    f0 = np.empty(ny)
+    f1 = np.empty(ny)
+    K = np.empty((s + 1, ny))
+    work = np.empty(8 * n)
+    rhs_var(t0, y, p, n, f0, work)
+    h = _initial_step(t0, y, f0, p, n, ny, order, rtol, atol, ytmp, f1, work)
+    t = t0
+    err_prev = 1e-4
+    rejected = False
+    nsteps = 0
+    for it in range(times.shape[0]):
+        target = times[it]
+        while t < target:
+            hh = h
+            land = False
+            if t + 1.0000001 * hh >= target:
+                hh = target - t
+                land = True
+            err = _rk_step(t, y, f0, hh, p, n, A, B, C, E, E3, K, ytmp, ynew, work, ny,
+                           rtol, atol)
+            if not math.isfinite(err):
+                err = 1e10
+            accept, hnew = pi_control(err, err_prev, hh, rejected, err_order)
+            if not accept:
+                rejected = True
+                h = hnew
+                if h < 1e-13 * max(1.0, abs(t)):
+                    return 2, nsteps
+                continue
+            for j in range(ny):
+                if not math.isfinite(ynew[j]):
+                    return 1, nsteps
+                y[j] = ynew[j]
+                f0[j] = K[s, j]
+            t = target if land else t + hh
+            nsteps += 1
+            err_prev = max(err, 1e-4)
+            rejected = False
+            # a landing step is short: keep the controller's proposal from the full step
+            h = max(hnew, h) if land else hnew
+            if nsteps >= max_steps:
+                return 3, nsteps
+        for j in range(ny):
+            out[it, j] = y[j]
+    return 0, nsteps
+
+
+def flow(p: np.ndarray, y0: np.ndarray, n: int, t0: float, times, *, rtol: float = 1e-11,
+         atol: float = 1e-13, method: str = "dop853", max_steps: int = 1_000_000) -> np.ndarray:
+    """States of :func:`rhs_var` at ``times`` from ``y0`` at ``t0``; rows follow ``times``.
+
+    Raises ``RuntimeError`` if the integration fails (non-finite state, step underflow).
+    """
+    tab = TABLEAUX[method]
+    times = np.atleast_1d(np.asarray(times, dtype=float))
+    if np.any(np.diff(times) < 0) or (len(times) and times[0] < t0):
+        raise ValueError("`times` must be increasing and >= t0")
+    out = np.empty((len(times), len(y0)))
+    status, _ = _flow(p, np.asarray(y0, dtype=float), n, float(t0), times, float(rtol),
+                      float(atol), int(max_steps), tab.A, tab.B, tab.C, tab.E, tab.E3,
+                      tab.order, tab.error_order, out)
+    if status != 0:
+        raise RuntimeError(f"variational integration failed (status {status})")
+    return out
+
+
+def reduced_from_full(y: np.ndarray, n: int) -> np.ndarray:
+    """Reduced state (drop positions) from a full dynamical state of length 4 + 5n."""
+    idx = reduced_index(n)
+    return np.asarray(y, dtype=float)[idx].copy()
+
+
+def reduced_index(n: int) -> np.ndarray:
+    """Indices of the reduced state inside the full dynamical state."""
+    return np.array([0, 1, 2, 3] + [4 + 5 * i + k for i in range(n) for k in range(3)])
+
+
+def field(p: np.ndarray, n: int):
+    """Reduced field ``f(t, r)`` taken from :func:`sleighsync.model.rhs` (for checks)."""
+    full = np.zeros(n_total(n))
+    dfull = np.zeros(n_total(n))
+    work = np.zeros(4 * n)
+    idx = reduced_index(n)
+
+    def f(t: float, r: np.ndarray) -> np.ndarray:
+        full[:] = 0.0
+        full[idx] = r
+        rhs(float(t), full, p, n, dfull, work)
+        return dfull[idx].copy()
+
+    assert n_state(n) == 4 + 5 * n
+    return f
+
+
+def jacobian(p: np.ndarray, n: int, t: float, r: np.ndarray, sensitivity: bool = False):
+    """Jacobian ``J(t, r)`` of the reduced field from :func:`rhs_var` (columns = unit vectors).
+
+    With ``sensitivity`` also returns ``df/dd`` (the phase-shift derivative).
+    """
+    nr = 4 + 3 * n
+    ncol = nr + 1 if sensitivity else nr
+    y = np.zeros(nr * (ncol + 1))
+    y[:nr] = r
+    for k in range(nr):
+        y[nr * (k + 1) + k] = 1.0
+    dy = np.zeros_like(y)
+    rhs_var(float(t), y, p, n, dy, np.zeros(8 * n))
+    J = dy[nr:nr * (nr + 1)].reshape(nr, nr).T
+    if sensitivity:
+        return J, dy[nr * (nr + 1):].copy()
+    return J
