@@ -1,0 +1,160 @@
+"""Basins of attraction over the initial headings ``(theta1(0), theta2(0))``.
+
+Every grid point is one run of the ensemble engine; its final state is classified from the
+summary over the last forcing periods:
+
+``aligned`` / ``opposed``
+    no heading drift and ``thetabar_2 - thetabar_1`` near 0 / pi;
+``drift+`` / ``drift-``
+    both headings drift together (a relative periodic orbit) with ``omegabar_1 > 0`` / ``< 0``;
+``other``
+    anything else (a transient not settled, or another attractor); ``failed``: the run failed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+
+import numpy as np
+import xarray as xr
+
+from .ensemble import run_ensemble
+from .params import System
+
+CLASSES = ("aligned", "opposed", "drift+", "drift-", "other", "failed")
+CLASS_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#98df8a", "#7f7f7f", "#000000")
+
+
+def classify_row(row: dict, heading_tol: float = 1e-3, drift_tol: float = 1e-6) -> int:
+    """Index into :data:`CLASSES` for one ensemble summary row."""
+    if row["status"] != "ok":
+        return CLASSES.index("failed")
+    hd = row["heading_difference"]
+    w1, w2 = row["omegabar_1"], row["omegabar_2"]
+    if not (math.isfinite(hd) and math.isfinite(w1)):
+        return CLASSES.index("failed")
+    if abs(w1) > drift_tol:
+        if abs(w1 - w2) <= drift_tol:
+            return CLASSES.index("drift+" if w1 > 0 else "drift-")
+        return CLASSES.index("other")
+    if abs(hd) <= heading_tol:
+        return CLASSES.index("aligned")
+    if abs(abs(hd) - math.pi) <= heading_tol:
+        return CLASSES.index("opposed")
+    return CLASSES.index("other")
+
+
+def basins(system: System, n_theta: int = 32, *, X0: Sequence[float] | None = None,
+           t_end: float = 1000.0, average_periods: int = 30, rtol: float = 1e-10,
+           atol: float = 1e-12, heading_tol: float = 1e-3, drift_tol: float = 1e-6,
+           chunks: int = 8, threads: int | None = None,
+           progress: Callable[[int, int], None] | None = None) -> xr.Dataset:
+    """Classify the final state on an ``n_theta x n_theta`` grid of initial headings.
+
+    Parameters
+    ----------
+    system
+        A two-sleigh system; its ``theta0`` (and ``X0`` when ``X0`` is given) are replaced.
+    n_theta
+        Grid points per heading over ``[0, 2 pi)``.
+    X0
+        Optional initial platform displacements (a third grid axis); default: the system's.
+    chunks
+        The grid runs in this many ensemble batches, with ``progress(done, total)`` after each.
+
+    Returns
+    -------
+    xarray.Dataset
+        Over ``(X0, theta1, theta2)``: ``klass`` (index into ``attrs['classes']``),
+        ``heading_difference``, ``ubar_1``, ``ubar_2``, ``omegabar_1``, ``platform_amplitude``;
+        attrs: the system's parameters, ``classes``, tolerances, ``t_end``.
+    """
+    if not isinstance(system, System) or system.n != 2:
+        raise ValueError("`system` must be a System with two sleighs")
+    if isinstance(n_theta, bool) or int(n_theta) != n_theta or n_theta < 1:
+        raise ValueError(f"`n_theta` must be an integer >= 1, got {n_theta!r}")
+    th = np.arange(int(n_theta)) * (2 * math.pi / n_theta)
+    x0s = np.array([system.platform.X0] if X0 is None else list(X0), dtype=float)
+    if x0s.size == 0 or not np.all(np.isfinite(x0s)):
+        raise ValueError("`X0` must hold finite displacements")
+    systems = []
+    for x0 in x0s:
+        pl = replace(system.platform, X0=float(x0))
+        for t1 in th:
+            for t2 in th:
+                sl = (replace(system.sleighs[0], theta0=float(t1)),
+                      replace(system.sleighs[1], theta0=float(t2)))
+                systems.append(replace(system, sleighs=sl, platform=pl))
+    total = len(systems)
+    chunks = max(1, min(int(chunks), total))
+    edges = np.linspace(0, total, chunks + 1).astype(int)
+    rows: list[dict] = []
+    for k in range(chunks):
+        part = systems[edges[k]:edges[k + 1]]
+        res = run_ensemble(part, t_end, average_periods=average_periods, rtol=rtol, atol=atol,
+                           threads=threads)
+        rows += [res.row(j) for j in range(len(part))]
+        if progress is not None:
+            progress(edges[k + 1], total)
+    shape = (len(x0s), len(th), len(th))
+
+    def field(name: str) -> np.ndarray:
+        return np.array([r[name] for r in rows], dtype=float).reshape(shape)
+
+    klass = np.array([classify_row(r, heading_tol, drift_tol) for r in rows]).reshape(shape)
+    dims = ("X0", "theta1", "theta2")
+    ds = xr.Dataset(
+        {"klass": (dims, klass.astype(np.int8)),
+         "heading_difference": (dims, field("heading_difference")),
+         "ubar_1": (dims, field("ubar_1")), "ubar_2": (dims, field("ubar_2")),
+         "omegabar_1": (dims, field("omegabar_1")),
+         "platform_amplitude": (dims, field("platform_amplitude"))},
+        coords={"X0": x0s, "theta1": th, "theta2": th},
+    )
+    for key, val in system.to_dict().items():
+        if key not in ("theta0", "X0"):
+            ds.attrs[key] = np.asarray(val) if isinstance(val, list) else val
+    ds.attrs.update(classes=np.array(CLASSES), heading_tol=heading_tol, drift_tol=drift_tol,
+                    t_end=float(t_end), dphi=system.dphi)
+    return ds
+
+
+def class_counts(ds: xr.Dataset) -> dict[str, int]:
+    """Number of grid points per class."""
+    k = ds["klass"].values.ravel()
+    return {c: int(np.sum(k == i)) for i, c in enumerate(CLASSES) if np.any(k == i)}
+
+
+def plot_basins(ds: xr.Dataset, path: str) -> None:
+    """Draw the class map (one panel per ``X0``) as an image file (png, pdf, svg)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    nx0 = ds.sizes["X0"]
+    fig, axes = plt.subplots(1, nx0, figsize=(4.2 * nx0 + 1.6, 4.2), squeeze=False)
+    cmap = ListedColormap(CLASS_COLORS)
+    th = ds["theta1"].values
+    step = th[1] - th[0] if len(th) > 1 else 2 * math.pi
+    ext = (th[0] - step / 2, th[-1] + step / 2, th[0] - step / 2, th[-1] + step / 2)
+    for j in range(nx0):
+        ax = axes[0, j]
+        k = ds["klass"].isel(X0=j).values.T  # rows: theta2, columns: theta1
+        ax.imshow(k, origin="lower", extent=ext, cmap=cmap, vmin=-0.5,
+                  vmax=len(CLASSES) - 0.5, interpolation="nearest")
+        ax.set_xlabel(r"$\theta_1(0)$ [rad]")
+        ax.set_ylabel(r"$\theta_2(0)$ [rad]")
+        ax.set_title(f"X0 = {float(ds['X0'][j]):g} m")
+    present = sorted(set(np.unique(ds["klass"].values).tolist()))
+    fig.legend(handles=[Patch(color=CLASS_COLORS[i], label=CLASSES[i]) for i in present],
+               loc="center right")
+    fig.suptitle(f"final state, dphi = {float(ds.attrs.get('dphi', 0.0)):.4f} rad, "
+                 f"t_end = {float(ds.attrs.get('t_end', 0.0)):g} s")
+    fig.tight_layout(rect=(0, 0, 1 - 1.4 / (4.2 * nx0 + 1.6), 1))
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
