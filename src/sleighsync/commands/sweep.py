@@ -1,0 +1,183 @@
+"""``sleighsync sweep`` (run or resume a TOML sweep into a store) and ``sweep-info``."""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import sys
+import time
+
+from ..sweep import SweepStore, load_sweep, run_sweep
+from ._common import positive_int
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "sweep", help="run a TOML parameter sweep into a resumable Parquet store",
+        description="Run every task of a sweep spec (see examples/fig5.toml and docs/sweeps.md) "
+                    "and store one row per trajectory in DIR/results (Parquet, one file per "
+                    "chunk). Rerunning into the same DIR computes only the missing chunks. "
+                    "Example: sleighsync sweep examples/fig5.toml --out fig5 --dask-local 2",
+    )
+    p.add_argument("spec", nargs="?", metavar="SPEC.toml",
+                   help="the sweep spec (optional with --resume: the stored spec is used)")
+    p.add_argument("--out", required=True, metavar="DIR", help="result store directory")
+    p.add_argument("--backend", choices=("local", "dask"), default=None,
+                   help="local: compiled ensemble on all cores, chunk by chunk (default); "
+                        "dask: dask.distributed (implied by --scheduler or --dask-local)")
+    p.add_argument("--workers", type=positive_int, default=None, metavar="N",
+                   help="local: threads (default all cores); dask without --scheduler: "
+                        "LocalCluster workers")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="join a running Dask scheduler, e.g. tcp://HOST:8786")
+    p.add_argument("--dask-local", type=positive_int, default=None, metavar="N",
+                   help="start a LocalCluster of N single-threaded workers on 127.0.0.1")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the sweep stored in DIR (it must exist)")
+    p.add_argument("--force", action="store_true",
+                   help="discard DIR's results if they belong to another spec (or to this "
+                        "one) and start afresh")
+    p.add_argument("--quiet", action="store_true", help="no progress and no summary line")
+    p.set_defaults(func=run)
+
+    q = sub.add_parser(
+        "sweep-info", help="show a sweep store: spec, progress, statuses, first rows",
+        description="Print the spec of a sweep store, how many chunks and trajectories are "
+                    "done, the counts by status and the first rows.",
+    )
+    q.add_argument("dir", metavar="DIR", help="result store directory")
+    q.add_argument("--rows", type=int, default=5, metavar="N",
+                   help="how many first rows to show (default 5)")
+    q.set_defaults(func=run_info)
+
+
+class PlainProgress:
+    """A line on stderr every ``interval`` seconds (and at the end): for logs and pipes."""
+
+    def __init__(self, interval: float = 10.0, stream=sys.stderr) -> None:
+        self.interval = interval
+        self.stream = stream
+
+    def start(self, total: int, done: int) -> None:
+        self.total, self.done, self.done0 = total, done, done
+        self.t0 = self.last = time.monotonic()
+        print(f"sweep: {done}/{total} trajectories already done", file=self.stream, flush=True)
+
+    def line(self) -> str:
+        dt = time.monotonic() - self.t0
+        rate = (self.done - self.done0) / dt if dt > 0 else 0.0
+        left = self.total - self.done
+        eta = "0 s" if left == 0 else (f"{left / rate:.0f} s" if rate > 0 else "-")
+        pct = 100.0 * self.done / self.total if self.total else 100.0
+        return (f"sweep: {self.done}/{self.total} trajectories ({pct:.1f}%), {rate:.1f}/s, "
+                f"elapsed {dt:.0f} s, ETA {eta}")
+
+    def advance(self, n: int) -> None:
+        self.done += n
+        if time.monotonic() - self.last >= self.interval:
+            self.last = time.monotonic()
+            print(self.line(), file=self.stream, flush=True)
+
+    def close(self) -> None:
+        print(self.line(), file=self.stream, flush=True)
+
+
+class RichProgress:
+    """A rich progress bar: trajectories done/total, rate, elapsed, ETA."""
+
+    def start(self, total: int, done: int) -> None:
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            ProgressColumn,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+        from rich.text import Text
+
+        class Rate(ProgressColumn):
+            def render(self, task) -> Text:
+                return Text(f"{task.speed:.1f} traj/s" if task.speed else "- traj/s")
+
+        self.bar = Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(),
+                            TextColumn("trajectories"), Rate(), TimeElapsedColumn(),
+                            TextColumn("ETA"), TimeRemainingColumn(),
+                            console=None, transient=False)
+        self.bar.start()
+        self.task = self.bar.add_task("sweep", total=total, completed=done)
+
+    def advance(self, n: int) -> None:
+        self.bar.advance(self.task, n)
+
+    def close(self) -> None:
+        self.bar.stop()
+
+
+def _statuses(df) -> str:
+    if "status" not in df or not len(df):
+        return "none"
+    counts = collections.Counter(df["status"])
+    return ", ".join(f"{k} {v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1]))
+
+
+def run(args: argparse.Namespace) -> int:
+    backend = args.backend
+    if backend is None:
+        backend = "dask" if (args.scheduler or args.dask_local) else "local"
+    if args.spec is None and not args.resume:
+        raise ValueError("give SPEC.toml, or --resume to continue the sweep in --out DIR")
+    if args.quiet:
+        progress = None
+    elif sys.stderr.isatty():
+        progress = RichProgress()
+    else:
+        progress = PlainProgress()
+    try:
+        res = run_sweep(args.spec, args.out, backend=backend, workers=args.workers,
+                        scheduler=args.scheduler, dask_local=args.dask_local,
+                        resume=args.resume, force=args.force, progress=progress)
+    except RuntimeError as exc:  # a chunk failed on the cluster; finished chunks are kept
+        print(f"sleighsync: error: {exc}", file=sys.stderr)
+        return 1
+    if not args.quiet:
+        df = load_sweep(res.path)
+        note = "resumed, " if res.resumed else ""
+        print(f"sweep done: {len(df)}/{res.n_tasks} trajectories in {res.n_chunks} chunks "
+              f"({note}{res.computed_chunks} computed now) in {res.wall_seconds:.1f} s on "
+              f"{res.backend.get('backend')}; status: {_statuses(df)} -> {res.path}")
+    return 0
+
+
+def run_info(args: argparse.Namespace) -> int:
+    if args.rows < 0:
+        raise ValueError(f"--rows must be >= 0, got {args.rows}")
+    store = SweepStore.open(args.dir)
+    m = store.manifest
+    spec = store.spec
+    df = load_sweep(args.dir)
+    done = len(store.done_chunks())
+    print(f"# sweep store {os.path.abspath(args.dir)}")
+    print(f"# sleighsync {m.get('package_version')}, git {m.get('git_revision') or 'n/a'}, "
+          f"created {m.get('created')}, updated {m.get('updated')}")
+    print("# spec:")
+    print(spec.to_toml())
+    pct = 100.0 * len(df) / m["n_tasks"] if m["n_tasks"] else 100.0
+    print(f"progress: {done}/{m['n_chunks']} chunks, {len(df)}/{m['n_tasks']} trajectories "
+          f"({pct:.1f}%){', complete' if done == m['n_chunks'] else ''}")
+    runs = m.get("runs", [])
+    if runs:
+        wall = sum(r.get("wall_seconds", 0.0) for r in runs)
+        last = runs[-1]
+        print(f"runs: {len(runs)}, total wall {wall:.1f} s; last on {last.get('backend', '?')}"
+              f" ({last.get('chunks_computed', 0)} chunks in {last.get('wall_seconds', 0):.1f}"
+              " s)")
+    print(f"status: {_statuses(df)}")
+    if args.rows and len(df):
+        import pandas as pd
+
+        with pd.option_context("display.width", 200, "display.max_columns", 12):
+            print(df.head(args.rows).to_string(max_cols=12))
+    return 0

@@ -1,0 +1,133 @@
+"""Parameter sweeps: spec -> tasks -> backend (local | dask) -> result store (Parquet + manifest).
+
+>>> spec = SweepSpec.load("examples/fig5.toml")          # doctest: +SKIP
+>>> run_sweep(spec, "fig5-out")                           # doctest: +SKIP
+>>> df = load_sweep("fig5-out")                           # doctest: +SKIP
+
+Rooms: :mod:`.spec` (what to run, validated), :mod:`.tasks` (spec -> systems and input
+columns), :mod:`.backends` (where chunks run), :mod:`.store` (atomic chunk files, manifest).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from .backends import BACKENDS, ChunkResult, DaskBackend, LocalBackend, compute_chunk, make_backend
+from .spec import GridAxis, RandomAxis, SpecError, SweepSpec, SystemSpec
+from .store import StoreError, SweepStore, load_sweep, now, package_version
+from .tasks import Tasks
+
+
+class Progress(Protocol):
+    """What :func:`run_sweep` reports to (the CLI shows a bar or plain lines)."""
+
+    def start(self, total: int, done: int) -> None: ...
+
+    def advance(self, n: int) -> None: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """What one :func:`run_sweep` call did."""
+
+    path: str
+    n_tasks: int
+    n_chunks: int
+    computed_chunks: int
+    resumed: bool
+    wall_seconds: float
+    backend: dict[str, Any]
+
+
+def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike, *,
+              backend: str = "local", workers: int | None = None, scheduler: str | None = None,
+              dask_local: int | None = None, resume: bool = False, force: bool = False,
+              progress: Progress | None = None, manifest_interval: float = 2.0) -> SweepRun:
+    """Run (or resume) a sweep into the store ``out``, computing only the missing chunks.
+
+    Parameters
+    ----------
+    spec
+        A :class:`SweepSpec` or the path of a TOML spec; ``None`` with ``resume=True`` takes the
+        spec stored in ``out``.
+    out
+        The store directory. Same spec: resumed. Different spec: refused unless ``force``
+        (which discards the old results).
+    backend, workers, scheduler, dask_local
+        ``local`` runs chunk after chunk on ``workers`` threads (default all cores). ``dask``
+        joins ``scheduler`` or starts a LocalCluster of ``dask_local`` (or ``workers``) workers.
+    resume
+        Require an existing store in ``out``.
+    progress
+        Receives ``start(total, done)``, ``advance(n_rows)`` and ``close()``.
+    manifest_interval
+        Rewrite the manifest at most this often [s] while running (the chunk files are the
+        record of what is done; the manifest is always rewritten at the end).
+    """
+    if resume and force:
+        raise ValueError("give either --resume or --force, not both")
+    out = os.fspath(out)
+    if resume and not SweepStore.exists(out):
+        raise StoreError(f"--resume: no sweep store in {out} (no manifest.json)")
+    if spec is None:
+        if not resume:
+            raise ValueError("give a spec (or resume=True to continue the sweep stored in out)")
+        spec = SweepStore.open(out).spec
+    elif not isinstance(spec, SweepSpec):
+        spec = SweepSpec.load(spec)
+    tasks = Tasks(spec)
+    tasks.validate()
+    schema = tasks.schema()
+    runner = make_backend(backend, workers=workers, scheduler=scheduler, dask_local=dask_local)
+    store, resumed = SweepStore.prepare(out, spec, tasks.n_chunks, schema.names, force=force)
+    t0 = time.perf_counter()
+    with store:
+        done = store.done_chunks()
+        todo = [c for c in range(tasks.n_chunks) if c not in done]
+        entry: dict[str, Any] = {"started": now(), "package_version": package_version(),
+                                 "chunks_before": len(done), "chunks_computed": 0}
+        store.manifest.setdefault("runs", []).append(entry)
+        if progress is not None:
+            progress.start(len(tasks), sum(len(tasks.chunk_range(c)) for c in done))
+        last_sync = time.monotonic()
+
+        def on_result(r: ChunkResult) -> None:
+            nonlocal last_sync
+            store.write_chunk(r.chunk, r.frame, schema)
+            store.manifest["chunk_seconds"][str(r.chunk)] = round(r.seconds, 6)
+            entry["chunks_computed"] += 1
+            if progress is not None:
+                progress.advance(len(r.frame))
+            if time.monotonic() - last_sync > manifest_interval:
+                entry["wall_seconds"] = round(time.perf_counter() - t0, 3)
+                store.sync_manifest()
+                last_sync = time.monotonic()
+
+        info: dict[str, Any] = {"backend": runner.name}
+        entry.update(info)
+        try:
+            if todo:
+                with runner:
+                    info = runner.describe()
+                    entry.update(info)
+                    runner.run(spec, todo, on_result)
+        finally:
+            entry["finished"] = now()
+            entry["wall_seconds"] = round(time.perf_counter() - t0, 3)
+            store.sync_manifest()
+            if progress is not None:
+                progress.close()
+    return SweepRun(out, len(tasks), tasks.n_chunks, entry["chunks_computed"], resumed,
+                    time.perf_counter() - t0, info)
+
+
+__all__ = [
+    "BACKENDS", "ChunkResult", "DaskBackend", "GridAxis", "LocalBackend", "Progress",
+    "RandomAxis", "SpecError", "StoreError", "SweepRun", "SweepSpec", "SweepStore", "SystemSpec",
+    "Tasks", "compute_chunk", "load_sweep", "make_backend", "run_sweep",
+]

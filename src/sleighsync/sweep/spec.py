@@ -1,0 +1,502 @@
+"""Sweep specifications: a base system, axes to vary it along, and how to combine them.
+
+A spec is written in TOML (see ``examples/fig5.toml``) or built in Python::
+
+    SweepSpec(system=SystemSpec(n_sleighs=2, t_end=1000.0, params={"B": 1.0}),
+              axes=(GridAxis("dphi", start=0.0, stop="2*pi", num=360, endpoint=False),
+                    RandomAxis("theta0", uniform=(0.0, "2*pi"), samples=20, seed=1)),
+              combine="product", chunk_size=256)
+
+Every value is resolved and validated on construction (numbers and ``pi`` expressions become
+floats, ranges and parameter bounds are checked); a bad spec raises :class:`SpecError`, a
+``ValueError`` whose one-line message names the offending key. :meth:`SweepSpec.to_dict` is
+canonical: two specs describe the same sweep exactly when their dicts are equal, and
+``SweepSpec.from_dict(spec.to_dict()) == spec``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..ensemble import (
+    DEFAULT_ATOL,
+    DEFAULT_AVERAGE_PERIODS,
+    DEFAULT_MAX_STEPS,
+    DEFAULT_METHOD,
+    DEFAULT_RTOL,
+)
+from ..integrate import TABLEAUX
+from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, parse_number
+
+COMBINE = ("product", "zip")
+AXIS_KINDS = ("grid", "random")
+SPECIAL_AXES = ("dphi", "n_sleighs", "model")
+AXIS_NAMES = (*ALL_PARAMS, *SPECIAL_AXES)
+SYSTEM_KEYS = ("n_sleighs", "model", "t_end", "average_periods", "rtol", "atol", "method",
+               "max_steps", "params")
+GRID_KEYS = ("kind", "start", "stop", "num", "endpoint", "values")
+RANDOM_KEYS = ("kind", "uniform", "samples", "seed")
+RUN_KEYS = ("combine", "chunk_size")
+DEFAULT_CHUNK_SIZE = 256
+
+
+class SpecError(ValueError):
+    """A bad sweep spec; the message is one line naming the key."""
+
+
+# ---------------------------------------------------------------------------------------------
+# small validators; ``key`` is the dotted TOML path used in messages
+def _number(value: Any, key: str) -> float:
+    try:
+        v = parse_number(value)
+    except ValueError:
+        raise SpecError(f"`{key}` must be a number or a pi expression, got {value!r}") from None
+    if not math.isfinite(v):
+        raise SpecError(f"`{key}` must be finite, got {value!r}")
+    return v
+
+
+def _int(value: Any, key: str, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise SpecError(f"`{key}` must be an integer >= {low}, got {value!r}")
+    if value < low:
+        raise SpecError(f"`{key}` must be an integer >= {low}, got {value}")
+    return int(value)
+
+
+def _check_param(name: str, value: float, key: str) -> float:
+    """Check ``value`` against the bounds declared for parameter ``name``."""
+    if name in ALL_PARAMS:
+        try:
+            return ALL_PARAMS[name].check(value)
+        except ValueError as exc:
+            raise SpecError(f"`{key}`: {exc}") from None
+    return value
+
+
+def _unknown_keys(table: Mapping[str, Any], allowed: Sequence[str], key: str) -> None:
+    for k in table:
+        if k not in allowed:
+            where = f"{key}.{k}" if key else k
+            raise SpecError(f"`{where}`: unknown key; allowed: {', '.join(allowed)}")
+
+
+def _table(value: Any, key: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise SpecError(f"`{key}` must be a table, got {value!r}")
+    return value
+
+
+def _param_value(name: str, value: Any, key: str) -> float | tuple[float, ...]:
+    """A parameter value: a number, or (per-sleigh parameters only) a list, one per sleigh."""
+    if isinstance(value, (list, tuple)):
+        if name not in SLEIGH_PARAMS:
+            raise SpecError(f"`{key}` takes one number ({name} is not a per-sleigh parameter), "
+                            f"got a list")
+        if not value:
+            raise SpecError(f"`{key}` must hold one value per sleigh, got an empty list")
+        return tuple(_check_param(name, _number(v, f"{key}[{i}]"), f"{key}[{i}]")
+                     for i, v in enumerate(value))
+    return _check_param(name, _number(value, key), key)
+
+
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SystemSpec:
+    """The base system every task starts from, and the integration options.
+
+    ``params`` maps parameter names (those of :func:`sleighsync.build_system`, plus ``dphi``) to
+    a number or, for per-sleigh parameters, a list with one value per sleigh.
+    """
+
+    n_sleighs: int = 2
+    model: str = "consistent"
+    t_end: float = 1000.0
+    average_periods: int = DEFAULT_AVERAGE_PERIODS
+    rtol: float = DEFAULT_RTOL
+    atol: float = DEFAULT_ATOL
+    method: str = DEFAULT_METHOD
+    max_steps: int = DEFAULT_MAX_STEPS
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        k = "system"
+        object.__setattr__(self, "n_sleighs", _int(self.n_sleighs, f"{k}.n_sleighs", 1))
+        if self.model not in MODELS:
+            raise SpecError(f"`{k}.model` must be one of {', '.join(MODELS)}; got {self.model!r}")
+        t_end = _number(self.t_end, f"{k}.t_end")
+        if t_end <= 0:
+            raise SpecError(f"`{k}.t_end` must be > 0, got {t_end:g}")
+        object.__setattr__(self, "t_end", t_end)
+        object.__setattr__(self, "average_periods",
+                           _int(self.average_periods, f"{k}.average_periods", 1))
+        for name in ("rtol", "atol"):
+            v = _number(getattr(self, name), f"{k}.{name}")
+            if v <= 0 or (name == "rtol" and v >= 1):
+                allowed = "in (0, 1)" if name == "rtol" else "> 0"
+                raise SpecError(f"`{k}.{name}` must be {allowed}, got {v:g}")
+            object.__setattr__(self, name, v)
+        if self.method not in TABLEAUX:
+            raise SpecError(f"`{k}.method` must be one of {', '.join(TABLEAUX)}; "
+                            f"got {self.method!r}")
+        object.__setattr__(self, "max_steps", _int(self.max_steps, f"{k}.max_steps", 1))
+        params = dict(_table(self.params, f"{k}.params"))
+        out: dict[str, Any] = {}
+        for name, value in params.items():
+            key = f"{k}.params.{name}"
+            if name not in ALL_PARAMS and name != "dphi":
+                raise SpecError(f"`{key}`: unknown parameter; allowed: "
+                                f"{', '.join(ALL_PARAMS)}, dphi")
+            out[name] = _param_value(name, value, key)
+            if isinstance(out[name], tuple) and len(out[name]) != self.n_sleighs:
+                raise SpecError(f"`{key}` takes one value or one per sleigh ({self.n_sleighs}), "
+                                f"got {len(out[name])} values")
+        if "dphi" in out and "phi" in out:
+            raise SpecError(f"`{k}.params`: give either dphi or phi, not both")
+        object.__setattr__(self, "params", out)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"n_sleighs": self.n_sleighs, "model": self.model, "t_end": self.t_end,
+                "average_periods": self.average_periods, "rtol": self.rtol, "atol": self.atol,
+                "method": self.method, "max_steps": self.max_steps,
+                "params": {k: list(v) if isinstance(v, tuple) else v
+                           for k, v in sorted(self.params.items())}}
+
+
+def _axis_kind(name: str) -> str:
+    if name not in AXIS_NAMES:
+        raise SpecError(f"`axes.{name}`: unknown parameter; allowed: {', '.join(AXIS_NAMES)}")
+    return name
+
+
+@dataclass(frozen=True)
+class GridAxis:
+    """A grid: ``start``/``stop``/``num``/``endpoint`` as in ``numpy.linspace``, or ``values``.
+
+    A value of a per-sleigh parameter is a number (every sleigh) or a list (one per sleigh).
+    ``n_sleighs`` takes integers, ``model`` takes equation-set names.
+    """
+
+    name: str
+    start: Any = None
+    stop: Any = None
+    num: Any = None
+    endpoint: bool = True
+    values: Any = None
+
+    def __post_init__(self) -> None:
+        key = f"axes.{_axis_kind(self.name)}"
+        ranged = (self.start, self.stop, self.num) != (None, None, None)
+        if self.values is not None and ranged:
+            raise SpecError(f"`{key}`: give either values or start/stop/num, not both")
+        if self.values is None and not ranged:
+            raise SpecError(f"`{key}`: a grid axis needs values = [...] or start, stop, num")
+        if not isinstance(self.endpoint, bool):
+            raise SpecError(f"`{key}.endpoint` must be true or false, got {self.endpoint!r}")
+        if ranged:
+            if self.name in ("n_sleighs", "model"):
+                raise SpecError(f"`{key}`: {self.name} takes values = [...], not a range")
+            for part in ("start", "stop", "num"):
+                if getattr(self, part) is None:
+                    raise SpecError(f"`{key}.{part}` is missing (a range needs start, stop, num)")
+            start = _number(self.start, f"{key}.start")
+            stop = _number(self.stop, f"{key}.stop")
+            num = _int(self.num, f"{key}.num", 1)
+            if num > 1 and start == stop:
+                raise SpecError(f"`{key}`: empty range, start = stop = {start:g} with num = {num}")
+            object.__setattr__(self, "start", start)
+            object.__setattr__(self, "stop", stop)
+            object.__setattr__(self, "num", num)
+            grid = np.linspace(start, stop, num, endpoint=self.endpoint)
+            vals = tuple(_check_param(self.name, float(v), f"{key}[{i}]")
+                         for i, v in enumerate(grid))
+        else:
+            if not isinstance(self.values, (list, tuple)) or not self.values:
+                raise SpecError(f"`{key}.values` must be a non-empty list, got {self.values!r}")
+            vals = tuple(self._value(v, f"{key}.values[{i}]") for i, v in enumerate(self.values))
+            object.__setattr__(self, "values", vals)
+        object.__setattr__(self, "_resolved", vals)
+
+    def _value(self, v: Any, key: str) -> Any:
+        if self.name == "n_sleighs":
+            return _int(v, key, 1)
+        if self.name == "model":
+            if v not in MODELS:
+                raise SpecError(f"`{key}` must be one of {', '.join(MODELS)}; got {v!r}")
+            return v
+        if self.name == "dphi":
+            return _number(v, key)
+        return _param_value(self.name, v, key)
+
+    def resolved(self) -> tuple[Any, ...]:
+        """The axis values, in order."""
+        return self._resolved  # type: ignore[attr-defined]
+
+    def __len__(self) -> int:
+        return len(self.resolved())
+
+    def to_dict(self) -> dict[str, Any]:
+        if self.values is not None:
+            return {"kind": "grid",
+                    "values": [list(v) if isinstance(v, tuple) else v for v in self.values]}
+        return {"kind": "grid", "start": self.start, "stop": self.stop, "num": self.num,
+                "endpoint": self.endpoint}
+
+
+@dataclass(frozen=True)
+class RandomAxis:
+    """``samples`` draws from ``uniform = (low, high)`` with ``numpy.random.default_rng(seed)``.
+
+    A draw of a per-sleigh parameter is one value per sleigh: the axis draws a
+    ``(samples, n_max)`` array (``n_max``: the most sleighs in the sweep) and a system with
+    ``n`` sleighs takes the first ``n`` columns; any other parameter draws one value per sample.
+    """
+
+    name: str
+    uniform: Any = None
+    samples: Any = None
+    seed: Any = None
+
+    def __post_init__(self) -> None:
+        key = f"axes.{_axis_kind(self.name)}"
+        if self.name in ("n_sleighs", "model"):
+            raise SpecError(f"`{key}`: {self.name} cannot be a random axis; use values = [...]")
+        if self.uniform is None:
+            raise SpecError(f"`{key}.uniform` is missing: give uniform = [low, high]")
+        if not isinstance(self.uniform, (list, tuple)) or len(self.uniform) != 2:
+            raise SpecError(f"`{key}.uniform` must be [low, high], got {self.uniform!r}")
+        low = _number(self.uniform[0], f"{key}.uniform[0]")
+        high = _number(self.uniform[1], f"{key}.uniform[1]")
+        if not low < high:
+            raise SpecError(f"`{key}.uniform`: bad range, low = {low:g} must be < high = "
+                            f"{high:g}")
+        object.__setattr__(self, "uniform", (low, high))
+        if self.samples is None:
+            raise SpecError(f"`{key}.samples` is missing: give the number of draws")
+        object.__setattr__(self, "samples", _int(self.samples, f"{key}.samples", 1))
+        if self.seed is None:
+            raise SpecError(f"`{key}.seed` is missing (the spec alone must reproduce the draws)")
+        object.__setattr__(self, "seed", _int(self.seed, f"{key}.seed", 0))
+
+    @property
+    def per_sleigh(self) -> bool:
+        return self.name in SLEIGH_PARAMS
+
+    def draws(self, n_max: int) -> np.ndarray:
+        """The drawn values: ``(samples, n_max)`` for per-sleigh parameters, else ``(samples,)``."""
+        rng = np.random.default_rng(self.seed)
+        size = (self.samples, n_max) if self.per_sleigh else (self.samples,)
+        vals = rng.uniform(self.uniform[0], self.uniform[1], size=size)
+        for i, v in enumerate(vals.ravel()):
+            _check_param(self.name, float(v), f"axes.{self.name} draw {i}")
+        return vals
+
+    def __len__(self) -> int:
+        return self.samples
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "random", "uniform": list(self.uniform), "samples": self.samples,
+                "seed": self.seed}
+
+
+Axis = GridAxis | RandomAxis
+
+
+def axis_from_dict(name: str, table: Any) -> Axis:
+    """Build an axis from its TOML table; the kind is ``kind`` or inferred from the keys."""
+    key = f"axes.{name}"
+    table = _table(table, key)
+    _axis_kind(name)
+    kind = table.get("kind")
+    if kind is None:
+        kind = "random" if "uniform" in table or "samples" in table or "seed" in table else (
+            "grid" if any(k in table for k in GRID_KEYS) else None)
+        if kind is None:
+            raise SpecError(f"`{key}`: unknown axis kind; give values = [...] or start, stop, "
+                            f"num (grid), or uniform = [low, high], samples, seed (random)")
+    if kind not in AXIS_KINDS:
+        raise SpecError(f"`{key}.kind`: unknown axis kind {kind!r}; allowed: "
+                        f"{', '.join(AXIS_KINDS)}")
+    body = {k: v for k, v in table.items() if k != "kind"}
+    if kind == "grid":
+        _unknown_keys(table, GRID_KEYS, key)
+        return GridAxis(name, **body)
+    _unknown_keys(table, RANDOM_KEYS, key)
+    return RandomAxis(name, **body)
+
+
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SweepSpec:
+    """A base system, the axes to vary and how to combine them (``product`` or ``zip``)."""
+
+    system: SystemSpec = field(default_factory=SystemSpec)
+    axes: Sequence[Axis] = ()
+    combine: str = "product"
+    chunk_size: int = DEFAULT_CHUNK_SIZE
+    source: str = field(default="", compare=False)  # where the spec came from (for messages)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.system, SystemSpec):
+            raise SpecError(f"`system` must be a SystemSpec, got {type(self.system).__name__}")
+        axes = tuple(self.axes)
+        names = [a.name for a in axes]
+        for a in axes:
+            if not isinstance(a, (GridAxis, RandomAxis)):
+                raise SpecError(f"`axes` must hold GridAxis or RandomAxis, got {a!r}")
+            if names.count(a.name) > 1:
+                raise SpecError(f"`axes.{a.name}` is given twice")
+            if a.name in self.system.params:
+                raise SpecError(f"`axes.{a.name}` is also set in [system.params]; give one")
+        have = set(names) | set(self.system.params)
+        if "dphi" in have and "phi" in have:
+            raise SpecError("`axes.dphi`: give either dphi or phi (as an axis or in "
+                            "[system.params]), not both")
+        object.__setattr__(self, "axes", axes)
+        if self.combine not in COMBINE:
+            raise SpecError(f"`run.combine` must be one of {', '.join(COMBINE)}; "
+                            f"got {self.combine!r}")
+        if self.combine == "zip" and axes:
+            lengths = {a.name: len(a) for a in axes}
+            if len(set(lengths.values())) > 1:
+                desc = ", ".join(f"{k} has {v}" for k, v in lengths.items())
+                raise SpecError(f"`run.combine` = \"zip\" needs axes of equal length: {desc}")
+        object.__setattr__(self, "chunk_size", _int(self.chunk_size, "run.chunk_size", 1))
+        n_values = [self.system.n_sleighs]
+        for a in axes:
+            if a.name == "n_sleighs":
+                n_values = list(a.resolved())
+        object.__setattr__(self, "n_max", max(n_values))
+        for a in axes:
+            if isinstance(a, RandomAxis):
+                a.draws(self.n_max)  # bounds of every draw
+
+    # -- construction --------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], source: str = "") -> SweepSpec:
+        """Build from the TOML structure (``system``, ``system.params``, ``axes.*``, ``run``)."""
+        try:
+            d = _table(d, "spec")
+            _unknown_keys(d, ("system", "axes", "run"), "")
+            sysd = dict(_table(d.get("system", {}), "system"))
+            _unknown_keys(sysd, SYSTEM_KEYS, "system")
+            system = SystemSpec(**sysd)
+            axes_d = _table(d.get("axes", {}), "axes")
+            axes = tuple(axis_from_dict(name, t) for name, t in axes_d.items())
+            run = _table(d.get("run", {}), "run")
+            _unknown_keys(run, RUN_KEYS, "run")
+            return cls(system=system, axes=axes, combine=run.get("combine", "product"),
+                       chunk_size=run.get("chunk_size", DEFAULT_CHUNK_SIZE), source=source)
+        except SpecError as exc:
+            if source:
+                raise SpecError(f"{source}: {exc}") from None
+            raise
+
+    @classmethod
+    def from_toml(cls, text: str, source: str = "<spec>") -> SweepSpec:
+        """Parse TOML text; syntax errors name the line."""
+        try:
+            d = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SpecError(f"{source}: malformed TOML: {exc}") from None
+        return cls.from_dict(d, source=source)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> SweepSpec:
+        """Read a TOML spec file."""
+        path = os.fspath(path)
+        try:
+            with open(path, "rb") as fh:
+                raw = fh.read()
+        except FileNotFoundError:
+            raise SpecError(f"spec file not found: {path}") from None
+        except IsADirectoryError:
+            raise SpecError(f"spec file is a directory: {path}") from None
+        except OSError as exc:
+            raise SpecError(f"cannot read spec file {path}: {exc.strerror}") from None
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            raise SpecError(f"{path}: malformed TOML: not UTF-8 text") from None
+        return cls.from_toml(text, source=path)
+
+    # -- canonical form ------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """Canonical plain form (JSON-safe); equal dicts mean the same sweep."""
+        return {"system": self.system.to_dict(),
+                "axes": {a.name: a.to_dict() for a in self.axes},
+                "run": {"combine": self.combine, "chunk_size": self.chunk_size}}
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 of the canonical form."""
+        return hashlib.sha256(json.dumps(self.to_dict()).encode()).hexdigest()
+
+    def to_toml(self) -> str:
+        """The canonical spec as TOML (floats written exactly); parses back to an equal spec."""
+        d = self.to_dict()
+        lines = ["[system]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in d["system"].items() if k != "params"]
+        lines += ["", "[system.params]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in d["system"]["params"].items()]
+        for name, axis in d["axes"].items():
+            lines += ["", f"[axes.{name}]"]
+            lines += [f"{k} = {_toml_value(v)}" for k, v in axis.items()]
+        lines += ["", "[run]"]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in d["run"].items()]
+        return "\n".join(lines) + "\n"
+
+    @property
+    def n_tasks(self) -> int:
+        if not self.axes:
+            return 1
+        if self.combine == "zip":
+            return len(self.axes[0])
+        return math.prod(len(a) for a in self.axes)
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.n_tasks // self.chunk_size)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)  # shortest repr round-trips exactly
+    if isinstance(v, (int, str)):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
+def spec_difference(a: Any, b: Any, path: str = "") -> str | None:
+    """First difference between two canonical spec dicts, as ``key: a != b`` (None if equal)."""
+    if isinstance(a, Mapping) and isinstance(b, Mapping):
+        for k in list(a) + [k for k in b if k not in a]:
+            p = f"{path}.{k}" if path else str(k)
+            if k not in a or k not in b:
+                return f"`{p}` is only in the {'old' if k in a else 'new'} spec"
+            diff = spec_difference(a[k], b[k], p)
+            if diff:
+                return diff
+        if list(a) != list(b):
+            return f"`{path or 'spec'}`: keys in a different order"
+        return None
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b)):
+            diff = spec_difference(x, y, f"{path}[{i}]")
+            if diff:
+                return diff
+        return None
+    return None if a == b else f"`{path}`: {a!r} != {b!r}"

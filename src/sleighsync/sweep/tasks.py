@@ -1,0 +1,180 @@
+"""From a spec to tasks: one :class:`~sleighsync.System` per trajectory, in a fixed order.
+
+Task ``k`` of a ``product`` sweep takes axis indices ``numpy.unravel_index(k, lengths)`` (the
+first axis varies slowest); of a ``zip`` sweep, index ``k`` on every axis. Chunk ``c`` holds tasks
+``c * chunk_size`` up to the next chunk. Everything here is a pure function of the spec, so any
+process (a Dask worker included) rebuilds the same systems and the same input columns.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+
+from ..ensemble import GLOBAL_FIELDS, SLEIGH_FIELDS, average_window_start
+from ..params import SLEIGH_PARAMS, System, build_system
+from .spec import GridAxis, RandomAxis, SpecError, SweepSpec
+
+INT_FIELDS = ("n_steps", "n_rejected", "n_fev")
+
+
+class Tasks:
+    """The tasks of a sweep: systems, input columns and the result schema."""
+
+    def __init__(self, spec: SweepSpec) -> None:
+        self.spec = spec
+        self.n_max: int = spec.n_max  # type: ignore[attr-defined]
+        self._values: list[Any] = [
+            a.draws(self.n_max) if isinstance(a, RandomAxis) else a.resolved() for a in spec.axes
+        ]
+        self.shape = tuple(len(a) for a in spec.axes)
+
+    def __len__(self) -> int:
+        return self.spec.n_tasks
+
+    @property
+    def n_chunks(self) -> int:
+        return self.spec.n_chunks
+
+    def chunk_range(self, chunk: int) -> range:
+        if not 0 <= chunk < self.n_chunks:
+            raise ValueError(f"`chunk` must be in [0, {self.n_chunks}), got {chunk}")
+        cs = self.spec.chunk_size
+        return range(chunk * cs, min((chunk + 1) * cs, len(self)))
+
+    def axis_indices(self, k: int) -> tuple[int, ...]:
+        if not self.spec.axes:
+            return ()
+        if self.spec.combine == "zip":
+            return (k,) * len(self.spec.axes)
+        return tuple(int(i) for i in np.unravel_index(k, self.shape))
+
+    # -- one task ------------------------------------------------------------------------
+    def _assignment(self, k: int) -> tuple[int, str, dict[str, Any], dict[str, Any]]:
+        """``(n, model, build_system kwargs, input columns)`` of task ``k``."""
+        sysspec = self.spec.system
+        n, model = sysspec.n_sleighs, sysspec.model
+        kwargs: dict[str, Any] = {k_: list(v) if isinstance(v, tuple) else v
+                                  for k_, v in sysspec.params.items()}
+        picked: list[tuple[Any, Any, int]] = []
+        for axis, vals, i in zip(self.spec.axes, self._values, self.axis_indices(k)):
+            if axis.name == "n_sleighs":
+                n = int(vals[i])
+            elif axis.name == "model":
+                model = vals[i]
+            else:
+                picked.append((axis, vals, i))
+        cols: dict[str, Any] = {}
+        for axis, vals, i in picked:
+            name = axis.name
+            if isinstance(axis, RandomAxis) and axis.per_sleigh:
+                value: Any = [float(x) for x in vals[i, :n]]
+            elif isinstance(axis, RandomAxis):
+                value = float(vals[i])
+            else:
+                value = list(vals[i]) if isinstance(vals[i], tuple) else vals[i]
+            kwargs[name] = value
+            if name in SLEIGH_PARAMS:
+                per = value if isinstance(value, list) else [value] * n
+                for j in range(self.n_max):
+                    cols[f"{name}_{j + 1}"] = float(per[j]) if j < len(per) else math.nan
+            else:
+                cols[name] = float(value)
+            if isinstance(axis, RandomAxis):
+                cols[f"{name}_draw"] = i
+        return n, model, kwargs, cols
+
+    def system(self, k: int) -> System:
+        n, model, kwargs, _ = self._assignment(k)
+        dphi = kwargs.pop("dphi", None)
+        return build_system(n_sleighs=n, model=model, dphi=dphi, **kwargs)
+
+    # -- one chunk -----------------------------------------------------------------------
+    def systems(self, chunk: int) -> list[System]:
+        return [self.system(k) for k in self.chunk_range(chunk)]
+
+    def inputs(self, chunk: int) -> pd.DataFrame:
+        """``task`` and the swept input columns of every task in ``chunk``."""
+        rows = [{"task": k, **self._assignment(k)[3]} for k in self.chunk_range(chunk)]
+        return pd.DataFrame(rows)
+
+    def frame(self, chunk: int, summary: pd.DataFrame) -> pd.DataFrame:
+        """Join the inputs of ``chunk`` and its ensemble summary table into the stored schema."""
+        inputs = self.inputs(chunk)
+        if len(summary) != len(inputs):
+            raise ValueError(f"chunk {chunk}: {len(summary)} summary rows for {len(inputs)} tasks")
+        summary = summary.drop(columns=[c for c in summary.columns if c in inputs.columns])
+        df = pd.concat([inputs, summary.reset_index(drop=True)], axis=1)
+        schema = self.schema()
+        df = df.reindex(columns=schema.names)
+        for f in schema:
+            if pa.types.is_integer(f.type):
+                df[f.name] = df[f.name].astype("int64")
+            elif pa.types.is_floating(f.type):
+                df[f.name] = df[f.name].astype("float64")
+            else:
+                df[f.name] = df[f.name].astype(object)
+        return df
+
+    def schema(self) -> pa.Schema:
+        """Columns of the result table: task, swept inputs, then every summary field."""
+        fields: list[pa.Field] = [pa.field("task", pa.int64())]
+        for axis in self.spec.axes:
+            if axis.name in ("n_sleighs", "model"):
+                continue  # the summary carries them
+            if axis.name in SLEIGH_PARAMS:
+                fields += [pa.field(f"{axis.name}_{j + 1}", pa.float64())
+                           for j in range(self.n_max)]
+            else:
+                fields.append(pa.field(axis.name, pa.float64()))
+            if isinstance(axis, RandomAxis):
+                fields.append(pa.field(f"{axis.name}_draw", pa.int64()))
+        fields += [pa.field("n_sleighs", pa.int64()), pa.field("model", pa.string()),
+                   pa.field("status", pa.string())]
+        for j in range(self.n_max):
+            fields += [pa.field(f"{name}_{j + 1}", pa.float64()) for name in SLEIGH_FIELDS]
+        fields += [pa.field(name, pa.int64() if name in INT_FIELDS else pa.float64())
+                   for name in GLOBAL_FIELDS]
+        if self.n_max >= 2:
+            fields.append(pa.field("heading_difference", pa.float64()))
+        fields.append(pa.field("average_window_start", pa.float64()))
+        return pa.schema(fields)
+
+    # -- validation ----------------------------------------------------------------------
+    def representative(self) -> list[int]:
+        """Tasks that together use every value of every axis (plus the first and last task)."""
+        ks = {0, len(self) - 1}
+        if self.spec.combine == "zip" or len(self.shape) <= 1:
+            return sorted(set(range(len(self))))
+        base = [0] * len(self.shape)
+        for ax, m in enumerate(self.shape):
+            for i in range(m):
+                idx = list(base)
+                idx[ax] = i
+                ks.add(int(np.ravel_multi_index(idx, self.shape)))
+        return sorted(ks)
+
+    def validate(self) -> None:
+        """Build the representative systems; a value that cannot make a system is a spec error.
+
+        Raises :class:`SpecError` naming the task and the reason (e.g. a per-sleigh list of the
+        wrong length for an ``n_sleighs`` value, or an averaging window that does not fit).
+        """
+        sysspec = self.spec.system
+        for k in self.representative():
+            try:
+                s = self.system(k)
+                average_window_start(s, sysspec.t_end, sysspec.average_periods)
+            except ValueError as exc:
+                where = ", ".join(f"{a.name}[{i}]" for a, i in
+                                  zip(self.spec.axes, self.axis_indices(k)))
+                prefix = f"{self.spec.source}: " if self.spec.source else ""
+                raise SpecError(f"{prefix}task {k}" + (f" ({where})" if where else "")
+                                + f": {exc}") from None
+
+
+__all__ = ["GridAxis", "RandomAxis", "Tasks"]
