@@ -79,7 +79,7 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
 
     rhs(0.0, y, p, n, f0, work)
     nfev = 1
-    P0x, P0y, E0, sc0 = invariants(y, p, n)
+    P0x, P0y, E0, sc0 = invariants(y, p, n, work)  # work: trig of y0
     h = initial_step(0.0, y, f0, p, n, ns, order, rtol, atol, ytmp, f1, work)
     nfev += 1
     t = 0.0
@@ -100,12 +100,12 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
     res_con = 0.0
     pscale = sc0
     escale = abs(E0)
-    amp = 0.0
+    amp2 = 0.0
     for i in range(n):
         summ[i * 7 + 5] = np.inf
         summ[i * 7 + 6] = -np.inf
     if in_window:
-        amp = math.hypot(y[0], y[1])
+        amp2 = y[0] * y[0] + y[1] * y[1]
         for i in range(n):
             summ[i * 7 + 5] = y[4 + 5 * i]
             summ[i * 7 + 6] = y[4 + 5 * i]
@@ -138,6 +138,17 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
             status = 1
             break
         tnew = target if land else t + hh
+        # invariants at the new point (work still holds its trig from the FSAL evaluation):
+        # momentum balance, power balance, constraint (slip velocity)
+        Px, Py, En, sc = invariants(ynew, p, n, work)
+        qg = qs + N_SLEIGH_Q * n
+        rm = math.hypot(Px - P0x + 2.0 * Kcoef * ynew[qg], Py - P0y + 2.0 * Kcoef * ynew[qg + 1])
+        res_mom = max(res_mom, rm)
+        pscale = max(pscale, sc)
+        res_pow = max(res_pow, abs(En - E0 - ynew[qg + 2]))
+        escale = max(escale, max(abs(En), abs(ynew[qg + 2])))
+        for i in range(n):
+            res_con = max(res_con, abs(ynew[qs + N_SLEIGH_Q * i + 5]))
         # samples from the method's dense output (never changes the step sequence)
         have_ext = False
         while isamp < nsamp and sample_t[isamp] <= tnew:
@@ -154,7 +165,7 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
                 x = 0.25 * xi
                 Xh = _hermite(y[0], y[2], ynew[0], ynew[2], hh, x)
                 Yh = _hermite(y[1], y[3], ynew[1], ynew[3], hh, x)
-                amp = max(amp, math.hypot(Xh, Yh))
+                amp2 = max(amp2, Xh * Xh + Yh * Yh)
             for i in range(n):
                 u = ynew[4 + 5 * i]
                 summ[i * 7 + 5] = min(summ[i * 7 + 5], u)
@@ -167,16 +178,6 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
         err_prev = max(err, 1e-4)
         rejected = False
         h = hnew
-        # invariants: momentum balance, power balance, constraint (slip velocity)
-        Px, Py, En, sc = invariants(y, p, n)
-        qg = qs + N_SLEIGH_Q * n
-        rm = math.hypot(Px - P0x + 2.0 * Kcoef * y[qg], Py - P0y + 2.0 * Kcoef * y[qg + 1])
-        res_mom = max(res_mom, rm)
-        pscale = max(pscale, sc)
-        res_pow = max(res_pow, abs(En - E0 - y[qg + 2]))
-        escale = max(escale, max(abs(En), abs(y[qg + 2])))
-        for i in range(n):
-            res_con = max(res_con, abs(y[qs + N_SLEIGH_Q * i + 5]))
         if land and not in_window:
             in_window = True
             for i in range(n):
@@ -184,7 +185,7 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
                     y[qs + N_SLEIGH_Q * i + k] = 0.0
                 summ[i * 7 + 5] = y[4 + 5 * i]
                 summ[i * 7 + 6] = y[4 + 5 * i]
-            amp = math.hypot(y[0], y[1])
+            amp2 = y[0] * y[0] + y[1] * y[1]
         if nsteps >= max_steps and t < t_end:
             status = 3
             break
@@ -196,7 +197,7 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
         for k in range(N_WINDOW_Q):
             summ[i * 7 + k] = y[q + k] / tw if in_window else np.nan
     g = 7 * n
-    summ[g] = amp if in_window else np.nan
+    summ[g] = math.sqrt(amp2) if in_window else np.nan
     summ[g + 1] = res_mom / pscale if pscale > 0 else res_mom
     summ[g + 2] = res_pow / escale if escale > 0 else res_pow
     summ[g + 3] = res_con

@@ -163,18 +163,28 @@ def make_stepper(fun) -> Stepper:
         ny = y.shape[0]
         for j in range(ny):
             K[0, j] = f0[j]
+        # k-outer loops run over contiguous rows of K (vectorisable); zero coefficients are
+        # skipped (DOP853's A is sparse). The sums keep the order k = 0, 1, ... as written.
         for i in range(1, s):
             for j in range(ny):
-                acc = 0.0
-                for k in range(i):
-                    acc += A[i, k] * K[k, j]
-                ytmp[j] = y[j] + h * acc
+                ytmp[j] = 0.0
+            for k in range(i):
+                a = A[i, k]
+                if a != 0.0:
+                    for j in range(ny):
+                        ytmp[j] += a * K[k, j]
+            for j in range(ny):
+                ytmp[j] = y[j] + h * ytmp[j]
             fun(t + C[i] * h, ytmp, p, n, K[i], work)
         for j in range(ny):
-            acc = 0.0
-            for k in range(s):
-                acc += B[k] * K[k, j]
-            ynew[j] = y[j] + h * acc
+            ynew[j] = 0.0
+        for k in range(s):
+            bk = B[k]
+            if bk != 0.0:
+                for j in range(ny):
+                    ynew[j] += bk * K[k, j]
+        for j in range(ny):
+            ynew[j] = y[j] + h * ynew[j]
         fun(t + h, ynew, p, n, K[s], work)
         use3 = E3[0] != 0.0 or E3[s] != 0.0 or E3[s - 1] != 0.0
         e5 = 0.0

@@ -47,6 +47,7 @@ CONSISTENT, AS_PRINTED, SIGNFIX, FIXED = (MODEL_IDS[m] for m in MODELS)
 N_GLOBAL_P = 5  # model_id, n, M, K, Omega
 N_SLEIGH_P = 7  # m, I, b, c, c_r, B, phi
 SLEIGH_P_NAMES = ("m", "I", "b", "c", "c_r", "B", "phi")
+N_DERIVED_P = 5  # per sleigh, after the n blocks above: alpha, 1/I, c/m, 1/m, 1/(I + m b^2)
 N_SLEIGH_Y = 5
 N_SLEIGH_Q = 6
 N_GLOBAL_Q = 3
@@ -66,15 +67,24 @@ def n_total(n):
 
 
 def pack_params(system: System, n_max: int | None = None) -> np.ndarray:
-    """Flat float64 parameter vector for the compiled kernels."""
+    """Flat float64 parameter vector for the compiled kernels.
+
+    Layout: ``[model_id, n, M, K, Omega]``, then ``n`` blocks ``[m, I, b, c, c_r, B, phi]``
+    (block i at ``5 + 7 i``), then ``n`` blocks of derived constants ``[alpha, 1/I, c/m, 1/m,
+    1/(I + m b^2)]`` (block i at ``5 + 7 n + 5 i``), with ``alpha = m I / (I + m b^2)``;
+    zero padding up to ``n_max`` sleighs. The derived constants spare the field its divisions.
+    """
     n = system.n
     n_max = n if n_max is None else n_max
-    p = np.zeros(N_GLOBAL_P + N_SLEIGH_P * n_max)
+    p = np.zeros(N_GLOBAL_P + (N_SLEIGH_P + N_DERIVED_P) * n_max)
     pl = system.platform
     p[:N_GLOBAL_P] = (MODEL_IDS[system.model], n, pl.M, pl.K, system.Omega)
     for i, s in enumerate(system.sleighs):
         o = N_GLOBAL_P + N_SLEIGH_P * i
         p[o:o + N_SLEIGH_P] = [getattr(s, k) for k in SLEIGH_P_NAMES]
+        J = s.I + s.m * s.b * s.b
+        d = N_GLOBAL_P + N_SLEIGH_P * n + N_DERIVED_P * i
+        p[d:d + N_DERIVED_P] = (s.m * s.I / J, 1.0 / s.I, s.c / s.m, 1.0 / s.m, 1.0 / J)
     return p
 
 
@@ -125,8 +135,9 @@ def rhs(t, y, p, n, dy, work):
             th = y[k + 2]
             ct = math.cos(th)
             st = math.sin(th)
-            du = b * w * w - c / m * u
-            dw = (-m * b * u * w - cr * w + tau) / (I + m * b * b)
+            d = 5 + 7 * n + 5 * i
+            du = b * w * w - p[d + 2] * u
+            dw = (-m * b * u * w - cr * w + tau) * p[d + 4]
             work[3 * n + i] = m * (u * w + b * dw)
             work[i] = ct
             work[n + i] = st
@@ -164,9 +175,10 @@ def rhs(t, y, p, n, dy, work):
             work[i] = ct
             work[n + i] = st
             work[2 * n + i] = tau
-            alpha = m * I / (I + m * b * b)
+            d = 5 + 7 * n + 5 * i
+            alpha = p[d]
             s = -1.0 if model == 1 else b  # printed: -(tau - c_r w)/I; derived: +b(...)/I
-            beta = alpha * (u * w + s * (tau - cr * w) / I)
+            beta = alpha * (u * w + s * (tau - cr * w) * p[d + 1])
             work[3 * n + i] = beta
             # lam = alpha*g*(A.e2) + beta,   e2 = (-st, ct)
             ga = g * g * alpha
@@ -175,9 +187,9 @@ def rhs(t, y, p, n, dy, work):
             a22 += ga * ct * ct
             r1 += c * u * ct + g * beta * st
             r2 += c * u * st - g * beta * ct
-        det = a11 * a22 - a12 * a12
-        AX = (a22 * r1 - a12 * r2) / det
-        AY = (a11 * r2 - a12 * r1) / det
+        inv_det = 1.0 / (a11 * a22 - a12 * a12)
+        AX = (a22 * r1 - a12 * r2) * inv_det
+        AY = (a11 * r2 - a12 * r1) * inv_det
         for i in range(n):
             o = 5 + 7 * i
             m = p[o]
@@ -191,11 +203,11 @@ def rhs(t, y, p, n, dy, work):
             k = 4 + 5 * i
             u = y[k]
             w = y[k + 1]
-            alpha = m * I / (I + m * b * b)
-            lam = alpha * g * (-AX * st + AY * ct) + work[3 * n + i]
+            d = 5 + 7 * n + 5 * i
+            lam = p[d] * g * (-AX * st + AY * ct) + work[3 * n + i]
             work[3 * n + i] = lam
-            dy[k] = b * w * w - c / m * u - g * (AX * ct + AY * st)
-            dy[k + 1] = (-b * lam - cr * w + tau) / I
+            dy[k] = b * w * w - p[d + 2] * u - g * (AX * ct + AY * st)
+            dy[k + 1] = (-b * lam - cr * w + tau) * p[d + 1]
             dy[k + 2] = w
             dy[k + 3] = VX + u * ct - b * w * st
             dy[k + 4] = VY + u * st + b * w * ct
@@ -224,7 +236,7 @@ def rhs(t, y, p, n, dy, work):
         st = work[n + i]
         lam = work[3 * n + i]
         # slip acceleration: Newton's law with the applied forces minus the kinematics
-        dy[q + 5] = lam / m - (-AX * st + AY * ct) - u * w - b * dy[k + 1]
+        dy[q + 5] = lam * p[5 + 7 * n + 5 * i + 3] - (-AX * st + AY * ct) - u * w - b * dy[k + 1]
         power += work[2 * n + i] * w - c * u * u - cr * w * w
     q = qs + 6 * n
     dy[q] = X
@@ -234,10 +246,12 @@ def rhs(t, y, p, n, dy, work):
 
 
 @njit(cache=True)
-def invariants(y, p, n):
+def invariants(y, p, n, work):
     """Total linear momentum (Px, Py), total energy E, and a momentum scale sum |p_k|.
 
-    Uses the relative-coordinate kinematics: sleigh velocity = V + u e1 + b w e2.
+    Uses the relative-coordinate kinematics: sleigh velocity = V + u e1 + b w e2. ``work`` must
+    hold ``cos theta_i`` and ``sin theta_i`` of this state in its first 2n entries, as
+    :func:`rhs` leaves them (the caller evaluates the field at ``y`` anyway: FSAL).
     On fixed ground (``model == 3``) the platform terms vanish.
     """
     M = p[2]
@@ -246,7 +260,7 @@ def invariants(y, p, n):
     VY = y[3]
     Px = M * VX
     Py = M * VY
-    scale = M * math.hypot(VX, VY)
+    scale = M * math.sqrt(VX * VX + VY * VY)
     E = 0.5 * M * (VX * VX + VY * VY) + K * (y[0] * y[0] + y[1] * y[1])
     for i in range(n):
         o = 5 + 7 * i
@@ -256,15 +270,15 @@ def invariants(y, p, n):
         k = 4 + 5 * i
         u = y[k]
         w = y[k + 1]
-        th = y[k + 2]
-        ct = math.cos(th)
-        st = math.sin(th)
+        ct = work[i]
+        st = work[n + i]
         vx = VX + u * ct - b * w * st
         vy = VY + u * st + b * w * ct
+        v2 = vx * vx + vy * vy
         Px += m * vx
         Py += m * vy
-        scale += m * math.hypot(vx, vy)
-        E += 0.5 * m * (vx * vx + vy * vy) + 0.5 * I * w * w
+        scale += m * math.sqrt(v2)
+        E += 0.5 * m * v2 + 0.5 * I * w * w
     return Px, Py, E, scale
 
 

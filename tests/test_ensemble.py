@@ -1,0 +1,102 @@
+"""The ensemble engine: batch == alone, thread-count independence, failures isolated, and
+agreement with SciPy's DOP853 at a tight tolerance."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import random_system
+from scipy.integrate import solve_ivp
+
+from sleighsync import build_system, run_ensemble, simulate
+from sleighsync.ensemble import average_window_start
+from sleighsync.model import vector_field
+
+SUMMARY_COLS = ("ubar", "omegabar", "thetabar", "omega2bar")
+
+
+@pytest.fixture(scope="module")
+def mixed_systems():
+    rng = np.random.default_rng(42)
+    systems = []
+    for n in (1, 2, 3, 2, 4):
+        systems.append(random_system(rng, n))
+    systems.append(random_system(rng, 2, model="as-printed"))
+    systems.append(random_system(rng, 2, model="as-printed-signfix"))
+    systems.append(random_system(rng, 2, model="fixed"))
+    return systems
+
+
+def test_batch_equals_single_runs(mixed_systems):
+    res = run_ensemble(mixed_systems, 100.0, average_periods=5)
+    tab = res.table()
+    for k, sys in enumerate(mixed_systems):
+        single = simulate(sys, 100.0, average_periods=5, sample_interval=None).summary
+        for name in SUMMARY_COLS:
+            got = [tab.loc[k, f"{name}_{i + 1}"] for i in range(sys.n)]
+            assert got == list(getattr(single, name))  # bit for bit
+        assert tab.loc[k, "platform_amplitude"] == single.platform_amplitude
+
+
+def test_thread_count_and_sampling_do_not_change_results(mixed_systems):
+    a = run_ensemble(mixed_systems, 60.0, average_periods=3, threads=1)
+    b = run_ensemble(mixed_systems, 60.0, average_periods=3, threads=2)
+    c = run_ensemble(mixed_systems, 60.0, average_periods=3, threads=2, sample_interval=0.37)
+    assert np.array_equal(a.summary, b.summary, equal_nan=True)
+    ta, tc = a.table(), c.table()
+    # sampling costs extra evaluations (DOP853's dense-output stages) but never changes a step
+    assert (tc.n_fev > ta.n_fev).all()
+    cols = [k for k in ta.columns if k != "n_fev"]
+    assert ta[cols].equals(tc[cols])
+    assert np.array_equal(a.final, c.final, equal_nan=True)
+    # samples interpolate the same solution: the last sample before t_end is close to the end
+    assert c.traj.shape[1] == int(60.0 / 0.37) + 1
+
+
+def test_failure_is_flagged_and_isolated():
+    good = [build_system(dphi=d, theta0=[0.5, 2.5]) for d in (0.0, 1.0, 2.0)]
+    solo = run_ensemble(good, 100.0, average_periods=5).table()
+    # a step-count limit only one of them hits: a system with 20x faster forcing needs more steps
+    fast = build_system(dphi=1.0, theta0=[0.5, 2.5], Omega=20.0)
+    batch = run_ensemble([good[0], fast, good[1], good[2]], 100.0, average_periods=5,
+                         max_steps=int(solo.n_steps.max()) + 10)
+    tab = batch.table()
+    assert tab.status.tolist() == ["ok", "too many steps", "ok", "ok"]
+    assert math.isnan(tab.loc[1, "ubar_1"]) or tab.loc[1, "t_reached"] < 100.0
+    for k_b, k_s in ((0, 0), (2, 1), (3, 2)):
+        assert tab.loc[k_b, "ubar_1"] == solo.loc[k_s, "ubar_1"]
+    tiny = run_ensemble([good[0]], 100.0, average_periods=5, max_steps=10).table()
+    assert tiny.status[0] == "too many steps" and tiny.n_steps[0] == 10
+
+
+def _scipy_reference(sys, t_end, average_periods):
+    f = vector_field(sys)
+    n = sys.n
+    ns = 4 + 5 * n
+
+    def g(t, y):
+        d = np.empty_like(y)
+        d[:ns] = f(t, y[:ns])
+        d[ns:] = [y[4 + 5 * i] for i in range(n)]
+        return d
+
+    y0 = np.zeros(ns + n)
+    for i, s in enumerate(sys.sleighs):
+        y0[6 + 5 * i] = s.theta0
+    t_avg = average_window_start(sys, t_end, average_periods)
+    a = solve_ivp(g, (0, t_avg), y0, method="DOP853", rtol=1e-12, atol=1e-14)
+    y1 = a.y[:, -1].copy()
+    y1[ns:] = 0.0
+    b = solve_ivp(g, (t_avg, t_end), y1, method="DOP853", rtol=1e-12, atol=1e-14)
+    return b.y[ns:, -1] / (t_end - t_avg)
+
+
+@pytest.mark.parametrize("dphi,theta0", [(math.pi, (3.216, 5.972)), (1.0, (0.3, 4.0))])
+def test_agrees_with_scipy_dop853_tight(dphi, theta0):
+    sys = build_system(dphi=dphi, theta0=list(theta0))
+    ref = _scipy_reference(sys, 150.0, 8)
+    for method in ("dop853", "dopri5"):
+        s = simulate(sys, 150.0, average_periods=8, method=method, sample_interval=None).summary
+        assert np.max(np.abs(np.array(s.ubar) - ref)) < 1e-8, method
