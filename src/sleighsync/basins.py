@@ -67,7 +67,8 @@ def basins(system: System, n_theta: int = 32, *, X0: Sequence[float] | None = No
     Returns
     -------
     xarray.Dataset
-        Over ``(X0, theta1, theta2)``: ``klass`` (index into ``attrs['classes']``),
+        Over ``(X0, theta1, theta2)``: ``klass`` (index into :data:`CLASSES`; also
+        comma-separated in ``attrs["classes"]``),
         ``heading_difference``, ``ubar_1``, ``ubar_2``, ``omegabar_1``, ``platform_amplitude``;
         attrs: the system's parameters, ``classes``, tolerances, ``t_end``.
     """
@@ -116,7 +117,7 @@ def basins(system: System, n_theta: int = 32, *, X0: Sequence[float] | None = No
     for key, val in system.to_dict().items():
         if key not in ("theta0", "X0"):
             ds.attrs[key] = np.asarray(val) if isinstance(val, list) else val
-    ds.attrs.update(classes=np.array(CLASSES), heading_tol=heading_tol, drift_tol=drift_tol,
+    ds.attrs.update(classes=",".join(CLASSES), heading_tol=heading_tol, drift_tol=drift_tol,
                     t_end=float(t_end), dphi=system.dphi)
     return ds
 

@@ -477,7 +477,7 @@ class Boundary:
     branch: int
     dphi: float
     width: float
-    kind: str  # "multiplier leaves the unit circle" / "multiplier enters..." / "branch ends"
+    kind: str  # "multiplier crosses the unit circle at +1" (or -1, a complex pair) / "branch ends"
     stable_side: str  # "below" or "above" (the side of dphi where the orbit is stable)
     critical_multiplier: complex
     sync_state: str
@@ -600,8 +600,8 @@ def _follow(system: System, branch: int, d0: float, o0: Orbit, direction: int, s
                 h /= 2
                 continue
             crit = _critical(o)
-            bounds.append(Boundary(branch, d + direction * 0.5 * h, h, "branch ends (no orbit "
-                                   "found beyond: fold or loss of convergence)",
+            bounds.append(Boundary(branch, d + direction * 0.5 * h, h, "branch ends (no "
+                                   "continuous orbit beyond: fold)",
                                    "below" if direction > 0 else "above", crit,
                                    o.sync_state, o.heading_relation))
             break
@@ -611,8 +611,9 @@ def _follow(system: System, branch: int, d0: float, o0: Orbit, direction: int, s
             ob = ol if not ol.stable else oh  # the unstable end carries the escaped multiplier
             stable_side = ("below" if ol.stable else "above") if dl < dh else \
                 ("above" if ol.stable else "below")
-            kind = "multiplier leaves the unit circle" if o.stable else \
-                "multiplier enters the unit circle"
+            ang = abs(float(np.angle(_critical(ob))))
+            kind = "multiplier crosses the unit circle at " + (
+                "+1" if ang < 1e-3 else "-1" if ang > math.pi - 1e-3 else "a complex pair")
             bounds.append(Boundary(branch, 0.5 * (dl + dh), abs(dh - dl), kind,
                                    stable_side, _critical(ob), ob.sync_state,
                                    ob.heading_relation))

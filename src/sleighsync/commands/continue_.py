@@ -1,0 +1,154 @@
+"""``sleighsync continue``: follow branches of periodic orbits in dphi, locate where they lose
+stability (bisection), write the branch table and a plot."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+from ..floquet import DEFAULT_STARTS, continue_dphi
+from ._common import add_system_options, dump_json, number, system_from_args, write_atomic
+
+
+class _Progress:
+    """Rich bar on a terminal, plain lines otherwise, nothing when quiet."""
+
+    def __init__(self, total: int, label: str, quiet: bool) -> None:
+        self.total, self.label, self.quiet, self.done = total, label, quiet, 0
+        self.bar = None
+        self.last = 0.0
+        if not quiet and sys.stderr.isatty():
+            from rich.progress import Progress
+
+            self.bar = Progress(transient=True)
+            self.bar.start()
+            self.task = self.bar.add_task(label, total=total)
+
+    def step(self, text: str = "", n: int = 1) -> None:
+        self.done += n
+        if self.quiet:
+            return
+        if self.bar is not None:
+            self.bar.update(self.task, completed=min(self.done, self.total),
+                            description=f"{self.label} {text}")
+        elif time.monotonic() - self.last > 2.0 or self.done >= self.total:
+            self.last = time.monotonic()
+            print(f"{self.label}: {self.done}/{self.total} {text}", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "continue", help="continue periodic orbits in dphi and locate stability boundaries",
+        description="Seed one branch at each --starts value (the orbit reached after --t-end "
+                    "seconds), follow it across --span with a tangent predictor, and bisect "
+                    "every stability change to --width rad. Example: sleighsync continue "
+                    "--theta0 0.5 2.5 --output branches.csv --plot branches.png",
+    )
+    add_system_options(p)
+    g = p.add_argument_group("continuation")
+    g.add_argument("--starts", type=number, nargs="+", default=list(DEFAULT_STARTS),
+                   metavar="DPHI", help="dphi values that seed branches (default 0 pi/2 pi "
+                                        "3pi/2)")
+    g.add_argument("--span", type=number, nargs=2, default=[0.0, 2 * math.pi],
+                   metavar=("LO", "HI"), help="dphi range (default 0 2pi)")
+    g.add_argument("--step", type=number, default=2 * math.pi / 64,
+                   help="largest dphi step (default 2pi/64)")
+    g.add_argument("--width", type=number, default=1e-4,
+                   help="bisect boundaries to this bracket width [rad] (default 1e-4)")
+    p.add_argument("--output", metavar="FILE.csv", help="write the branch table (csv or parquet)")
+    p.add_argument("--plot", metavar="FILE.png", help="plot max |multiplier| and heading "
+                                                      "difference against dphi")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (boundaries and the table) on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress")
+    p.set_defaults(func=run)
+
+
+def _plot(cont, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = cont.table
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
+    for b, part in t.groupby("branch"):
+        part = part.sort_values("dphi")
+        rel = part["heading_relation"].iloc[0]
+        a1.plot(part["dphi"], part["max_modulus"], ".-", ms=3, label=f"branch {b} ({rel})")
+        a2.plot(part["dphi"], part["heading_difference"], ".", ms=3)
+    a1.axhline(1.0, color="k", lw=0.8)
+    for bd in cont.boundaries:
+        for ax in (a1, a2):
+            ax.axvline(bd.dphi, color="0.6", lw=0.6, ls="--")
+    a1.set_ylabel("largest non-symmetry |multiplier|")
+    a1.set_yscale("log")
+    a1.legend(fontsize=8)
+    a2.set_ylabel(r"$\bar\theta_2 - \bar\theta_1$ [rad]")
+    a2.set_xlabel(r"$\Delta\phi$ [rad]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    system = system_from_args(args)
+    if system.n < 2:
+        raise ValueError("--n-sleighs must be >= 2 for a continuation in dphi")
+    lo, hi = args.span
+    if not lo < hi:
+        raise ValueError(f"--span must be increasing, got {lo:g} {hi:g}")
+    for name in ("step", "width"):
+        if not getattr(args, name) > 0:
+            raise ValueError(f"--{name} must be > 0, got {getattr(args, name):g}")
+    for d in args.starts:
+        if not lo <= d <= hi:
+            raise ValueError(f"--starts: {d:g} lies outside --span [{lo:g}, {hi:g}]")
+    if args.output and not args.output.endswith((".csv", ".parquet")):
+        raise ValueError(f"--output must name a .csv or .parquet file, got {args.output!r}")
+    if args.plot and not args.plot.endswith((".png", ".pdf", ".svg")):
+        raise ValueError(f"--plot must name a .png, .pdf or .svg file, got {args.plot!r}")
+    total = len(args.starts) * (int((hi - lo) / args.step) + 2)
+    prog = _Progress(total, "continuation", args.quiet or args.json)
+    t0 = time.perf_counter()
+    try:
+        cont = continue_dphi(system, args.starts, span=(lo, hi), step=args.step,
+                             width=args.width, guess_time=args.t_end,
+                             progress=lambda b, d, o: prog.step(f"branch {b} dphi {d:.4f}"))
+    finally:
+        prog.close()
+    wall = time.perf_counter() - t0
+    if args.output:
+        if args.output.endswith(".csv"):
+            write_atomic(args.output, lambda p: cont.table.to_csv(p, index=False))
+        else:
+            write_atomic(args.output, lambda p: cont.table.to_parquet(p, index=False))
+    if args.plot:
+        write_atomic(args.plot, lambda p: _plot(cont, p))
+    if args.json:
+        print(dump_json({"boundaries": [b.to_dict() for b in cont.boundaries],
+                         "table": cont.table.to_dict(orient="records"), "wall_time": wall}))
+        return 0
+    print(f"{len(cont.table)} orbits on {cont.table['branch'].nunique()} branches in "
+          f"{wall:.1f} s")
+    for b, part in cont.table.groupby("branch"):
+        st = part[part["stable"]]
+        rel = part["heading_relation"].iloc[0]
+        print(f"branch {b} ({rel}): dphi {part['dphi'].min():.5f} .. {part['dphi'].max():.5f}"
+              f", {len(st)} of {len(part)} orbits stable")
+    print("boundaries (dphi, bracket width, kind, critical multiplier):")
+    for bd in cont.boundaries:
+        z = bd.critical_multiplier
+        print(f"  branch {bd.branch} ({bd.heading_relation}): {bd.dphi:.6f} +- "
+              f"{bd.width / 2:.1e} rad, {bd.kind}, stable {bd.stable_side}, "
+              f"m = {z.real:+.6f}{z.imag:+.6f}i")
+    for path in (args.output, args.plot):
+        if path:
+            print(f"written {path}")
+    return 0
