@@ -62,6 +62,8 @@ DEFAULT_WINDOW = 20.0
 DEFAULT_TRAIL = 5.0
 MAX_GIF_FPS = 50.0
 MAX_FRAMES = 200_000
+ARROW_LENGTH = 1.55
+"""Heading arrow from C to its tip, in units of the sleigh's size ``b`` (0.5 m when b = 0)."""
 
 Progress = Callable[[int, int], None]
 
@@ -257,7 +259,8 @@ class FrameRenderer:
     def _layout(self, view_size: float | None) -> None:
         tr, f = self._track, self._frame
         ell = float(self._ell.max())
-        reach = float((self._b + 0.75 * self._ell + 0.8 * self._ell).max())  # C to arrow tip
+        # farthest drawn point from C: the arrow tip or the tail behind P
+        reach = float(np.maximum(ARROW_LENGTH * self._ell, self._b + 0.25 * self._ell).max())
         # platform: holds every sleigh (outline included) over the window, relative to it
         rel = np.maximum(np.abs(f["px"] - f["gX"][:, None]), np.abs(f["py"] - f["gY"][:, None]))
         half = float(rel.max()) + reach + 0.5 * ell
@@ -397,15 +400,18 @@ class FrameRenderer:
                                       color="#444444"), 10)
 
         # limit cycles: static curves over the window, moving markers
-        tr = self._track
-        w = (tr.t >= self.times[0] - 1e-9) & (tr.t <= self.times[-1] + 1e-9)
+        tr, fr = self._track, self._frame
+        # the curve: samples inside the window between its first and last frame values
+        w = (tr.t > self.times[0]) & (tr.t < self.times[-1])
+        cu = np.concatenate([fr["u"][:1], tr.u[w], fr["u"][-1:]])
+        cw = np.concatenate([fr["omega"][:1], tr.omega[w], fr["omega"][-1:]])
         self._cycle_marks = []
         for i in range(self.n):
             col = sleigh_color(i + 1)
             # earlier sleighs wider and larger: identical cycles and in-phase markers (dphi = 0)
             # still show every sleigh
             shrink = 1.0 - 0.45 * i / max(self.n - 1, 1)
-            cax.plot(tr.u[w, i], tr.omega[w, i], color=col, lw=2.6 * shrink, alpha=0.8,
+            cax.plot(cu[:, i], cw[:, i], color=col, lw=2.6 * shrink, alpha=0.8,
                      label=f"sleigh {i + 1}", solid_capstyle="round")
             self._cycle_marks.append(anim(cax.plot([], [], ls="none", marker="o",
                                                    ms=10 * shrink * fs / 10, mfc=col,
@@ -418,7 +424,7 @@ class FrameRenderer:
         if self.n <= 6:
             cax.legend(fontsize=0.8 * fs, loc="upper right", frameon=False,
                        ncol=1 if self.n <= 3 else 2)
-        self._set_cycle_limits(w)
+        self._set_cycle_limits(cu, cw)
 
         s = self.system
         view = "fixed view" if self.fixed_view else "view follows the sleighs"
@@ -435,9 +441,7 @@ class FrameRenderer:
                                     weight="bold"), 20)
         self._background = None
 
-    def _set_cycle_limits(self, w: np.ndarray) -> None:
-        tr = self._track
-        u, om = tr.u[w], tr.omega[w]
+    def _set_cycle_limits(self, u: np.ndarray, om: np.ndarray) -> None:
         for setter, a in ((self.cycle_ax.set_xlim, u), (self.cycle_ax.set_ylim, om)):
             lo, hi = float(np.nanmin(a)), float(np.nanmax(a))
             pad = 0.08 * (hi - lo) if hi > lo else max(0.05 * abs(hi), 0.05)
@@ -533,7 +537,7 @@ class FrameRenderer:
             self._blades[i].set_data(blade[:, 0], blade[:, 1])
             self._pmarks[i].set_data([p[0]], [p[1]])
             self._cmarks[i].set_data([cx], [cy])
-            tip = c + 1.55 * ell * e1
+            tip = c + ARROW_LENGTH * ell * e1
             base = tip - 0.32 * ell * e1
             self._shafts[i].set_data([cx, base[0]], [cy, base[1]])
             self._heads[i].set_xy(np.stack([tip, base + 0.13 * ell * e2, base - 0.13 * ell * e2]))
