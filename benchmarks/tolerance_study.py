@@ -28,18 +28,19 @@ def main() -> None:
     print(f"reference check: engine DOP853 1e-13 vs scipy DOP853 1e-12 on job 0: "
           f"{np.max(np.abs(sp - ref.loc[0, ['ubar_1', 'ubar_2']].to_numpy())):.2e}")
     run_ensemble(systems[:2], method="dopri5")  # compile
-    print(f"{'method':8s} {'rtol':>7s} {'max ubar err':>13s} {'ms/traj (batch)':>16s} "
+    print(f"{'method':8s} {'rtol':>7s} {'atol':>7s} {'max ubar err':>13s} {'ms/traj (batch)':>16s} "
           f"{'fev/traj':>9s}")
-    for method, rtols in (("dopri5", (1e-8, 1e-9, 1e-10, 1e-11)),
-                          ("dop853", (1e-8, 1e-9, 1e-10, 1e-11))):
-        for rtol in rtols:
+    for method, rtols in (("dopri5", (1e-8, 1e-9, 1e-10)),
+                          ("dop853", (1e-6, 1e-7, 1e-8, 1e-9, 1e-10))):
+        for rtol, atol_factor in ((r, f) for r in rtols for f in (1e-2, 1.0)):
+            atol = rtol * atol_factor
             t0 = time.perf_counter()
-            r = run_ensemble(systems, method=method, rtol=rtol, atol=rtol * 1e-2)
+            r = run_ensemble(systems, method=method, rtol=rtol, atol=atol)
             wall = time.perf_counter() - t0
             tab = r.table()
             err = np.max(np.abs(tab[["ubar_1", "ubar_2"]].to_numpy()
                                 - ref[["ubar_1", "ubar_2"]].to_numpy()))
-            print(f"{method:8s} {rtol:7.0e} {err:13.2e} {1e3 * wall / len(systems):16.2f} "
+            print(f"{method:8s} {rtol:7.0e} {atol:7.0e} {err:13.2e} {1e3 * wall / len(systems):16.2f} "
                   f"{tab.n_fev.mean():9.0f}")
 
 

@@ -59,7 +59,7 @@ def _fixed_step(name, h, t_end):
     t = 0.0
     for _ in range(int(round(t_end / h))):
         rk_step(t, y, f0, h, p, n, tab.A, tab.B, tab.C, tab.E, tab.E3, K, ytmp, ynew, work,
-                n_state(n), 1e-6, 1e-6)
+                n_state(n), 1e-6, 1e-6, ny)
         y[:] = ynew
         f0[:] = K[tab.stages]
         t += h
@@ -93,7 +93,7 @@ def test_dense_output_order(name, order):
         ytmp, ynew, out = np.zeros(ny), np.zeros(ny), np.zeros(ny)
         Kx = np.zeros((max(tab.A_ext.shape[0], 1), ny))
         rk_step(0.0, y, f0, h, p, 1, tab.A, tab.B, tab.C, tab.E, tab.E3, K, ytmp, ynew, work,
-                5, 1e-6, 1e-6)
+                5, 1e-6, 1e-6, ny)
         dense_eval(tab.dense, tab.P, tab.A_ext, tab.C_ext, tab.D, 0.0, h, y, ynew, K, 0.5, p,
                    1, out, ytmp, work, Kx, False)
         errs.append(abs(out[0] - 0.3 * math.cos(w * 0.5 * h)))

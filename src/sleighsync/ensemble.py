@@ -116,8 +116,9 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
         if t + hh >= target or t + 1.0000001 * hh >= target:
             hh = target - t
             land = True
+        # the field reads only the dynamical states, so stages skip the quadratures
         err = rk_step(t, y, f0, hh, p, n, A, B, C, E, E3, K, ytmp, ynew, work, ns,
-                      rtol, atol)
+                      rtol, atol, ns)
         nfev += s
         if not (err == err) or err == np.inf:  # NaN or inf in the trial step
             err = 1e10

@@ -153,8 +153,13 @@ def make_stepper(fun) -> Stepper:
     """
 
     @njit(cache=True)
-    def rk_step(t, y, f0, h, p, n, A, B, C, E, E3, K, ytmp, ynew, work, n_err, rtol, atol):
+    def rk_step(t, y, f0, h, p, n, A, B, C, E, E3, K, ytmp, ynew, work, n_err, rtol, atol,
+                n_feed):
         """One step of size ``h`` from ``(t, y)`` with ``f0 = f(t, y)``.
+
+        Only the first ``n_feed`` components of the stage values are formed: the rest
+        (quadratures, positions) must not be read by the field, and are needed only in
+        ``ynew``. For the sleigh model this halves the stage arithmetic.
 
         Fills the stage derivatives ``K`` (row s is ``f(t + h, ynew)``, the FSAL stage) and ``ynew``.
         Returns the scaled RMS error norm over the first ``n_err`` components.
@@ -166,14 +171,14 @@ def make_stepper(fun) -> Stepper:
         # k-outer loops run over contiguous rows of K (vectorisable); zero coefficients are
         # skipped (DOP853's A is sparse). The sums keep the order k = 0, 1, ... as written.
         for i in range(1, s):
-            for j in range(ny):
+            for j in range(n_feed):
                 ytmp[j] = 0.0
             for k in range(i):
                 a = A[i, k]
                 if a != 0.0:
-                    for j in range(ny):
+                    for j in range(n_feed):
                         ytmp[j] += a * K[k, j]
-            for j in range(ny):
+            for j in range(n_feed):
                 ytmp[j] = y[j] + h * ytmp[j]
             fun(t + C[i] * h, ytmp, p, n, K[i], work)
         for j in range(ny):

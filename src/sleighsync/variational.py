@@ -252,7 +252,7 @@ def _flow(p, y0, n, t0, times, rtol, atol, max_steps, A, B, C, E, E3, order, err
                 hh = target - t
                 land = True
             err = _rk_step(t, y, f0, hh, p, n, A, B, C, E, E3, K, ytmp, ynew, work, ny,
-                           rtol, atol)
+                           rtol, atol, ny)
             if not math.isfinite(err):
                 err = 1e10
             accept, hnew = pi_control(err, err_prev, hh, rejected, err_order)

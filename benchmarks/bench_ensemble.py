@@ -1,0 +1,139 @@
+"""The engine against the SciPy baseline, side by side in one process (issue: fast ensembles).
+
+Jobs
+----
+* the paper job: defaults, dphi = pi, theta0 = (3.216, 5.972), t = 1000 s, ubar over 30 periods;
+  (a) SciPy ``solve_ivp`` RK45 with a NumPy right-hand side (what a user writes), (b) SciPy
+  DOP853, (c) the engine on that one trajectory, on 256 copies (all cores);
+* the Fig. 5 sweep: 20 random heading pairs x 360 dphi = 7,200 trajectories, every ubar checked
+  against the engine's DOP853 at rtol 1e-13 (itself checked against SciPy DOP853 at 1e-12);
+* cold and warm start (a fresh process with an empty / the warm compile cache) and the sweep's
+  peak memory, each in a subprocess.
+
+Prints seconds per trajectory, right-hand-side evaluations, the ubar error against a SciPy
+DOP853 rtol 1e-12 reference and speed-up ratios against SciPy RK45. ``--quick`` shrinks the sweep.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _common import PAPER_THETA0, machine, paper_system, scipy_ubar  # noqa: E402
+
+from sleighsync import run_ensemble  # noqa: E402
+from sleighsync.ensemble import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL  # noqa: E402
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+SUBPROCESS_SWEEP = r"""
+import json, math, resource, sys, time
+t0 = time.perf_counter()
+import numpy as np
+from sleighsync import build_system, run_ensemble
+n_dphi, n_draw = int(sys.argv[1]), int(sys.argv[2])
+rng = np.random.default_rng(1)
+th = rng.uniform(0, 2 * math.pi, (n_draw, 2))
+systems = [build_system(dphi=float(d), theta0=list(t))
+           for d in np.linspace(0, 2 * math.pi, n_dphi, endpoint=False) for t in th]
+t1 = time.perf_counter()
+r = run_ensemble(systems, 1000.0)
+t2 = time.perf_counter()
+print(json.dumps({"import_and_build": t1 - t0, "run": t2 - t1, "total": t2 - t0,
+                  "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "ubar": r.summary[:, [0, 7]].tolist()}))
+"""
+
+
+def fig5_systems(n_dphi: int, n_draw: int):
+    rng = np.random.default_rng(1)
+    th = rng.uniform(0, 2 * math.pi, (n_draw, 2))
+    return [paper_system(dphi=float(d), theta0=tuple(t))
+            for d in np.linspace(0, 2 * math.pi, n_dphi, endpoint=False) for t in th]
+
+
+def run_sub(args, env):
+    out = subprocess.run([sys.executable, "-c", SUBPROCESS_SWEEP, *map(str, args)], env=env,
+                         capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="a 720-trajectory sweep, fewer repeats")
+    args = ap.parse_args()
+    n_dphi = 36 if args.quick else 360
+    rows = []
+    sysp = paper_system()
+    print(f"machine: {machine()}")
+    print(f"engine defaults: {DEFAULT_METHOD}, rtol {DEFAULT_RTOL:g}, atol {DEFAULT_ATOL:g}")
+
+    ref, t_ref, nfev_ref = scipy_ubar(sysp, method="DOP853", rtol=1e-12, atol=1e-14)
+    print(f"reference: SciPy DOP853 rtol 1e-12: ubar = {ref.tolist()}  ({t_ref:.1f} s)")
+    rk45, t_rk45, nfev_rk45 = scipy_ubar(sysp, method="RK45", rtol=1e-8, atol=1e-10)
+    rows.append(("SciPy RK45, NumPy rhs, rtol 1e-8", t_rk45, nfev_rk45,
+                 np.max(np.abs(rk45 - ref))))
+    d853, t_d853, nfev_d853 = scipy_ubar(sysp, method="DOP853", rtol=1e-8, atol=1e-10)
+    rows.append(("SciPy DOP853, NumPy rhs, rtol 1e-8", t_d853, nfev_d853,
+                 np.max(np.abs(d853 - ref))))
+
+    run_ensemble([sysp], 10.0, average_periods=1)  # compile outside the timings
+    best = math.inf
+    for _ in range(3 if args.quick else 5):
+        t0 = time.perf_counter()
+        one = run_ensemble([sysp], 1000.0, threads=1)
+        best = min(best, time.perf_counter() - t0)
+    tab1 = one.table()
+    rows.append(("sleighsync, 1 trajectory, 1 thread", best, int(tab1.n_fev[0]),
+                 np.max(np.abs(tab1[["ubar_1", "ubar_2"]].to_numpy()[0] - ref))))
+    t0 = time.perf_counter()
+    many = run_ensemble([sysp] * 256, 1000.0)
+    t256 = (time.perf_counter() - t0) / 256
+    tab = many.table()
+    rows.append(("sleighsync, 256 trajectories, all cores (per trajectory)", t256,
+                 int(tab.n_fev[0]), np.max(np.abs(tab[["ubar_1", "ubar_2"]].to_numpy() - ref))))
+
+    systems = fig5_systems(n_dphi, 20)
+    t0 = time.perf_counter()
+    sweep = run_ensemble(systems, 1000.0)
+    t_sweep = time.perf_counter() - t0
+    tight = run_ensemble(systems, 1000.0, method="dop853", rtol=1e-13, atol=1e-15)
+    err_sweep = float(np.nanmax(np.abs(sweep.summary[:, [0, 7]] - tight.summary[:, [0, 7]])))
+    nbad = int((sweep.status != 0).sum())
+    rows.append((f"sleighsync, Fig. 5 sweep {len(systems)} trajectories (per trajectory)",
+                 t_sweep / len(systems), int(np.mean(sweep.summary[:, 14 + 8])), err_sweep))
+
+    print()
+    print("| job | s / trajectory | rhs evaluations | ubar error | speed-up vs SciPy RK45 |")
+    print("|---|---:|---:|---:|---:|")
+    for name, t, nfev, err in rows:
+        print(f"| {name} | {t:.4g} | {nfev} | {err:.1e} | {t_rk45 / t:,.0f}x |")
+    print()
+    print(f"Fig. 5 sweep: {len(systems)} trajectories in {t_sweep:.2f} s wall; worst ubar error "
+          f"vs DOP853 rtol 1e-13: {err_sweep:.1e}; failed: {nbad}")
+
+    # cold / warm start and peak memory, each in a fresh process
+    env = dict(os.environ)
+    with tempfile.TemporaryDirectory() as cache:
+        env["NUMBA_CACHE_DIR"] = cache
+        cold = run_sub((1, 1), env)
+        warm = run_sub((1, 1), env)
+        mem = run_sub((n_dphi, 20), env)
+    print(f"cold start (empty compile cache), import + compile + one 1000 s run: "
+          f"{cold['total']:.1f} s")
+    print(f"warm start (cache filled), import + one 1000 s run: {warm['total']:.1f} s")
+    print(f"Fig. 5 sweep in a fresh warm process: run {mem['run']:.2f} s, total "
+          f"{mem['total']:.2f} s, peak RSS {mem['maxrss_mb']:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
