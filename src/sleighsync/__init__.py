@@ -7,10 +7,12 @@ one summary row each), :func:`build_system` / :class:`System` (validated paramet
 from .ensemble import EnsembleResult, run_ensemble
 from .params import MODELS, Forcing, Platform, Sleigh, System, build_system, parse_number
 from .simulate import SimulationResult, Summary, simulate
+from .sweep import load_sweep
 
 __version__ = "0.1.0"
 
 __all__ = [
     "MODELS", "EnsembleResult", "Forcing", "Platform", "SimulationResult", "Sleigh", "Summary",
-    "System", "build_system", "parse_number", "run_ensemble", "simulate", "__version__",
+    "System", "build_system", "load_sweep", "parse_number", "run_ensemble", "simulate",
+    "__version__",
 ]

@@ -55,9 +55,9 @@ def register(sub) -> None:
 class PlainProgress:
     """A line on stderr every ``interval`` seconds (and at the end): for logs and pipes."""
 
-    def __init__(self, interval: float = 10.0, stream=sys.stderr) -> None:
+    def __init__(self, interval: float = 10.0, stream=None) -> None:
         self.interval = interval
-        self.stream = stream
+        self.stream = stream if stream is not None else sys.stderr  # the current one
 
     def start(self, total: int, done: int) -> None:
         self.total, self.done, self.done0 = total, done, done
