@@ -79,10 +79,15 @@ def test_momentum_conserved_when_springs_removed(n):
     rng = np.random.default_rng(30 + n)
     for _ in range(2):
         sys = random_system(rng, n, K=0.0)
-        s = simulate(sys, 100.0, average_periods=5, sample_interval=None).summary
-        assert s.status == "ok"
-        assert s.residuals["momentum"] < 1e-9
-        assert s.residuals["power"] < 1e-7
+        tight = simulate(sys, 100.0, average_periods=5, rtol=1e-10, atol=1e-12,
+                         sample_interval=None).summary
+        assert tight.status == "ok"
+        assert tight.residuals["momentum"] < 1e-9
+        assert tight.residuals["power"] < 1e-7
+        # the residual is integration error, not model error: it falls with the tolerance
+        loose = simulate(sys, 100.0, average_periods=5, rtol=1e-7, atol=1e-7,
+                         sample_interval=None).summary
+        assert loose.residuals["momentum"] > 10 * tight.residuals["momentum"]
 
 
 @pytest.mark.parametrize("model", ["as-printed", "as-printed-signfix"])
