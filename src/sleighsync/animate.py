@@ -354,14 +354,14 @@ class FrameRenderer:
         self._grid_xy = (np.array(gx), np.array(gy))
         (self._grid,) = ax.plot(*self._grid_xy, color="#cfc8b6", lw=0.8)
         anim(self._grid, 1.1)
-        self._springs = [anim(ax.plot([], [], color=SPRING_COLOR, lw=1.3,
-                                      solid_joinstyle="miter")[0], 1.2) for _ in range(4)]
+        # the four springs are one polyline with NaN breaks: one artist to draw per frame
+        (self._springs,) = ax.plot([], [], color=SPRING_COLOR, lw=1.3, solid_joinstyle="miter")
+        anim(self._springs, 1.2)
         wx, wy = self._walls()
         (walls,) = ax.plot(wx, wy, color=WALL_COLOR, lw=1.2, solid_capstyle="butt")
         anim(walls, 1.3)
 
-        self._trails, self._outlines, self._blades, self._pmarks = [], [], [], []
-        self._cmarks, self._shafts, self._heads = [], [], []
+        self._trails, self._outlines, self._blades, self._shafts, self._heads = [], [], [], [], []
         for i in range(self.n):
             col = sleigh_color(i + 1)
             rgb = to_rgb(col)
@@ -370,16 +370,18 @@ class FrameRenderer:
             self._outlines.append(anim(ax.add_patch(Polygon(
                 np.zeros((3, 2)), closed=True, facecolor=(*rgb, 0.10), edgecolor=col,
                 lw=1.6 * fs / 10, joinstyle="round")), 3))
+            # blade with the square at P (its middle point), shaft with the disc at C (its
+            # first point): a line and its markers are one artist
             self._blades.append(anim(ax.plot([], [], color=col, lw=3.2 * fs / 10,
-                                             solid_capstyle="butt")[0], 4))
+                                             solid_capstyle="butt", marker="s",
+                                             markevery=[1], ms=6.0 * fs / 10, mfc=col, mec=col,
+                                             mew=0.5)[0], 5))
             self._shafts.append(anim(ax.plot([], [], color=col, lw=1.8 * fs / 10,
-                                             solid_capstyle="butt")[0], 4))
+                                             solid_capstyle="butt", marker="o", markevery=[0],
+                                             ms=8.0 * fs / 10, mfc=col, mec="white",
+                                             mew=1.0)[0], 5.1))
             self._heads.append(anim(ax.add_patch(Polygon(
-                np.zeros((3, 2)), closed=True, facecolor=col, edgecolor=col, lw=0.5)), 4.1))
-            self._pmarks.append(anim(ax.plot([], [], ls="none", marker="s", ms=6.0 * fs / 10,
-                                             mfc=col, mec=col, mew=0.5)[0], 5))
-            self._cmarks.append(anim(ax.plot([], [], ls="none", marker="o", ms=8.0 * fs / 10,
-                                             mfc=col, mec="white", mew=1.0)[0], 5.1))
+                np.zeros((3, 2)), closed=True, facecolor=col, edgecolor=col, lw=0.5)), 4))
         self._trail_rgb = [np.array(to_rgb(sleigh_color(i + 1))) for i in range(self.n)]
         dt = float(np.median(np.diff(self._track.t)))
         self._trail_samples = int(self.trail / dt) + 1
@@ -509,14 +511,19 @@ class FrameRenderer:
         width = 0.035 * L
         anchors = (((-Wl, 0.0), (gx - L, gy)), ((Wl, 0.0), (gx + L, gy)),
                    ((0.0, -Wl), (gx, gy - L)), ((0.0, Wl), (gx, gy + L)))
-        for line, (a, b) in zip(self._springs, anchors):
-            line.set_data(*self._zigzag(np.array(a), np.array(b), width))
+        sx: list[np.ndarray] = []
+        sy: list[np.ndarray] = []
+        for a, b in anchors:
+            zx, zy = self._zigzag(np.array(a), np.array(b), width)
+            sx += [zx, [np.nan]]
+            sy += [zy, [np.nan]]
+        self._springs.set_data(np.concatenate(sx), np.concatenate(sy))
 
         tr = self._track
         j1 = int(np.searchsorted(tr.t, t, side="right"))
         j0 = int(np.searchsorted(tr.t, t - self.trail, side="left")) if self.trail > 0 else j1
-        # at most ~64 trail segments per sleigh, on samples fixed in time (no flicker)
-        step = max(1, self._trail_samples // 64)
+        # at most 40 trail segments per sleigh, on samples fixed in time (no flicker)
+        step = max(1, -(-self._trail_samples // 40))
         j0 = -(-j0 // step) * step
         for i in range(self.n):
             cx, cy = float(f["px"][k, i]), float(f["py"][k, i])
@@ -533,10 +540,8 @@ class FrameRenderer:
                              (-0.5 * b, -0.33 * ell), (0.0, -0.36 * ell),
                              (0.42 * ell, -0.30 * ell)])
             self._outlines[i].set_xy(c + body[:, :1] * e1 + body[:, 1:] * e2)
-            blade = np.stack([p - 0.22 * ell * e1, p + 0.22 * ell * e1])
+            blade = np.stack([p - 0.22 * ell * e1, p, p + 0.22 * ell * e1])
             self._blades[i].set_data(blade[:, 0], blade[:, 1])
-            self._pmarks[i].set_data([p[0]], [p[1]])
-            self._cmarks[i].set_data([cx], [cy])
             tip = c + ARROW_LENGTH * ell * e1
             base = tip - 0.32 * ell * e1
             self._shafts[i].set_data([cx, base[0]], [cy, base[1]])
@@ -569,7 +574,7 @@ class FrameRenderer:
         self._update(k)
         for a in self._animated:
             self.fig.draw_artist(a)
-        return bytes(self.canvas.buffer_rgba())
+        return np.asarray(self.canvas.buffer_rgba()).tobytes()
 
     def render(self, k: int) -> np.ndarray:
         """Frame ``k`` as a ``(height, width, 3)`` uint8 array."""
@@ -837,7 +842,7 @@ class _HtmlWriter(_ThreadedWriter):
 
     def _consume(self, frame: Image.Image) -> None:
         bio = io.BytesIO()
-        _quantize(frame, self._pal).save(bio, format="PNG", compress_level=6)
+        _quantize(frame, self._pal).save(bio, format="PNG", compress_level=3)  # 2x faster than 6, +15 % size
         self._fh.write('"' + base64.b64encode(bio.getvalue()).decode("ascii") + '",\n')
 
     def _finish(self) -> None:
