@@ -153,7 +153,8 @@ def simulate(
     average_periods
         Averages over the last this-many whole forcing periods (default 30).
     rtol, atol, method, max_steps
-        Integrator options; the defaults give ubar to about 1e-10 in 1000 s runs
+        Integrator options; the defaults (DOP853, rtol = atol = 1e-8) give ubar to 3e-10 or
+        better in the paper's 1000 s runs
         (``docs/performance.md``).
     sample_interval
         Interval of the sampled trajectory [s] (dense output; it never changes the steps).
