@@ -1,0 +1,37 @@
+"""``sleighsync reproduce``: Figures 3-7, their data and the claims report, per equation set."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..reproduce import FULL, PAPER_MODELS, QUICK, reproduce
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "reproduce", help="reproduce the paper's Figures 3-7 and check its claims",
+        description="Compute the data behind the paper's Figures 3-7 for one or all equation "
+                    "sets, write the figures (PNG, PDF), the data (DIR/data: Parquet, netCDF) "
+                    "and report.md / report.html with a verdict per claim computed from the "
+                    "data. Example: sleighsync reproduce --out results --model all",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--model", choices=(*PAPER_MODELS, "all"), default="all",
+                   help="equation set (default: all three)")
+    p.add_argument("--quick", action="store_true",
+                   help="coarse smoke run: 15 degree grid, 4 initial conditions, 300 s runs")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    models = PAPER_MODELS if args.model == "all" else (args.model,)
+    res = reproduce(args.out, models, config=QUICK if args.quick else FULL, quiet=args.quiet)
+    if not args.quiet:
+        width = max(len(k) for k in res["verdicts"])
+        print(f"{'claim':<{width}}  " + "  ".join(f"{m:<18}" for m in models))
+        for key, row in res["verdicts"].items():
+            print(f"{key:<{width}}  " + "  ".join(f"{row[m]:<18}" for m in models))
+        print(f"report: {args.out}/report.md, {args.out}/report.html "
+              f"({res['wall_time']:.1f} s)")
+    return 0

@@ -1,0 +1,572 @@
+"""The paper's claims, evaluated from data, as Markdown and self-contained HTML.
+
+Each claim is data: a short statement, the quantity measured, the interpretation/tolerance, and
+a function of one equation set's :class:`~sleighsync.reproduce.ModelData` returning the measured
+values and a list of named checks. The verdict follows from the checks alone: **holds** when
+every check passes, **does not hold** when none does, **partly** otherwise. The same functions
+run on every equation set; nothing is written in by hand.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from . import analysis as A
+
+# Tolerances. The ensembles integrate to rtol = atol = 1e-8 (DOP853), which gives period averages
+# to ~3e-10 (docs/performance.md); the runs also carry a residual transient. "Equal" is taken as
+# 1e-6: more than 1000x the integration error, yet more than 1000x below the effects the paper
+# describes (speed differences of ~1e-3 m/s, heading differences of order 1 rad).
+TOL_ANGLE = 1e-6  # rad
+TOL_SPEED = 1e-6  # m/s
+TOL_CYCLE = 1e-5  # max-norm distance of two (u [m/s], omega [rad/s]) cycles
+NEGLIGIBLE = 1e-3  # platform amplitude "negligible": below this fraction of the largest one
+SLOW_RATIO = 0.1  # "slow sleigh": displacement below this fraction of the fast one's
+EPS_PAPER = 0.045  # the paper's bound on epsilon (Fig. 5a)
+STEP_WINDOW = math.radians(10.0)  # "a step at pi/2": the largest jump lies within 10 degrees
+
+HOLDS, PARTLY, FAILS = "holds", "partly", "does not hold"
+SCORE = {HOLDS: 1.0, PARTLY: 0.5, FAILS: 0.0}
+
+
+@dataclass
+class Measurement:
+    """Measured values (label -> text) and named checks (label -> passed)."""
+
+    values: dict[str, str]
+    checks: dict[str, bool]
+
+    @property
+    def verdict(self) -> str:
+        return verdict_of(self.checks)
+
+
+def verdict_of(checks: dict[str, bool]) -> str:
+    """holds if every check passes, does not hold if none does, partly otherwise."""
+    n = sum(bool(v) for v in checks.values())
+    if checks and n == len(checks):
+        return HOLDS
+    return FAILS if n == 0 else PARTLY
+
+
+@dataclass(frozen=True)
+class Claim:
+    key: str
+    claim: str
+    quantity: str
+    interpretation: str
+    evaluate: Callable[..., Measurement]
+
+
+# ------------------------------------------------------------------------------------------------
+# helpers on one set's data
+def _rows(sweep: pd.DataFrame, dphi: float) -> pd.DataFrame:
+    r = sweep[np.isclose(sweep["dphi"], dphi, atol=1e-12, rtol=0)]
+    if r.empty:
+        raise ValueError(f"the sweep has no rows at dphi = {dphi:g}")
+    return r
+
+
+def _traj(data, dphi: float):
+    return data.traj.sel(dphi=dphi, method="nearest")
+
+
+def _fmt(x: float, digits: int = 3) -> str:
+    return f"{x:.{digits}g}" if math.isfinite(x) else "nan"
+
+
+def _ok(r: pd.DataFrame) -> bool:
+    return bool((r["status"] == "ok").all())
+
+
+def _dev_from_pi(hd: np.ndarray) -> float:
+    return float(np.max(math.pi - np.abs(A.wrap_angle(hd))))
+
+
+def _np(data) -> int:
+    return int(data.traj.attrs.get("average_periods", 2))
+
+
+def _cycle(data, dphi: float, shift_fraction: float) -> float:
+    ds = _traj(data, dphi)
+    return A.cycle_distance(ds, data.period, shift_fraction * data.period,
+                            n_periods=min(2, _np(data)))
+
+
+def _best(data, dphi: float) -> tuple[float, float]:
+    return A.best_cycle_shift(_traj(data, dphi), data.period, n_periods=min(2, _np(data)))
+
+
+# ------------------------------------------------------------------------------------------------
+# the claims
+def claim_dphi0(data) -> Measurement:
+    r = _rows(data.sweep, 0.0)
+    hd = r["heading_difference"].to_numpy(float)
+    du = float(np.max(np.abs(r["ubar_1"] - r["ubar_2"])))
+    d0 = _cycle(data, 0.0, 0.0)
+    dev = _dev_from_pi(hd)
+    return Measurement(
+        {"max pi - |wrap(thetabar_2 - thetabar_1)|": f"{_fmt(dev)} rad",
+         "max |ubar_1 - ubar_2|": f"{_fmt(du)} m/s",
+         "in-phase cycle distance max|(u,w)_1(t) - (u,w)_2(t)|": _fmt(d0),
+         "ubar_1": f"{_fmt(float(r['ubar_1'].median()), 4)} m/s"},
+        {"headings pi apart": _ok(r) and dev <= TOL_ANGLE,
+         "equal speeds": du <= TOL_SPEED,
+         "identical in-phase limit cycles": d0 <= TOL_CYCLE})
+
+
+def _slow_fast(data, dphi: float) -> tuple[float, float, int]:
+    ds = _traj(data, dphi)
+    t1 = float(ds["time"][-1])
+    t0 = t1 - _np(data) * data.period
+    d = [A.displacement(ds, s, t0, t1) for s in (1, 2)]
+    slow = int(np.argmin(d))
+    return d[slow], d[1 - slow], slow + 1
+
+
+def claim_quarters(data) -> Measurement:
+    vals, checks = {}, {}
+    speeds, cycles, slow_ok, bounded = True, True, True, True
+    for dphi, lab in ((0.5 * math.pi, "pi/2"), (1.5 * math.pi, "3pi/2")):
+        r = _rows(data.sweep, dphi)
+        du = float(np.min(np.abs(r["ubar_1"] - r["ubar_2"])))
+        dist, _ = _best(data, dphi)
+        ds_, df_, who = _slow_fast(data, dphi)
+        win = _np(data) * data.period
+        vals[f"{lab}: min |ubar_1 - ubar_2|"] = f"{_fmt(du)} m/s"
+        vals[f"{lab}: ubar (draw 0)"] = (f"{_fmt(float(r['ubar_1'].iloc[0]))}, "
+                                          f"{_fmt(float(r['ubar_2'].iloc[0]))} m/s")
+        vals[f"{lab}: cycle distance (best shift)"] = _fmt(dist)
+        vals[f"{lab}: displacement over window, slow (sleigh {who}) / fast"] = (
+            f"{_fmt(ds_)} m / {_fmt(df_)} m")
+        vals[f"{lab}: slow sleigh drift |dr|/dt"] = f"{_fmt(ds_ / win)} m/s"
+        speeds &= _ok(r) and du > TOL_SPEED
+        cycles &= dist > TOL_CYCLE
+        slow_ok &= ds_ < SLOW_RATIO * df_
+        bounded &= ds_ / win <= TOL_SPEED
+    checks = {"speeds differ": speeds, "limit cycles differ": cycles,
+              "one sleigh much slower": slow_ok,
+              "slow sleigh bounded to numerical accuracy": bounded}
+    return Measurement(vals, checks)
+
+
+def claim_quarter_headings(data) -> Measurement:
+    vals, ok = {}, True
+    for dphi, lab in ((0.5 * math.pi, "pi/2"), (1.5 * math.pi, "3pi/2")):
+        r = _rows(data.sweep, dphi)
+        hd = np.abs(A.wrap_angle(r["heading_difference"].to_numpy(float)))
+        vals[f"{lab}: |wrap(thetabar_2 - thetabar_1)| min..max"] = (
+            f"{_fmt(float(hd.min()))}..{_fmt(float(hd.max()))} rad")
+        ok &= _ok(r) and float(hd.max()) <= TOL_ANGLE
+    return Measurement(vals, {"equal mean headings at pi/2 and 3pi/2": ok})
+
+
+def claim_dphi_pi(data) -> Measurement:
+    r = _rows(data.sweep, math.pi)
+    hd = float(np.max(np.abs(A.wrap_angle(r["heading_difference"].to_numpy(float)))))
+    du = float(np.max(np.abs(r["ubar_1"] - r["ubar_2"])))
+    dh = _cycle(data, math.pi, 0.5)
+    dist, shift = _best(data, math.pi)
+    return Measurement(
+        {"max |wrap(thetabar_2 - thetabar_1)|": f"{_fmt(hd)} rad",
+         "max |ubar_1 - ubar_2|": f"{_fmt(du)} m/s",
+         "anti-phase cycle distance max|(u,w)_1(t) - (u,w)_2(t + T/2)|": _fmt(dh),
+         "best shift": f"{shift:.3f} T ({_fmt(dist)})",
+         "ubar_1": f"{_fmt(float(r['ubar_1'].median()), 4)} m/s"},
+        {"equal mean headings": _ok(r) and hd <= TOL_ANGLE,
+         "equal speeds": du <= TOL_SPEED,
+         "identical limit cycles in anti-phase": dh <= TOL_CYCLE})
+
+
+def _stats(data) -> pd.DataFrame:
+    return A.sweep_statistics(data.sweep, TOL_ANGLE)
+
+
+def claim_fig5a(data) -> Measurement:
+    st = _stats(data)
+    d = st["dphi"].to_numpy(float)
+    lk = st["locked"].to_numpy(bool)
+    lo_band = d <= 0.5 * math.pi - EPS_PAPER
+    hi_band = d >= 1.5 * math.pi + EPS_PAPER
+    up, lo = A.lock_boundaries(st)
+    e1 = 0.5 * math.pi - up
+    e2 = lo - 1.5 * math.pi
+    grid = float(np.min(np.diff(d))) if d.size > 1 else math.nan
+    locked_at = ", ".join(f"{math.degrees(x):.0f}" for x in d[lk])
+    vals = {"locked band around 0 ends at": f"{_fmt(up, 4)} rad (eps = pi/2 - that = "
+                                            f"{_fmt(e1, 3)})",
+            "locked band before 2pi starts at": f"{_fmt(lo, 4)} rad (eps = that - 3pi/2 = "
+                                                f"{_fmt(e2, 3)})",
+            "grid step": f"{_fmt(grid, 3)} rad",
+            "locked grid points (deg)": locked_at if len(locked_at) < 400 else
+            f"{int(lk.sum())} of {lk.size}",
+            "heading difference in the band": f"{_fmt(float(st['hd_mean'].iloc[0]), 4)} rad"}
+    checks = {"locked on [0, pi/2 - 0.045] and [3pi/2 + 0.045, 2pi)":
+              bool(lk[lo_band].all() and lk[hi_band].all()),
+              "lock lost within 0.045 of pi/2 and 3pi/2":
+              bool(math.isfinite(e1) and -grid < e1 < EPS_PAPER + grid
+                   and -grid < e2 < EPS_PAPER + grid)}
+    return Measurement(vals, checks)
+
+
+def claim_fig5b(data) -> Measurement:
+    st = _stats(data)
+    d = st["dphi"].to_numpy(float)
+    du = st["du_median"].to_numpy(float)
+    z0 = float(np.max(np.abs(_rows(data.sweep, 0.0).eval("ubar_1 - ubar_2"))))
+    zpi = float(np.max(np.abs(_rows(data.sweep, math.pi).eval("ubar_1 - ubar_2"))))
+    first = (d > 0) & (d < 0.5 * math.pi - STEP_WINDOW)
+    second = (d > 0.5 * math.pi + STEP_WINDOW) & (d < math.pi)
+    f1 = A.monotone_fraction(d[first], du[first], -1)
+    f2 = A.monotone_fraction(d[second], du[second], -1)
+    half = d <= math.pi + 1e-12
+    steps = np.diff(du[half])
+    mid = 0.5 * (d[half][1:] + d[half][:-1])
+    k = int(np.argmax(steps)) if steps.size else 0
+    jump = float(steps[k]) if steps.size else math.nan
+    typical = float(np.median(np.abs(steps))) if steps.size else math.nan
+    where = float(mid[k]) if steps.size else math.nan
+    vals = {"max |ubar_1 - ubar_2| at 0 / at pi": f"{_fmt(z0)} / {_fmt(zpi)} m/s",
+            "fraction of decreasing steps on (0, pi/2) / (pi/2, pi)":
+            f"{_fmt(f1, 2)} / {_fmt(f2, 2)}",
+            "largest upward jump on [0, pi]": f"{_fmt(jump)} m/s at {_fmt(where, 3)} rad "
+                                             f"(median |step| {_fmt(typical)})",
+            "ubar_1 - ubar_2 range": f"{_fmt(float(np.nanmin(du)))}..{_fmt(float(np.nanmax(du)))}"
+                                     " m/s"}
+    checks = {"zero at 0": z0 <= TOL_SPEED, "zero at pi": zpi <= TOL_SPEED,
+              "decreasing on (0, pi/2)": f1 >= 0.9, "decreasing on (pi/2, pi)": f2 >= 0.9,
+              "step increase at pi/2": bool(steps.size and jump > 5 * typical and jump > 0
+                                            and abs(where - 0.5 * math.pi) <= STEP_WINDOW)}
+    return Measurement(vals, checks)
+
+
+def claim_fig6(data) -> Measurement:
+    r = _rows(data.sweep, math.pi)
+    off = np.abs(A.mean_heading_offset(r))
+    return Measurement(
+        {"max |(thetabar_1 + thetabar_2)/2 - (theta1(0) + theta2(0))/2| (mod pi)":
+         f"{_fmt(float(off.max()))} rad",
+         "initial conditions": str(len(r))},
+        {"mean heading = mean initial heading for every draw":
+         _ok(r) and float(off.max()) <= TOL_ANGLE})
+
+
+def claim_fig7(data) -> Measurement:
+    amp = {q: float(_rows(data.sweep, q)["platform_amplitude"].median()) for q in
+           (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)}
+    a0, a1, a2, a3 = amp.values()
+    big = max(amp.values())
+    return Measurement(
+        {"median max|(X, Y)| at 0, pi/2, pi, 3pi/2":
+         ", ".join(_fmt(a) for a in amp.values()) + " m"},
+        {"negligible at 0": a0 <= NEGLIGIBLE * big,
+         "larger at pi/2 and 3pi/2 than at 0": min(a1, a3) > a0,
+         "smaller at pi than at pi/2 and 3pi/2": a2 < min(a1, a3)})
+
+
+def _fingerprint(tab: pd.DataFrame) -> dict[str, bool]:
+    """The qualitative results at the four quarters, from one beta's rows."""
+    def r(q):
+        return _rows(tab, q)
+    hd0 = r(0.0)["heading_difference"].to_numpy(float)
+    hdp = r(math.pi)["heading_difference"].to_numpy(float)
+    amp = [float(r(q)["platform_amplitude"].median()) for q in
+           (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)]
+    duq = min(float(np.min(np.abs(r(q).eval("ubar_1 - ubar_2"))))
+              for q in (0.5 * math.pi, 1.5 * math.pi))
+    return {
+        "headings pi apart at 0": _dev_from_pi(hd0) <= TOL_ANGLE,
+        "equal speeds at 0": float(np.max(np.abs(r(0.0).eval("ubar_1 - ubar_2")))) <= TOL_SPEED,
+        "equal headings at pi": float(np.max(np.abs(A.wrap_angle(hdp)))) <= TOL_ANGLE,
+        "equal speeds at pi":
+        float(np.max(np.abs(r(math.pi).eval("ubar_1 - ubar_2")))) <= TOL_SPEED,
+        "mean heading kept at pi": float(np.max(np.abs(A.mean_heading_offset(r(math.pi)))))
+        <= TOL_ANGLE,
+        "speeds differ at pi/2, 3pi/2": duq > TOL_SPEED,
+        "amplitude negligible at 0": amp[0] <= NEGLIGIBLE * max(amp),
+        "amplitude smaller at pi than at pi/2, 3pi/2": amp[2] < min(amp[1], amp[3]),
+    }
+
+
+def claim_beta(data) -> Measurement:
+    ref = _fingerprint(data.sweep)
+    vals, checks = {}, {}
+    for b, g in data.beta.groupby("beta", sort=True):
+        fp = _fingerprint(g)
+        diff = [k for k in ref if fp[k] != ref[k]]
+        vals[f"beta = {b:g}"] = "same as beta = 1" if not diff else "differs: " + "; ".join(
+            f"{k} ({'yes' if fp[k] else 'no'})" for k in diff)
+        checks[f"beta = {b:g} as at beta = 1"] = not diff
+    vals["features compared"] = "; ".join(ref)
+    return Measurement(vals, checks)
+
+
+def claim_figure8(data) -> Measurement:
+    vals, checks = {}, {}
+    for q, lab in ((0.0, "0"), (0.5 * math.pi, "pi/2"), (math.pi, "pi"),
+                   (1.5 * math.pi, "3pi/2")):
+        ds = _traj(data, q)
+        res = [A.cycle_shape(ds, data.period, s) for s in (1, 2)]
+        vals[f"dphi = {lab}: crossings (sleigh 1, 2)"] = ", ".join(str(x.crossings) for x in res)
+        checks[f"figure-8 at dphi = {lab}"] = all(x.is_figure_eight for x in res)
+    return Measurement(vals, checks)
+
+
+CLAIMS: tuple[Claim, ...] = (
+    Claim("dphi0", "dphi = 0: identical, in-phase limit cycles; mean headings pi apart",
+          "wrap(thetabar_2 - thetabar_1), ubar_1 - ubar_2 (all draws); max|(u,w)_1 - (u,w)_2| "
+          "over the last 2 periods (trajectory)",
+          f"pi apart / equal within {TOL_ANGLE:g} rad, {TOL_SPEED:g} m/s, cycles within "
+          f"{TOL_CYCLE:g}", claim_dphi0),
+    Claim("quarters", "dphi = pi/2, 3pi/2: speeds and limit cycles differ; one sleigh is slow "
+          "and its motion bounded",
+          "ubar_1 - ubar_2 (all draws); smallest cycle distance over all time shifts; "
+          "displacement of each sleigh over the averaging window (trajectory)",
+          f"differ: > {TOL_SPEED:g} m/s and > {TOL_CYCLE:g}; slow: displacement < "
+          f"{SLOW_RATIO:g} x the fast one's; bounded to numerical accuracy: drift <= "
+          f"{TOL_SPEED:g} m/s", claim_quarters),
+    Claim("quarter-headings", "dphi = pi/2, 3pi/2: the mean headings converge (are equal)",
+          "|wrap(thetabar_2 - thetabar_1)| over all draws",
+          f"equal within {TOL_ANGLE:g} rad for every draw", claim_quarter_headings),
+    Claim("dphi-pi", "dphi = pi: identical limit cycles in anti-phase; equal ubar; equal "
+          "thetabar", "as for dphi = 0, cycle distance with a half-period shift",
+          f"equal within {TOL_ANGLE:g} rad, {TOL_SPEED:g} m/s; cycles within {TOL_CYCLE:g}",
+          claim_dphi_pi),
+    Claim("fig5a", "Fig. 5a: headings synchronized on [0, pi/2 - eps] and [3pi/2 + eps, 2pi], "
+          "eps < 0.045", "circular spread of wrap(thetabar_1 - thetabar_2) over the draws at "
+          "each grid dphi",
+          f"'synchronized' = locked: the heading difference is the same for every draw (spread "
+          f"<= {TOL_ANGLE:g} rad, every run ok), whatever its value; the lock must hold on both "
+          "intervals and be lost within 0.045 (+ one grid step) of pi/2 and 3pi/2",
+          claim_fig5a),
+    Claim("fig5b", "Fig. 5b: ubar_1 - ubar_2 is a half cosine: zero at 0 and pi, decreasing, "
+          "with a step increase at pi/2", "median over draws of ubar_1 - ubar_2 on the grid",
+          f"zero within {TOL_SPEED:g} m/s; decreasing = >= 90 % of grid steps down (10 degrees "
+          "either side of pi/2 excluded); step = the largest upward jump on [0, pi] is > 5x the "
+          "median |step| and within 10 degrees of pi/2", claim_fig5b),
+    Claim("fig6", "Fig. 6: at dphi = pi the mean heading converges to the mean of the initial "
+          "headings, for all 20 initial conditions",
+          "(thetabar_1 + thetabar_2)/2 - (theta1(0) + theta2(0))/2, wrapped modulo pi",
+          f"within {TOL_ANGLE:g} rad for every draw (the half-sum of two angles is only "
+          "defined modulo pi)", claim_fig6),
+    Claim("fig7", "Fig. 7: platform amplitude negligible at dphi = 0, larger at pi/2 and "
+          "3pi/2, smaller at pi", "median over draws of max|(X, Y)| over the averaging window",
+          f"negligible = below {NEGLIGIBLE:g} x the largest of the four", claim_fig7),
+    Claim("beta", "the results do not change for beta in [0.8, 2]",
+          "the qualitative results at the four quarter dphi (listed) for each beta",
+          "each feature (same tolerances as above) must be the same yes/no as at beta = 1",
+          claim_beta),
+    Claim("figure8", "the limit cycles are figure-8 shaped in (u, omega)",
+          "self-intersections of one period of (u_i, omega_i) and the orientation of its loops",
+          "figure-8 = exactly one self-crossing and two loops of opposite orientation, for "
+          "both sleighs", claim_figure8),
+)
+
+
+# ------------------------------------------------------------------------------------------------
+@dataclass
+class Report:
+    """Evaluated claims: ``results[claim key][model] = Measurement``."""
+
+    models: list[str]
+    results: dict[str, dict[str, Measurement]]
+    checks: dict[str, dict[str, str]] = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+    def verdict(self, key: str, model: str) -> str:
+        return self.results[key][model].verdict
+
+    def scores(self) -> dict[str, float]:
+        return {m: sum(SCORE[self.verdict(c.key, m)] for c in CLAIMS) for m in self.models}
+
+    def best_match(self) -> str:
+        """The equation set with the most claims holding (partly counts half)."""
+        s = self.scores()
+        return max(self.models, key=lambda m: (s[m], -self.models.index(m)))
+
+
+def evaluate(data) -> dict[str, Measurement]:
+    """Every claim on one set's data."""
+    return {c.key: c.evaluate(data) for c in CLAIMS}
+
+
+def _equation_checks(data) -> dict[str, str]:
+    s = data.sweep
+    traj = data.traj
+    res = max(A.periodicity_residual(traj.sel(dphi=q), data.period) for q in traj["dphi"].values)
+    return {"runs ok": f"{int((s['status'] == 'ok').sum())} / {len(s)}",
+            "max momentum residual (relative)": _fmt(float(s["res_momentum"].max())),
+            "max power residual (relative)": _fmt(float(s["res_power"].max())),
+            "max |z(t) - z(t - T)| at the end (periodicity)": _fmt(res)}
+
+
+def build(datas: dict, *, config=None, wall_time: float | None = None) -> Report:
+    """Evaluate every claim for every set in ``datas`` ({model: ModelData})."""
+    models = list(datas)
+    results = {c.key: {} for c in CLAIMS}
+    for m, d in datas.items():
+        for k, v in evaluate(d).items():
+            results[k][m] = v
+    info = {"config": getattr(config, "name", None), "wall_time": wall_time}
+    if config is not None:
+        info.update(n_dphi=config.n_dphi, n_draws=config.n_draws, t_end=config.t_end,
+                    betas=list(config.betas), seed=config.seed)
+    return Report(models, results, {m: _equation_checks(d) for m, d in datas.items()}, info)
+
+
+def verdict_table(rep: Report) -> dict[str, dict[str, str]]:
+    return {c.key: {m: rep.verdict(c.key, m) for m in rep.models} for c in CLAIMS}
+
+
+def summary_lines(rep: Report) -> list[str]:
+    s = rep.scores()
+    best = rep.best_match()
+    lines = [f"Score (holds = 1, partly = 1/2) over {len(CLAIMS)} claims: "
+             + ", ".join(f"{m} {s[m]:g}" for m in rep.models) + ".",
+             f"The paper's results are matched best by the **{best}** equations."]
+    if "consistent" in rep.models:
+        keep = [c.key for c in CLAIMS if rep.verdict(c.key, "consistent") == HOLDS]
+        part = [c.key for c in CLAIMS if rep.verdict(c.key, "consistent") == PARTLY]
+        lose = [c.key for c in CLAIMS if rep.verdict(c.key, "consistent") == FAILS]
+        lines.append("With the consistent equations: holds: " + (", ".join(keep) or "none")
+                     + "; partly: " + (", ".join(part) or "none") + "; does not hold: "
+                     + (", ".join(lose) or "none") + ".")
+    return lines
+
+
+def _md_cell(s: str) -> str:
+    return s.replace("|", "\\|").replace("\n", " ")
+
+
+def to_markdown(rep: Report, images: dict[str, dict[str, str]] | None = None,
+                base: str = ".") -> str:
+    """The report as Markdown (figures linked relative to ``base``)."""
+    out = ["# sleighsync: the paper's claims, checked", ""]
+    i = rep.info
+    if i.get("config"):
+        out.append(f"Run: {i['config']} ({i.get('n_dphi')} dphi x {i.get('n_draws')} initial "
+                   f"conditions, t_end = {i.get('t_end'):g} s, beta check at "
+                   f"{', '.join(f'{b:g}' for b in i.get('betas', []))}, seed {i.get('seed')})"
+                   + (f", computed in {i['wall_time']:.0f} s." if i.get("wall_time") else "."))
+        out.append("")
+    out += ["## Summary", ""] + [f"- {x}" for x in summary_lines(rep)] + [""]
+    out += ["## Verdicts", "", "| claim | " + " | ".join(rep.models) + " |",
+            "|---|" + "---|" * len(rep.models)]
+    for c in CLAIMS:
+        out.append(f"| {_md_cell(c.claim)} | "
+                   + " | ".join(rep.verdict(c.key, m) for m in rep.models) + " |")
+    out += ["", "## Claims in detail", ""]
+    for c in CLAIMS:
+        out += [f"### {c.key}: {c.claim}", "", f"- Quantity: {c.quantity}",
+                f"- Interpretation and tolerance: {c.interpretation}", "",
+                "| equation set | measured | checks | verdict |", "|---|---|---|---|"]
+        for m in rep.models:
+            ms = rep.results[c.key][m]
+            vals = "<br>".join(f"{_md_cell(k)}: {_md_cell(v)}" for k, v in ms.values.items())
+            chk = "<br>".join(f"{'yes' if v else 'no'}: {_md_cell(k)}"
+                              for k, v in ms.checks.items())
+            out.append(f"| {m} | {vals} | {chk} | **{ms.verdict}** |")
+        out.append("")
+    out += ["## Checks of the equation sets", "", "| equation set | " +
+            " | ".join(next(iter(rep.checks.values()), {}).keys()) + " |",
+            "|---|" + "---|" * len(next(iter(rep.checks.values()), {}))]
+    for m, d in rep.checks.items():
+        out.append(f"| {m} | " + " | ".join(d.values()) + " |")
+    out.append("")
+    if images:
+        out += ["## Figures", ""]
+        for m, figs in images.items():
+            for name, path in figs.items():
+                rel = os.path.relpath(path, base)
+                out.append(f"![{name} ({m})]({rel})")
+            out.append("")
+    return "\n".join(out)
+
+
+def to_html(rep: Report, images: dict[str, dict[str, str]] | None = None,
+            clips: dict[str, str] | None = None) -> str:
+    """Self-contained HTML: the Markdown content as tables, PNGs embedded as base64."""
+    esc = html.escape
+    h = [("<!doctype html><html><head><meta charset='utf-8'><title>sleighsync claims report"
+         "</title><style>body{font-family:sans-serif;max-width:1200px;margin:auto;padding:1em}"
+         "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:4px "
+         "6px;vertical-align:top;font-size:90%}.holds{background:#d9f2d9}.partly{background:"
+         "#fff3c4}.does{background:#f7d4d4}img{max-width:100%}</style></head><body>"),
+         "<h1>sleighsync: the paper's claims, checked</h1>", "<h2>Summary</h2><ul>"]
+    h += [f"<li>{esc(x).replace('**', '')}</li>" for x in summary_lines(rep)] + ["</ul>"]
+
+    def cls(v: str) -> str:
+        return v.split()[0]
+
+    h.append("<h2>Verdicts</h2><table><tr><th>claim</th>"
+             + "".join(f"<th>{esc(m)}</th>" for m in rep.models) + "</tr>")
+    for c in CLAIMS:
+        h.append(f"<tr><td>{esc(c.claim)}</td>" + "".join(
+            f"<td class='{cls(rep.verdict(c.key, m))}'>{rep.verdict(c.key, m)}</td>"
+            for m in rep.models) + "</tr>")
+    h.append("</table><h2>Claims in detail</h2>")
+    for c in CLAIMS:
+        h.append(f"<h3>{esc(c.key)}: {esc(c.claim)}</h3><p>Quantity: {esc(c.quantity)}<br>"
+                 f"Interpretation and tolerance: {esc(c.interpretation)}</p><table><tr>"
+                 "<th>equation set</th><th>measured</th><th>checks</th><th>verdict</th></tr>")
+        for m in rep.models:
+            ms = rep.results[c.key][m]
+            vals = "<br>".join(f"{esc(k)}: {esc(v)}" for k, v in ms.values.items())
+            chk = "<br>".join(f"{'yes' if v else 'no'}: {esc(k)}" for k, v in ms.checks.items())
+            h.append(f"<tr><td>{esc(m)}</td><td>{vals}</td><td>{chk}</td>"
+                     f"<td class='{cls(ms.verdict)}'><b>{ms.verdict}</b></td></tr>")
+        h.append("</table>")
+    h.append("<h2>Checks of the equation sets</h2><table>")
+    for j, (m, d) in enumerate(rep.checks.items()):
+        if j == 0:
+            h.append("<tr><th>equation set</th>" + "".join(f"<th>{esc(k)}</th>" for k in d)
+                     + "</tr>")
+        h.append(f"<tr><td>{esc(m)}</td>" + "".join(f"<td>{esc(v)}</td>" for v in d.values())
+                 + "</tr>")
+    h.append("</table>")
+    if clips:
+        h.append("<h2>Animations</h2>")
+        for label, path in clips.items():
+            with open(path, "rb") as fh:
+                b64 = base64.b64encode(fh.read()).decode()
+            h.append(f"<figure><img src='data:image/gif;base64,{b64}' alt='{esc(label)}'>"
+                     f"<figcaption>{esc(label)}</figcaption></figure>")
+    if images:
+        h.append("<h2>Figures</h2>")
+        for m, figs in images.items():
+            for name, path in figs.items():
+                with open(path, "rb") as fh:
+                    b64 = base64.b64encode(fh.read()).decode()
+                h.append(f"<figure><img src='data:image/png;base64,{b64}' alt='{name}'>"
+                         f"<figcaption>{esc(name)} ({esc(m)})</figcaption></figure>")
+    h.append("</body></html>")
+    return "\n".join(h)
+
+
+def write(rep: Report, out: str, images: dict[str, dict[str, str]] | None = None,
+          clips: dict[str, str] | None = None) -> list[str]:
+    """Write ``out/report.md`` and ``out/report.html``; returns their paths."""
+    from .commands._common import write_atomic
+
+    md = os.path.join(out, "report.md")
+    ht = os.path.join(out, "report.html")
+    text_md = to_markdown(rep, images, base=out)
+    text_ht = to_html(rep, images, clips)
+
+    def put(text: str):
+        def w(p: str) -> None:
+            with open(p, "w", encoding="utf-8") as fh:
+                fh.write(text)
+        return w
+
+    write_atomic(md, put(text_md))
+    write_atomic(ht, put(text_ht))
+    return [md, ht]

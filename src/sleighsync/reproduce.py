@@ -1,0 +1,284 @@
+"""Reproduce the paper: compute the data behind Figures 3-7 for each equation set, save it,
+draw the figures and write the claims report.
+
+Data flow: :func:`compute` (ensembles + trajectories) -> :func:`save_data` (``DIR/data``:
+Parquet tables, netCDF trajectories) -> :mod:`sleighsync.figures` -> :mod:`sleighsync.report`.
+:func:`load_data` reads ``DIR/data`` back, so figures and the report can be redone without
+integrating anything.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from .ensemble import run_ensemble
+from .params import build_system
+from .simulate import trajectory_dataset
+
+PAPER_MODELS = ("consistent", "as-printed", "as-printed-signfix")
+QUARTERS = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)
+FIGURES = ("fig3", "fig4", "fig5", "fig6", "fig7")
+
+
+@dataclass(frozen=True)
+class Config:
+    """What to compute. :data:`FULL` is the paper's setup; :data:`QUICK` a coarse smoke run."""
+
+    n_dphi: int = 360  # grid points on [0, 2 pi): 360 is 1 degree
+    n_draws: int = 20  # random initial heading pairs
+    t_end: float = 1000.0
+    betas: tuple[float, ...] = (0.8, 1.2, 1.6, 2.0)
+    n_beta_draws: int = 5
+    traj_t_end: float = 1000.0
+    samples_per_period: int = 128  # even: half-period shifts are whole samples
+    average_periods: int = 30
+    seed: int = 2021
+    name: str = "full"
+
+    def grid(self) -> np.ndarray:
+        """Delta phi grid on [0, 2 pi); multiples of pi/2 exact when n_dphi is divisible by 4."""
+        k = np.arange(self.n_dphi)
+        g = 2.0 * math.pi * k / self.n_dphi
+        for q, v in enumerate(QUARTERS):
+            g[4 * k == q * self.n_dphi] = v
+        return g
+
+
+FULL = Config()
+QUICK = Config(n_dphi=24, n_draws=4, t_end=300.0, betas=(0.8, 2.0), n_beta_draws=2,
+               traj_t_end=300.0, samples_per_period=64, average_periods=10, name="quick")
+
+
+@dataclass
+class ModelData:
+    """Everything computed for one equation set.
+
+    ``sweep``: one row per (dphi, draw), the ensemble table plus ``dphi``, ``draw``,
+    ``theta0_1``, ``theta0_2``. ``beta``: the same for the beta check (plus ``beta``).
+    ``traj``: sampled trajectories with a ``dphi`` dimension (the four quarters), attributes
+    ``period``, ``average_periods``, ``t_end``.
+    """
+
+    model: str
+    sweep: pd.DataFrame
+    beta: pd.DataFrame
+    traj: xr.Dataset
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def period(self) -> float:
+        return float(self.traj.attrs["period"])
+
+
+def initial_headings(config: Config) -> np.ndarray:
+    """(n_draws, 2) headings uniform in [0, 2 pi), from ``config.seed`` (the same for every set)."""
+    rng = np.random.default_rng(config.seed)
+    return rng.uniform(0.0, 2.0 * math.pi, (config.n_draws, 2))
+
+
+def _grid_table(model: str, dphis: Sequence[float], heads: np.ndarray, t_end: float,
+                average_periods: int, beta: float = 1.0) -> pd.DataFrame:
+    systems = [build_system(dphi=float(d), theta0=[float(a), float(b)], model=model, beta=beta)
+               for d in dphis for a, b in heads]
+    tab = run_ensemble(systems, t_end, average_periods=average_periods).table()
+    tab.insert(0, "dphi", np.repeat(np.asarray(dphis, dtype=float), len(heads)))
+    tab.insert(1, "draw", np.tile(np.arange(len(heads)), len(dphis)))
+    tab.insert(2, "theta0_1", np.tile(heads[:, 0], len(dphis)))
+    tab.insert(3, "theta0_2", np.tile(heads[:, 1], len(dphis)))
+    tab.insert(4, "beta", beta)
+    return tab
+
+
+def compute_sweep(model: str, config: Config) -> pd.DataFrame:
+    """Figures 5 and 6: every grid dphi times every initial heading pair."""
+    return _grid_table(model, config.grid(), initial_headings(config), config.t_end,
+                       config.average_periods)
+
+
+def compute_beta(model: str, config: Config) -> pd.DataFrame:
+    """The beta check: the four quarter dphi at each beta, the first ``n_beta_draws`` draws."""
+    heads = initial_headings(config)[:config.n_beta_draws]
+    return pd.concat([_grid_table(model, QUARTERS, heads, config.t_end, config.average_periods,
+                                  beta=b) for b in config.betas], ignore_index=True)
+
+
+def compute_trajectories(model: str, config: Config) -> xr.Dataset:
+    """Figures 3, 4 and 7: draw 0's headings at the four quarter dphi, sampled T/N."""
+    th = initial_headings(config)[0]
+    systems = [build_system(dphi=d, theta0=[float(th[0]), float(th[1])], model=model)
+               for d in QUARTERS]
+    period = systems[0].period
+    res = run_ensemble(systems, config.traj_t_end, average_periods=config.average_periods,
+                       sample_interval=period / config.samples_per_period)
+    parts = []
+    for k in range(len(systems)):
+        ds = trajectory_dataset(res, k)
+        ds.attrs = {}
+        parts.append(ds)
+    traj = xr.concat(parts, dim=pd.Index(list(QUARTERS), name="dphi"))
+    traj["dphi"].attrs["units"] = "rad"
+    traj.attrs.update(model=model, period=period, average_periods=config.average_periods,
+                      t_end=config.traj_t_end, theta0_1=float(th[0]), theta0_2=float(th[1]),
+                      method=res.method, rtol=res.rtol, atol=res.atol)
+    return traj
+
+
+def compute(model: str, config: Config, progress: Callable[[str], None] | None = None
+            ) -> ModelData:
+    """All data for one equation set."""
+    say = progress or (lambda msg: None)
+    t0 = time.perf_counter()
+    say(f"{model}: sweep of {config.n_dphi} dphi x {config.n_draws} initial conditions")
+    sweep = compute_sweep(model, config)
+    say(f"{model}: beta check at beta = {', '.join(f'{b:g}' for b in config.betas)}")
+    beta = compute_beta(model, config)
+    say(f"{model}: trajectories at the four quarter dphi")
+    traj = compute_trajectories(model, config)
+    meta = {"config": config.name, "wall_time": time.perf_counter() - t0,
+                "n_runs": len(sweep) + len(beta) + traj.sizes["dphi"]}
+    return ModelData(model, sweep, beta, traj, meta)
+
+
+# ------------------------------------------------------------------------------------------------
+# files
+def suffix(model: str) -> str:
+    """File-name suffix: none for the consistent set, ``-as-printed`` etc. for the others."""
+    return "" if model == "consistent" else f"-{model}"
+
+
+def _atomic(path: str, write: Callable[[str], None]) -> None:
+    from .commands._common import write_atomic
+    write_atomic(path, write)
+
+
+def save_data(data: ModelData, out: str) -> list[str]:
+    """Write ``out/data/{sweep,beta}{suffix}.parquet`` and ``traj{suffix}.nc``."""
+    d = os.path.join(out, "data")
+    os.makedirs(d, exist_ok=True)
+    sfx = suffix(data.model)
+    paths = [os.path.join(d, f"sweep{sfx}.parquet"), os.path.join(d, f"beta{sfx}.parquet"),
+             os.path.join(d, f"traj{sfx}.nc")]
+    _atomic(paths[0], lambda p: data.sweep.to_parquet(p, index=False))
+    _atomic(paths[1], lambda p: data.beta.to_parquet(p, index=False))
+    _atomic(paths[2], lambda p: data.traj.to_netcdf(p, engine="h5netcdf"))
+    return paths
+
+
+def load_data(out: str, model: str) -> ModelData:
+    """Read what :func:`save_data` wrote (to replot without rerunning)."""
+    d = os.path.join(out, "data")
+    sfx = suffix(model)
+    with xr.open_dataset(os.path.join(d, f"traj{sfx}.nc"), engine="h5netcdf") as ds:
+        traj = ds.load()
+    return ModelData(model, pd.read_parquet(os.path.join(d, f"sweep{sfx}.parquet")),
+                     pd.read_parquet(os.path.join(d, f"beta{sfx}.parquet")), traj)
+
+
+def save_figures(data: ModelData, out: str) -> dict[str, str]:
+    """Draw fig3-fig7 for one set as PNG and PDF; returns {figure name: PNG path}."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from . import figures
+
+    pngs = {}
+    sfx = suffix(data.model)
+    for name in FIGURES:
+        fig = figures.draw(name, data)
+        for ext in ("png", "pdf"):
+            path = os.path.join(out, f"{name}{sfx}.{ext}")
+            _atomic(path, lambda p, e=ext, f=fig: f.savefig(p, format=e, dpi=110))
+            if ext == "png":
+                pngs[name] = path
+        plt.close(fig)
+    return pngs
+
+
+# ------------------------------------------------------------------------------------------------
+class _Progress:
+    """A rich progress bar on a terminal, plain lines otherwise, nothing when quiet."""
+
+    def __init__(self, total: int, quiet: bool) -> None:
+        self.quiet = quiet
+        self.bar = None
+        self.total = total
+        self.done = 0
+        self.t0 = time.perf_counter()
+        if not quiet and sys.stderr.isatty():
+            from rich.progress import Progress
+            self.bar = Progress(transient=False)
+            self.bar.start()
+            self.task = self.bar.add_task("reproduce", total=total)
+
+    def step(self, msg: str) -> None:
+        if self.quiet:
+            return
+        if self.bar is not None:
+            self.bar.update(self.task, description=msg)
+        else:
+            print(f"[{time.perf_counter() - self.t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+    def advance(self) -> None:
+        self.done += 1
+        if self.bar is not None:
+            self.bar.update(self.task, advance=1)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+def reproduce(out: str, models: Sequence[str] = PAPER_MODELS, *, config: Config = FULL,
+              quiet: bool = False) -> dict:
+    """Compute, save, draw and report every set in ``models`` into ``out``.
+
+    Returns ``{"files": [...], "wall_time": s, "verdicts": {claim: {model: verdict}}}``.
+    """
+    from . import report
+
+    models = list(models)
+    for m in models:
+        if m not in PAPER_MODELS:
+            raise ValueError(f"`model` must be one of {', '.join(PAPER_MODELS)} or all; "
+                             f"got {m!r}")
+    os.makedirs(out, exist_ok=True)
+    t0 = time.perf_counter()
+    prog = _Progress(4 * len(models) + 1, quiet)
+    files: list[str] = []
+    datas: dict[str, ModelData] = {}
+    pngs: dict[str, dict[str, str]] = {}
+    try:
+        for m in models:
+            data = compute(m, config, prog.step)
+            prog.advance()
+            datas[m] = data
+            prog.step(f"{m}: saving data")
+            files += save_data(data, out)
+            prog.advance()
+            prog.step(f"{m}: figures")
+            pngs[m] = save_figures(data, out)
+            files += [p[:-4] + e for p in pngs[m].values() for e in (".png", ".pdf")]
+            prog.advance()
+            prog.advance()
+        prog.step("claims report")
+        wall = time.perf_counter() - t0
+        rep = report.build(datas, config=config, wall_time=wall)
+        files += report.write(rep, out, pngs)
+        prog.advance()
+    finally:
+        prog.close()
+    wall = time.perf_counter() - t0
+    if not quiet:
+        print(f"reproduce ({config.name}): {len(files)} files in {out} in {wall:.1f} s",
+              file=sys.stderr)
+    return {"files": files, "wall_time": wall, "verdicts": report.verdict_table(rep)}
