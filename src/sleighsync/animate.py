@@ -658,7 +658,7 @@ class _Mp4Writer(_Writer):
         rate = Fraction(fps).limit_denominator(1001)
         cmd = [exe, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgba",
                "-s", f"{w}x{h}", "-r", f"{rate.numerator}/{rate.denominator}", "-i", "-",
-               "-an", "-c:v", "libx264", "-preset", "fast", "-tune", "animation", "-crf", "20",
+               "-an", "-c:v", "libx264", "-preset", "veryfast", "-tune", "animation", "-crf", "20",
                "-pix_fmt", "yuv420p", "-movflags", "+faststart", path]
         self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
                                       stderr=subprocess.PIPE)
