@@ -842,7 +842,8 @@ class _HtmlWriter(_ThreadedWriter):
 
     def _consume(self, frame: Image.Image) -> None:
         bio = io.BytesIO()
-        _quantize(frame, self._pal).save(bio, format="PNG", compress_level=3)  # 2x faster than 6, +15 % size
+        # deflate level 3: twice as fast as 6 for about 15 % more bytes
+        _quantize(frame, self._pal).save(bio, format="PNG", compress_level=3)
         self._fh.write('"' + base64.b64encode(bio.getvalue()).decode("ascii") + '",\n')
 
     def _finish(self) -> None:
