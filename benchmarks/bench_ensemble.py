@@ -28,7 +28,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _common import PAPER_THETA0, machine, paper_system, scipy_ubar  # noqa: E402
+from _common import machine, paper_system, scipy_ubar  # noqa: E402
 
 from sleighsync import run_ensemble  # noqa: E402
 from sleighsync.ensemble import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL  # noqa: E402

@@ -11,8 +11,8 @@ import math
 import time
 
 import numpy as np
-
 from _common import machine, paper_system, scipy_ubar
+
 from sleighsync import run_ensemble
 
 
@@ -40,7 +40,8 @@ def main() -> None:
             tab = r.table()
             err = np.max(np.abs(tab[["ubar_1", "ubar_2"]].to_numpy()
                                 - ref[["ubar_1", "ubar_2"]].to_numpy()))
-            print(f"{method:8s} {rtol:7.0e} {atol:7.0e} {err:13.2e} {1e3 * wall / len(systems):16.2f} "
+            ms = 1e3 * wall / len(systems)
+            print(f"{method:8s} {rtol:7.0e} {atol:7.0e} {err:13.2e} {ms:16.2f} "
                   f"{tab.n_fev.mean():9.0f}")
 
 

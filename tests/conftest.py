@@ -45,7 +45,8 @@ def printed_rhs_reference(t, y, sys, signfix=False):
     dy[:4] = (VX, VY, Xdd, Ydd)
     for i, s in enumerate(sys.sleighs):
         u, w, th, tau = vals[i]
-        dy[4 + 5 * i] = -s.c / s.m * u + s.b * w ** 2 - 2 * Xdd * math.cos(th) - 2 * Ydd * math.sin(th)
+        dy[4 + 5 * i] = (-s.c / s.m * u + s.b * w ** 2
+                         - 2 * Xdd * math.cos(th) - 2 * Ydd * math.sin(th))
         dy[5 + 5 * i] = (-s.b * lam[i] - s.c_r * w + tau) / s.I
         dy[6 + 5 * i] = w
         dy[7 + 5 * i] = VX + u * math.cos(th) - s.b * w * math.sin(th)

@@ -100,3 +100,22 @@ def test_agrees_with_scipy_dop853_tight(dphi, theta0):
     for method in ("dop853", "dopri5"):
         s = simulate(sys, 150.0, average_periods=8, method=method, sample_interval=None).summary
         assert np.max(np.abs(np.array(s.ubar) - ref)) < 1e-8, method
+
+
+def test_vary_builds_variants_and_checks_lengths():
+    from sleighsync import System, vary
+
+    base = System.paper(theta0=(0.5, 2.5))
+    dphi = np.linspace(0, math.pi, 3)
+    th = np.array([[0.0, 1.0], [1.0, 2.0], [2.0, 3.0]])
+    systems = vary(base, dphi=dphi, theta0=th)
+    assert [s.dphi for s in systems] == list(dphi)
+    assert [s.sleigh_values("theta0") for s in systems] == [tuple(r) for r in th]
+    tab = run_ensemble(systems, 60.0, average_periods=3).table()
+    for k, s in enumerate(systems):
+        one = simulate(s, 60.0, average_periods=3, sample_interval=None).summary
+        assert tab.loc[k, "ubar_2"] == one.ubar[1]
+    with pytest.raises(ValueError, match="one length"):
+        vary(base, dphi=[0.0, 1.0], K=[1.0])
+    with pytest.raises(ValueError, match="`K`"):
+        vary(base, K=[-1.0])

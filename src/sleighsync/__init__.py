@@ -5,7 +5,7 @@ one summary row each), :func:`build_system` / :class:`System` (validated paramet
 """
 
 from .ensemble import EnsembleResult, run_ensemble
-from .params import MODELS, Forcing, Platform, Sleigh, System, build_system, parse_number
+from .params import MODELS, Forcing, Platform, Sleigh, System, build_system, parse_number, vary
 from .simulate import SimulationResult, Summary, simulate
 from .sweep import load_sweep
 
@@ -13,6 +13,6 @@ __version__ = "0.1.0"
 
 __all__ = [
     "MODELS", "EnsembleResult", "Forcing", "Platform", "SimulationResult", "Sleigh", "Summary",
-    "System", "build_system", "load_sweep", "parse_number", "run_ensemble", "simulate",
+    "System", "build_system", "load_sweep", "parse_number", "run_ensemble", "simulate", "vary",
     "__version__",
 ]

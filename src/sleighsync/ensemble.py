@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numba
 import numpy as np
@@ -19,8 +19,16 @@ import pandas as pd
 from numba import njit, prange
 
 from .integrate import TABLEAUX, make_stepper, pi_control
-from .model import (N_SLEIGH_Q, N_SLEIGH_Y, N_WINDOW_Q, invariants, n_state, n_total,
-                    initial_state, pack_params, rhs)
+from .model import (
+    N_SLEIGH_Q,
+    N_WINDOW_Q,
+    initial_state,
+    invariants,
+    n_state,
+    n_total,
+    pack_params,
+    rhs,
+)
 from .params import System
 
 _STEPPER = make_stepper(rhs)

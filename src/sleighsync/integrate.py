@@ -73,7 +73,7 @@ def _dopri5() -> Tableau:
     b = a[6] + [F(0)]
     bhat = [F(5179, 57600), F(0), F(7571, 16695), F(393, 640), F(-92097, 339200),
             F(187, 2100), F(1, 40)]
-    E = [bi - bh for bi, bh in zip(b, bhat)]
+    E = [bi - bh for bi, bh in zip(b, bhat, strict=True)]
     # Shampine's continuous extension (order 4), as used by SciPy's RK45 and Hairer's DOPRI5
     P = [
         [F(1), F(-8048581381, 2820520608), F(8663915743, 2820520608),
@@ -161,7 +161,8 @@ def make_stepper(fun) -> Stepper:
         (quadratures, positions) must not be read by the field, and are needed only in
         ``ynew``. For the sleigh model this halves the stage arithmetic.
 
-        Fills the stage derivatives ``K`` (row s is ``f(t + h, ynew)``, the FSAL stage) and ``ynew``.
+        Fills the stage derivatives ``K`` (row s is ``f(t + h, ynew)``, the FSAL stage) and
+        ``ynew``.
         Returns the scaled RMS error norm over the first ``n_err`` components.
         """
         s = B.shape[0]

@@ -124,7 +124,6 @@ def rhs(t, y, p, n, dy, work):
         for i in range(n):
             o = 5 + 7 * i
             m = p[o]
-            I = p[o + 1]
             b = p[o + 2]
             c = p[o + 3]
             cr = p[o + 4]
@@ -161,7 +160,6 @@ def rhs(t, y, p, n, dy, work):
         for i in range(n):
             o = 5 + 7 * i
             m = p[o]
-            I = p[o + 1]
             b = p[o + 2]
             c = p[o + 3]
             cr = p[o + 4]
@@ -192,10 +190,7 @@ def rhs(t, y, p, n, dy, work):
         AY = (a11 * r2 - a12 * r1) * inv_det
         for i in range(n):
             o = 5 + 7 * i
-            m = p[o]
-            I = p[o + 1]
             b = p[o + 2]
-            c = p[o + 3]
             cr = p[o + 4]
             ct = work[i]
             st = work[n + i]

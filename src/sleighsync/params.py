@@ -13,8 +13,9 @@ from __future__ import annotations
 import ast
 import math
 import operator
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 MODELS = ("consistent", "as-printed", "as-printed-signfix", "fixed")
 """Equation sets: derived consistently (default), printed (18)-(25), printed with the torque sign
@@ -76,7 +77,8 @@ PLATFORM_PARAMS: dict[str, Param] = {
     p.name: p
     for p in (
         Param("M", 1.0, "platform mass", "kg", 0.0, True),
-        Param("K", 1.0, "stiffness of each of the four springs (restoring force -2K X)", "N/m", 0.0),
+        Param("K", 1.0, "stiffness of each of the four springs (restoring force -2K X)", "N/m",
+              0.0),
         Param("X0", 0.0, "initial platform displacement X", "m"),
         Param("Y0", 0.0, "initial platform displacement Y", "m"),
         Param("Xdot0", 0.0, "initial platform velocity along X", "m/s"),
@@ -214,7 +216,7 @@ class System:
         object.__setattr__(self, "sleighs", sleighs)
         if self.model not in MODELS:
             raise ValueError(f"`model` must be one of {', '.join(MODELS)}; got {self.model!r}")
-        self.Omega  # validates Omega when K = 0
+        self.forcing.frequency(self.platform)  # raises when K = 0 and Omega is not given
 
     @property
     def n(self) -> int:
@@ -233,7 +235,7 @@ class System:
         """phi of sleigh 2 minus phi of sleigh 1 (0 for a single sleigh)."""
         return self.sleighs[1].phi - self.sleighs[0].phi if self.n > 1 else 0.0
 
-    def with_model(self, model: str) -> "System":
+    def with_model(self, model: str) -> System:
         return replace(self, model=model)
 
     def sleigh_values(self, name: str) -> tuple[float, ...]:
@@ -251,7 +253,7 @@ class System:
         return d
 
     @classmethod
-    def paper(cls, dphi: float = 0.0, theta0: Sequence[float] = (0.0, 0.0), **kw: Any) -> "System":
+    def paper(cls, dphi: float = 0.0, theta0: Sequence[float] = (0.0, 0.0), **kw: Any) -> System:
         """The paper's setup (all constants 1) with ``phi = (0, dphi)`` and given headings."""
         return build_system(n_sleighs=len(theta0), dphi=dphi, theta0=list(theta0), **kw)
 
@@ -312,3 +314,57 @@ def build_system(
     platform = Platform(**{k: params[k] for k in PLATFORM_PARAMS if k in params})
     forcing = Forcing(beta=params.get("beta", 1.0), Omega=params.get("Omega"))
     return System(sleighs=sleighs, platform=platform, forcing=forcing, model=model)
+
+
+def vary(base: System, **values: Any) -> list[System]:
+    """Variants of ``base``, one per row of the given value arrays (zipped, equal lengths).
+
+    Each keyword is a parameter name (as in :func:`build_system`) or ``dphi``, ``model``,
+    ``n_sleighs``; a per-sleigh parameter takes, per variant, a scalar (every sleigh) or a row
+    with one value per sleigh. For example
+    ``vary(System.paper(), dphi=np.linspace(0, 2*pi, 360), theta0=np.zeros((360, 2)))``.
+    """
+    if not values:
+        return [base]
+    lengths = {k: len(v) for k, v in values.items()}
+    if len(set(lengths.values())) != 1:
+        raise ValueError(f"`vary` takes value arrays of one length; got {lengths}")
+    flat: dict[str, Any] = {}
+    for name in SLEIGH_PARAMS:
+        vals = list(base.sleigh_values(name))
+        flat[name] = vals
+    for name in PLATFORM_PARAMS:
+        flat[name] = getattr(base.platform, name)
+    if base.forcing.Omega is not None:
+        flat["Omega"] = base.forcing.Omega
+    else:
+        flat["beta"] = base.forcing.beta
+    out = []
+    for k in range(next(iter(lengths.values()))):
+        kw = dict(flat)
+        model = base.model
+        n = base.n
+        dphi = None
+        for name, arr in values.items():
+            v = arr[k]
+            if name == "model":
+                model = v
+            elif name == "n_sleighs":
+                n = v
+            elif name == "dphi":
+                dphi = v
+                kw.pop("phi", None)
+            else:
+                if hasattr(v, "tolist"):
+                    v = v.tolist()
+                kw[name] = v
+                if name == "Omega":
+                    kw.pop("beta", None)
+                if name == "beta":
+                    kw.pop("Omega", None)
+        if n != base.n:  # per-sleigh lists of the base no longer fit: keep their first value
+            for name in SLEIGH_PARAMS:
+                if isinstance(kw[name], list) and name not in values:
+                    kw[name] = kw[name][0]
+        out.append(build_system(n_sleighs=n, model=model, dphi=dphi, **kw))
+    return out

@@ -9,8 +9,15 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from .ensemble import (DEFAULT_ATOL, DEFAULT_AVERAGE_PERIODS, DEFAULT_MAX_STEPS, DEFAULT_METHOD,
-                       DEFAULT_RTOL, EnsembleResult, run_ensemble)
+from .ensemble import (
+    DEFAULT_ATOL,
+    DEFAULT_AVERAGE_PERIODS,
+    DEFAULT_MAX_STEPS,
+    DEFAULT_METHOD,
+    DEFAULT_RTOL,
+    EnsembleResult,
+    run_ensemble,
+)
 from .model import N_SLEIGH_Y
 from .params import System
 
@@ -50,7 +57,7 @@ class Summary:
     params: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def from_row(cls, row: dict, system: System, t_end: float) -> "Summary":
+    def from_row(cls, row: dict, system: System, t_end: float) -> Summary:
         n = system.n
 
         def per(name: str) -> tuple[float, ...]:

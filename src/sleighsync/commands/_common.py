@@ -9,12 +9,11 @@ import os
 import tempfile
 from typing import Any
 
-from ..ensemble import (DEFAULT_ATOL, DEFAULT_AVERAGE_PERIODS, DEFAULT_METHOD, DEFAULT_RTOL)
+from ..ensemble import DEFAULT_ATOL, DEFAULT_AVERAGE_PERIODS, DEFAULT_METHOD, DEFAULT_RTOL
 from ..integrate import METHODS
-from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, build_system, parse_number, System
+from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, System, build_system, parse_number
 
-CLI_PARAMS = ("m", "I", "b", "c", "c_r", "B", "phi", "M", "K", "beta", "Omega", "u0", "omega0",
-              "X0", "Y0", "Xdot0", "Ydot0")
+CLI_PARAMS = tuple(ALL_PARAMS)  # every declared parameter; `sleighsync params` describes them
 
 
 def number(text: str) -> float:
@@ -51,7 +50,7 @@ def add_system_options(p: argparse.ArgumentParser, *, t_end: float = 1000.0) -> 
     g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help=f"set a parameter (repeatable). NAME one of: {names}. A comma list "
                         "gives one value per sleigh, e.g. --param B=1,0.8. Defaults are the "
-                        "paper's (all 1).")
+                        "paper's (all 1); `sleighsync params` lists units and bounds.")
     g.add_argument("--model", choices=MODELS, default="consistent",
                    help="equation set (default: consistent)")
     r = p.add_argument_group("integration")
@@ -99,8 +98,6 @@ def system_from_args(args: argparse.Namespace) -> System:
     if "phi" in params and args.dphi is not None:
         raise ValueError("give either --dphi or --param phi=..., not both")
     dphi = args.dphi if args.dphi is not None else (None if "phi" in params else 0.0)
-    for name in params:
-        assert name in ALL_PARAMS
     return build_system(n_sleighs=n, model=args.model, dphi=dphi, **params)
 
 
