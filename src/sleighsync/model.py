@@ -98,7 +98,8 @@ def initial_state(system: System, n_max: int | None = None) -> np.ndarray:
     for i, s in enumerate(system.sleighs):
         o = 4 + N_SLEIGH_Y * i
         y[o:o + 3] = (s.u0, s.omega0, s.theta0)
-        y[o + 3:o + 5] = y[:2]  # each sleigh starts at the platform centre
+        y[o + 3] = y[0] + s.x0  # absolute position: platform centre + offset
+        y[o + 4] = y[1] + s.y0
     return y
 
 

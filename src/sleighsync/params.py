@@ -70,6 +70,9 @@ SLEIGH_PARAMS: dict[str, Param] = {
         Param("theta0", 0.0, "initial heading", "rad", angle=True),
         Param("u0", 0.0, "initial forward speed relative to the platform", "m/s"),
         Param("omega0", 0.0, "initial yaw rate", "rad/s"),
+        Param("x0", 0.0, "initial x of the centre of mass relative to the platform centre "
+              "(positions do not enter the dynamics)", "m"),
+        Param("y0", 0.0, "initial y of the centre of mass relative to the platform centre", "m"),
     )
 }
 
@@ -155,6 +158,8 @@ class Sleigh:
     theta0: float = 0.0
     u0: float = 0.0
     omega0: float = 0.0
+    x0: float = 0.0
+    y0: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
