@@ -494,7 +494,7 @@ def spec_difference(a: Any, b: Any, path: str = "") -> str | None:
             return f"`{path or 'spec'}`: keys in a different order"
         return None
     if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) and len(a) == len(b):
-        for i, (x, y) in enumerate(zip(a, b)):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
             diff = spec_difference(x, y, f"{path}[{i}]")
             if diff:
                 return diff

@@ -61,7 +61,8 @@ class Tasks:
         kwargs: dict[str, Any] = {k_: list(v) if isinstance(v, tuple) else v
                                   for k_, v in sysspec.params.items()}
         picked: list[tuple[Any, Any, int]] = []
-        for axis, vals, i in zip(self.spec.axes, self._values, self.axis_indices(k)):
+        for axis, vals, i in zip(self.spec.axes, self._values, self.axis_indices(k),
+                                 strict=True):
             if axis.name == "n_sleighs":
                 n = int(vals[i])
             elif axis.name == "model":
@@ -171,7 +172,7 @@ class Tasks:
                 average_window_start(s, sysspec.t_end, sysspec.average_periods)
             except ValueError as exc:
                 where = ", ".join(f"{a.name}[{i}]" for a, i in
-                                  zip(self.spec.axes, self.axis_indices(k)))
+                                  zip(self.spec.axes, self.axis_indices(k), strict=True))
                 prefix = f"{self.spec.source}: " if self.spec.source else ""
                 raise SpecError(f"{prefix}task {k}" + (f" ({where})" if where else "")
                                 + f": {exc}") from None
