@@ -213,7 +213,7 @@ def _crossings(x: np.ndarray, y: np.ndarray) -> list[tuple[int, int, float, floa
     r = (rx * dy[i] - ry * dx[i]) / den
     hit = (s > 0) & (s < 1) & (r > 0) & (r < 1)
     return [(int(a), int(b), float(sa), float(rb))
-            for a, b, sa, rb in zip(i[hit], j[hit], s[hit], r[hit])]
+            for a, b, sa, rb in zip(i[hit], j[hit], s[hit], r[hit], strict=True)]
 
 
 def figure_eight(u: np.ndarray, omega: np.ndarray) -> FigureEight:

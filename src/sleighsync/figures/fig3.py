@@ -55,8 +55,9 @@ def draw(traj: xr.Dataset, period: float, *, title: str = "",
         ax[4].set_aspect("equal", adjustable="datalim")
         if r == 0:
             ax[0].legend(fontsize=7, loc="lower left")
-            for a, lab in zip(ax, ("mean headings", "forward speed", "heading",
-                                   "limit cycles (last period)", f"paths, last {seconds:g} s")):
+            titles = ("mean headings", "forward speed", "heading", "limit cycles (last period)",
+                      f"paths, last {seconds:g} s")
+            for a, lab in zip(ax, titles, strict=True):
                 a.set_title(lab, fontsize=10)
     fig.suptitle("Fig. 3: long-time behaviour for four Δφ" + title)
     return fig

@@ -26,19 +26,22 @@ def outline(x: float, y: float, theta: float, b: float) -> np.ndarray:
 
 def draw(traj: xr.Dataset, period: float, *, title: str = "", b: float = 1.0,
          n_instants: int = 4) -> Figure:
-    """Rows: dphi of ``traj``. Left: paths over the last ``n_instants - 1`` periods with the
-    sleighs drawn at ``n_instants`` instants a period apart... shifted by T/n within a period."""
+    """Rows: dphi of ``traj``. Left: the paths with the sleighs drawn at ``n_instants`` instants
+    spaced (1 + 1/n_instants) periods apart, so that they are displaced along the path and fall
+    at distinct phases of the cycle; right: the limit cycles with those phase points."""
     dphis = traj["dphi"].values
     fig = new_figure(12, 3.4 * len(dphis))
     axes = fig.subplots(len(dphis), 2, squeeze=False, width_ratios=[2, 1])
-    span = 3 * period
+    step = (1.0 + 1.0 / n_instants) * period
+    span = step * (n_instants - 1)
     for r, d in enumerate(dphis):
         ds = traj.sel(dphi=d)
         t = ds["time"].values
-        w = ds.isel(time=np.flatnonzero(t >= t[-1] - span))
+        w = ds.isel(time=np.flatnonzero(t >= t[-1] - span - 1e-9 * period))
         lc = A.last_periods(ds, period, 1)
         tw = w["time"].values
-        picks = np.linspace(0, tw.size - 1, n_instants).round().astype(int)
+        picks = np.searchsorted(tw, tw[0] + step * np.arange(n_instants) - 1e-9 * period)
+        picks = np.minimum(picks, tw.size - 1)
         ax, axc = axes[r]
         x0 = {s: float(w["x"].sel(sleigh=s)[0]) for s in w["sleigh"].values}
         y0 = {s: float(w["y"].sel(sleigh=s)[0]) for s in w["sleigh"].values}

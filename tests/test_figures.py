@@ -1,0 +1,61 @@
+"""Each figure module draws from small real data and yields the expected panels."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from sleighsync import figures
+from sleighsync.reproduce import Config, compute
+from sleighsync.style import sleigh_color
+
+TINY = Config(n_dphi=8, n_draws=2, t_end=120.0, betas=(2.0,), n_beta_draws=1, traj_t_end=120.0,
+              samples_per_period=32, average_periods=4, name="tiny")
+
+
+@pytest.fixture(scope="module")
+def data():
+    return compute("consistent", TINY)
+
+
+@pytest.mark.parametrize("name", sorted(figures.PANELS))
+def test_figure_panels(data, name):
+    fig = figures.draw(name, data)
+    axes = [a for a in fig.axes if a.get_visible()]
+    assert len(axes) == figures.PANELS[name]
+    for ax in axes:  # every panel labelled, and the labels carry units where there are units
+        assert ax.get_xlabel() and ax.get_ylabel()
+        assert ax.has_data() or ax.patches
+
+
+def test_fig3_colours_and_content(data):
+    fig = figures.fig3.draw(data.traj, data.period)
+    # the u(t) panel of the first row: one line per sleigh in the fixed colours
+    colours = [ln.get_color() for ln in fig.axes[1].get_lines()]
+    assert colours == [sleigh_color(1), sleigh_color(2)]
+    # the paths start at the origin
+    for ln in fig.axes[4].get_lines():
+        x, y = ln.get_data()
+        assert abs(x[0]) < 1e-12 and abs(y[0]) < 1e-12
+    # the mean-heading marker sits on the unit circle
+    x, y = fig.axes[0].get_lines()[2].get_data()
+    assert math.hypot(x[0], y[0]) == pytest.approx(1.0)
+
+
+def test_fig5_points_are_the_table(data):
+    fig = figures.fig5.draw(data.sweep)
+    x, y = fig.axes[1].get_lines()[0].get_data()
+    ok = data.sweep[data.sweep.status == "ok"]
+    assert len(x) == len(ok)
+    assert y == pytest.approx((ok.ubar_1 - ok.ubar_2).to_numpy())
+
+
+def test_fig6_needs_rows_at_pi(data):
+    with pytest.raises(ValueError, match="no successful rows"):
+        figures.fig6.draw(data.sweep, dphi=0.123)
+
+
+def test_unknown_figure(data):
+    with pytest.raises(ValueError, match="fig3"):
+        figures.draw("fig9", data)

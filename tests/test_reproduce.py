@@ -1,0 +1,74 @@
+"""``sleighsync reproduce --quick``: every file for all three equation sets, from one run."""
+
+from __future__ import annotations
+
+import os
+
+import pandas as pd
+import pytest
+import xarray as xr
+
+from sleighsync import cli, report
+from sleighsync.reproduce import FIGURES, PAPER_MODELS, QUICK, load_data, suffix
+
+
+@pytest.fixture(scope="session")
+def quick_out(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("reproduce"))
+    assert cli.main(["reproduce", "--out", out, "--quick", "--quiet"]) == 0
+    return out
+
+
+def test_every_figure_and_report_written(quick_out):
+    for m in PAPER_MODELS:
+        for name in FIGURES:
+            for ext in ("png", "pdf"):
+                path = os.path.join(quick_out, f"{name}{suffix(m)}.{ext}")
+                assert os.path.getsize(path) > 1000, path
+    for name in ("report.md", "report.html"):
+        assert os.path.getsize(os.path.join(quick_out, name)) > 1000
+    left = [f for f in os.listdir(quick_out) if f.startswith(".tmp-")]
+    assert not left  # atomic writes leave no temporaries
+
+
+def test_report_has_every_claim_for_every_set(quick_out):
+    md = open(os.path.join(quick_out, "report.md"), encoding="utf-8").read()
+    for c in report.CLAIMS:
+        row = [ln for ln in md.splitlines() if ln.startswith(f"| {report._md_cell(c.claim)} |")]
+        assert len(row) == 1
+        cells = [x.strip() for x in row[0].strip("|").split("|")][1:]
+        assert len(cells) == 3 and all(v in report.SCORE for v in cells)
+    assert "matched best by the" in md
+    html = open(os.path.join(quick_out, "report.html"), encoding="utf-8").read()
+    assert html.count("data:image/png;base64,") == len(FIGURES) * len(PAPER_MODELS)
+    assert "src='fig" not in html  # self-contained: no links to files
+
+
+def test_data_files_replot_without_rerunning(quick_out):
+    n = QUICK.n_dphi * QUICK.n_draws
+    datas = {}
+    for m in PAPER_MODELS:
+        d = os.path.join(quick_out, "data")
+        sweep = pd.read_parquet(os.path.join(d, f"sweep{suffix(m)}.parquet"))
+        assert len(sweep) == n and set(sweep["model"]) == {m}
+        assert {"dphi", "draw", "theta0_1", "theta0_2", "ubar_1", "thetabar_2"} <= set(sweep)
+        beta = pd.read_parquet(os.path.join(d, f"beta{suffix(m)}.parquet"))
+        assert sorted(beta["beta"].unique()) == sorted(QUICK.betas)
+        with xr.open_dataset(os.path.join(d, f"traj{suffix(m)}.nc"), engine="h5netcdf") as ds:
+            assert ds.sizes["dphi"] == 4 and ds.sizes["sleigh"] == 2
+            assert {"u", "omega", "theta", "x", "y", "X", "Y"} <= set(ds.data_vars)
+        datas[m] = load_data(quick_out, m)
+    # the verdicts rebuilt from the saved files are those of the report
+    rep = report.build(datas)
+    md = open(os.path.join(quick_out, "report.md"), encoding="utf-8").read()
+    for c in report.CLAIMS:
+        row = [ln for ln in md.splitlines() if ln.startswith(f"| {report._md_cell(c.claim)} |")]
+        assert row[0].endswith(" | ".join(rep.verdict(c.key, m) for m in PAPER_MODELS) + " |")
+
+
+def test_bad_input_exits_2(tmp_path, capsys):
+    assert cli.main(["reproduce", "--out", str(tmp_path), "--model", "fixed"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--model" in err
+    assert cli.main(["reproduce", "--quick"]) == 2
+    assert "--out" in capsys.readouterr().err
