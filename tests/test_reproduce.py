@@ -41,6 +41,7 @@ def test_report_has_every_claim_for_every_set(quick_out):
     assert "matched best by the" in md
     html = open(os.path.join(quick_out, "report.html"), encoding="utf-8").read()
     assert html.count("data:image/png;base64,") == len(FIGURES) * len(PAPER_MODELS)
+    assert html.count("data:image/gif;base64,") == 2 * len(PAPER_MODELS)  # animate clips
     assert "src='fig" not in html  # self-contained: no links to files
 
 

@@ -476,7 +476,7 @@ def to_markdown(rep: Report, images: dict[str, dict[str, str]] | None = None,
             out.append(f"| {m} | {vals} | {chk} | **{ms.verdict}** |")
         out.append("")
     out += ["## Checks of the equation sets", "", "| equation set | " +
-            " | ".join(next(iter(rep.checks.values()), {}).keys()) + " |",
+            " | ".join(_md_cell(k) for k in next(iter(rep.checks.values()), {})) + " |",
             "|---|" + "---|" * len(next(iter(rep.checks.values()), {}))]
     for m, d in rep.checks.items():
         out.append(f"| {m} | " + " | ".join(d.values()) + " |")

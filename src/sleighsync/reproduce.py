@@ -42,6 +42,9 @@ class Config:
     samples_per_period: int = 128  # even: half-period shifts are whole samples
     average_periods: int = 30
     seed: int = 2021
+    clip_seconds: float = 10.0  # animated gif clips for report.html (0: none)
+    clip_fps: float = 10.0
+    clip_size: tuple[int, int] = (480, 270)
     name: str = "full"
 
     def grid(self) -> np.ndarray:
@@ -55,7 +58,8 @@ class Config:
 
 FULL = Config()
 QUICK = Config(n_dphi=24, n_draws=4, t_end=300.0, betas=(0.8, 2.0), n_beta_draws=2,
-               traj_t_end=300.0, samples_per_period=64, average_periods=10, name="quick")
+               traj_t_end=300.0, samples_per_period=64, average_periods=10, clip_seconds=2.0,
+               clip_fps=6.0, clip_size=(320, 200), name="quick")
 
 
 @dataclass
@@ -204,6 +208,24 @@ def save_figures(data: ModelData, out: str) -> dict[str, str]:
     return pngs
 
 
+def save_clips(model: str, config: Config, out: str) -> dict[str, str]:
+    """Animated gifs of draw 0 at dphi = 0 and pi (end of the run) via
+    :func:`sleighsync.animate.render_clip`; returns {caption: path}."""
+    from .animate import render_clip
+
+    th = initial_headings(config)[0]
+    clips = {}
+    for d, lab in ((0.0, "0"), (math.pi, "pi")):
+        system = build_system(dphi=d, theta0=[float(th[0]), float(th[1])], model=model)
+        path = os.path.join(out, "clips", f"dphi-{lab}{suffix(model)}.gif")
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        t1 = config.traj_t_end
+        render_clip(system, path, t1 - config.clip_seconds, t1, fps=config.clip_fps,
+                    t_end=t1, size=config.clip_size)
+        clips[f"{model} equations, dphi = {lab}, last {config.clip_seconds:g} s"] = path
+    return clips
+
+
 # ------------------------------------------------------------------------------------------------
 class _Progress:
     """A rich progress bar on a terminal, plain lines otherwise, nothing when quiet."""
@@ -257,6 +279,7 @@ def reproduce(out: str, models: Sequence[str] = PAPER_MODELS, *, config: Config 
     files: list[str] = []
     datas: dict[str, ModelData] = {}
     pngs: dict[str, dict[str, str]] = {}
+    clips: dict[str, str] = {}
     try:
         for m in models:
             data = compute(m, config, prog.step)
@@ -269,11 +292,16 @@ def reproduce(out: str, models: Sequence[str] = PAPER_MODELS, *, config: Config 
             pngs[m] = save_figures(data, out)
             files += [p[:-4] + e for p in pngs[m].values() for e in (".png", ".pdf")]
             prog.advance()
+            if config.clip_seconds > 0:
+                prog.step(f"{m}: animations")
+                new = save_clips(m, config, out)
+                clips.update(new)
+                files += list(new.values())
             prog.advance()
         prog.step("claims report")
         wall = time.perf_counter() - t0
         rep = report.build(datas, config=config, wall_time=wall)
-        files += report.write(rep, out, pngs)
+        files += report.write(rep, out, pngs, clips)
         prog.advance()
     finally:
         prog.close()
