@@ -24,11 +24,11 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 reproduce: $(STAMP)
-	$(VENV)/bin/sleighsync simulate --dphi 0 --theta0 0.5 2.5
-	$(VENV)/bin/sleighsync simulate --dphi pi --theta0 0.5 2.5
+	$(VENV)/bin/sleighsync reproduce --out results --model all
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_ensemble.py
+	$(PY) benchmarks/bench_animate.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
