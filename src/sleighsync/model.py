@@ -120,7 +120,6 @@ def rhs(t, y, p, n, dy, work):
     qs = 4 + 5 * n
     AX = 0.0
     AY = 0.0
-    power = 0.0
     if model == 3:
         # fixed ground, equations (2)-(3)
         for i in range(n):
@@ -139,8 +138,7 @@ def rhs(t, y, p, n, dy, work):
             d = 5 + 7 * n + 5 * i
             du = b * w * w - p[d + 2] * u
             dw = (-m * b * u * w - cr * w + tau) * p[d + 4]
-            lam = m * (u * w + b * dw)
-            work[3 * n + i] = lam
+            work[3 * n + i] = m * (u * w + b * dw)
             work[i] = ct
             work[n + i] = st
             work[2 * n + i] = tau
@@ -149,14 +147,6 @@ def rhs(t, y, p, n, dy, work):
             dy[k + 2] = w
             dy[k + 3] = u * ct - b * w * st
             dy[k + 4] = u * st + b * w * ct
-            q = qs + 6 * i
-            dy[q] = u
-            dy[q + 1] = w
-            dy[q + 2] = th
-            dy[q + 3] = u * u
-            dy[q + 4] = w * w
-            dy[q + 5] = lam * p[d + 3] - u * w - b * dw  # slip acceleration (A = 0)
-            power += tau * w - c * u * u - cr * w * w
         dy[0] = 0.0
         dy[1] = 0.0
         dy[2] = 0.0
@@ -210,28 +200,40 @@ def rhs(t, y, p, n, dy, work):
             u = y[k]
             w = y[k + 1]
             d = 5 + 7 * n + 5 * i
-            Ae2 = -AX * st + AY * ct
-            lam = p[d] * g * Ae2 + work[3 * n + i]
+            lam = p[d] * g * (-AX * st + AY * ct) + work[3 * n + i]
             work[3 * n + i] = lam
-            dw = (-b * lam - cr * w + tau) * p[d + 1]
             dy[k] = b * w * w - p[d + 2] * u - g * (AX * ct + AY * st)
-            dy[k + 1] = dw
+            dy[k + 1] = (-b * lam - cr * w + tau) * p[d + 1]
             dy[k + 2] = w
             dy[k + 3] = VX + u * ct - b * w * st
             dy[k + 4] = VY + u * st + b * w * ct
-            q = qs + 6 * i
-            dy[q] = u
-            dy[q + 1] = w
-            dy[q + 2] = y[k + 2]
-            dy[q + 3] = u * u
-            dy[q + 4] = w * w
-            # slip acceleration: Newton's law with the applied forces minus the kinematics
-            dy[q + 5] = lam * p[d + 3] - Ae2 - u * w - b * dw
-            power += tau * w - p[o + 3] * u * u - cr * w * w
         dy[0] = VX
         dy[1] = VY
         dy[2] = AX
         dy[3] = AY
+    # quadratures
+    power = 0.0
+    for i in range(n):
+        o = 5 + 7 * i
+        m = p[o]
+        b = p[o + 2]
+        c = p[o + 3]
+        cr = p[o + 4]
+        k = 4 + 5 * i
+        u = y[k]
+        w = y[k + 1]
+        q = qs + 6 * i
+        dy[q] = u
+        dy[q + 1] = w
+        dy[q + 2] = y[k + 2]
+        dy[q + 3] = u * u
+        dy[q + 4] = w * w
+        ct = work[i]
+        st = work[n + i]
+        lam = work[3 * n + i]
+        # slip acceleration: Newton's law with the applied forces minus the kinematics
+        dy[q + 5] = lam * p[5 + 7 * n + 5 * i + 3] - (-AX * st + AY * ct) - u * w - b * dy[k + 1]
+        power += work[2 * n + i] * w - c * u * u - cr * w * w
     q = qs + 6 * n
     dy[q] = X
     dy[q + 1] = Y
