@@ -6,13 +6,15 @@ import copy
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from sleighsync import report as R
 from sleighsync.reproduce import Config, ModelData, compute
 
 SMALL = Config(n_dphi=8, n_draws=3, t_end=400.0, betas=(1.6,), n_beta_draws=2,
-               traj_t_end=400.0, samples_per_period=32, average_periods=10, name="small")
+               traj_t_end=400.0, samples_per_period=32, average_periods=10,
+               floquet_step=2 * math.pi / 16, name="small")
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +24,7 @@ def data() -> ModelData:
 
 def _copy(d: ModelData) -> ModelData:
     return ModelData(d.model, d.sweep.copy(), d.beta.copy(), d.traj.copy(deep=True),
-                     copy.deepcopy(d.meta))
+                     copy.deepcopy(d.meta), d.branches, d.boundaries)
 
 
 def _at(d: ModelData, dphi: float):
@@ -94,7 +96,7 @@ def test_beta_claim_compares_with_beta_one(data):
 
 
 def test_lock_band_claim_reads_the_sweep(data):
-    key = "locked on [0, pi/2 - 0.045] and [3pi/2 + 0.045, 2pi)"
+    key = "sweep: locked on [0, pi/2 - 0.045] and [3pi/2 + 0.045, 2pi)"
     good = _copy(data)
     d = good.sweep["dphi"]
     band = (d <= math.pi / 2 - 0.045) | (d >= 3 * math.pi / 2 + 0.045)
@@ -127,3 +129,101 @@ def test_summary_follows_the_verdicts(data):
     assert "matched best by the **consistent** equations" in md
     html = R.to_html(rep)
     assert html.count("<h3>") == len(R.CLAIMS)
+
+
+# ------------------------------------------------------------------------------------------------
+# Fig. 5a from the Floquet continuation
+TWO_PI = 2 * math.pi
+CROSS = "multiplier crosses the unit circle at +1"
+C_SYNC = "continuation: one stable heading relation on [0, pi/2 - 0.045] and [3pi/2 + 0.045, 2pi]"
+C_EPS = "continuation: lost within 0.045 before pi/2 and after 3pi/2"
+
+
+def _branches(lose: float, rival: float) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Two branches symmetric under dphi -> 2 pi - dphi: 'opposed' stable on [0, lose] and
+    [2 pi - lose, 2 pi], 'aligned' stable on [rival, 2 pi - rival]; boundaries to 1e-4."""
+    grid = np.linspace(0.0, TWO_PI, 17)
+    rows, bnds = [], []
+    for b, rel, stable_at, edges in (
+            (0, "opposed", lambda d: (d < lose) | (d > TWO_PI - lose), (lose, TWO_PI - lose)),
+            (1, "aligned", lambda d: (d > rival) & (d < TWO_PI - rival), (rival, TWO_PI - rival))):
+        st = stable_at(grid)
+        rows += [{"branch": b, "dphi": d, "stable": bool(s), "heading_relation": rel,
+                  "max_modulus": 0.5 if s else 1.5} for d, s in zip(grid, st, strict=True)]
+        for x in edges:
+            below = bool(stable_at(np.array([x - 1e-3]))[0])
+            bnds.append({"branch": b, "dphi": x, "width": 1e-4, "kind": CROSS,
+                         "stable_side": "below" if below else "above",
+                         "heading_relation": rel})
+    return pd.DataFrame(rows), pd.DataFrame(bnds)
+
+
+@pytest.fixture(scope="module")
+def locked(data) -> ModelData:
+    """The sweep locked (every draw the same) outside pi/2 +- 0.045 and 3pi/2 +- 0.045 and
+    unlocked at pi/2 and 3pi/2: the sweep's two checks pass."""
+    d = _copy(data)
+    x = d.sweep["dphi"]
+    band = (x <= math.pi / 2 - 0.045) | (x >= 3 * math.pi / 2 + 0.045)
+    d.sweep.loc[band, "heading_difference"] = math.pi
+    quarter = np.isclose(x, math.pi / 2) | np.isclose(x, 3 * math.pi / 2)
+    d.sweep.loc[quarter, "heading_difference"] = 0.3 * d.sweep.loc[quarter, "draw"]
+    ms = R.claim_fig5a(d)
+    assert all(v for k, v in ms.checks.items() if k.startswith("sweep:"))
+    return d
+
+
+def _with(d: ModelData, lose: float, rival: float) -> R.Measurement:
+    e = _copy(d)
+    e.branches, e.boundaries = _branches(lose, rival)
+    return R.claim_fig5a(e)
+
+
+def test_continuation_boundary_within_eps_holds(locked):
+    ms = _with(locked, math.pi / 2 - 0.02, math.pi / 2 + 0.3)
+    assert ms.checks[C_SYNC] and ms.checks[C_EPS]
+    assert ms.verdict == R.HOLDS
+    eps = ms.values["continuation: eps = pi/2 - band end, band start - 3pi/2"]
+    assert eps.startswith("0.0200, 0.0200")
+
+
+def test_continuation_boundary_beyond_eps_flips(locked):
+    ms = _with(locked, math.pi / 2 - 0.1, math.pi / 2 + 0.3)  # lost 0.1 before pi/2
+    assert not ms.checks[C_SYNC] and not ms.checks[C_EPS]
+    assert ms.verdict == R.PARTLY  # the sweep still passes: the sources disagree
+    ms = _with(locked, math.pi / 2 + 0.042, math.pi / 2 + 0.3)  # stable past pi/2: eps < 0
+    assert ms.checks[C_SYNC] and not ms.checks[C_EPS] and ms.verdict == R.PARTLY
+    assert "pi/2 - that = -0.0420" in ms.values[
+        "continuation: branch stable at 0 stops being stable at"]
+
+
+def test_a_rival_stable_branch_ends_the_band(locked):
+    # the opposed branch stays stable to pi/2 - 0.02, but the aligned one is stable from
+    # pi/2 - 0.2 on: initial conditions can disagree there, so the band ends at pi/2 - 0.2
+    ms = _with(locked, math.pi / 2 - 0.02, math.pi / 2 - 0.2)
+    assert not ms.checks[C_SYNC] and not ms.checks[C_EPS]
+    assert ms.values["continuation: synchronized band"].startswith(
+        f"[0, {math.pi / 2 - 0.2:.6f}] and [{3 * math.pi / 2 + 0.2:.6f}, 2pi]")
+    # a rival born just where the branch loses stability (a pitchfork) does not
+    ms = _with(locked, math.pi / 2 - 0.02, math.pi / 2 - 0.02)
+    assert ms.checks[C_SYNC] and ms.checks[C_EPS]
+
+
+def test_without_continuation_only_the_sweep_decides(locked):
+    d = _copy(locked)
+    d.branches = d.boundaries = None
+    ms = R.claim_fig5a(d)
+    assert set(ms.checks) == {k for k in ms.checks if k.startswith("sweep:")}
+    assert ms.verdict == R.HOLDS
+
+
+def test_real_continuation_agrees_with_the_sweep_and_the_symmetry(data):
+    lo = R.sync_band(data.branches, data.boundaries, "low")
+    hi = R.sync_band(data.branches, data.boundaries, "high")
+    assert lo.found and hi.found
+    # the heading relation the orbits have at 0 is the one every sweep run ends in
+    hd0 = np.abs(data.sweep.loc[_at(data, 0.0), "heading_difference"].to_numpy(float))
+    assert lo.relation == ("opposed" if np.all(np.abs(hd0 - math.pi) < 1e-6) else "aligned")
+    # dphi -> 2 pi - dphi maps the system onto its mirror image: the bands are symmetric
+    assert lo.end.dphi + hi.end.dphi == pytest.approx(TWO_PI, abs=1e-4)
+    assert 0 < lo.end.half_width <= 0.5 * SMALL.floquet_width

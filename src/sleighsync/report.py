@@ -190,6 +190,166 @@ def _stats(data) -> pd.DataFrame:
     return A.sweep_statistics(data.sweep, TOL_ANGLE)
 
 
+@dataclass(frozen=True)
+class Edge:
+    """One end of a stable dphi interval of a branch: the value, its half-uncertainty and how it
+    was found (a bisected multiplier crossing, a fold, the end of the span)."""
+
+    dphi: float
+    half_width: float
+    kind: str
+    branch: int
+    relation: str
+
+    def text(self) -> str:
+        return (f"{self.dphi:.6f} +- {self.half_width:.2g} rad (branch {self.branch}, "
+                f"{self.relation} headings, {self.kind})")
+
+
+def _edge(d: np.ndarray, bb: pd.DataFrame, b: int, rel: str, k0: int, k1: int | None,
+          at_end: float) -> Edge:
+    """The edge between stable orbit ``k0`` and unstable ``k1`` (None: the branch ends)."""
+    if k1 is None:
+        if abs(d[k0] - at_end) < 1e-9:
+            return Edge(at_end, 0.0, "end of the span", int(b), rel)
+        folds = bb[bb["kind"].str.startswith("branch ends")] if len(bb) else bb
+        if len(folds):
+            f = folds.iloc[int(np.argmin(np.abs(folds["dphi"].to_numpy(float)
+                                                - d[k0])))]
+            return Edge(float(f["dphi"]), 0.5 * float(f["width"]), "branch ends (fold)",
+                        int(b), rel)
+        return Edge(float(d[k0]), 0.0, "last orbit found", int(b), rel)
+    lo, hi = sorted((d[k0], d[k1]))
+    inside = bb[(bb["dphi"] > lo) & (bb["dphi"] < hi)] if len(bb) else bb
+    if len(inside):
+        x = inside.iloc[0]
+        return Edge(float(x["dphi"]), 0.5 * float(x["width"]), str(x["kind"]), int(b),
+                    rel)
+    return Edge(0.5 * (lo + hi), 0.5 * (hi - lo), "between two orbits", int(b), rel)
+
+
+def stable_intervals(branches: pd.DataFrame, boundaries: pd.DataFrame,
+                     span: tuple[float, float] = (0.0, 2 * math.pi)
+                     ) -> list[tuple[Edge, Edge]]:
+    """Where each continued branch is stable, as ``(left, right)`` edges.
+
+    A run of consecutive stable orbits of a branch ends at the bisected boundary between its
+    last stable and first unstable orbit, at the branch's fold where the branch itself ends,
+    or at the end of ``span``; without a located boundary the bracket of the two orbits is
+    used (half its width as the uncertainty).
+    """
+    out = []
+    bnd = boundaries if boundaries is not None else pd.DataFrame()
+    for b, g in branches.groupby("branch", sort=True):
+        g = g.sort_values("dphi")
+        d = g["dphi"].to_numpy(float)
+        st = g["stable"].to_numpy(bool)
+        rel = str(g["heading_relation"].iloc[0])
+        bb = bnd[bnd["branch"] == b] if len(bnd) else bnd
+
+        k = 0
+        while k < d.size:
+            if not st[k]:
+                k += 1
+                continue
+            j = k
+            while j + 1 < d.size and st[j + 1]:
+                j += 1
+            left = _edge(d, bb, int(b), rel, k, k - 1 if k > 0 else None, span[0])
+            right = _edge(d, bb, int(b), rel, j, j + 1 if j + 1 < d.size else None, span[1])
+            out.append((left, right))
+            k = j + 1
+    return out
+
+
+@dataclass(frozen=True)
+class Band:
+    """The synchronized band reached from one end of [0, 2 pi] (the continuation's answer)."""
+
+    relation: str  # heading relation of the orbit stable at the start ('' if none / several)
+    own: Edge | None  # where that branch stops being stable
+    rival: Edge | None  # where an orbit with another heading relation first is stable
+    end: Edge | None  # the nearer of the two: the band's end
+
+    @property
+    def found(self) -> bool:
+        return self.end is not None
+
+
+def sync_band(branches: pd.DataFrame, boundaries: pd.DataFrame, side: str = "low") -> Band:
+    """From dphi = 0 upwards (``side='low'``) or 2 pi downwards (``'high'``): how far the
+    heading relation stable at the start stays the only stable one.
+
+    That is the continuation's reading of the sweep's "locked": at dphi = 0 exactly one heading
+    relation ('aligned' or 'opposed', not the drifting 'other') has a stable orbit, and the band
+    ends at the nearer of (a) that branch losing stability and (b) a branch with another
+    heading relation becoming stable (from there on initial conditions can disagree).
+    """
+    two_pi = 2 * math.pi
+    iv = stable_intervals(branches, boundaries)
+    if side == "high":  # mirror dphi -> 2 pi - dphi and reuse the upward search
+        def m(e: Edge) -> Edge:
+            return Edge(two_pi - e.dphi, e.half_width, e.kind, e.branch, e.relation)
+        iv = [(m(r), m(a)) for a, r in iv]
+    at0 = [(a, r) for a, r in iv if a.dphi <= 1e-9]
+    rels = {a.relation for a, _ in at0}
+    if len(rels) != 1 or "other" in rels:
+        return Band("" if len(rels) != 1 else rels.pop(), None, None, None)
+    rel = rels.pop()
+    own = min((r for _, r in at0), key=lambda e: e.dphi)
+    others = [a for a, _ in iv if a.relation != rel]
+    rival = min(others, key=lambda e: e.dphi) if others else None
+    # a rival born where the branch loses stability (a pitchfork) does not end the band first
+    end = own if rival is None or own.dphi <= rival.dphi + own.half_width + rival.half_width \
+        else rival
+    if side == "high":
+        def back(e: Edge | None) -> Edge | None:
+            return None if e is None else Edge(two_pi - e.dphi, e.half_width, e.kind, e.branch,
+                                               e.relation)
+        own, rival, end = back(own), back(rival), back(end)
+    return Band(rel, own, rival, end)
+
+
+def _eps_check(e1: float, e2: float, res: float) -> bool:
+    """The paper's 0 <= eps < 0.045 on both sides, to the resolution ``res``."""
+    return bool(math.isfinite(e1) and math.isfinite(e2) and -res < e1 < EPS_PAPER + res
+                and -res < e2 < EPS_PAPER + res)
+
+
+def _fig5a_continuation(data) -> tuple[dict[str, str], dict[str, bool]]:
+    br, bd = getattr(data, "branches", None), getattr(data, "boundaries", None)
+    if br is None or not len(br):
+        return {"continuation": "not computed (data without the Floquet continuation)"}, {}
+    lo, hi = sync_band(br, bd, "low"), sync_band(br, bd, "high")
+    vals: dict[str, str] = {}
+    if not (lo.found and hi.found):
+        vals["continuation"] = ("no single stable heading relation at dphi = 0 and 2pi "
+                                f"(stable there: {lo.relation or 'several/none'})")
+        return vals, {"continuation: one stable heading relation on [0, pi/2 - 0.045] and "
+                      "[3pi/2 + 0.045, 2pi]": False,
+                      "continuation: lost within 0.045 before pi/2 and after 3pi/2": False}
+    h = 0.5 * math.pi
+    vals["continuation: branch stable at 0 stops being stable at"] = (
+        f"{lo.own.text()}; pi/2 - that = {h - lo.own.dphi:+.4f}")
+    vals["continuation: branch stable at 2pi starts being stable at"] = (
+        f"{hi.own.text()}; that - 3pi/2 = {hi.own.dphi - 3 * h:+.4f}")
+    for band, lab in ((lo, "above 0"), (hi, "below 2pi")):
+        vals[f"continuation: another heading relation first stable {lab}"] = (
+            band.rival.text() if band.rival is not None else "none")
+    e1, e2 = h - lo.end.dphi, hi.end.dphi - 3 * h
+    prec = max(lo.end.half_width, hi.end.half_width)
+    vals["continuation: synchronized band"] = (
+        f"[0, {lo.end.dphi:.6f}] and [{hi.end.dphi:.6f}, 2pi] ({lo.relation} headings)")
+    vals["continuation: eps = pi/2 - band end, band start - 3pi/2"] = (
+        f"{e1:.4f}, {e2:.4f} (+- {prec:.2g} rad)")
+    checks = {"continuation: one stable heading relation on [0, pi/2 - 0.045] and "
+              "[3pi/2 + 0.045, 2pi]": bool(lo.end.dphi >= h - EPS_PAPER - prec
+                                            and hi.end.dphi <= 3 * h + EPS_PAPER + prec),
+              "continuation: lost within 0.045 before pi/2 and after 3pi/2":
+              _eps_check(e1, e2, prec)}
+    return vals, checks
+
+
 def claim_fig5a(data) -> Measurement:
     st = _stats(data)
     d = st["dphi"].to_numpy(float)
@@ -201,19 +361,21 @@ def claim_fig5a(data) -> Measurement:
     e2 = lo - 1.5 * math.pi
     grid = float(np.min(np.diff(d))) if d.size > 1 else math.nan
     locked_at = ", ".join(f"{math.degrees(x):.0f}" for x in d[lk])
-    vals = {"locked band around 0 ends at": f"{_fmt(up, 4)} rad (eps = pi/2 - that = "
-                                            f"{_fmt(e1, 3)})",
-            "locked band before 2pi starts at": f"{_fmt(lo, 4)} rad (eps = that - 3pi/2 = "
-                                                f"{_fmt(e2, 3)})",
-            "grid step": f"{_fmt(grid, 3)} rad",
-            "locked grid points (deg)": locked_at if len(locked_at) < 400 else
+    vals = {"sweep: locked band around 0 ends at": f"{_fmt(up, 4)} rad (eps = pi/2 - that = "
+                                                   f"{_fmt(e1, 3)})",
+            "sweep: locked band before 2pi starts at": f"{_fmt(lo, 4)} rad (eps = that - 3pi/2 "
+                                                       f"= {_fmt(e2, 3)})",
+            "sweep: grid step (resolution)": f"{_fmt(grid, 3)} rad",
+            "sweep: locked grid points (deg)": locked_at if len(locked_at) < 400 else
             f"{int(lk.sum())} of {lk.size}",
-            "heading difference in the band": f"{_fmt(float(st['hd_mean'].iloc[0]), 4)} rad"}
-    checks = {"locked on [0, pi/2 - 0.045] and [3pi/2 + 0.045, 2pi)":
+            "sweep: heading difference in the band": f"{_fmt(float(st['hd_mean'].iloc[0]), 4)}"
+                                                     " rad"}
+    checks = {"sweep: locked on [0, pi/2 - 0.045] and [3pi/2 + 0.045, 2pi)":
               bool(lk[lo_band].all() and lk[hi_band].all()),
-              "lock lost within 0.045 of pi/2 and 3pi/2":
-              bool(math.isfinite(e1) and -grid < e1 < EPS_PAPER + grid
-                   and -grid < e2 < EPS_PAPER + grid)}
+              "sweep: lock lost within 0.045 of pi/2 and 3pi/2": _eps_check(e1, e2, grid)}
+    cv, cc = _fig5a_continuation(data)
+    vals.update(cv)
+    checks.update(cc)
     return Measurement(vals, checks)
 
 
@@ -342,11 +504,19 @@ CLAIMS: tuple[Claim, ...] = (
           claim_dphi_pi),
     Claim("fig5a", "Fig. 5a: headings synchronized on [0, pi/2 - eps] and [3pi/2 + eps, 2pi], "
           "eps < 0.045", "circular spread of wrap(thetabar_1 - thetabar_2) over the draws at "
-          "each grid dphi",
-          f"'synchronized' = locked: the heading difference is the same for every draw (spread "
-          f"<= {TOL_ANGLE:g} rad, every run ok), whatever its value; the lock must hold on both "
-          "intervals and be lost within 0.045 (+ one grid step) of pi/2 and 3pi/2",
-          claim_fig5a),
+          "each grid dphi (sweep); stability boundaries of the periodic orbits continued in dphi, "
+          "bisected (Floquet continuation)",
+          f"'synchronized' = locked: sweep: the heading difference is the same for every draw "
+          f"(spread <= {TOL_ANGLE:g} rad, every run ok), whatever its value; continuation: "
+          "exactly one heading relation (aligned or opposed, not drifting) has a stable orbit. "
+          "eps = pi/2 - (end of the synchronized band from 0) and (start of the band before 2pi) "
+          "- 3pi/2, where the band ends where the branch stable at 0 (resp. 2pi) loses stability "
+          "or an orbit with another heading relation becomes stable, whichever is nearer; eps < "
+          "0 would mean the band extends past pi/2. Each source must show the lock on both "
+          "intervals and 0 <= eps < 0.045 on both sides, to its resolution (sweep: one grid "
+          "step; continuation: half the bisection bracket). The verdict counts the four checks "
+          "alike: holds = both sources pass both, partly = some pass (the values show which "
+          "source disagrees), does not hold = none", claim_fig5a),
     Claim("fig5b", "Fig. 5b: ubar_1 - ubar_2 is a half cosine: zero at 0 and pi, decreasing, "
           "with a step increase at pi/2", "median over draws of ubar_1 - ubar_2 on the grid",
           f"zero within {TOL_SPEED:g} m/s; decreasing = >= 90 % of grid steps down (10 degrees "

@@ -1,8 +1,9 @@
 """Reproduce the paper: compute the data behind Figures 3-7 for each equation set, save it,
 draw the figures and write the claims report.
 
-Data flow: :func:`compute` (ensembles + trajectories) -> :func:`save_data` (``DIR/data``:
-Parquet tables, netCDF trajectories) -> :mod:`sleighsync.figures` -> :mod:`sleighsync.report`.
+Data flow: :func:`compute` (ensembles + trajectories + the Floquet continuation in dphi) ->
+:func:`save_data` (``DIR/data``: Parquet tables, netCDF trajectories) ->
+:mod:`sleighsync.figures` -> :mod:`sleighsync.report`.
 :func:`load_data` reads ``DIR/data`` back, so figures and the report can be redone without
 integrating anything.
 """
@@ -45,6 +46,8 @@ class Config:
     clip_seconds: float = 10.0  # animated gif clips for report.html (0: none)
     clip_fps: float = 10.0
     clip_size: tuple[int, int] = (480, 270)
+    floquet_step: float = 2.0 * math.pi / 64  # largest continuation step in dphi [rad]
+    floquet_width: float = 1e-4  # stability boundaries bisected to this bracket [rad]
     name: str = "full"
 
     def grid(self) -> np.ndarray:
@@ -59,7 +62,8 @@ class Config:
 FULL = Config()
 QUICK = Config(n_dphi=24, n_draws=4, t_end=300.0, betas=(0.8, 2.0), n_beta_draws=2,
                traj_t_end=300.0, samples_per_period=64, average_periods=10, clip_seconds=2.0,
-               clip_fps=6.0, clip_size=(320, 200), name="quick")
+               clip_fps=6.0, clip_size=(320, 200), floquet_step=2.0 * math.pi / 16,
+               name="quick")
 
 
 @dataclass
@@ -69,7 +73,8 @@ class ModelData:
     ``sweep``: one row per (dphi, draw), the ensemble table plus ``dphi``, ``draw``,
     ``theta0_1``, ``theta0_2``. ``beta``: the same for the beta check (plus ``beta``).
     ``traj``: sampled trajectories with a ``dphi`` dimension (the four quarters), attributes
-    ``period``, ``average_periods``, ``t_end``.
+    ``period``, ``average_periods``, ``t_end``. ``branches`` / ``boundaries``: the Floquet
+    continuation in dphi (:func:`compute_stability`), ``None`` when not computed.
     """
 
     model: str
@@ -77,6 +82,8 @@ class ModelData:
     beta: pd.DataFrame
     traj: xr.Dataset
     meta: dict = field(default_factory=dict)
+    branches: pd.DataFrame | None = None
+    boundaries: pd.DataFrame | None = None
 
     @property
     def period(self) -> float:
@@ -136,6 +143,35 @@ def compute_trajectories(model: str, config: Config) -> xr.Dataset:
     return traj
 
 
+def compute_stability(model: str, config: Config) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Branches of periodic orbits continued in dphi and their stability boundaries.
+
+    :func:`sleighsync.floquet.continue_dphi` seeded at the four quarter dphi from draw 0's
+    headings (those of the trajectories), steps <= ``config.floquet_step``, every stability
+    change bisected to ``config.floquet_width``. Returns ``(branches, boundaries)``: the
+    continuation's branch table and its boundaries table, the critical multiplier split into
+    ``critical_re`` / ``critical_im`` (Parquet has no complex type).
+    """
+    from .floquet import continue_dphi
+
+    th = initial_headings(config)[0]
+    cont = continue_dphi(build_system(theta0=[float(th[0]), float(th[1])], model=model),
+                         step=config.floquet_step, width=config.floquet_width)
+    bounds = cont.boundaries_table()
+    cols = ["branch", "dphi", "width", "kind", "stable_side", "critical_re", "critical_im",
+            "critical_modulus", "critical_angle", "sync_state", "heading_relation"]
+    if len(bounds):
+        z = np.array(bounds.pop("critical_multiplier").tolist(), dtype=float).reshape(-1, 2)
+        bounds["critical_re"], bounds["critical_im"] = z[:, 0], z[:, 1]
+        bounds = bounds[cols]
+    else:
+        bounds = pd.DataFrame({c: pd.Series(dtype=object if c in ("kind", "stable_side",
+                                                                   "sync_state",
+                                                                   "heading_relation")
+                                            else float) for c in cols})
+    return cont.table, bounds.reset_index(drop=True)
+
+
 def compute(model: str, config: Config, progress: Callable[[str], None] | None = None
             ) -> ModelData:
     """All data for one equation set."""
@@ -147,9 +183,12 @@ def compute(model: str, config: Config, progress: Callable[[str], None] | None =
     beta = compute_beta(model, config)
     say(f"{model}: trajectories at the four quarter dphi")
     traj = compute_trajectories(model, config)
+    say(f"{model}: Floquet continuation in dphi (step {config.floquet_step:.3g} rad, "
+        f"boundaries to {config.floquet_width:g} rad)")
+    branches, boundaries = compute_stability(model, config)
     meta = {"config": config.name, "wall_time": time.perf_counter() - t0,
-                "n_runs": len(sweep) + len(beta) + traj.sizes["dphi"]}
-    return ModelData(model, sweep, beta, traj, meta)
+            "n_runs": len(sweep) + len(beta) + traj.sizes["dphi"], "n_orbits": len(branches)}
+    return ModelData(model, sweep, beta, traj, meta, branches, boundaries)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -165,7 +204,8 @@ def _atomic(path: str, write: Callable[[str], None]) -> None:
 
 
 def save_data(data: ModelData, out: str) -> list[str]:
-    """Write ``out/data/{sweep,beta}{suffix}.parquet`` and ``traj{suffix}.nc``."""
+    """Write ``out/data/{sweep,beta}{suffix}.parquet``, ``traj{suffix}.nc`` and, when computed,
+    ``{branches,boundaries}{suffix}.parquet``."""
     d = os.path.join(out, "data")
     os.makedirs(d, exist_ok=True)
     sfx = suffix(data.model)
@@ -174,6 +214,11 @@ def save_data(data: ModelData, out: str) -> list[str]:
     _atomic(paths[0], lambda p: data.sweep.to_parquet(p, index=False))
     _atomic(paths[1], lambda p: data.beta.to_parquet(p, index=False))
     _atomic(paths[2], lambda p: data.traj.to_netcdf(p, engine="h5netcdf"))
+    for name in ("branches", "boundaries"):
+        tab = getattr(data, name)
+        if tab is not None:
+            paths.append(os.path.join(d, f"{name}{sfx}.parquet"))
+            _atomic(paths[-1], lambda p, t=tab: t.to_parquet(p, index=False))
     return paths
 
 
@@ -183,8 +228,12 @@ def load_data(out: str, model: str) -> ModelData:
     sfx = suffix(model)
     with xr.open_dataset(os.path.join(d, f"traj{sfx}.nc"), engine="h5netcdf") as ds:
         traj = ds.load()
+    extra = {}
+    for name in ("branches", "boundaries"):  # absent in data written before the continuation
+        path = os.path.join(d, f"{name}{sfx}.parquet")
+        extra[name] = pd.read_parquet(path) if os.path.exists(path) else None
     return ModelData(model, pd.read_parquet(os.path.join(d, f"sweep{sfx}.parquet")),
-                     pd.read_parquet(os.path.join(d, f"beta{sfx}.parquet")), traj)
+                     pd.read_parquet(os.path.join(d, f"beta{sfx}.parquet")), traj, **extra)
 
 
 def save_figures(data: ModelData, out: str) -> dict[str, str]:
