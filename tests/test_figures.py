@@ -11,7 +11,8 @@ from sleighsync.reproduce import Config, compute
 from sleighsync.style import sleigh_color
 
 TINY = Config(n_dphi=8, n_draws=2, t_end=120.0, betas=(2.0,), n_beta_draws=1, traj_t_end=120.0,
-              samples_per_period=32, average_periods=4, name="tiny")
+              samples_per_period=32, average_periods=4, floquet_step=2 * math.pi / 8,
+              name="tiny")
 
 
 @pytest.fixture(scope="module")

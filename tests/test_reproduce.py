@@ -39,6 +39,8 @@ def test_report_has_every_claim_for_every_set(quick_out):
         cells = [x.strip() for x in row[0].strip("|").split("|")][1:]
         assert len(cells) == 3 and all(v in report.SCORE for v in cells)
     assert "matched best by the" in md
+    # the Fig. 5a claim carries the continuation's eps next to the sweep's, for every set
+    assert md.count("continuation: eps = pi/2 - band end") == len(PAPER_MODELS)
     html = open(os.path.join(quick_out, "report.html"), encoding="utf-8").read()
     assert html.count("data:image/png;base64,") == len(FIGURES) * len(PAPER_MODELS)
     assert html.count("data:image/gif;base64,") == 2 * len(PAPER_MODELS)  # animate clips
@@ -58,7 +60,14 @@ def test_data_files_replot_without_rerunning(quick_out):
         with xr.open_dataset(os.path.join(d, f"traj{suffix(m)}.nc"), engine="h5netcdf") as ds:
             assert ds.sizes["dphi"] == 4 and ds.sizes["sleigh"] == 2
             assert {"u", "omega", "theta", "x", "y", "X", "Y"} <= set(ds.data_vars)
+        branches = pd.read_parquet(os.path.join(d, f"branches{suffix(m)}.parquet"))
+        bounds = pd.read_parquet(os.path.join(d, f"boundaries{suffix(m)}.parquet"))
+        assert {"branch", "dphi", "stable", "max_modulus", "heading_relation"} <= set(branches)
+        assert {"branch", "dphi", "width", "kind", "stable_side", "critical_re"} <= set(bounds)
+        # every boundary was bisected to the configured width, between orbits of its branch
+        assert len(bounds) and (bounds["width"] <= QUICK.floquet_width).all()
         datas[m] = load_data(quick_out, m)
+        assert datas[m].boundaries.equals(bounds) and len(datas[m].branches) == len(branches)
     # the verdicts rebuilt from the saved files are those of the report
     rep = report.build(datas)
     md = open(os.path.join(quick_out, "report.md"), encoding="utf-8").read()
