@@ -152,7 +152,7 @@ def make_stepper(fun) -> Stepper:
     closure's contents, so steppers for different fields never collide.
     """
 
-    @njit(cache=True)
+    @njit(cache=True, fastmath={"contract"})  # FMA: deterministic, ~2% faster
     def rk_step(t, y, f0, h, p, n, A, B, C, E, E3, K, ytmp, ynew, work, n_err, rtol, atol,
                 n_feed):
         """One step of size ``h`` from ``(t, y)`` with ``f0 = f(t, y)``.

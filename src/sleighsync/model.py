@@ -103,7 +103,7 @@ def initial_state(system: System, n_max: int | None = None) -> np.ndarray:
     return y
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath={"contract"})  # FMA only: no reassociation, no finite-math
 def rhs(t, y, p, n, dy, work):
     """Right-hand side for every equation set. Writes ``dy``; ``work`` is scratch of size 4n.
 
