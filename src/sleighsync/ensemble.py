@@ -103,7 +103,7 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
     status = 0
     nsteps = 0
     nrej = 0
-    res_mom = 0.0
+    res_mom2 = 0.0
     res_pow = 0.0
     res_con = 0.0
     pscale = sc0
@@ -151,8 +151,9 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
         # momentum balance, power balance, constraint (slip velocity)
         Px, Py, En, sc = invariants(ynew, p, n, work)
         qg = qs + N_SLEIGH_Q * n
-        rm = math.hypot(Px - P0x + 2.0 * Kcoef * ynew[qg], Py - P0y + 2.0 * Kcoef * ynew[qg + 1])
-        res_mom = max(res_mom, rm)
+        dpx = Px - P0x + 2.0 * Kcoef * ynew[qg]
+        dpy = Py - P0y + 2.0 * Kcoef * ynew[qg + 1]
+        res_mom2 = max(res_mom2, dpx * dpx + dpy * dpy)  # squared: one sqrt at the end
         pscale = max(pscale, sc)
         res_pow = max(res_pow, abs(En - E0 - ynew[qg + 2]))
         escale = max(escale, max(abs(En), abs(ynew[qg + 2])))
@@ -179,8 +180,8 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
                 u = ynew[4 + 5 * i]
                 summ[i * 7 + 5] = min(summ[i * 7 + 5], u)
                 summ[i * 7 + 6] = max(summ[i * 7 + 6], u)
+        y, ynew = ynew, y  # swap buffers instead of copying
         for j in range(ny):
-            y[j] = ynew[j]
             f0[j] = K[s, j]
         t = tnew
         nsteps += 1
@@ -206,6 +207,7 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
         for k in range(N_WINDOW_Q):
             summ[i * 7 + k] = y[q + k] / tw if in_window else np.nan
     g = 7 * n
+    res_mom = math.sqrt(res_mom2)
     summ[g] = math.sqrt(amp2) if in_window else np.nan
     summ[g + 1] = res_mom / pscale if pscale > 0 else res_mom
     summ[g + 2] = res_pow / escale if escale > 0 else res_pow

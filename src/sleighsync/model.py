@@ -243,7 +243,10 @@ def rhs(t, y, p, n, dy, work):
 
 @njit(cache=True)
 def invariants(y, p, n, work):
-    """Total linear momentum (Px, Py), total energy E, and a momentum scale sum |p_k|.
+    """Total linear momentum (Px, Py), total energy E, and a momentum scale sum |p_k|_1.
+
+    The scale uses 1-norms (|px| + |py|, within sqrt 2 of the Euclidean norm): no square
+    roots on the per-step path.
 
     Uses the relative-coordinate kinematics: sleigh velocity = V + u e1 + b w e2. ``work`` must
     hold ``cos theta_i`` and ``sin theta_i`` of this state in its first 2n entries, as
@@ -256,7 +259,7 @@ def invariants(y, p, n, work):
     VY = y[3]
     Px = M * VX
     Py = M * VY
-    scale = M * math.sqrt(VX * VX + VY * VY)
+    scale = M * (abs(VX) + abs(VY))
     E = 0.5 * M * (VX * VX + VY * VY) + K * (y[0] * y[0] + y[1] * y[1])
     for i in range(n):
         o = 5 + 7 * i
@@ -273,7 +276,7 @@ def invariants(y, p, n, work):
         v2 = vx * vx + vy * vy
         Px += m * vx
         Py += m * vy
-        scale += m * math.sqrt(v2)
+        scale += m * (abs(vx) + abs(vy))
         E += 0.5 * m * v2 + 0.5 * I * w * w
     return Px, Py, E, scale
 
