@@ -147,7 +147,7 @@ def test_continuation_boundaries_match_a_brute_force_sweep():
     edges = [0.5 * (d[k] + d[k + 1]) for k in range(len(d) - 1) if drift[k] != drift[k + 1]]
     assert len(edges) == 2
     step = d[1] - d[0]
-    for c, e in zip(crossings, edges):
+    for c, e in zip(crossings, edges, strict=True):
         assert abs(c - e) <= step, (crossings, edges)
     # opposed headings are stable below the first crossing, aligned ones above the second
     t = cont.table

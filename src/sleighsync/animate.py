@@ -889,7 +889,7 @@ def render_trajectory(system: System, trajectory: xr.Dataset, out_path: str, t0:
     self-contained player). The file is written atomically. ``progress(done, total)`` is
     called after every frame. Other parameters: see :class:`FrameRenderer`.
     """
-    from .commands._common import write_atomic  # the project's one atomic writer
+    from ._io import write_atomic  # the project's one atomic writer
 
     fmt = output_format(out_path)
     if fmt == "mp4":

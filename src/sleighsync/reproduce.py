@@ -199,7 +199,7 @@ def suffix(model: str) -> str:
 
 
 def _atomic(path: str, write: Callable[[str], None]) -> None:
-    from .commands._common import write_atomic
+    from ._io import write_atomic
     write_atomic(path, write)
 
 

@@ -5,10 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import tempfile
 from typing import Any
 
+from .._io import write_atomic  # noqa: F401 - re-exported for the commands
 from ..ensemble import DEFAULT_ATOL, DEFAULT_AVERAGE_PERIODS, DEFAULT_METHOD, DEFAULT_RTOL
 from ..integrate import METHODS
 from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, System, build_system, parse_number
@@ -99,22 +98,6 @@ def system_from_args(args: argparse.Namespace) -> System:
         raise ValueError("give either --dphi or --param phi=..., not both")
     dphi = args.dphi if args.dphi is not None else (None if "phi" in params else 0.0)
     return build_system(n_sleighs=n, model=args.model, dphi=dphi, **params)
-
-
-def write_atomic(path: str, write) -> None:
-    """Write via a temporary file in the same folder, fsync, rename: never a partial file."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.splitext(path)[1])
-    os.close(fd)
-    try:
-        write(tmp)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def dump_json(obj: Any) -> str:

@@ -20,21 +20,19 @@ import re
 import shutil
 import subprocess
 import sys
-import tempfile
-from collections.abc import Callable
 from typing import Any, Self
 
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from .._io import TMP_PREFIX, write_atomic
 from .spec import SweepSpec, spec_difference
 
 FORMAT = "sleighsync-sweep/1"
 MANIFEST = "manifest.json"
 RESULTS = "results"
 CHUNK_RE = re.compile(r"^chunk-(\d+)\.parquet$")
-TMP_PREFIX = ".tmp-"
 
 
 def package_version() -> str:
@@ -70,30 +68,6 @@ def platform_info() -> dict[str, Any]:
             "machine": platform.machine(), "node": platform.node(),
             "cpu_count": os.cpu_count(), "numpy": numpy.__version__, "numba": numba.__version__,
             "pandas": pd.__version__, "pyarrow": pa.__version__}
-
-
-def _fsync_dir(path: str) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def write_atomic(path: str, write: Callable[[str], None]) -> None:
-    """``write(tmp)`` into a hidden temporary file beside ``path``, fsync, rename, fsync dir."""
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX, suffix=os.path.splitext(path)[1])
-    os.close(fd)
-    try:
-        write(tmp)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        _fsync_dir(folder)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 class StoreError(ValueError):
