@@ -175,3 +175,13 @@ def test_continue_cli_rejects_bad_input(capsys):
     err = capsys.readouterr().err
     assert "--span" in err and len(err.strip().splitlines()) == 1
     assert main(["continue", "--n-sleighs", "1"]) == 2
+
+
+def test_continuation_follows_each_branch_once():
+    """Starts that converge onto one orbit give one branch, not copies of it."""
+    from sleighsync.floquet import continue_dphi
+
+    sys2 = build_system(theta0=[0.5, 2.5])
+    c = continue_dphi(sys2, starts=(math.pi, math.pi), span=(math.pi - 0.2, math.pi + 0.2),
+                      step=0.1)
+    assert c.table.branch.nunique() == 1

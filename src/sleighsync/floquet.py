@@ -523,6 +523,15 @@ def _row(branch: int, d: float, o: Orbit) -> dict[str, Any]:
     return row
 
 
+def _same_orbit(a: dict[str, Any], b: dict[str, Any], tol: float = 1e-7) -> bool:
+    """Two table rows describe one orbit (modulo the rotation symmetry) at one dphi."""
+    if abs(a["dphi"] - b["dphi"]) > 1e-9 or a["heading_relation"] != b["heading_relation"]:
+        return False
+    dh = math.remainder(a["heading_difference"] - b["heading_difference"], 2 * math.pi)
+    keys = [k for k in a if k.startswith("ubar_")] + ["omegabar"]
+    return abs(dh) < 1e-6 and all(abs(a[k] - b[k]) < tol for k in keys)
+
+
 def _critical(o: Orbit) -> complex:
     nt = o.nontrivial
     return complex(nt[int(np.argmax(np.abs(nt)))]) if len(nt) else complex(0.0)
@@ -673,7 +682,10 @@ def continue_dphi(system: System | None = None, starts: Sequence[float] = DEFAUL
         if not o0.converged:
             print(f"sleighsync: warning: no orbit found at dphi = {d0:g}", file=sys.stderr)
             continue
-        rows.append(_row(b, d0, o0))
+        r0 = _row(b, d0, o0)
+        if any(_same_orbit(r0, r) for r in rows):
+            continue  # this start converged onto a branch already followed
+        rows.append(r0)
         orbits.append(o0)
         if progress is not None:
             progress(b, d0, o0)
