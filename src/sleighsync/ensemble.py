@@ -107,7 +107,8 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
     res_pow = 0.0
     res_con = 0.0
     pscale = sc0
-    escale = abs(E0)
+    emax = abs(E0)
+    flux = 0.0  # energy exchanged: sum over steps of |work done in the step|
     amp2 = 0.0
     for i in range(n):
         summ[i * 7 + 5] = np.inf
@@ -156,7 +157,8 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
         res_mom2 = max(res_mom2, dpx * dpx + dpy * dpy)  # squared: one sqrt at the end
         pscale = max(pscale, sc)
         res_pow = max(res_pow, abs(En - E0 - ynew[qg + 2]))
-        escale = max(escale, max(abs(En), abs(ynew[qg + 2])))
+        emax = max(emax, abs(En))
+        flux += abs(ynew[qg + 2] - y[qg + 2])
         for i in range(n):
             res_con = max(res_con, abs(ynew[qs + N_SLEIGH_Q * i + 5]))
         # samples from the method's dense output (never changes the step sequence)
@@ -210,6 +212,7 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
     res_mom = math.sqrt(res_mom2)
     summ[g] = math.sqrt(amp2) if in_window else np.nan
     summ[g + 1] = res_mom / pscale if pscale > 0 else res_mom
+    escale = emax + flux  # relative to the energy present plus the energy exchanged
     summ[g + 2] = res_pow / escale if escale > 0 else res_pow
     summ[g + 3] = res_con
     summ[g + 4] = res_mom
