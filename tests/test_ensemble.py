@@ -119,3 +119,41 @@ def test_vary_builds_variants_and_checks_lengths():
         vary(base, dphi=[0.0, 1.0], K=[1.0])
     with pytest.raises(ValueError, match="`K`"):
         vary(base, K=[-1.0])
+
+
+def test_last_sample_lands_on_t_end():
+    """arange(n) * dt may overshoot t_end by an ulp; the last sample must still be there."""
+    cases = ((build_system(theta0=[0.5, 2.5], Omega=10.0), 0.7, 0.1),
+             (build_system(theta0=[0.5, 2.5]), 2 * math.pi, 2 * math.pi / 100))
+    for sys, t_end, dt in cases:
+        r = run_ensemble([sys], t_end, average_periods=1, sample_interval=dt)
+        assert r.sample_t[-1] == t_end
+        assert np.isfinite(r.traj[0]).all()
+        np.testing.assert_allclose(r.traj[0, -1], r.final[0], rtol=1e-13, atol=1e-15)
+
+
+def test_non_finite_and_underflow_statuses_isolated():
+    good = build_system(theta0=[0.5, 2.5])
+    bad_start = build_system(theta0=[0.5, 2.5], u0=1e200, omega0=1e200)  # f overflows
+    overflow = build_system(theta0=[0.5, 2.5], B=1e150)  # the first step's estimate overflows
+    res = run_ensemble([good, bad_start, overflow, good], 50.0, average_periods=2)
+    tab = res.table()
+    assert tab.status[0] == "ok" and tab.status[3] == "ok"
+    assert tab.status[1] == "non-finite state"
+    assert tab.status[2] in ("non-finite state", "step size underflow")
+    assert tab.loc[0, "ubar_1"] == tab.loc[3, "ubar_1"]
+
+
+def test_amplitude_and_speed_extremes_match_dense_samples():
+    """Window maxima from the per-step interpolants against a fine dense-output sampling."""
+    for dphi in (math.pi / 2, 1.0, math.pi):
+        sys = build_system(dphi=dphi, theta0=[0.5, 2.5])
+        r = simulate(sys, 200.0, average_periods=5, sample_interval=0.001)
+        ds = r.trajectory.sel(time=slice(r.summary.average_window[0], None))
+        amp = float(np.hypot(ds.X, ds.Y).max())
+        assert abs(r.summary.platform_amplitude - amp) <= 1e-6 * amp
+        for i in range(2):
+            u = ds.u.values[:, i]
+            # cubic Hermite per step (only first derivatives of u are at hand): ~1e-3 relative
+            assert abs(r.summary.umax[i] - u.max()) < 5e-4
+            assert abs(r.summary.umin[i] - u.min()) < 5e-4

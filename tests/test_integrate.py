@@ -114,3 +114,55 @@ def test_adaptive_error_follows_tolerance():
         errs.append(abs(X_end - 0.3 * math.cos(w * 20.0)))
     assert errs[1] < errs[0] * 1e-2
     assert errs[1] < 1e-8
+
+
+def test_tableaux_equal_scipy_coefficients():
+    """A second, independent source for the coefficients: SciPy's RK45 and DOP853 tables."""
+    from scipy.integrate._ivp import dop853_coefficients as d8
+    from scipy.integrate._ivp import rk
+
+    t5 = TABLEAUX["dopri5"]
+    np.testing.assert_allclose(t5.A[:6, :5], rk.RK45.A, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(t5.B, rk.RK45.B, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(t5.C[:6], rk.RK45.C, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(np.abs(t5.E), np.abs(rk.RK45.E), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(t5.P, rk.RK45.P, rtol=1e-14, atol=1e-15)
+    t8 = TABLEAUX["dop853"]
+    s = d8.N_STAGES
+    np.testing.assert_array_equal(t8.A[:s, :s], d8.A[:s, :s])
+    np.testing.assert_array_equal(t8.B, d8.B)
+    np.testing.assert_array_equal(t8.E[:len(d8.E5)], d8.E5)
+    np.testing.assert_array_equal(t8.E3[:len(d8.E3)], d8.E3)
+    np.testing.assert_array_equal(t8.D, d8.D)
+    np.testing.assert_array_equal(t8.A_ext, d8.A[s + 1:])
+
+
+def _fixed_step_paper(name, h, t_end):
+    """Fixed steps on the full nonlinear paper system (two sleighs, forcing, platform)."""
+    import math as _m
+
+    sys = build_system(dphi=_m.pi / 3, theta0=[0.5, 2.5], u0=[0.1, -0.05], omega0=[0.2, 0.1])
+    tab = TABLEAUX[name]
+    p = pack_params(sys)
+    y = initial_state(sys)
+    ny, n = y.size, 2
+    work, f0 = np.zeros(8), np.zeros(ny)
+    rhs(0.0, y, p, n, f0, work)
+    K = np.zeros((tab.stages + 1, ny))
+    ytmp, ynew = np.zeros(ny), np.zeros(ny)
+    for k in range(int(round(t_end / h))):
+        rk_step(k * h, y, f0, h, p, n, tab.A, tab.B, tab.C, tab.E, tab.E3, K, ytmp, ynew, work,
+                n_state(n), 1e-6, 1e-6, ny)
+        y[:] = ynew
+        f0[:] = K[tab.stages]
+    return y[: n_state(n)].copy()
+
+
+@pytest.mark.parametrize("name,order,hs", [("dopri5", 5, (0.2, 0.1, 0.05)),
+                                           ("dop853", 8, (0.4, 0.2, 0.1))])
+def test_empirical_order_nonlinear(name, order, hs):
+    """The linear test problem sees only part of the order conditions; this one sees all."""
+    ref = _fixed_step_paper("dop853", 0.0125, 4.0)
+    errs = [np.max(np.abs(_fixed_step_paper(name, h, 4.0) - ref)) for h in hs]
+    rates = [math.log2(errs[i] / errs[i + 1]) for i in range(len(errs) - 1)]
+    assert all(r > order - 0.6 for r in rates), (errs, rates)

@@ -107,6 +107,8 @@ def test_power_balance_consistent_with_springs():
     s = simulate(sys, 100.0, average_periods=5, sample_interval=None).summary
     assert s.residuals_abs["power"] < 1e-7
     assert s.residuals["constraint"] < 1e-10
+    # with springs the balance is dP/dt = -2K R: the spring impulse enters with its sign
+    assert s.residuals["momentum"] < 1e-6  # integration error ~1e-8; a wrong sign gives O(1)
 
 
 def _harmonic_balance_U(m, I, b, c, c_r, B, Om):

@@ -54,12 +54,85 @@ N_GF = len(GLOBAL_FIELDS)
 
 
 @njit(cache=True)
-def _hermite(y0, v0, y1, v1, h, x):
-    """Cubic Hermite interpolant between two accepted points (for the amplitude maximum)."""
+def _quintic(y0, v0, a0, y1, v1, a1, h, x):
+    """Quintic Hermite interpolant (value, slope, curvature at both ends) and its first two
+    derivatives with respect to the step fraction ``x``."""
     x2 = x * x
     x3 = x2 * x
-    return ((2 * x3 - 3 * x2 + 1) * y0 + (x3 - 2 * x2 + x) * h * v0
-            + (-2 * x3 + 3 * x2) * y1 + (x3 - x2) * h * v1)
+    x4 = x3 * x
+    x5 = x4 * x
+    hv0 = h * v0
+    hv1 = h * v1
+    ha0 = h * h * a0
+    ha1 = h * h * a1
+    p = ((1 - 10 * x3 + 15 * x4 - 6 * x5) * y0 + (x - 6 * x3 + 8 * x4 - 3 * x5) * hv0
+         + 0.5 * (x2 - 3 * x3 + 3 * x4 - x5) * ha0 + (10 * x3 - 15 * x4 + 6 * x5) * y1
+         + (-4 * x3 + 7 * x4 - 3 * x5) * hv1 + 0.5 * (x3 - 2 * x4 + x5) * ha1)
+    dp = ((-30 * x2 + 60 * x3 - 30 * x4) * (y0 - y1) + (1 - 18 * x2 + 32 * x3 - 15 * x4) * hv0
+          + 0.5 * (2 * x - 9 * x2 + 12 * x3 - 5 * x4) * ha0
+          + (-12 * x2 + 28 * x3 - 15 * x4) * hv1 + 0.5 * (3 * x2 - 8 * x3 + 5 * x4) * ha1)
+    ddp = ((-60 * x + 180 * x2 - 120 * x3) * (y0 - y1) + (-36 * x + 96 * x2 - 60 * x3) * hv0
+           + 0.5 * (2 - 18 * x + 36 * x2 - 20 * x3) * ha0
+           + (-24 * x + 84 * x2 - 60 * x3) * hv1 + 0.5 * (6 * x - 24 * x2 + 20 * x3) * ha1)
+    return p, dp, ddp
+
+
+@njit(cache=True)
+def _max_r2_quintic(X0, VX0, AX0, X1, VX1, AX1, Y0, VY0, AY0, Y1, VY1, AY1, h):
+    """max over the step of X^2 + Y^2: best of 9 points, then Newton on d/dx = 0."""
+    best = -1.0
+    xb = 0.0
+    for k in range(9):
+        x = 0.125 * k
+        X = _quintic(X0, VX0, AX0, X1, VX1, AX1, h, x)[0]
+        Y = _quintic(Y0, VY0, AY0, Y1, VY1, AY1, h, x)[0]
+        r2 = X * X + Y * Y
+        if r2 > best:
+            best = r2
+            xb = x
+    x = xb
+    for _ in range(4):
+        X, dX, ddX = _quintic(X0, VX0, AX0, X1, VX1, AX1, h, x)
+        Y, dY, ddY = _quintic(Y0, VY0, AY0, Y1, VY1, AY1, h, x)
+        g = X * dX + Y * dY
+        dg = dX * dX + X * ddX + dY * dY + Y * ddY
+        if dg >= 0.0:  # not a maximum nearby
+            break
+        x = min(1.0, max(0.0, x - g / dg))
+    X = _quintic(X0, VX0, AX0, X1, VX1, AX1, h, x)[0]
+    Y = _quintic(Y0, VY0, AY0, Y1, VY1, AY1, h, x)[0]
+    return max(best, X * X + Y * Y)
+
+
+@njit(cache=True)
+def _cubic_extrema(y0, v0, y1, v1, h):
+    """(min, max) over the step of the cubic Hermite interpolant: ends and stationary points."""
+    a = y0
+    b = h * v0
+    c = -3.0 * y0 - 2.0 * h * v0 + 3.0 * y1 - h * v1
+    d = 2.0 * y0 + h * v0 - 2.0 * y1 + h * v1
+    lo = min(y0, y1)
+    hi = max(y0, y1)
+    # p'(x) = b + 2 c x + 3 d x^2
+    qa = 3.0 * d
+    qb = 2.0 * c
+    if abs(qa) < 1e-300:
+        if qb != 0.0:
+            x = -b / qb
+            if 0.0 < x < 1.0:
+                v = a + x * (b + x * (c + x * d))
+                lo = min(lo, v)
+                hi = max(hi, v)
+        return lo, hi
+    disc = qb * qb - 4.0 * qa * b
+    if disc >= 0.0:
+        sq = math.sqrt(disc)
+        for x in ((-qb - sq) / (2.0 * qa), (-qb + sq) / (2.0 * qa)):
+            if 0.0 < x < 1.0:
+                v = a + x * (b + x * (c + x * d))
+                lo = min(lo, v)
+                hi = max(hi, v)
+    return lo, hi
 
 
 @njit(cache=True)
@@ -88,8 +161,9 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
     rhs(0.0, y, p, n, f0, work)
     nfev = 1
     P0x, P0y, E0, sc0 = invariants(y, p, n, work)  # work: trig of y0
-    h = initial_step(0.0, y, f0, p, n, ns, order, rtol, atol, ytmp, f1, work)
+    h = initial_step(0.0, y, f0, p, n, ns, err_order, rtol, atol, ytmp, f1, work)
     nfev += 1
+    bad_start = not (h > 0.0)  # NaN: the initial state or its derivative is not finite
     t = 0.0
     in_window = t_avg <= 0.0
     nsamp = sample_t.shape[0]
@@ -100,7 +174,8 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
         isamp += 1
     err_prev = 1e-4
     rejected = False
-    status = 0
+    status = 1 if bad_start else 0
+    last_trial_nonfinite = False
     nsteps = 0
     nrej = 0
     res_mom2 = 0.0
@@ -118,7 +193,7 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
         for i in range(n):
             summ[i * 7 + 5] = y[4 + 5 * i]
             summ[i * 7 + 6] = y[4 + 5 * i]
-    while t < t_end:
+    while t < t_end and status == 0:
         target = t_end if in_window else t_avg
         hh = h
         land = False
@@ -129,15 +204,16 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
         err = rk_step(t, y, f0, hh, p, n, A, B, C, E, E3, K, ytmp, ynew, work, ns,
                       rtol, atol, ns)
         nfev += s
-        if not (err == err) or err == np.inf:  # NaN or inf in the trial step
+        last_trial_nonfinite = not (err == err) or err == np.inf
+        if last_trial_nonfinite:  # NaN or inf in the trial step: shrink it
             err = 1e10
         accept, hnew = pi_control(err, err_prev, hh, rejected, err_order)
         if not accept:
             nrej += 1
             rejected = True
             h = hnew
-            if h < 1e-13 * max(1.0, abs(t)):
-                status = 2
+            if not (h >= 1e-13 * max(1.0, abs(t))):  # NaN-safe
+                status = 1 if last_trial_nonfinite else 2
                 break
             continue
         ok = True
@@ -173,15 +249,16 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
         if have_ext:
             nfev += A_ext.shape[0]
         if in_window:
-            for xi in range(1, 5):
-                x = 0.25 * xi
-                Xh = _hermite(y[0], y[2], ynew[0], ynew[2], hh, x)
-                Yh = _hermite(y[1], y[3], ynew[1], ynew[3], hh, x)
-                amp2 = max(amp2, Xh * Xh + Yh * Yh)
+            # max |R| in the step from the quintic Hermite interpolant of (X, Y) (position,
+            # velocity and acceleration at both ends: K[0] and K[s] hold the derivatives)
+            amp2 = max(amp2, _max_r2_quintic(y[0], y[2], K[0, 2], ynew[0], ynew[2], K[s, 2],
+                                             y[1], y[3], K[0, 3], ynew[1], ynew[3], K[s, 3],
+                                             hh))
             for i in range(n):
-                u = ynew[4 + 5 * i]
-                summ[i * 7 + 5] = min(summ[i * 7 + 5], u)
-                summ[i * 7 + 6] = max(summ[i * 7 + 6], u)
+                k = 4 + 5 * i
+                lo, hi = _cubic_extrema(y[k], K[0, k], ynew[k], K[s, k], hh)
+                summ[i * 7 + 5] = min(summ[i * 7 + 5], lo)
+                summ[i * 7 + 6] = max(summ[i * 7 + 6], hi)
         y, ynew = ynew, y  # swap buffers instead of copying
         for j in range(ny):
             f0[j] = K[s, j]
@@ -359,7 +436,8 @@ def run_ensemble(
                 and sample_interval > 0):
             raise ValueError(f"`sample_interval` must be a number > 0, got {sample_interval!r}")
         nsamp = int(math.floor(t_end / sample_interval + 1e-9)) + 1
-        sample_t = np.arange(nsamp) * float(sample_interval)
+        # clipped: arange(n) * dt can overshoot t_end by an ulp and lose the last sample
+        sample_t = np.minimum(np.arange(nsamp) * float(sample_interval), float(t_end))
     else:
         sample_t = np.zeros(0)
     nsd = n_state(n_max)

@@ -113,7 +113,11 @@ METHODS = tuple(TABLEAUX)
 # ---------------------------------------------------------------------------------------------
 @njit(cache=True)
 def pi_control(err, err_prev, h, rejected_before, error_order):
-    """PI step-size controller (Gustafsson; Hairer's DOPRI5 defaults).
+    """PI step-size controller (Gustafsson), with Hairer's DOPRI5 constants for every method.
+
+    beta = 0.04, safety 0.9, step factor in [0.2, 10]; measured better than the pure I
+    controller (beta = 0, Hairer's DOP853 default) on the sleigh problems, which gave three
+    times the rejections (``docs/performance.md``).
 
     Returns ``(accept, h_next)``. After a rejection the step may not grow.
     """
@@ -217,7 +221,11 @@ def make_stepper(fun) -> Stepper:
 
     @njit(cache=True)
     def initial_step(t, y, f0, p, n, n_err, order, rtol, atol, ytmp, f1, work):
-        """Hairer's starting step (as SciPy's ``select_initial_step``): one extra evaluation."""
+        """Hairer's starting step (as SciPy's ``select_initial_step``): one extra evaluation.
+
+        ``order`` is the error estimator's order (4 for DOPRI5, 7 for DOP853), as in SciPy and
+        Hairer's ``IORD``. Returns NaN when the state or its derivative is not finite.
+        """
         d0 = 0.0
         d1 = 0.0
         for j in range(n_err):
@@ -226,7 +234,11 @@ def make_stepper(fun) -> Stepper:
             d1 += (f0[j] / sc) ** 2
         d0 = np.sqrt(d0 / n_err)
         d1 = np.sqrt(d1 / n_err)
+        if not (np.isfinite(d0) and np.isfinite(d1)):
+            return np.nan
         h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+        if not (h0 > 0.0):  # d0/d1 underflowed: fall back to a tiny probe step
+            h0 = 1e-6
         for j in range(y.shape[0]):
             ytmp[j] = y[j] + h0 * f0[j]
         fun(t + h0, ytmp, p, n, f1, work)
@@ -239,7 +251,8 @@ def make_stepper(fun) -> Stepper:
             h1 = max(1e-6, h0 * 1e-3)
         else:
             h1 = (0.01 / max(d1, d2)) ** (1.0 / (order + 1))
-        return min(100 * h0, h1)
+        h = min(100 * h0, h1)
+        return h if np.isfinite(h) else np.nan
 
 
     @njit(cache=True)

@@ -238,7 +238,7 @@ def _flow(p, y0, n, t0, times, rtol, atol, max_steps, A, B, C, E, E3, order, err
     K = np.empty((s + 1, ny))
     work = np.empty(8 * n)
     rhs_var(t0, y, p, n, f0, work)
-    h = _initial_step(t0, y, f0, p, n, ny, order, rtol, atol, ytmp, f1, work)
+    h = _initial_step(t0, y, f0, p, n, ny, err_order, rtol, atol, ytmp, f1, work)
     t = t0
     err_prev = 1e-4
     rejected = False
