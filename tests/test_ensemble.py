@@ -64,7 +64,7 @@ def test_failure_is_flagged_and_isolated():
                          max_steps=int(solo.n_steps.max()) + 10)
     tab = batch.table()
     assert tab.status.tolist() == ["ok", "too many steps", "ok", "ok"]
-    assert math.isnan(tab.loc[1, "ubar_1"]) or tab.loc[1, "t_reached"] < 100.0
+    assert tab.loc[1, "t_reached"] < 100.0  # stopped early, and says so
     for k_b, k_s in ((0, 0), (2, 1), (3, 2)):
         assert tab.loc[k_b, "ubar_1"] == solo.loc[k_s, "ubar_1"]
     tiny = run_ensemble([good[0]], 100.0, average_periods=5, max_steps=10).table()
