@@ -107,3 +107,52 @@ def test_api_run_options(kw, msg):
     t_end = kw.pop("t_end", 100.0)
     with pytest.raises(ValueError, match=msg):
         simulate(build_system(), t_end, **kw)
+
+
+@pytest.mark.parametrize("out,msg", [("/proc/x.nc", "--output: cannot write"),
+                                     ("", "--output must name a .nc file")])
+def test_unwritable_output_refused_before_work(out, msg, capsys):
+    rc = main(["simulate", "--t-end", "50", "--average-periods", "2", "--output", out])
+    err = capsys.readouterr().err
+    assert rc == 2 and msg in err and err.count("\n") == 1
+
+
+def test_output_directory_refused(tmp_path, capsys):
+    d = tmp_path / "d.nc"
+    d.mkdir()
+    assert main(["simulate", "--output", str(d)]) == 2
+    assert "is a directory" in capsys.readouterr().err
+
+
+def test_negative_and_implicit_pi_expressions(capsys):
+    rc = main(["simulate", "--dphi", "-pi/2", "--theta0", "-pi/2", "3pi/2", "--t-end", "50",
+               "--average-periods", "2", "--json"])
+    d = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert d["params"]["phi"] == [0.0, -math.pi / 2]
+    assert d["params"]["theta0"] == [-math.pi / 2, 3 * math.pi / 2]
+
+
+def test_conflicting_theta0_refused(capsys):
+    assert main(["simulate", "--theta0", "1", "2", "--param", "theta0=3,4"]) == 2
+    assert "either --theta0 or --param theta0" in capsys.readouterr().err
+
+
+def test_failed_run_has_no_numbers(capsys):
+    rc = main(["simulate", "--t-end", "50", "--average-periods", "2", "--param", "B=1e300",
+               "--json"])
+    d = json.loads(capsys.readouterr().out)
+    assert rc == 1 and d["status"] != "ok"
+    assert d["ubar"] == [None, None] and d["residuals"]["power"] is None
+
+
+def test_written_files_get_the_usual_mode(tmp_path):
+    import os
+    import stat
+
+    out = tmp_path / "r.nc"
+    assert main(["simulate", "--t-end", "20", "--average-periods", "1", "--output",
+                 str(out)]) == 0
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask

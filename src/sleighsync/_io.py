@@ -36,8 +36,48 @@ def write_atomic(path: str, write: Callable[[str], None], prefix: str = TMP_PREF
         write(tmp)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
         os.replace(tmp, path)
         _fsync_dir(folder)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def check_writable(path: str, option: str) -> None:
+    """Raise ``ValueError`` (one line naming ``option``) unless a file can be written at ``path``.
+
+    Called before any computing, so that a bad output path never costs a finished result.
+    """
+    if not path or not str(path).strip():
+        raise ValueError(f"{option} must name a file, got an empty path")
+    full = os.path.abspath(path)
+    if os.path.isdir(full):
+        raise ValueError(f"{option} must name a file, but {path!r} is a directory")
+    folder = os.path.dirname(full)
+    probe = folder
+    while not os.path.exists(probe):  # the first existing ancestor must be a writable folder
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe):
+        raise ValueError(f"{option}: cannot create {folder!r}: {probe!r} is a file")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ValueError(f"{option}: folder {probe!r} is not writable")
+    if os.path.isdir(folder):
+        try:
+            fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX)
+        except OSError as exc:
+            raise ValueError(f"{option}: cannot write in {folder!r}: {exc.strerror}") from None
+        os.close(fd)
+        os.unlink(tmp)
+
+
+def check_out_dir(path: str, option: str) -> None:
+    """Raise ``ValueError`` unless ``path`` is, or can be made, a writable folder."""
+    if not path or not str(path).strip():
+        raise ValueError(f"{option} must name a folder, got an empty path")
+    full = os.path.abspath(path)
+    if os.path.exists(full) and not os.path.isdir(full):
+        raise ValueError(f"{option} must name a folder, but {path!r} is a file")
+    check_writable(os.path.join(full, "probe"), option)

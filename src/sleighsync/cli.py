@@ -11,6 +11,7 @@ import argparse
 import importlib
 import os
 import pkgutil
+import re
 import sys
 
 from . import __version__, commands
@@ -21,6 +22,12 @@ class UsageError(Exception):
 
 
 class Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # "-pi/2", "-3*pi/2", "-0.5" are values, not options (argparse knows only "-0.5")
+        self._negative_number_matcher = re.compile(r"^-(\d|\.\d|\(|pi\b|tau\b)",
+                                                   re.IGNORECASE)
+
     def error(self, message: str):  # one line, exit 2, no usage dump
         raise UsageError(f"{self.prog}: {message}")
 
@@ -49,6 +56,10 @@ def main(argv: list[str] | None = None) -> int:
         rc = args.func(args)
     except (UsageError, ValueError) as exc:
         print(f"sleighsync: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file could not be read or written
+        where = f" {exc.filename!r}" if getattr(exc, "filename", None) else ""
+        print(f"sleighsync: error: cannot access{where}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("sleighsync: interrupted", file=sys.stderr)

@@ -344,6 +344,12 @@ class EnsembleResult:
             d[name] = int(v) if name in ("n_steps", "n_rejected", "n_fev") else v
         if n >= 2:
             d["heading_difference"] = wrap_angle(d["thetabar_2"] - d["thetabar_1"])
+        if d["status"] != "ok":  # a run that stopped early has no averages or residuals
+            for key in list(d):
+                if key.split("_")[0] in ("ubar", "omegabar", "thetabar", "u2bar",
+                                         "omega2bar", "umin", "umax") or key.startswith("res_") \
+                        or key in ("platform_amplitude", "heading_difference"):
+                    d[key] = math.nan
         if sysk.model == "fixed":  # the ground takes up momentum: no balance to check
             d["res_momentum"] = math.nan
             d["res_momentum_abs"] = math.nan
@@ -436,6 +442,11 @@ def run_ensemble(
                 and sample_interval > 0):
             raise ValueError(f"`sample_interval` must be a number > 0, got {sample_interval!r}")
         nsamp = int(math.floor(t_end / sample_interval + 1e-9)) + 1
+        if nsamp * ntraj * n_state(n_max) > 2e8:  # 1.6 GB of float64 samples
+            raise ValueError(
+                f"`sample_interval` = {sample_interval:g} s gives {nsamp:,} samples per "
+                f"trajectory ({ntraj} trajectories): more than 2e8 values; allowed: a larger "
+                "interval or a shorter run")
         # clipped: arange(n) * dt can overshoot t_end by an ulp and lose the last sample
         sample_t = np.minimum(np.arange(nsamp) * float(sample_interval), float(t_end))
     else:

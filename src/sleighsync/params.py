@@ -13,6 +13,7 @@ from __future__ import annotations
 import ast
 import math
 import operator
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
@@ -136,8 +137,10 @@ def parse_number(text: Any) -> float:
             return _UNOPS[type(node.op)](ev(node.operand))
         raise ValueError(f"not a number: {text!r}")
 
+    # implicit multiplication as people write it: "3pi/2" -> "3*pi/2", "2pi" -> "2*pi"
+    src = re.sub(r"(\d)\s*(pi|tau)\b", r"\1*\2", text.strip(), flags=re.IGNORECASE)
     try:
-        value = ev(ast.parse(text.strip(), mode="eval"))
+        value = ev(ast.parse(src, mode="eval"))
     except (SyntaxError, ZeroDivisionError, OverflowError, TypeError):
         raise ValueError(f"not a number: {text!r}") from None
     return float(value)

@@ -49,7 +49,8 @@ def add_system_options(p: argparse.ArgumentParser, *, t_end: float = 1000.0) -> 
     g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help=f"set a parameter (repeatable). NAME one of: {names}. A comma list "
                         "gives one value per sleigh, e.g. --param B=1,0.8. Defaults are the "
-                        "paper's (all 1); `sleighsync params` lists units and bounds.")
+                        "paper's (physical constants 1, phases and initial values 0); "
+                        "`sleighsync params` lists units and bounds.")
     g.add_argument("--model", choices=MODELS, default="consistent",
                    help="equation set (default: consistent)")
     r = p.add_argument_group("integration")
@@ -83,6 +84,8 @@ def system_from_args(args: argparse.Namespace) -> System:
             params[name] = value.strip()
     n = args.n_sleighs
     if args.theta0 is not None:
+        if "theta0" in params:
+            raise ValueError("give either --theta0 or --param theta0=..., not both")
         if n is not None and len(args.theta0) != n:
             raise ValueError(f"--theta0 takes one value per sleigh ({n}), got "
                              f"{len(args.theta0)}")

@@ -7,6 +7,7 @@ import sys
 import time
 from typing import Self
 
+from .._io import check_writable
 from ..animate import (
     DEFAULT_FPS,
     DEFAULT_SIZE,
@@ -115,6 +116,7 @@ class _Progress:
 
 def run(args: argparse.Namespace) -> int:
     system = system_from_args(args)
+    check_writable(args.out, "--out")
     if args.t_end <= 0:
         raise ValueError(f"--t-end must be > 0, got {args.t_end:g}")
     if args.fps <= 0:

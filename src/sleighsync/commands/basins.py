@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from .._io import check_writable
 from ..basins import basins, class_counts, plot_basins
 from ._common import (
     add_system_options,
@@ -52,6 +53,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--output must name a .nc file, got {args.output!r}")
     if args.image and not args.image.endswith((".png", ".pdf", ".svg")):
         raise ValueError(f"--image must name a .png, .pdf or .svg file, got {args.image!r}")
+    for opt, path in (("--output", args.output), ("--image", args.image)):
+        if path:
+            check_writable(path, opt)
     for name in ("heading_tol", "drift_tol"):
         if not getattr(args, name) > 0:
             raise ValueError(f"--{name.replace('_', '-')} must be > 0")

@@ -8,6 +8,7 @@ import math
 import sys
 import time
 
+from .._io import check_writable
 from ..floquet import DEFAULT_STARTS, continue_dphi
 from ._common import add_system_options, dump_json, number, system_from_args, write_atomic
 
@@ -114,6 +115,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--output must name a .csv or .parquet file, got {args.output!r}")
     if args.plot and not args.plot.endswith((".png", ".pdf", ".svg")):
         raise ValueError(f"--plot must name a .png, .pdf or .svg file, got {args.plot!r}")
+    for opt, path in (("--output", args.output), ("--plot", args.plot)):
+        if path:
+            check_writable(path, opt)
     total = len(args.starts) * (int((hi - lo) / args.step) + 2)
     prog = _Progress(total, "continuation", args.quiet or args.json)
     t0 = time.perf_counter()

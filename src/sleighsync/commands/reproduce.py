@@ -1,9 +1,12 @@
 """``sleighsync reproduce``: Figures 3-7, their data and the claims report, per equation set."""
 
+
 from __future__ import annotations
 
 import argparse
+import os
 
+from .._io import check_out_dir
 from ..reproduce import FULL, PAPER_MODELS, QUICK, reproduce
 
 
@@ -26,6 +29,11 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     models = PAPER_MODELS if args.model == "all" else (args.model,)
+    check_out_dir(args.out, "--out")
+    if os.path.isdir(args.out) and os.listdir(args.out) and not any(
+            os.path.exists(os.path.join(args.out, f)) for f in ("report.md", "data")):
+        raise ValueError(f"--out {args.out!r} exists, is not empty and holds no earlier "
+                         "reproduction; choose an empty or new folder")
     res = reproduce(args.out, models, config=QUICK if args.quick else FULL, quiet=args.quiet)
     if not args.quiet:
         width = max(len(k) for k in res["verdicts"])

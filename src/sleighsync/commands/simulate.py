@@ -7,6 +7,7 @@ import math
 import sys
 import time
 
+from .._io import check_writable
 from ..simulate import DEFAULT_SAMPLE_INTERVAL, simulate
 from ._common import add_system_options, dump_json, number, system_from_args, write_atomic
 
@@ -28,7 +29,7 @@ def register(sub) -> None:
 
 
 def _fmt(v) -> str:
-    if v is None:
+    if v is None or v != v:  # None or NaN: not available (fixed ground, or a failed run)
         return "n/a"
     return f"{v:.10g}"
 
@@ -37,6 +38,8 @@ def run(args: argparse.Namespace) -> int:
     system = system_from_args(args)
     if args.output is not None and not args.output.endswith(".nc"):
         raise ValueError(f"--output must name a .nc file, got {args.output!r}")
+    if args.output is not None:
+        check_writable(args.output, "--output")
     if args.sample_interval <= 0:
         raise ValueError(f"--sample-interval must be > 0, got {args.sample_interval:g}")
     t0 = time.perf_counter()
@@ -59,6 +62,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"model {s.model}, {system.n} sleigh(s), Omega = {system.Omega:.6g} rad/s, "
           f"t_end = {s.t_end:g} s, status {s.status}, {s.n_steps} steps, {wall:.2f} s wall")
     w0, w1 = s.average_window
+    if s.status != "ok":
+        print(f"sleighsync: error: the run stopped early at t = {w1:.6g} s ({s.status}): no "
+              "averages; try a tighter --rtol/--atol or check the parameters", file=sys.stderr)
+        if args.output:
+            print(f"trajectory up to the stop written to {args.output}")
+        return 1
     print(f"averages over [{w0:.6g}, {w1:.6g}] s ({args.average_periods} forcing periods)")
     for i in range(system.n):
         print(f"  sleigh {i + 1}: ubar = {_fmt(s.ubar[i])} m/s, omegabar = "
@@ -72,7 +81,4 @@ def run(args: argparse.Namespace) -> int:
           f"(relative), constraint {_fmt(r['constraint'])} m/s")
     if args.output:
         print(f"trajectory written to {args.output}")
-    if s.status != "ok":
-        print(f"sleighsync: warning: the run stopped early: {s.status}", file=sys.stderr)
-        return 1
     return 0

@@ -8,6 +8,7 @@ import os
 import sys
 import time
 
+from .._io import check_out_dir
 from ..sweep import SweepStore, load_sweep, run_sweep
 from ._common import positive_int
 
@@ -129,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
         backend = "dask" if (args.scheduler or args.dask_local) else "local"
     if args.spec is None and not args.resume:
         raise ValueError("give SPEC.toml, or --resume to continue the sweep in --out DIR")
+    check_out_dir(args.out, "--out")
     if args.quiet:
         progress = None
     elif sys.stderr.isatty():

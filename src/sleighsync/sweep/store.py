@@ -98,7 +98,7 @@ class SweepStore:
                 store.manifest = json.load(fh)
         except (OSError, json.JSONDecodeError) as exc:
             raise StoreError(f"{store.manifest_path}: unreadable manifest: {exc}") from None
-        if store.manifest.get("format") != FORMAT:
+        if not isinstance(store.manifest, dict) or store.manifest.get("format") != FORMAT:
             raise StoreError(f"{store.manifest_path}: not a {FORMAT} manifest")
         return store
 
