@@ -156,3 +156,10 @@ def test_written_files_get_the_usual_mode(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask
+
+
+@pytest.mark.parametrize("args", [["orbit", "--rtol", "1e-9"], ["continue", "--dphi", "1"],
+                                  ["basins", "--theta0", "1", "2"]])
+def test_options_a_command_would_ignore_are_refused(args, capsys):
+    assert main(args) == 2
+    assert "unrecognized arguments" in capsys.readouterr().err

@@ -36,34 +36,46 @@ def positive_int(text: str) -> int:
     return v
 
 
-def add_system_options(p: argparse.ArgumentParser, *, t_end: float = 1000.0) -> None:
+def add_system_options(p: argparse.ArgumentParser, *, t_end: float = 1000.0,
+                       omit: tuple[str, ...] = ()) -> None:
+    """The system and integration options; ``omit`` leaves out those a command does not use
+    (so that giving one is an error, not silently ignored), e.g. ``("rtol", "dphi")``."""
     g = p.add_argument_group("system")
-    g.add_argument("--n-sleighs", type=positive_int, default=None, metavar="N",
-                   help="number of sleighs (default 2, or the length of --theta0)")
-    g.add_argument("--theta0", type=number, nargs="+", metavar="TH",
-                   help="initial headings [rad], one per sleigh (pi expressions allowed); "
-                        "default 0 for every sleigh")
-    g.add_argument("--dphi", type=number, default=None,
-                   help="torque phase difference [rad]: phi = (0, dphi, 2 dphi, ...); default 0")
-    names = " ".join(CLI_PARAMS)
-    g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help=f"set a parameter (repeatable). NAME one of: {names}. A comma list "
-                        "gives one value per sleigh, e.g. --param B=1,0.8. Defaults are the "
-                        "paper's (physical constants 1, phases and initial values 0); "
-                        "`sleighsync params` lists units and bounds.")
-    g.add_argument("--model", choices=MODELS, default="consistent",
-                   help="equation set (default: consistent)")
     r = p.add_argument_group("integration")
-    r.add_argument("--t-end", type=number, default=t_end, help=f"duration [s] (default {t_end:g})")
-    r.add_argument("--rtol", type=number, default=DEFAULT_RTOL,
-                   help=f"relative tolerance (default {DEFAULT_RTOL:g})")
-    r.add_argument("--atol", type=number, default=DEFAULT_ATOL,
-                   help=f"absolute tolerance (default {DEFAULT_ATOL:g})")
-    r.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
-                   help=f"Runge-Kutta pair (default {DEFAULT_METHOD})")
-    r.add_argument("--average-periods", type=positive_int, default=DEFAULT_AVERAGE_PERIODS,
-                   help="average over the last this-many whole forcing periods "
-                        f"(default {DEFAULT_AVERAGE_PERIODS})")
+    options = [
+        (g, "--n-sleighs", dict(type=positive_int, default=None, metavar="N",
+                                help="number of sleighs (default 2, or the length of --theta0; "
+                                     "1 with --model fixed)")),
+        (g, "--theta0", dict(type=number, nargs="+", metavar="TH",
+                             help="initial headings [rad], one per sleigh (pi expressions "
+                                  "allowed); default 0 for every sleigh")),
+        (g, "--dphi", dict(type=number, default=None,
+                           help="torque phase difference [rad]: phi = (0, dphi, 2 dphi, ...); "
+                                "default 0")),
+        (g, "--param", dict(action="append", default=[], metavar="NAME=VALUE",
+                            help=f"set a parameter (repeatable). NAME one of: "
+                                 f"{' '.join(CLI_PARAMS)}. A comma list gives one value per "
+                                 "sleigh, e.g. --param B=1,0.8. Defaults are the paper's "
+                                 "(physical constants 1, phases and initial values 0); "
+                                 "`sleighsync params` lists units and bounds.")),
+        (g, "--model", dict(choices=MODELS, default="consistent",
+                            help="equation set (default: consistent; fixed = each sleigh on "
+                                 "immovable ground, eqs. (2)-(3))")),
+        (r, "--t-end", dict(type=number, default=t_end,
+                            help=f"duration [s] (default {t_end:g})")),
+        (r, "--rtol", dict(type=number, default=DEFAULT_RTOL,
+                           help=f"relative tolerance (default {DEFAULT_RTOL:g})")),
+        (r, "--atol", dict(type=number, default=DEFAULT_ATOL,
+                           help=f"absolute tolerance (default {DEFAULT_ATOL:g})")),
+        (r, "--method", dict(choices=METHODS, default=DEFAULT_METHOD,
+                             help=f"Runge-Kutta pair (default {DEFAULT_METHOD})")),
+        (r, "--average-periods", dict(type=positive_int, default=DEFAULT_AVERAGE_PERIODS,
+                                      help="average over the last this-many whole forcing "
+                                           f"periods (default {DEFAULT_AVERAGE_PERIODS})")),
+    ]
+    for group, flag, kw in options:
+        if flag[2:] not in omit and flag[2:].replace("-", "_") not in omit:
+            group.add_argument(flag, **kw)
 
 
 def system_from_args(args: argparse.Namespace) -> System:
@@ -83,23 +95,24 @@ def system_from_args(args: argparse.Namespace) -> System:
         else:
             params[name] = value.strip()
     n = args.n_sleighs
-    if args.theta0 is not None:
+    theta0 = getattr(args, "theta0", None)
+    if theta0 is not None:
         if "theta0" in params:
             raise ValueError("give either --theta0 or --param theta0=..., not both")
-        if n is not None and len(args.theta0) != n:
-            raise ValueError(f"--theta0 takes one value per sleigh ({n}), got "
-                             f"{len(args.theta0)}")
-        params["theta0"] = list(args.theta0)
-        n = len(args.theta0)
+        if n is not None and len(theta0) != n:
+            raise ValueError(f"--theta0 takes one value per sleigh ({n}), got {len(theta0)}")
+        params["theta0"] = list(theta0)
+        n = len(theta0)
     if args.model == "fixed" and n is None:
         lens = [len(v) for v in params.values() if isinstance(v, list)]
         n = lens[0] if lens else 1
     if n is None:
         lens = [len(v) for v in params.values() if isinstance(v, list)]
         n = lens[0] if lens else 2
-    if "phi" in params and args.dphi is not None:
+    dphi = getattr(args, "dphi", None)
+    if "phi" in params and dphi is not None:
         raise ValueError("give either --dphi or --param phi=..., not both")
-    dphi = args.dphi if args.dphi is not None else (None if "phi" in params else 0.0)
+    dphi = dphi if dphi is not None else (None if "phi" in params else 0.0)
     return build_system(n_sleighs=n, model=args.model, dphi=dphi, **params)
 
 

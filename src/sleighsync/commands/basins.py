@@ -28,7 +28,7 @@ def register(sub) -> None:
                     "together), other, failed. Example: sleighsync basins --dphi pi/2 "
                     "--n-theta 24 --image basins.png --output basins.nc",
     )
-    add_system_options(p)
+    add_system_options(p, omit=("method", "theta0"))  # the headings are the grid: refused
     p.add_argument("--n-theta", type=positive_int, default=32,
                    help="grid points per heading over [0, 2pi) (default 32)")
     p.add_argument("--X0", type=number, nargs="+", metavar="X0",

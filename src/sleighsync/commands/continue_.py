@@ -51,7 +51,8 @@ def register(sub) -> None:
                     "every stability change to --width rad. Example: sleighsync continue "
                     "--theta0 0.5 2.5 --output branches.csv --plot branches.png",
     )
-    add_system_options(p)
+    # dphi is the continuation parameter (--starts, --span); options it would ignore are refused
+    add_system_options(p, omit=("rtol", "atol", "method", "average_periods", "dphi"))
     g = p.add_argument_group("continuation")
     g.add_argument("--starts", type=number, nargs="+", default=list(DEFAULT_STARTS),
                    metavar="DPHI", help="dphi values that seed branches (default 0 pi/2 pi "

@@ -20,7 +20,8 @@ def register(sub) -> None:
                     "marked, the stability verdict, the sync state and the Newton residuals. "
                     "Example: sleighsync orbit --dphi pi --theta0 0.5 2.5 --json",
     )
-    add_system_options(p)
+    # the shooting has its own tolerances; options it would ignore are refused, not accepted
+    add_system_options(p, omit=("rtol", "atol", "method", "average_periods"))
     g = p.add_argument_group("shooting")
     g.add_argument("--periods", type=positive_int, default=1,
                    help="orbit period in forcing periods (default 1)")
