@@ -76,6 +76,18 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--update must name a .md file, got {args.update!r}")
     if not args.tolerance >= 0:
         raise ValueError(f"--tolerance must be >= 0, got {args.tolerance:g}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be an integer >= 0, got {args.seed}")
+    if args.update:  # checked before the (slow) derivation
+        try:
+            with open(args.update, encoding="utf-8") as fh:
+                text = fh.read()
+        except OSError as exc:
+            raise ValueError(f"--update: cannot read {args.update!r}: {exc.strerror}") from None
+        try:
+            derive.replace_block(text, "")  # the markers must be there
+        except ValueError as exc:
+            raise ValueError(f"--update {args.update!r}: {exc}") from None
     n = args.n_sleighs
     step, tick, close = _progress(args.quiet, args.samples)
     try:
@@ -83,12 +95,6 @@ def run(args: argparse.Namespace) -> int:
             step("deriving the equations and comparing them with the printed ones ...")
             block = derive.table()
             if args.update:
-                try:
-                    with open(args.update, encoding="utf-8") as fh:
-                        text = fh.read()
-                except OSError as exc:
-                    raise ValueError(f"--update: cannot read {args.update!r}: "
-                                     f"{exc.strerror}") from None
                 new = derive.replace_block(text, block)
 
                 def write(path: str) -> None:
