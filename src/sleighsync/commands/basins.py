@@ -4,6 +4,7 @@ class image and the data."""
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 from .._io import check_writable
@@ -77,13 +78,16 @@ def run(args: argparse.Namespace) -> int:
     if args.image:
         write_atomic(args.image, lambda p: plot_basins(ds, p))
     counts = class_counts(ds)
+    rc = 1 if counts.get("failed", 0) == total else 0  # nothing classified: say so by the code
     if args.json:
         print(dump_json({"counts": counts, "n_points": total, "wall_time": wall}))
-        return 0
+        return rc
     print(f"{total} runs of {args.t_end:g} s in {wall:.1f} s; final states:")
     for c, k in counts.items():
         print(f"  {c:8s} {k:6d}  ({100 * k / total:.1f} %)")
     for path in (args.output, args.image):
         if path:
             print(f"written {path}")
-    return 0
+    if rc:
+        print("sleighsync: error: every run failed; check the parameters", file=sys.stderr)
+    return rc

@@ -136,10 +136,14 @@ def run(args: argparse.Namespace) -> int:
             write_atomic(args.output, lambda p: cont.table.to_parquet(p, index=False))
     if args.plot:
         write_atomic(args.plot, lambda p: _plot(cont, p))
+    rc = 0 if len(cont.table) else 1  # no orbit found at any start
     if args.json:
         print(dump_json({"boundaries": [b.to_dict() for b in cont.boundaries],
                          "table": cont.table.to_dict(orient="records"), "wall_time": wall}))
-        return 0
+        return rc
+    if rc:
+        print("sleighsync: error: no periodic orbit found at any of --starts", file=sys.stderr)
+        return rc
     print(f"{len(cont.table)} orbits on {cont.table['branch'].nunique()} branches in "
           f"{wall:.1f} s")
     for b, part in cont.table.groupby("branch"):
@@ -147,7 +151,8 @@ def run(args: argparse.Namespace) -> int:
         rel = part["heading_relation"].iloc[0]
         print(f"branch {b} ({rel}): dphi {part['dphi'].min():.5f} .. {part['dphi'].max():.5f}"
               f", {len(st)} of {len(part)} orbits stable")
-    print("boundaries (dphi, bracket width, kind, critical multiplier):")
+    print("boundaries (dphi, bracket width, kind, critical multiplier):"
+          + ("" if cont.boundaries else " none"))
     for bd in cont.boundaries:
         z = bd.critical_multiplier
         print(f"  branch {bd.branch} ({bd.heading_relation}): {bd.dphi:.6f} +- "
