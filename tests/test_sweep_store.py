@@ -165,3 +165,20 @@ def test_sigkill_mid_sweep_then_resume_equals_uninterrupted_run(tmp_path):
     got, ref = load_sweep(out), load_sweep(ref_out)
     assert list(got["task"]) == list(range(120))  # every row, none twice
     pd.testing.assert_frame_equal(got, ref, check_exact=True)
+
+
+def test_damaged_chunk_is_set_aside_and_recomputed(tmp_path):
+    """A chunk file damaged from outside (not by our atomic writer) is detected on resume."""
+    spec = os.path.join(os.path.dirname(__file__), "..", "examples", "sweep-small.toml")
+    out = str(tmp_path / "store")
+    assert main(["sweep", spec, "--out", out, "--quiet"]) == 0
+    whole = load_sweep(out)
+    first = sorted(f for f in os.listdir(os.path.join(out, "results")) if f.startswith("chunk"))[0]
+    path = os.path.join(out, "results", first)
+    with open(path, "r+b") as fh:
+        fh.truncate(100)
+    assert main(["sweep", "--resume", "--out", out, "--quiet"]) == 0
+    again = load_sweep(out)
+    pd.testing.assert_frame_equal(whole.reset_index(drop=True), again.reset_index(drop=True),
+                                   check_exact=True)
+    assert os.path.exists(os.path.join(out, "results", ".damaged-" + first))

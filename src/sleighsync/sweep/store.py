@@ -190,12 +190,23 @@ class SweepStore:
                 if (m := CHUNK_RE.match(f))}
 
     def clean_partial(self) -> list[str]:
-        """Delete temporary files left by a writer that was killed mid-write."""
+        """Delete temporary files left by a writer that was killed mid-write, and set aside
+        chunk files damaged from outside (unreadable Parquet footer) so they are recomputed;
+        they keep a hidden ``.damaged-`` name, which readers of ``results/`` skip."""
         gone = []
         for f in os.listdir(self.results):
+            path = os.path.join(self.results, f)
             if f.startswith(TMP_PREFIX):
-                os.unlink(os.path.join(self.results, f))
+                os.unlink(path)
                 gone.append(f)
+            elif CHUNK_RE.match(f):
+                try:
+                    pq.read_metadata(path)
+                except Exception:  # noqa: BLE001 - any unreadable file is damaged
+                    os.replace(path, os.path.join(self.results, ".damaged-" + f))
+                    print(f"sleighsync: warning: {path} is damaged; set aside as .damaged-{f} "
+                          "and recomputed", file=sys.stderr)
+                    gone.append(f)
         return gone
 
     def write_chunk(self, chunk: int, df: pd.DataFrame, schema: pa.Schema) -> None:
