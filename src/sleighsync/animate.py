@@ -25,6 +25,7 @@ arrays).
 
 from __future__ import annotations
 
+import abc
 import base64
 import io
 import json
@@ -590,15 +591,16 @@ class FrameRenderer:
 
 
 # ---------------------------------------------------------------------------------- writers
-class _Writer:
+class _Writer(abc.ABC):
     """Consumes frames in order; heavy work happens in a worker thread or in ffmpeg."""
 
+    @abc.abstractmethod
     def write(self, frame: bytes) -> None:
         """Take one frame of raw RGBA bytes (the renderer's size)."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def close(self) -> None:
-        raise NotImplementedError
+        """Finish the file."""
 
     def abort(self) -> None:
         self.close()
@@ -625,8 +627,9 @@ class _ThreadedWriter(_Writer):
                 except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
                     self._error = exc
 
+    @abc.abstractmethod
     def _consume(self, frame: Image.Image) -> None:
-        raise NotImplementedError
+        """Encode one frame (runs in the worker thread)."""
 
     def write(self, frame: bytes) -> None:
         if self._error is not None:
