@@ -23,6 +23,7 @@ import xarray as xr
 
 from .ensemble import run_ensemble
 from .params import build_system
+from .progress import Progress
 from .simulate import trajectory_dataset
 
 PAPER_MODELS = ("consistent", "as-printed", "as-printed-signfix")
@@ -276,39 +277,6 @@ def save_clips(model: str, config: Config, out: str) -> dict[str, str]:
 
 
 # ------------------------------------------------------------------------------------------------
-class _Progress:
-    """A rich progress bar on a terminal, plain lines otherwise, nothing when quiet."""
-
-    def __init__(self, total: int, quiet: bool) -> None:
-        self.quiet = quiet
-        self.bar = None
-        self.total = total
-        self.done = 0
-        self.t0 = time.perf_counter()
-        if not quiet and sys.stderr.isatty():
-            from rich.progress import Progress
-            self.bar = Progress(transient=False)
-            self.bar.start()
-            self.task = self.bar.add_task("reproduce", total=total)
-
-    def step(self, msg: str) -> None:
-        if self.quiet:
-            return
-        if self.bar is not None:
-            self.bar.update(self.task, description=msg)
-        else:
-            print(f"[{time.perf_counter() - self.t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
-
-    def advance(self) -> None:
-        self.done += 1
-        if self.bar is not None:
-            self.bar.update(self.task, advance=1)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.stop()
-
-
 def reproduce(out: str, models: Sequence[str] = PAPER_MODELS, *, config: Config = FULL,
               quiet: bool = False) -> dict:
     """Compute, save, draw and report every set in ``models`` into ``out``.
@@ -324,30 +292,31 @@ def reproduce(out: str, models: Sequence[str] = PAPER_MODELS, *, config: Config 
                              f"got {m!r}")
     os.makedirs(out, exist_ok=True)
     t0 = time.perf_counter()
-    prog = _Progress(4 * len(models) + 1, quiet)
+    prog = Progress("reproduce", 4 * len(models) + 1, unit="stages", quiet=quiet,
+                    transient=False)
     files: list[str] = []
     datas: dict[str, ModelData] = {}
     pngs: dict[str, dict[str, str]] = {}
     clips: dict[str, str] = {}
     try:
         for m in models:
-            data = compute(m, config, prog.step)
+            data = compute(m, config, prog.note)
             prog.advance()
             datas[m] = data
-            prog.step(f"{m}: saving data")
+            prog.note(f"{m}: saving data")
             files += save_data(data, out)
             prog.advance()
-            prog.step(f"{m}: figures")
+            prog.note(f"{m}: figures")
             pngs[m] = save_figures(data, out)
             files += [p[:-4] + e for p in pngs[m].values() for e in (".png", ".pdf")]
             prog.advance()
             if config.clip_seconds > 0:
-                prog.step(f"{m}: animations")
+                prog.note(f"{m}: animations")
                 new = save_clips(m, config, out)
                 clips.update(new)
                 files += list(new.values())
             prog.advance()
-        prog.step("claims report")
+        prog.note("claims report")
         wall = time.perf_counter() - t0
         rep = report.build(datas, config=config, wall_time=wall)
         files += report.write(rep, out, pngs, clips)

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from typing import Self
 
 from .._io import check_writable
 from ..animate import (
@@ -17,6 +15,7 @@ from ..animate import (
     check_window,
     render_clip,
 )
+from ..progress import Progress
 from ._common import add_system_options, number, system_from_args
 
 
@@ -68,52 +67,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-class _Progress:
-    """A rich bar on a terminal, a plain line every 10 % otherwise, nothing when quiet."""
-
-    def __init__(self, quiet: bool, label: str) -> None:
-        self.quiet = quiet
-        self.label = label
-        self._bar = None
-        self._task = None
-        self._next = 0.1
-
-    def __enter__(self) -> Self:
-        if not self.quiet and sys.stderr.isatty():
-            from rich.console import Console
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                TextColumn,
-                TimeElapsedColumn,
-                TimeRemainingColumn,
-            )
-
-            self._bar = Progress(TextColumn("{task.description}"), BarColumn(),
-                                 MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
-                                 console=Console(file=sys.stderr), transient=True)
-            self._bar.__enter__()
-        return self
-
-    def __call__(self, done: int, total: int) -> None:
-        if self.quiet:
-            return
-        if self._bar is not None:
-            if self._task is None:
-                self._task = self._bar.add_task(self.label, total=total)
-            self._bar.update(self._task, completed=done)
-        elif done >= self._next * total or done == total:
-            print(f"{self.label}: {done}/{total} frames ({100 * done / total:.0f} %)",
-                  file=sys.stderr, flush=True)
-            while self._next * total <= done:
-                self._next += 0.1
-
-    def __exit__(self, *exc) -> None:
-        if self._bar is not None:
-            self._bar.__exit__(*exc)
-
-
 def run(args: argparse.Namespace) -> int:
     system = system_from_args(args)
     check_writable(args.out, "--out")
@@ -132,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
     t0, t1 = args.window if args.window else (max(0.0, args.t_end - DEFAULT_WINDOW), args.t_end)
     check_window(t0, t1, args.t_end)
     start = time.perf_counter()
-    with _Progress(args.quiet, f"rendering {args.out}") as progress:
+    with Progress(f"rendering {args.out}", unit="frames", quiet=args.quiet,
+                  interval=5.0) as progress:
         info = render_clip(system, args.out, t0, t1, args.fps, t_end=args.t_end,
                            speed=args.speed, trail=args.trail, fixed_view=args.fixed_view,
                            view_size=args.view_size, platform_gain=args.platform_gain,

@@ -9,6 +9,7 @@ import time
 
 from .._io import check_writable
 from ..basins import basins, class_counts, plot_basins
+from ..progress import Progress
 from ._common import (
     add_system_options,
     dump_json,
@@ -17,7 +18,6 @@ from ._common import (
     system_from_args,
     write_atomic,
 )
-from .continue_ import _Progress
 
 
 def register(sub) -> None:
@@ -62,14 +62,14 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--{name.replace('_', '-')} must be > 0")
     n_x0 = len(args.X0) if args.X0 else 1
     total = args.n_theta ** 2 * n_x0
-    prog = _Progress(total, "basins", args.quiet or args.json)
+    prog = Progress("basins", total, unit="runs", quiet=args.quiet or args.json)
     t0 = time.perf_counter()
     try:
         ds = basins(system, args.n_theta, X0=args.X0, t_end=args.t_end,
                     average_periods=args.average_periods, rtol=args.rtol, atol=args.atol,
                     heading_tol=args.heading_tol, drift_tol=args.drift_tol,
                     chunks=max(1, min(50, total // 64)),
-                    progress=lambda done, tot: prog.step("runs", done - prog.done))
+                    progress=lambda done, tot: prog.update(done))
     finally:
         prog.close()
     wall = time.perf_counter() - t0

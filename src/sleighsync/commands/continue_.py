@@ -10,37 +10,8 @@ import time
 
 from .._io import check_writable
 from ..floquet import DEFAULT_STARTS, continue_dphi
+from ..progress import Progress
 from ._common import add_system_options, dump_json, number, system_from_args, write_atomic
-
-
-class _Progress:
-    """Rich bar on a terminal, plain lines otherwise, nothing when quiet."""
-
-    def __init__(self, total: int, label: str, quiet: bool) -> None:
-        self.total, self.label, self.quiet, self.done = total, label, quiet, 0
-        self.bar = None
-        self.last = 0.0
-        if not quiet and sys.stderr.isatty():
-            from rich.progress import Progress
-
-            self.bar = Progress(transient=True)
-            self.bar.start()
-            self.task = self.bar.add_task(label, total=total)
-
-    def step(self, text: str = "", n: int = 1) -> None:
-        self.done += n
-        if self.quiet:
-            return
-        if self.bar is not None:
-            self.bar.update(self.task, completed=min(self.done, self.total),
-                            description=f"{self.label} {text}")
-        elif time.monotonic() - self.last > 2.0 or self.done >= self.total:
-            self.last = time.monotonic()
-            print(f"{self.label}: {self.done}/{self.total} {text}", file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.stop()
 
 
 def register(sub) -> None:
@@ -120,12 +91,12 @@ def run(args: argparse.Namespace) -> int:
         if path:
             check_writable(path, opt)
     total = len(args.starts) * (int((hi - lo) / args.step) + 2)
-    prog = _Progress(total, "continuation", args.quiet or args.json)
+    prog = Progress("continuation", total, unit="orbits (estimate)", quiet=args.quiet or args.json)
     t0 = time.perf_counter()
     try:
         cont = continue_dphi(system, args.starts, span=(lo, hi), step=args.step,
                              width=args.width, guess_time=args.t_end,
-                             progress=lambda b, d, o: prog.step(f"branch {b} dphi {d:.4f}"))
+                             progress=lambda b, d, o: prog.advance(1, f"branch {b} dphi {d:.4f}"))
     finally:
         prog.close()
     wall = time.perf_counter() - t0

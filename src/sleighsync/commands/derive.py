@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
+from ..progress import Progress
 from ._common import positive_int, write_atomic
 
 
@@ -42,27 +42,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _progress(quiet: bool, total: int):
-    """(step(text), tick(k), close()) on stderr: rich on a terminal, plain lines otherwise."""
-    if quiet:
-        return (lambda text: None), (lambda k: None), (lambda: None)
-    if sys.stderr.isatty():
-        from rich.progress import Progress
-
-        prog = Progress(transient=True, console=None)
-        prog.start()
-        task = prog.add_task("checking", total=total)
-        return (lambda text: prog.console.print(text, style="dim"),
-                lambda k: prog.update(task, completed=k), prog.stop)
-    marks = {max(1, total * q // 4) for q in range(1, 5)}
-
-    def tick(k: int) -> None:
-        if k in marks:
-            print(f"checked {k}/{total} random states", file=sys.stderr, flush=True)
-
-    return (lambda text: print(text, file=sys.stderr, flush=True)), tick, (lambda: None)
-
-
 def run(args: argparse.Namespace) -> int:
     try:
         from .. import derive
@@ -89,7 +68,12 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise ValueError(f"--update {args.update!r}: {exc}") from None
     n = args.n_sleighs
-    step, tick, close = _progress(args.quiet, args.samples)
+    prog = Progress("checked", unit="random states", quiet=args.quiet, interval=5.0)
+    step, close = prog.note, prog.close
+
+    def tick(k: int) -> None:
+        prog.update(k, total=args.samples)
+
     try:
         if args.table:
             step("deriving the equations and comparing them with the printed ones ...")

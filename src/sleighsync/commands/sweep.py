@@ -6,9 +6,9 @@ import argparse
 import collections
 import os
 import sys
-import time
 
 from .._io import check_out_dir
+from ..progress import Progress
 from ..sweep import SweepStore, load_sweep, run_sweep
 from ._common import positive_int
 
@@ -53,70 +53,6 @@ def register(sub) -> None:
     q.set_defaults(func=run_info)
 
 
-class PlainProgress:
-    """A line on stderr every ``interval`` seconds (and at the end): for logs and pipes."""
-
-    def __init__(self, interval: float = 10.0, stream=None) -> None:
-        self.interval = interval
-        self.stream = stream if stream is not None else sys.stderr  # the current one
-
-    def start(self, total: int, done: int) -> None:
-        self.total, self.done, self.done0 = total, done, done
-        self.t0 = self.last = time.monotonic()
-        print(f"sweep: {done}/{total} trajectories already done", file=self.stream, flush=True)
-
-    def line(self) -> str:
-        dt = time.monotonic() - self.t0
-        rate = (self.done - self.done0) / dt if dt > 0 else 0.0
-        left = self.total - self.done
-        eta = "0 s" if left == 0 else (f"{left / rate:.0f} s" if rate > 0 else "-")
-        pct = 100.0 * self.done / self.total if self.total else 100.0
-        return (f"sweep: {self.done}/{self.total} trajectories ({pct:.1f}%), {rate:.1f}/s, "
-                f"elapsed {dt:.0f} s, ETA {eta}")
-
-    def advance(self, n: int) -> None:
-        self.done += n
-        if time.monotonic() - self.last >= self.interval:
-            self.last = time.monotonic()
-            print(self.line(), file=self.stream, flush=True)
-
-    def close(self) -> None:
-        print(self.line(), file=self.stream, flush=True)
-
-
-class RichProgress:
-    """A rich progress bar: trajectories done/total, rate, elapsed, ETA."""
-
-    def start(self, total: int, done: int) -> None:
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            ProgressColumn,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-        from rich.text import Text
-
-        class Rate(ProgressColumn):
-            def render(self, task) -> Text:
-                return Text(f"{task.speed:.1f} traj/s" if task.speed else "- traj/s")
-
-        self.bar = Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(),
-                            TextColumn("trajectories"), Rate(), TimeElapsedColumn(),
-                            TextColumn("ETA"), TimeRemainingColumn(),
-                            console=None, transient=False)
-        self.bar.start()
-        self.task = self.bar.add_task("sweep", total=total, completed=done)
-
-    def advance(self, n: int) -> None:
-        self.bar.advance(self.task, n)
-
-    def close(self) -> None:
-        self.bar.stop()
-
-
 def _statuses(df) -> str:
     if "status" not in df or not len(df):
         return "none"
@@ -131,12 +67,9 @@ def run(args: argparse.Namespace) -> int:
     if args.spec is None and not args.resume:
         raise ValueError("give SPEC.toml, or --resume to continue the sweep in --out DIR")
     check_out_dir(args.out, "--out")
-    if args.quiet:
-        progress = None
-    elif sys.stderr.isatty():
-        progress = RichProgress()
-    else:
-        progress = PlainProgress()
+    # a line every 10 s off a terminal (logs of long sweeps), a bar on one, nothing if quiet
+    progress = None if args.quiet else Progress("sweep", unit="trajectories", interval=10.0,
+                                                 transient=False)
     try:
         res = run_sweep(args.spec, args.out, backend=backend, workers=args.workers,
                         scheduler=args.scheduler, dask_local=args.dask_local,

@@ -1,0 +1,130 @@
+"""Progress of long work, on stderr: the one implementation every command uses.
+
+A rich bar (count, rate, elapsed, ETA) when stderr is a terminal; plain lines otherwise (at
+most one every ``interval`` seconds, and always the last one), for logs and pipes; nothing when
+``quiet``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+
+class Progress:
+    """Counted work: ``advance(n)`` / ``update(done)``; ``note(text)`` for a message line.
+
+    ``total`` may be given later (``start`` or ``update(total=...)``). Usable as a context
+    manager; ``close()`` is idempotent.
+    """
+
+    def __init__(self, label: str, total: int | None = None, *, unit: str = "",
+                 quiet: bool = False, interval: float = 2.0, stream: Any = None,
+                 transient: bool = True) -> None:
+        self.label, self.unit, self.quiet = label, unit, quiet
+        self.interval = interval
+        self.stream = stream if stream is not None else sys.stderr
+        self.transient = transient
+        self.total = total
+        self.done = self.done0 = 0
+        self.t0 = self.last = time.monotonic()
+        self._bar = None
+        self._task = None
+        self._closed = False
+        if total is not None:
+            self.start(total, 0)
+
+    # -- lifecycle -----------------------------------------------------------------------
+    def start(self, total: int, done: int = 0) -> None:
+        """Set the total (and work already done, e.g. on resume) and show the bar."""
+        self.total, self.done, self.done0 = int(total), int(done), int(done)
+        self.t0 = self.last = time.monotonic()
+        if self.quiet:
+            return
+        if self.stream.isatty():
+            if self._bar is None:
+                from rich.console import Console
+                from rich.progress import (
+                    BarColumn,
+                    MofNCompleteColumn,
+                    Progress,
+                    TextColumn,
+                    TimeElapsedColumn,
+                    TimeRemainingColumn,
+                )
+
+                self._bar = Progress(TextColumn("{task.description}"), BarColumn(),
+                                     MofNCompleteColumn(), TextColumn(self.unit),
+                                     TimeElapsedColumn(), TextColumn("ETA"),
+                                     TimeRemainingColumn(), console=Console(file=self.stream),
+                                     transient=self.transient)
+                self._bar.start()
+            self._task = self._bar.add_task(self.label, total=self.total, completed=self.done)
+        elif done:
+            self._print(f"{self.label}: {done}/{self.total} {self.unit} already done")
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        if self.quiet:
+            return
+        if self._bar is not None:
+            self._bar.stop()
+        elif self.total is not None:
+            self._print(self.line())
+
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- reporting -----------------------------------------------------------------------
+    def update(self, done: int | None = None, *, total: int | None = None,
+               text: str | None = None) -> None:
+        """Set the count (absolute); ``total`` on first use starts the display."""
+        if total is not None and self.total is None:
+            self.start(total, 0)
+        if done is not None:
+            self.done = int(done)
+        if self.quiet or self.total is None:
+            return
+        shown = min(self.done, self.total)
+        if self._bar is not None:
+            desc = self.label if text is None else f"{self.label} {text}"
+            self._bar.update(self._task, completed=shown, description=desc)
+        elif time.monotonic() - self.last >= self.interval and self.done < self.total:
+            self.last = time.monotonic()
+            self._print(self.line(text))
+
+    def advance(self, n: int = 1, text: str | None = None) -> None:
+        self.update(self.done + n, text=text)
+
+    def __call__(self, done: int, total: int) -> None:
+        """The ``progress(done, total)`` callback protocol of the library functions."""
+        self.update(done, total=total)
+
+    def note(self, text: str) -> None:
+        """A message line (kept above a bar)."""
+        if self.quiet:
+            return
+        if self._bar is not None:
+            self._bar.console.print(text, style="dim")
+        else:
+            self._print(f"[{time.monotonic() - self.t0:6.1f} s] {text}")
+
+    def line(self, text: str | None = None) -> str:
+        total = self.total or 0
+        dt = time.monotonic() - self.t0
+        rate = (self.done - self.done0) / dt if dt > 0 else 0.0
+        left = max(total - self.done, 0)
+        eta = "0 s" if left == 0 else (f"{left / rate:.0f} s" if rate > 0 else "-")
+        pct = 100.0 * min(self.done, total) / total if total else 100.0
+        extra = f", {text}" if text else ""
+        return (f"{self.label}: {min(self.done, total)}/{total} {self.unit} ({pct:.1f}%){extra}, "
+                f"{rate:.1f}/s, elapsed {dt:.0f} s, ETA {eta}")
+
+    def _print(self, text: str) -> None:
+        print(text, file=self.stream, flush=True)
