@@ -21,25 +21,11 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-TWO_PI = 2.0 * math.pi
+from .angles import TWO_PI, wrap_angle, wrap_half_turn  # noqa: F401 - part of this API
 
 
 # ------------------------------------------------------------------------------------------------
 # circular statistics
-def wrap_angle(a):
-    """Wrap angles to (-pi, pi] (scalar or array)."""
-    w = np.remainder(np.asarray(a, dtype=float) + math.pi, TWO_PI) - math.pi
-    w = np.where(w <= -math.pi, w + TWO_PI, w)
-    return float(w) if np.ndim(w) == 0 else w
-
-
-def wrap_half_turn(a):
-    """Wrap to (-pi/2, pi/2]: the mean of two angles is only defined modulo pi."""
-    w = np.remainder(np.asarray(a, dtype=float) + math.pi / 2, math.pi) - math.pi / 2
-    w = np.where(w <= -math.pi / 2, w + math.pi, w)
-    return float(w) if np.ndim(w) == 0 else w
-
-
 def circular_mean(angles, axis: int | None = None):
     """Mean direction ``arg(mean(exp(i a)))`` along ``axis``."""
     return np.angle(np.mean(np.exp(1j * np.asarray(angles, dtype=float)), axis=axis))
@@ -52,11 +38,6 @@ def circular_spread(angles, axis: int | None = None):
     if axis is not None:
         m = np.expand_dims(m, axis)
     return np.max(np.abs(wrap_angle(a - m)), axis=axis)
-
-
-def angular_distance(a, b):
-    """|wrap(a - b)|: the distance of two angles on the circle."""
-    return np.abs(wrap_angle(np.asarray(a, dtype=float) - np.asarray(b, dtype=float)))
 
 
 # ------------------------------------------------------------------------------------------------

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 from numba import njit, prange
 
+from .angles import wrap_angle
 from .integrate import TABLEAUX, make_stepper, pi_control
 from .model import (
     N_SLEIGH_Q,
@@ -186,13 +187,13 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
     flux = 0.0  # energy exchanged: sum over steps of |work done in the step|
     amp2 = 0.0
     for i in range(n):
-        summ[i * 7 + 5] = np.inf
-        summ[i * 7 + 6] = -np.inf
+        summ[i * N_SF + 5] = np.inf
+        summ[i * N_SF + 6] = -np.inf
     if in_window:
         amp2 = y[0] * y[0] + y[1] * y[1]
         for i in range(n):
-            summ[i * 7 + 5] = y[4 + 5 * i]
-            summ[i * 7 + 6] = y[4 + 5 * i]
+            summ[i * N_SF + 5] = y[4 + 5 * i]
+            summ[i * N_SF + 6] = y[4 + 5 * i]
     while t < t_end and status == 0:
         target = t_end if in_window else t_avg
         hh = h
@@ -257,8 +258,8 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
             for i in range(n):
                 k = 4 + 5 * i
                 lo, hi = _cubic_extrema(y[k], K[0, k], ynew[k], K[s, k], hh)
-                summ[i * 7 + 5] = min(summ[i * 7 + 5], lo)
-                summ[i * 7 + 6] = max(summ[i * 7 + 6], hi)
+                summ[i * N_SF + 5] = min(summ[i * N_SF + 5], lo)
+                summ[i * N_SF + 6] = max(summ[i * N_SF + 6], hi)
         y, ynew = ynew, y  # swap buffers instead of copying
         for j in range(ny):
             f0[j] = K[s, j]
@@ -272,8 +273,8 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
             for i in range(n):
                 for k in range(N_WINDOW_Q):
                     y[qs + N_SLEIGH_Q * i + k] = 0.0
-                summ[i * 7 + 5] = y[4 + 5 * i]
-                summ[i * 7 + 6] = y[4 + 5 * i]
+                summ[i * N_SF + 5] = y[4 + 5 * i]
+                summ[i * N_SF + 6] = y[4 + 5 * i]
             amp2 = y[0] * y[0] + y[1] * y[1]
         if nsteps >= max_steps and t < t_end:
             status = 3
@@ -284,8 +285,8 @@ def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order
     for i in range(n):
         q = qs + N_SLEIGH_Q * i
         for k in range(N_WINDOW_Q):
-            summ[i * 7 + k] = y[q + k] / tw if in_window else np.nan
-    g = 7 * n
+            summ[i * N_SF + k] = y[q + k] / tw if in_window else np.nan
+    g = N_SF * n
     res_mom = math.sqrt(res_mom2)
     summ[g] = math.sqrt(amp2) if in_window else np.nan
     summ[g + 1] = res_mom / pscale if pscale > 0 else res_mom
@@ -319,7 +320,7 @@ class EnsembleResult:
     """Raw arrays of a batch; :meth:`table` gives one row per trajectory."""
 
     systems: list[System]
-    summary: np.ndarray  # (ntraj, 7 n_max + N_GF)
+    summary: np.ndarray  # (ntraj, N_SF n_max + N_GF)
     status: np.ndarray  # (ntraj,)
     final: np.ndarray  # (ntraj, n_state(n_max))
     sample_t: np.ndarray
@@ -338,9 +339,9 @@ class EnsembleResult:
         d: dict = {"n_sleighs": n, "model": sysk.model, "status": STATUS[int(self.status[k])]}
         for i in range(n):
             for f, name in enumerate(SLEIGH_FIELDS):
-                d[f"{name}_{i + 1}"] = float(s[7 * i + f])
+                d[f"{name}_{i + 1}"] = float(s[N_SF * i + f])
         for f, name in enumerate(GLOBAL_FIELDS):
-            v = float(s[7 * n + f])
+            v = float(s[N_SF * n + f])
             d[name] = int(v) if name in ("n_steps", "n_rejected", "n_fev") else v
         if n >= 2:
             d["heading_difference"] = wrap_angle(d["thetabar_2"] - d["thetabar_1"])
@@ -358,12 +359,6 @@ class EnsembleResult:
 
     def table(self) -> pd.DataFrame:
         return pd.DataFrame([self.row(k) for k in range(len(self.systems))])
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap to (-pi, pi]."""
-    w = math.remainder(a, 2.0 * math.pi)
-    return math.pi if w == -math.pi else w
 
 
 def average_window_start(system: System, t_end: float, average_periods: int) -> float:
@@ -456,7 +451,7 @@ def run_ensemble(
         sample_t = np.zeros(0)
     nsd = n_state(n_max)
     traj = np.full((ntraj, len(sample_t), nsd), np.nan)
-    summ = np.full((ntraj, 7 * n_max + N_GF), np.nan)
+    summ = np.full((ntraj, N_SF * n_max + N_GF), np.nan)
     final = np.full((ntraj, nsd), np.nan)
     status = np.zeros(ntraj, dtype=np.int64)
     old = numba.get_num_threads()

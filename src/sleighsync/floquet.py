@@ -29,7 +29,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .ensemble import run_ensemble, wrap_angle
+from .angles import wrap_angle
+from .ensemble import run_ensemble
 from .model import pack_params
 from .params import System, build_system
 from .variational import flow, reduced_from_full
@@ -527,7 +528,7 @@ def _same_orbit(a: dict[str, Any], b: dict[str, Any], tol: float = 1e-7) -> bool
     """Two table rows describe one orbit (modulo the rotation symmetry) at one dphi."""
     if abs(a["dphi"] - b["dphi"]) > 1e-9 or a["heading_relation"] != b["heading_relation"]:
         return False
-    dh = math.remainder(a["heading_difference"] - b["heading_difference"], 2 * math.pi)
+    dh = wrap_angle(a["heading_difference"] - b["heading_difference"])
     keys = [k for k in a if k.startswith("ubar_")] + ["omegabar"]
     return abs(dh) < 1e-6 and all(abs(a[k] - b[k]) < tol for k in keys)
 

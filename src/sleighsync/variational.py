@@ -27,12 +27,6 @@ from .integrate import TABLEAUX, make_stepper, pi_control
 from .model import n_state, n_total, rhs
 
 
-@njit(cache=True)
-def n_reduced(n):
-    """Reduced state size: platform 4 + (u, omega, theta) per sleigh."""
-    return 4 + 3 * n
-
-
 @njit(cache=True, fastmath=False)
 def rhs_var(t, y, p, n, dy, work):
     """Reduced field plus its tangent-linear columns. ``work``: scratch of size >= 8 n.
