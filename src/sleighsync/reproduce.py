@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
+from ._io import write_atomic
 from .ensemble import run_ensemble
 from .params import build_system
 from .progress import Progress
@@ -199,11 +200,6 @@ def suffix(model: str) -> str:
     return "" if model == "consistent" else f"-{model}"
 
 
-def _atomic(path: str, write: Callable[[str], None]) -> None:
-    from ._io import write_atomic
-    write_atomic(path, write)
-
-
 def save_data(data: ModelData, out: str) -> list[str]:
     """Write ``out/data/{sweep,beta}{suffix}.parquet``, ``traj{suffix}.nc`` and, when computed,
     ``{branches,boundaries}{suffix}.parquet``."""
@@ -212,14 +208,14 @@ def save_data(data: ModelData, out: str) -> list[str]:
     sfx = suffix(data.model)
     paths = [os.path.join(d, f"sweep{sfx}.parquet"), os.path.join(d, f"beta{sfx}.parquet"),
              os.path.join(d, f"traj{sfx}.nc")]
-    _atomic(paths[0], lambda p: data.sweep.to_parquet(p, index=False))
-    _atomic(paths[1], lambda p: data.beta.to_parquet(p, index=False))
-    _atomic(paths[2], lambda p: data.traj.to_netcdf(p, engine="h5netcdf"))
+    write_atomic(paths[0], lambda p: data.sweep.to_parquet(p, index=False))
+    write_atomic(paths[1], lambda p: data.beta.to_parquet(p, index=False))
+    write_atomic(paths[2], lambda p: data.traj.to_netcdf(p, engine="h5netcdf"))
     for name in ("branches", "boundaries"):
         tab = getattr(data, name)
         if tab is not None:
             paths.append(os.path.join(d, f"{name}{sfx}.parquet"))
-            _atomic(paths[-1], lambda p, t=tab: t.to_parquet(p, index=False))
+            write_atomic(paths[-1], lambda p, t=tab: t.to_parquet(p, index=False))
     return paths
 
 
@@ -251,7 +247,7 @@ def save_figures(data: ModelData, out: str) -> dict[str, str]:
         fig = figures.draw(name, data)
         for ext in ("png", "pdf"):
             path = os.path.join(out, f"{name}{sfx}.{ext}")
-            _atomic(path, lambda p, e=ext, f=fig: f.savefig(p, format=e, dpi=110))
+            write_atomic(path, lambda p, e=ext, f=fig: f.savefig(p, format=e, dpi=110))
             if ext == "png":
                 pngs[name] = path
         plt.close(fig)
