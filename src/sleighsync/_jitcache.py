@@ -14,7 +14,8 @@ import os
 from pathlib import Path
 
 _HERE = Path(__file__).resolve().parent
-_COMPILED = ("model.py", "integrate.py", "ensemble.py", "variational.py", "_dop853_tableau.py")
+_COMPILED = ("trig.py", "_simd.py", "model.py", "integrate.py", "ensemble.py", "variational.py",
+             "_dop853_tableau.py")
 
 
 def sync_cache() -> None:

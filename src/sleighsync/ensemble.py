@@ -19,16 +19,19 @@ import pandas as pd
 from numba import njit, prange
 
 from .angles import wrap_angle
-from .integrate import TABLEAUX, make_stepper, pi_control
+from .integrate import TABLEAUX, make_lane_stepper, make_stepper, pi_control
 from .model import (
+    LANES,
     N_SLEIGH_Q,
     N_WINDOW_Q,
     initial_state,
     invariants,
     n_state,
     n_total,
+    n_work_lanes,
     pack_params,
     rhs,
+    rhs_lanes,
 )
 from .params import System
 
@@ -36,6 +39,7 @@ _STEPPER = make_stepper(rhs)
 rk_step = _STEPPER.rk_step
 initial_step = _STEPPER.initial_step
 dense_eval = _STEPPER.dense_eval
+rk_step_lanes = make_lane_stepper(rhs_lanes, LANES)
 
 DEFAULT_METHOD = "dop853"
 DEFAULT_RTOL = 1e-8
@@ -137,181 +141,291 @@ def _cubic_extrema(y0, v0, y1, v1, h):
 
 
 @njit(cache=True)
-def run_one(p, y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order, err_order,
-            dense, P, A_ext, C_ext, D, sample_t, traj, summ, final):
-    """Integrate one trajectory to ``t_end``; averages over ``[t_avg, t_end]``.
-
-    Writes sampled dynamical states into ``traj`` (rows = ``sample_t``), the summary fields
-    into ``summ`` and the final dynamical state into ``final``. Returns the status code.
-    """
+def _load_lane(l, k, Pm, Y0, n, t_avg, err_order, rtol, atol, sample_t, traj, summ, P, Y, Kl,
+               yc, fc, ytmp1, f1, work1, sl, il):
+    """Start trajectory ``k`` in lane ``l``: state, first derivative (``K[0]``), starting
+    step, invariants at t = 0, the samples at t = 0 and the lane's accumulators."""
     ny = n_total(n)
     ns = n_state(n)
-    qs = ns
-    s = B.shape[0]
-    y = y0[:ny].copy()
-    ynew = np.empty(ny)
-    ytmp = np.empty(ny)
-    yout = np.empty(ny)
-    f0 = np.empty(ny)
-    f1 = np.empty(ny)
-    K = np.empty((s + 1, ny))
-    Kx = np.empty((max(A_ext.shape[0], 1), ny))
-    work = np.empty(4 * n)
-    Kcoef = p[3]
-
-    rhs(0.0, y, p, n, f0, work)
-    nfev = 1
-    P0x, P0y, E0, sc0 = invariants(y, p, n, work)  # work: trig of y0
-    h = initial_step(0.0, y, f0, p, n, ns, err_order, rtol, atol, ytmp, f1, work)
-    nfev += 1
-    bad_start = not (h > 0.0)  # NaN: the initial state or its derivative is not finite
-    t = 0.0
-    in_window = t_avg <= 0.0
-    nsamp = sample_t.shape[0]
+    for j in range(P.shape[0]):
+        P[j, l] = Pm[k, j]
+    for j in range(ny):
+        yc[j] = Y0[k, j]
+        Y[j, l] = yc[j]
+    p = Pm[k]
+    rhs(0.0, yc, p, n, fc, work1)
+    for j in range(ny):
+        Kl[0, j, l] = fc[j]
+    P0x, P0y, E0, sc0 = invariants(yc, p, n, work1)  # work1: trig of y0
+    h = initial_step(0.0, yc, fc, p, n, ns, err_order, rtol, atol, ytmp1, f1, work1)
+    in_window = t_avg[k] <= 0.0
     isamp = 0
-    while isamp < nsamp and sample_t[isamp] <= 0.0:
+    while isamp < sample_t.shape[0] and sample_t[isamp] <= 0.0:
         for j in range(ns):
-            traj[isamp, j] = y[j]
+            traj[k, isamp, j] = yc[j]
         isamp += 1
-    err_prev = 1e-4
-    rejected = False
-    status = 1 if bad_start else 0
-    last_trial_nonfinite = False
-    nsteps = 0
-    nrej = 0
-    res_mom2 = 0.0
-    res_pow = 0.0
-    res_con = 0.0
-    pscale = sc0
-    emax = abs(E0)
-    flux = 0.0  # energy exchanged: sum over steps of |work done in the step|
-    amp2 = 0.0
     for i in range(n):
-        summ[i * N_SF + 5] = np.inf
-        summ[i * N_SF + 6] = -np.inf
+        summ[k, i * N_SF + 5] = np.inf
+        summ[k, i * N_SF + 6] = -np.inf
+    amp2 = 0.0
     if in_window:
-        amp2 = y[0] * y[0] + y[1] * y[1]
+        amp2 = yc[0] * yc[0] + yc[1] * yc[1]
         for i in range(n):
-            summ[i * N_SF + 5] = y[4 + 5 * i]
-            summ[i * N_SF + 6] = y[4 + 5 * i]
-    while t < t_end and status == 0:
-        target = t_end if in_window else t_avg
-        hh = h
-        land = False
-        if t + hh >= target or t + 1.0000001 * hh >= target:
-            hh = target - t
-            land = True
-        # the field reads only the dynamical states, so stages skip the quadratures
-        err = rk_step(t, y, f0, hh, p, n, A, B, C, E, E3, K, ytmp, ynew, work, ns,
-                      rtol, atol, ns)
-        nfev += s
-        last_trial_nonfinite = not (err == err) or err == np.inf
-        if last_trial_nonfinite:  # NaN or inf in the trial step: shrink it
-            err = 1e10
-        accept, hnew = pi_control(err, err_prev, hh, rejected, err_order)
-        if not accept:
-            nrej += 1
-            rejected = True
-            h = hnew
-            if not (h >= 1e-13 * max(1.0, abs(t))):  # NaN-safe
-                status = 1 if last_trial_nonfinite else 2
-                break
-            continue
-        ok = True
-        for j in range(ny):
-            if not math.isfinite(ynew[j]):
-                ok = False
-        if not ok:
-            status = 1
-            break
-        tnew = target if land else t + hh
-        # invariants at the new point (work still holds its trig from the FSAL evaluation):
-        # momentum balance, power balance, constraint (slip velocity)
-        Px, Py, En, sc = invariants(ynew, p, n, work)
-        qg = qs + N_SLEIGH_Q * n
-        dpx = Px - P0x + 2.0 * Kcoef * ynew[qg]
-        dpy = Py - P0y + 2.0 * Kcoef * ynew[qg + 1]
-        res_mom2 = max(res_mom2, dpx * dpx + dpy * dpy)  # squared: one sqrt at the end
-        pscale = max(pscale, sc)
-        res_pow = max(res_pow, abs(En - E0 - ynew[qg + 2]))
-        emax = max(emax, abs(En))
-        flux += abs(ynew[qg + 2] - y[qg + 2])
-        for i in range(n):
-            res_con = max(res_con, abs(ynew[qs + N_SLEIGH_Q * i + 5]))
-        # samples from the method's dense output (never changes the step sequence)
-        have_ext = False
-        while isamp < nsamp and sample_t[isamp] <= tnew:
-            x = (sample_t[isamp] - t) / hh
-            have_ext = dense_eval(dense, P, A_ext, C_ext, D, t, hh, y, ynew, K, x, p, n,
-                                  yout, ytmp, work, Kx, have_ext)
-            for j in range(ns):
-                traj[isamp, j] = yout[j]
-            isamp += 1
-        if have_ext:
-            nfev += A_ext.shape[0]
-        if in_window:
-            # max |R| in the step from the quintic Hermite interpolant of (X, Y) (position,
-            # velocity and acceleration at both ends: K[0] and K[s] hold the derivatives)
-            amp2 = max(amp2, _max_r2_quintic(y[0], y[2], K[0, 2], ynew[0], ynew[2], K[s, 2],
-                                             y[1], y[3], K[0, 3], ynew[1], ynew[3], K[s, 3],
-                                             hh))
-            for i in range(n):
-                k = 4 + 5 * i
-                lo, hi = _cubic_extrema(y[k], K[0, k], ynew[k], K[s, k], hh)
-                summ[i * N_SF + 5] = min(summ[i * N_SF + 5], lo)
-                summ[i * N_SF + 6] = max(summ[i * N_SF + 6], hi)
-        y, ynew = ynew, y  # swap buffers instead of copying
-        for j in range(ny):
-            f0[j] = K[s, j]
-        t = tnew
-        nsteps += 1
-        err_prev = max(err, 1e-4)
-        rejected = False
-        h = hnew
-        if land and not in_window:
-            in_window = True
-            for i in range(n):
-                for k in range(N_WINDOW_Q):
-                    y[qs + N_SLEIGH_Q * i + k] = 0.0
-                summ[i * N_SF + 5] = y[4 + 5 * i]
-                summ[i * N_SF + 6] = y[4 + 5 * i]
-            amp2 = y[0] * y[0] + y[1] * y[1]
-        if nsteps >= max_steps and t < t_end:
-            status = 3
-            break
+            summ[k, i * N_SF + 5] = yc[4 + 5 * i]
+            summ[k, i * N_SF + 6] = yc[4 + 5 * i]
+    # float slots: t, h, err_prev, res_mom2, res_pow, res_con, pscale, emax, flux, amp2,
+    #              P0x, P0y, E0, t_avg
+    sl[0, l] = 0.0
+    sl[1, l] = h
+    sl[2, l] = 1e-4
+    sl[3, l] = 0.0
+    sl[4, l] = 0.0
+    sl[5, l] = 0.0
+    sl[6, l] = sc0
+    sl[7, l] = abs(E0)
+    sl[8, l] = 0.0
+    sl[9, l] = amp2
+    sl[10, l] = P0x
+    sl[11, l] = P0y
+    sl[12, l] = E0
+    sl[13, l] = t_avg[k]
+    # int slots: trajectory, status, rejected, in_window, isamp, n_steps, n_rejected, n_fev
+    il[0, l] = k
+    il[1, l] = 0 if h > 0.0 else 1  # NaN step: the initial state or derivative not finite
+    il[2, l] = 0
+    il[3, l] = 1 if in_window else 0
+    il[4, l] = isamp
+    il[5, l] = 0
+    il[6, l] = 0
+    il[7, l] = 2
+
+
+@njit(cache=True)
+def _finish_lane(l, n, Y, sl, il, summ, final, status):
+    """Write the summary, final state and status of the trajectory in lane ``l``."""
+    k = il[0, l]
+    qs = n_state(n)
+    t = sl[0, l]
+    t_avg = sl[13, l]
+    in_window = il[3, l] == 1
     tw = t - t_avg if t_avg > 0.0 else t
     if tw <= 0.0:
         tw = np.nan
     for i in range(n):
         q = qs + N_SLEIGH_Q * i
-        for k in range(N_WINDOW_Q):
-            summ[i * N_SF + k] = y[q + k] / tw if in_window else np.nan
+        for f in range(N_WINDOW_Q):
+            summ[k, i * N_SF + f] = Y[q + f, l] / tw if in_window else np.nan
     g = N_SF * n
-    res_mom = math.sqrt(res_mom2)
-    summ[g] = math.sqrt(amp2) if in_window else np.nan
-    summ[g + 1] = res_mom / pscale if pscale > 0 else res_mom
-    escale = emax + flux  # relative to the energy present plus the energy exchanged
-    summ[g + 2] = res_pow / escale if escale > 0 else res_pow
-    summ[g + 3] = res_con
-    summ[g + 4] = res_mom
-    summ[g + 5] = res_pow
-    summ[g + 6] = nsteps
-    summ[g + 7] = nrej
-    summ[g + 8] = nfev
-    summ[g + 9] = t
-    for j in range(ns):
-        final[j] = y[j]
-    return status
+    res_mom = math.sqrt(sl[3, l])
+    pscale = sl[6, l]
+    summ[k, g] = math.sqrt(sl[9, l]) if in_window else np.nan
+    summ[k, g + 1] = res_mom / pscale if pscale > 0 else res_mom
+    escale = sl[7, l] + sl[8, l]  # relative to the energy present plus the energy exchanged
+    summ[k, g + 2] = sl[4, l] / escale if escale > 0 else sl[4, l]
+    summ[k, g + 3] = sl[5, l]
+    summ[k, g + 4] = res_mom
+    summ[k, g + 5] = sl[4, l]
+    summ[k, g + 6] = il[5, l]
+    summ[k, g + 7] = il[6, l]
+    summ[k, g + 8] = il[7, l]
+    summ[k, g + 9] = t
+    for j in range(qs):
+        final[k, j] = Y[j, l]
+    status[k] = il[1, l]
+
+
+@njit(cache=True)
+def run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3,
+              err_order, dense, P_, A_ext, C_ext, D, sample_t, traj, summ, final, status):
+    """Integrate trajectories ``lo..hi-1`` (one equation set, ``n`` sleighs), ``LANES`` at a
+    time: every lane has its own adaptive step, status and accumulators; a lane whose
+    trajectory ends takes the next one. Averages are over ``[t_avg, t_end]``.
+
+    Writes sampled dynamical states into ``traj`` (rows = ``sample_t``), the summary fields
+    into ``summ``, the final dynamical state into ``final`` and the status code into
+    ``status``; every row depends on its own trajectory only.
+    """
+    L = LANES
+    ny = n_total(n)
+    ns = n_state(n)
+    qs = ns
+    s = B.shape[0]
+    npar = Pm.shape[1]
+    P = np.zeros((npar, L))
+    Y = np.zeros((ny, L))
+    Yn = np.zeros((ny, L))
+    Yt = np.zeros((ny, L))
+    K = np.zeros((s + 1, ny, L))
+    work = np.zeros((n_work_lanes(n), L))
+    tt = np.zeros(L)
+    err = np.zeros(L)
+    hh = np.zeros(L)
+    tl = np.zeros(L)
+    land = np.zeros(L, dtype=np.bool_)
+    active = np.zeros(L, dtype=np.bool_)
+    sl = np.zeros((14, L))
+    il = np.zeros((8, L), dtype=np.int64)
+    # one-lane scratch for starts, invariants and the dense output
+    yc = np.empty(ny)
+    fc = np.empty(ny)
+    ytmp1 = np.empty(ny)
+    f1 = np.empty(ny)
+    work1 = np.empty(4 * n)
+    y1 = np.empty(ny)
+    yn1 = np.empty(ny)
+    K1 = np.empty((s + 1, ny))
+    yout = np.empty(ny)
+    Kx = np.empty((max(A_ext.shape[0], 1), ny))
+    qg = qs + N_SLEIGH_Q * n
+    nsamp = sample_t.shape[0]
+    nxt = lo
+    for l in range(L):
+        if nxt < hi:
+            _load_lane(l, nxt, Pm, Y0, n, t_avg, err_order, rtol, atol, sample_t, traj, summ,
+                       P, Y, K, yc, fc, ytmp1, f1, work1, sl, il)
+            nxt += 1
+            active[l] = True  # a start that failed is finished at once, below
+        else:
+            for j in range(npar):
+                P[j, l] = P[j, 0]
+    while True:
+        # lanes that are done hand over their row and take the next trajectory
+        any_active = False
+        for l in range(L):
+            while active[l] and (il[1, l] != 0 or not (sl[0, l] < t_end)):
+                _finish_lane(l, n, Y, sl, il, summ, final, status)
+                if nxt < hi:
+                    _load_lane(l, nxt, Pm, Y0, n, t_avg, err_order, rtol, atol, sample_t,
+                               traj, summ, P, Y, K, yc, fc, ytmp1, f1, work1, sl, il)
+                    nxt += 1
+                else:
+                    active[l] = False
+                    for j in range(ny):  # an idle lane steps a harmless state with h = 0
+                        Y[j, l] = 0.0
+                        K[0, j, l] = 0.0
+            any_active = any_active or active[l]
+        if not any_active:
+            break
+        for l in range(L):
+            tl[l] = sl[0, l]
+            if not active[l]:
+                hh[l] = 0.0
+                land[l] = False
+                continue
+            t = sl[0, l]
+            target = t_end if il[3, l] == 1 else sl[13, l]
+            h = sl[1, l]
+            land[l] = False
+            if t + h >= target or t + 1.0000001 * h >= target:
+                h = target - t
+                land[l] = True
+            hh[l] = h
+        # the field reads only the dynamical states, so stages skip the quadratures
+        rk_step_lanes(tl, Y, hh, P, n, A, B, C, E, E3, K, Yt, Yn, work, ns, rtol, atol, ns,
+                      tt, err)
+        for l in range(L):
+            if not active[l]:
+                continue
+            il[7, l] += s
+            e = err[l]
+            t = sl[0, l]
+            h = hh[l]
+            last_trial_nonfinite = not (e == e) or e == np.inf
+            if last_trial_nonfinite:  # NaN or inf in the trial step: shrink it
+                e = 1e10
+            accept, hnew = pi_control(e, sl[2, l], h, il[2, l] == 1, err_order)
+            if not accept:
+                il[6, l] += 1
+                il[2, l] = 1
+                sl[1, l] = hnew
+                if not (hnew >= 1e-13 * max(1.0, abs(t))):  # NaN-safe
+                    il[1, l] = 1 if last_trial_nonfinite else 2
+                continue
+            ok = True
+            for j in range(ny):
+                if not math.isfinite(Yn[j, l]):
+                    ok = False
+            if not ok:
+                il[1, l] = 1
+                continue
+            k = il[0, l]
+            tnew = (sl[13, l] if il[3, l] == 0 else t_end) if land[l] else t + h
+            p = Pm[k]
+            for j in range(ny):
+                y1[j] = Y[j, l]
+                yn1[j] = Yn[j, l]
+            for i in range(2 * n):
+                work1[i] = work[i, l]  # trig of the new point, from the FSAL evaluation
+            # invariants at the new point: momentum balance, power balance, constraint
+            Px, Py, En, sc = invariants(yn1, p, n, work1)
+            dpx = Px - sl[10, l] + 2.0 * p[3] * yn1[qg]  # p[3]: this trajectory's K
+            dpy = Py - sl[11, l] + 2.0 * p[3] * yn1[qg + 1]
+            sl[3, l] = max(sl[3, l], dpx * dpx + dpy * dpy)  # squared: one sqrt at the end
+            sl[6, l] = max(sl[6, l], sc)
+            sl[4, l] = max(sl[4, l], abs(En - sl[12, l] - yn1[qg + 2]))
+            sl[7, l] = max(sl[7, l], abs(En))
+            sl[8, l] += abs(yn1[qg + 2] - y1[qg + 2])
+            for i in range(n):
+                sl[5, l] = max(sl[5, l], abs(yn1[qs + N_SLEIGH_Q * i + 5]))
+            # samples from the method's dense output (never changes the step sequence)
+            isamp = il[4, l]
+            if isamp < nsamp and sample_t[isamp] <= tnew:
+                for r in range(s + 1):
+                    for j in range(ny):
+                        K1[r, j] = K[r, j, l]
+                have_ext = False
+                while isamp < nsamp and sample_t[isamp] <= tnew:
+                    x = (sample_t[isamp] - t) / h
+                    have_ext = dense_eval(dense, P_, A_ext, C_ext, D, t, h, y1, yn1, K1, x, p,
+                                          n, yout, ytmp1, work1, Kx, have_ext)
+                    for j in range(ns):
+                        traj[k, isamp, j] = yout[j]
+                    isamp += 1
+                if have_ext:
+                    il[7, l] += A_ext.shape[0]
+                il[4, l] = isamp
+            if il[3, l] == 1:
+                # max |R| in the step from the quintic Hermite interpolant of (X, Y) (position,
+                # velocity and acceleration at both ends: K[0] and K[s] hold the derivatives)
+                sl[9, l] = max(sl[9, l], _max_r2_quintic(
+                    y1[0], y1[2], K[0, 2, l], yn1[0], yn1[2], K[s, 2, l],
+                    y1[1], y1[3], K[0, 3, l], yn1[1], yn1[3], K[s, 3, l], h))
+                for i in range(n):
+                    kk = 4 + 5 * i
+                    lo_, hi_ = _cubic_extrema(y1[kk], K[0, kk, l], yn1[kk], K[s, kk, l], h)
+                    summ[k, i * N_SF + 5] = min(summ[k, i * N_SF + 5], lo_)
+                    summ[k, i * N_SF + 6] = max(summ[k, i * N_SF + 6], hi_)
+            for j in range(ny):
+                Y[j, l] = yn1[j]
+                K[0, j, l] = K[s, j, l]
+            sl[0, l] = tnew
+            il[5, l] += 1
+            sl[2, l] = max(e, 1e-4)
+            il[2, l] = 0
+            sl[1, l] = hnew
+            if land[l] and il[3, l] == 0:
+                il[3, l] = 1
+                for i in range(n):
+                    for f in range(N_WINDOW_Q):
+                        Y[qs + N_SLEIGH_Q * i + f, l] = 0.0
+                    summ[k, i * N_SF + 5] = Y[4 + 5 * i, l]
+                    summ[k, i * N_SF + 6] = Y[4 + 5 * i, l]
+                sl[9, l] = Y[0, l] * Y[0, l] + Y[1, l] * Y[1, l]
+            if il[5, l] >= max_steps and sl[0, l] < t_end:
+                il[1, l] = 3
 
 
 @njit(cache=True, parallel=True)
-def run_batch(Pm, Y0, Ns, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, order,
-              err_order, dense, P, A_ext, C_ext, D, sample_t, traj, summ, final, status):
-    """``run_one`` for every row, in parallel. Rows are independent: no shared state."""
-    for k in prange(Pm.shape[0]):
-        status[k] = run_one(Pm[k], Y0[k], Ns[k], t_end, t_avg[k], rtol, atol, max_steps, A, B,
-                            C, E, E3, order, err_order, dense, P, A_ext, C_ext, D, sample_t,
-                            traj[k], summ[k], final[k])
+def run_batch(Pm, Y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, err_order,
+              dense, P, A_ext, C_ext, D, sample_t, traj, summ, final, status, n_chunks):
+    """``run_lanes`` over ``n_chunks`` contiguous chunks of the rows, in parallel. Rows are
+    independent (no shared state), so any chunking gives the same numbers."""
+    N = Pm.shape[0]
+    for c in prange(n_chunks):
+        lo = (N * c) // n_chunks
+        hi = (N * (c + 1)) // n_chunks
+        run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3,
+                  err_order, dense, P, A_ext, C_ext, D, sample_t, traj, summ, final, status)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -431,9 +545,6 @@ def run_ensemble(
     tab = TABLEAUX[method]
     n_max = max(s.n for s in systems)
     ntraj = len(systems)
-    Pm = np.stack([pack_params(s, n_max) for s in systems])
-    Y0 = np.stack([initial_state(s, n_max) for s in systems])
-    Ns = np.array([s.n for s in systems], dtype=np.int64)
     t_avg = np.array([average_window_start(s, t_end, average_periods) for s in systems])
     if sample_interval is not None:
         if not (isinstance(sample_interval, (int, float)) and math.isfinite(sample_interval)
@@ -454,15 +565,36 @@ def run_ensemble(
     summ = np.full((ntraj, N_SF * n_max + N_GF), np.nan)
     final = np.full((ntraj, nsd), np.nan)
     status = np.zeros(ntraj, dtype=np.int64)
+    # lanes share the equation set and the number of sleighs: one batch per such group
+    groups: dict[tuple[str, int], list[int]] = {}
+    for k, s in enumerate(systems):
+        groups.setdefault((s.model, s.n), []).append(k)
     old = numba.get_num_threads()
     try:
         if threads is not None:
             if int(threads) < 1:
                 raise ValueError(f"`threads` must be >= 1, got {threads!r}")
             numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
-        run_batch(Pm, Y0, Ns, float(t_end), t_avg, float(rtol), float(atol), int(max_steps),
-                  tab.A, tab.B, tab.C, tab.E, tab.E3, tab.order, tab.error_order, tab.dense,
-                  tab.P, tab.A_ext, tab.C_ext, tab.D, sample_t, traj, summ, final, status)
+        nthreads = numba.get_num_threads()
+        for (_, n), idx in groups.items():
+            m = len(idx)
+            Pm = np.stack([pack_params(systems[k]) for k in idx])
+            Y0 = np.stack([initial_state(systems[k]) for k in idx])
+            ns = n_state(n)
+            g_traj = np.full((m, len(sample_t), ns), np.nan)
+            g_summ = np.full((m, N_SF * n + N_GF), np.nan)
+            g_final = np.full((m, ns), np.nan)
+            g_status = np.zeros(m, dtype=np.int64)
+            # several chunks per thread even out trajectories of unequal cost
+            n_chunks = max(1, min(-(-m // LANES), nthreads))
+            run_batch(Pm, Y0, n, float(t_end), t_avg[idx], float(rtol), float(atol),
+                      int(max_steps), tab.A, tab.B, tab.C, tab.E, tab.E3, tab.error_order,
+                      tab.dense, tab.P, tab.A_ext, tab.C_ext, tab.D, sample_t, g_traj, g_summ,
+                      g_final, g_status, n_chunks)
+            traj[idx, :, :ns] = g_traj
+            summ[idx, : N_SF * n + N_GF] = g_summ
+            final[idx, :ns] = g_final
+            status[idx] = g_status
     finally:
         numba.set_num_threads(old)
     return EnsembleResult(systems, summ, status, final, sample_t,

@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from . import _dop853_tableau as _d8
+from ._simd import make_vector_ops
 
 
 @dataclass(frozen=True, eq=False)
@@ -323,3 +324,88 @@ def make_stepper(fun) -> Stepper:
         return True
 
     return Stepper(rk_step, initial_step, dense_eval)
+
+
+def make_lane_stepper(fun, lanes: int):
+    """:func:`make_stepper`'s ``rk_step`` for ``lanes`` trajectories at once, lanes innermost.
+
+    ``fun(t, y, p, n, K, si, work)`` is a lane field (:func:`sleighsync.model.rhs_lanes`):
+    ``t`` ``(lanes,)``, ``y`` ``(ny, lanes)``, writes ``K[si]``. Each lane takes exactly the
+    operations of ``rk_step`` on its own ``t``, ``h`` and state, so the lanes are independent
+    trajectories; only the scheduling is shared. ``lanes`` is bound at compile time (loops of a
+    known length are what lets the processor overlap the lanes' dependency chains).
+    """
+    L = lanes
+    vzero, vfma, vaxpy = make_vector_ops(L)
+
+    @njit(cache=True, fastmath={"contract"})
+    def rk_step_lanes(t, y, h, p, n, A, B, C, E, E3, K, ytmp, ynew, work, n_err, rtol, atol,
+                      n_feed, tt, err):
+        """One step per lane from ``(t[l], y[:, l])`` of size ``h[l]``; ``K[0]`` must hold
+        ``f(t, y)``. Fills ``K`` (row s is the FSAL stage), ``ynew`` and the error norms
+        ``err`` (the same formula as ``rk_step``)."""
+        s = B.shape[0]
+        ny = y.shape[0]
+        # lane-wide vector operations on rows of L contiguous values (bit-for-bit the scalar
+        # sums, over k = 0, 1, ... as in rk_step)
+        for i in range(1, s):
+            for j in range(n_feed):
+                vzero(ytmp, j * L)
+            for k in range(i):
+                a = A[i, k]
+                if a != 0.0:
+                    for j in range(n_feed):
+                        vfma(ytmp, j * L, a, K, (k * ny + j) * L)
+            for j in range(n_feed):
+                vaxpy(ytmp, j * L, y, j * L, h)
+            for l in range(L):
+                tt[l] = t[l] + C[i] * h[l]
+            fun(tt, ytmp, p, n, K, i, work)
+        for j in range(ny):
+            vzero(ynew, j * L)
+        for k in range(s):
+            bk = B[k]
+            if bk != 0.0:
+                for j in range(ny):
+                    vfma(ynew, j * L, bk, K, (k * ny + j) * L)
+        for j in range(ny):
+            vaxpy(ynew, j * L, y, j * L, h)
+        for l in range(L):
+            tt[l] = t[l] + h[l]
+        fun(tt, ynew, p, n, K, s, work)
+        use3 = E3[0] != 0.0 or E3[s] != 0.0 or E3[s - 1] != 0.0
+        # error norms, lanes innermost; the stage scratch is free now: rows 0, 1 of ytmp hold
+        # a component's two error estimates, err and tt the lanes' sums of squares. Zero
+        # weights are skipped (adding 0 * K changes nothing for a finite K).
+        for l in range(L):
+            err[l] = 0.0
+            tt[l] = 0.0
+        for j in range(n_err):
+            vzero(ytmp, 0)
+            vzero(ytmp, L)
+            for k in range(s + 1):
+                ek = E[k]
+                if ek != 0.0:
+                    vfma(ytmp, 0, ek, K, (k * ny + j) * L)
+                if use3:
+                    ek = E3[k]
+                    if ek != 0.0:
+                        vfma(ytmp, L, ek, K, (k * ny + j) * L)
+            for l in range(L):
+                sc = atol + rtol * max(abs(y[j, l]), abs(ynew[j, l]))
+                acc5 = ytmp[0, l] / sc
+                err[l] += acc5 * acc5
+                acc3 = ytmp[1, l] / sc
+                tt[l] += acc3 * acc3
+        for l in range(L):
+            e5 = err[l]
+            e3 = tt[l]
+            if use3:
+                if e5 == 0.0 and e3 == 0.0:
+                    err[l] = 0.0
+                else:
+                    err[l] = abs(h[l]) * e5 / np.sqrt((e5 + 0.01 * e3) * n_err)
+            else:
+                err[l] = abs(h[l]) * np.sqrt(e5 / n_err)
+
+    return rk_step_lanes

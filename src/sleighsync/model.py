@@ -40,6 +40,7 @@ import numpy as np
 from numba import njit
 
 from .params import MODELS, System
+from .trig import in_range, sincos, sincos_reduced
 
 MODEL_IDS = {name: i for i, name in enumerate(MODELS)}
 CONSISTENT, AS_PRINTED, SIGNFIX, FIXED = (MODEL_IDS[m] for m in MODELS)
@@ -47,7 +48,8 @@ CONSISTENT, AS_PRINTED, SIGNFIX, FIXED = (MODEL_IDS[m] for m in MODELS)
 N_GLOBAL_P = 5  # model_id, n, M, K, Omega
 N_SLEIGH_P = 7  # m, I, b, c, c_r, B, phi
 SLEIGH_P_NAMES = ("m", "I", "b", "c", "c_r", "B", "phi")
-N_DERIVED_P = 5  # per sleigh, after the n blocks above: alpha, 1/I, c/m, 1/m, 1/(I + m b^2)
+N_DERIVED_P = 7  # per sleigh, after the n blocks above: alpha, 1/I, c/m, 1/m, 1/(I + m b^2),
+#                   B cos(phi), B sin(phi)
 N_SLEIGH_Y = 5
 N_SLEIGH_Q = 6
 N_GLOBAL_Q = 3
@@ -71,8 +73,10 @@ def pack_params(system: System, n_max: int | None = None) -> np.ndarray:
 
     Layout: ``[model_id, n, M, K, Omega]``, then ``n`` blocks ``[m, I, b, c, c_r, B, phi]``
     (block i at ``5 + 7 i``), then ``n`` blocks of derived constants ``[alpha, 1/I, c/m, 1/m,
-    1/(I + m b^2)]`` (block i at ``5 + 7 n + 5 i``), with ``alpha = m I / (I + m b^2)``;
-    zero padding up to ``n_max`` sleighs. The derived constants spare the field its divisions.
+    1/(I + m b^2), B cos phi, B sin phi]`` (block i at ``5 + 7 n + 7 i``), with
+    ``alpha = m I / (I + m b^2)``; zero padding up to ``n_max`` sleighs. The derived constants
+    spare the field its divisions, and the torque terms let one ``sincos(Omega t)`` serve every
+    sleigh: ``B sin(Omega t + phi) = B cos(phi) sin(Omega t) + B sin(phi) cos(Omega t)``.
     """
     n = system.n
     n_max = n if n_max is None else n_max
@@ -84,7 +88,8 @@ def pack_params(system: System, n_max: int | None = None) -> np.ndarray:
         p[o:o + N_SLEIGH_P] = [getattr(s, k) for k in SLEIGH_P_NAMES]
         J = s.I + s.m * s.b * s.b
         d = N_GLOBAL_P + N_SLEIGH_P * n + N_DERIVED_P * i
-        p[d:d + N_DERIVED_P] = (s.m * s.I / J, 1.0 / s.I, s.c / s.m, 1.0 / s.m, 1.0 / J)
+        p[d:d + N_DERIVED_P] = (s.m * s.I / J, 1.0 / s.I, s.c / s.m, 1.0 / s.m, 1.0 / J,
+                                s.B * math.cos(s.phi), s.B * math.sin(s.phi))
     return p
 
 
@@ -120,6 +125,7 @@ def rhs(t, y, p, n, dy, work):
     qs = 4 + 5 * n
     AX = 0.0
     AY = 0.0
+    sf, cf = sincos(Om * t)  # forcing phase, shared by every sleigh's torque
     if model == 3:
         # fixed ground, equations (2)-(3)
         for i in range(n):
@@ -128,14 +134,12 @@ def rhs(t, y, p, n, dy, work):
             b = p[o + 2]
             c = p[o + 3]
             cr = p[o + 4]
-            tau = p[o + 5] * math.sin(Om * t + p[o + 6])
+            d = 5 + 7 * n + 7 * i
+            tau = p[d + 5] * sf + p[d + 6] * cf
             k = 4 + 5 * i
             u = y[k]
             w = y[k + 1]
-            th = y[k + 2]
-            ct = math.cos(th)
-            st = math.sin(th)
-            d = 5 + 7 * n + 5 * i
+            st, ct = sincos(y[k + 2])
             du = b * w * w - p[d + 2] * u
             dw = (-m * b * u * w - cr * w + tau) * p[d + 4]
             work[3 * n + i] = m * (u * w + b * dw)
@@ -164,17 +168,15 @@ def rhs(t, y, p, n, dy, work):
             b = p[o + 2]
             c = p[o + 3]
             cr = p[o + 4]
-            tau = p[o + 5] * math.sin(Om * t + p[o + 6])
+            d = 5 + 7 * n + 7 * i
+            tau = p[d + 5] * sf + p[d + 6] * cf
             k = 4 + 5 * i
             u = y[k]
             w = y[k + 1]
-            th = y[k + 2]
-            ct = math.cos(th)
-            st = math.sin(th)
+            st, ct = sincos(y[k + 2])
             work[i] = ct
             work[n + i] = st
             work[2 * n + i] = tau
-            d = 5 + 7 * n + 5 * i
             alpha = p[d]
             s = -1.0 if model == 1 else b  # printed: -(tau - c_r w)/I; derived: +b(...)/I
             beta = alpha * (u * w + s * (tau - cr * w) * p[d + 1])
@@ -199,7 +201,7 @@ def rhs(t, y, p, n, dy, work):
             k = 4 + 5 * i
             u = y[k]
             w = y[k + 1]
-            d = 5 + 7 * n + 5 * i
+            d = 5 + 7 * n + 7 * i
             lam = p[d] * g * (-AX * st + AY * ct) + work[3 * n + i]
             work[3 * n + i] = lam
             dy[k] = b * w * w - p[d + 2] * u - g * (AX * ct + AY * st)
@@ -232,13 +234,195 @@ def rhs(t, y, p, n, dy, work):
         st = work[n + i]
         lam = work[3 * n + i]
         # slip acceleration: Newton's law with the applied forces minus the kinematics
-        dy[q + 5] = lam * p[5 + 7 * n + 5 * i + 3] - (-AX * st + AY * ct) - u * w - b * dy[k + 1]
+        dy[q + 5] = lam * p[5 + 7 * n + 7 * i + 3] - (-AX * st + AY * ct) - u * w - b * dy[k + 1]
         power += work[2 * n + i] * w - c * u * u - cr * w * w
     q = qs + 6 * n
     dy[q] = X
     dy[q + 1] = Y
     dy[q + 2] = power
     return AX, AY
+
+
+LANES = 4  # trajectories advanced together by the engine (``rhs_lanes``); see its docstring
+
+
+@njit(cache=True)
+def n_work_lanes(n):
+    """Rows of the scratch array ``work`` that :func:`rhs_lanes` needs."""
+    return 4 * n + 10
+
+
+@njit(cache=True, fastmath={"contract"})  # same flags as rhs
+def rhs_lanes(t, y, p, n, K, si, work):
+    """:func:`rhs` for ``LANES`` trajectories at once, lanes innermost; writes ``K[si]``.
+
+    ``t`` is ``(LANES,)``, ``y`` ``(ny, LANES)`` (only the rows the field reads need be valid),
+    ``p`` ``(len(pack_params), LANES)``, ``K`` ``(stages, ny, LANES)``, ``work``
+    ``(n_work_lanes(n), LANES)``; every lane has the same equation set and ``n``. Each lane
+    does exactly the operations of :func:`rhs` in the same order, independently of the others,
+    so a lane's result never depends on its neighbours; interleaving the lanes' independent
+    dependency chains (``sin``/``cos`` of the heading, the 2x2 solve) is what makes the
+    engine about a quarter faster per trajectory than one trajectory at a time
+    (``docs/performance.md``). ``tests/test_model.py`` holds it equal to :func:`rhs`.
+
+    Afterwards ``work[i]``, ``work[n + i]`` hold ``cos``/``sin theta_i``, ``work[3n + i]`` the
+    constraint force, as :func:`rhs` leaves them for :func:`invariants`.
+    """
+    model = int(p[0, 0])
+    qs = 4 + 5 * n
+    a0 = 4 * n  # rows: a11, a12, a22, r1, r2, AX, AY, power, sin and cos of Omega t
+    dy = K[si]
+    for l in range(LANES):
+        sf, cf = sincos_reduced(p[4, l] * t[l])
+        work[a0 + 8, l] = sf
+        work[a0 + 9, l] = cf
+    for i in range(n):
+        k = 4 + 5 * i
+        for l in range(LANES):
+            st, ct = sincos_reduced(y[k + 2, l])
+            work[i, l] = ct
+            work[n + i, l] = st
+    # libm where the reduction does not apply (huge or non-finite arguments): a branch that is
+    # practically never taken, kept out of the loops above so that they stay straight-line
+    for l in range(LANES):
+        ph = p[4, l] * t[l]
+        if not in_range(ph):
+            work[a0 + 8, l] = math.sin(ph)
+            work[a0 + 9, l] = math.cos(ph)
+        for i in range(n):
+            th = y[4 + 5 * i + 2, l]
+            if not in_range(th):
+                work[i, l] = math.cos(th)
+                work[n + i, l] = math.sin(th)
+    if model == 3:
+        for i in range(n):
+            o = 5 + 7 * i
+            d = 5 + 7 * n + 7 * i
+            k = 4 + 5 * i
+            for l in range(LANES):
+                m = p[o, l]
+                b = p[o + 2, l]
+                cr = p[o + 4, l]
+                tau = p[d + 5, l] * work[a0 + 8, l] + p[d + 6, l] * work[a0 + 9, l]
+                u = y[k, l]
+                w = y[k + 1, l]
+                ct = work[i, l]
+                st = work[n + i, l]
+                du = b * w * w - p[d + 2, l] * u
+                dw = (-m * b * u * w - cr * w + tau) * p[d + 4, l]
+                work[3 * n + i, l] = m * (u * w + b * dw)
+                work[2 * n + i, l] = tau
+                dy[k, l] = du
+                dy[k + 1, l] = dw
+                dy[k + 2, l] = w
+                dy[k + 3, l] = u * ct - b * w * st
+                dy[k + 4, l] = u * st + b * w * ct
+        for l in range(LANES):
+            dy[0, l] = 0.0
+            dy[1, l] = 0.0
+            dy[2, l] = 0.0
+            dy[3, l] = 0.0
+            work[a0 + 5, l] = 0.0
+            work[a0 + 6, l] = 0.0
+    else:
+        g = 1.0 if model == 0 else 2.0  # the printed factor 2 on A and on lam
+        for l in range(LANES):
+            work[a0, l] = p[2, l]
+            work[a0 + 1, l] = 0.0
+            work[a0 + 2, l] = p[2, l]
+            work[a0 + 3, l] = -2.0 * p[3, l] * y[0, l]
+            work[a0 + 4, l] = -2.0 * p[3, l] * y[1, l]
+        for i in range(n):
+            o = 5 + 7 * i
+            d = 5 + 7 * n + 7 * i
+            k = 4 + 5 * i
+            for l in range(LANES):
+                b = p[o + 2, l]
+                c = p[o + 3, l]
+                cr = p[o + 4, l]
+                tau = p[d + 5, l] * work[a0 + 8, l] + p[d + 6, l] * work[a0 + 9, l]
+                u = y[k, l]
+                w = y[k + 1, l]
+                ct = work[i, l]
+                st = work[n + i, l]
+                work[2 * n + i, l] = tau
+                alpha = p[d, l]
+                s = -1.0 if model == 1 else b
+                beta = alpha * (u * w + s * (tau - cr * w) * p[d + 1, l])
+                work[3 * n + i, l] = beta
+                ga = g * g * alpha
+                work[a0, l] += ga * st * st
+                work[a0 + 1, l] -= ga * st * ct
+                work[a0 + 2, l] += ga * ct * ct
+                work[a0 + 3, l] += c * u * ct + g * beta * st
+                work[a0 + 4, l] += c * u * st - g * beta * ct
+        for l in range(LANES):
+            a11 = work[a0, l]
+            a12 = work[a0 + 1, l]
+            a22 = work[a0 + 2, l]
+            r1 = work[a0 + 3, l]
+            r2 = work[a0 + 4, l]
+            inv_det = 1.0 / (a11 * a22 - a12 * a12)
+            AX = (a22 * r1 - a12 * r2) * inv_det
+            AY = (a11 * r2 - a12 * r1) * inv_det
+            work[a0 + 5, l] = AX
+            work[a0 + 6, l] = AY
+            dy[0, l] = y[2, l]
+            dy[1, l] = y[3, l]
+            dy[2, l] = AX
+            dy[3, l] = AY
+        for i in range(n):
+            o = 5 + 7 * i
+            d = 5 + 7 * n + 7 * i
+            k = 4 + 5 * i
+            for l in range(LANES):
+                b = p[o + 2, l]
+                cr = p[o + 4, l]
+                ct = work[i, l]
+                st = work[n + i, l]
+                tau = work[2 * n + i, l]
+                AX = work[a0 + 5, l]
+                AY = work[a0 + 6, l]
+                u = y[k, l]
+                w = y[k + 1, l]
+                lam = p[d, l] * g * (-AX * st + AY * ct) + work[3 * n + i, l]
+                work[3 * n + i, l] = lam
+                dy[k, l] = b * w * w - p[d + 2, l] * u - g * (AX * ct + AY * st)
+                dy[k + 1, l] = (-b * lam - cr * w + tau) * p[d + 1, l]
+                dy[k + 2, l] = w
+                dy[k + 3, l] = y[2, l] + u * ct - b * w * st
+                dy[k + 4, l] = y[3, l] + u * st + b * w * ct
+    # quadratures
+    for l in range(LANES):
+        work[a0 + 7, l] = 0.0
+    for i in range(n):
+        o = 5 + 7 * i
+        k = 4 + 5 * i
+        q = qs + 6 * i
+        for l in range(LANES):
+            b = p[o + 2, l]
+            c = p[o + 3, l]
+            cr = p[o + 4, l]
+            u = y[k, l]
+            w = y[k + 1, l]
+            dy[q, l] = u
+            dy[q + 1, l] = w
+            dy[q + 2, l] = y[k + 2, l]
+            dy[q + 3, l] = u * u
+            dy[q + 4, l] = w * w
+            ct = work[i, l]
+            st = work[n + i, l]
+            lam = work[3 * n + i, l]
+            AX = work[a0 + 5, l]
+            AY = work[a0 + 6, l]
+            dy[q + 5, l] = (lam * p[5 + 7 * n + 7 * i + 3, l] - (-AX * st + AY * ct) - u * w
+                            - b * dy[k + 1, l])
+            work[a0 + 7, l] += work[2 * n + i, l] * w - c * u * u - cr * w * w
+    q = qs + 6 * n
+    for l in range(LANES):
+        dy[q, l] = y[0, l]
+        dy[q + 1, l] = y[1, l]
+        dy[q + 2, l] = work[a0 + 7, l]
 
 
 @njit(cache=True)
