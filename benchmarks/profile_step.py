@@ -1,7 +1,9 @@
-"""Where a step's time goes: field, stepper arithmetic, per-step bookkeeping (1 thread).
+"""Where a step's time goes, one trajectory at a time against LANES side by side (1 thread).
 
-Times the compiled field alone, one DOP853 step alone, and a whole 1000 s paper job, and prints
-the breakdown per step attempt. Run on an idle machine; numbers are minima of 5 repeats.
+Times the compiled scalar field and step (``rhs``, ``rk_step``), the lane field and step
+(``rhs_lanes``, ``rk_step_lanes``, per lane), and a whole 1000 s paper job in the engine
+(``LANES`` copies on one thread, per trajectory), and prints the breakdown per step attempt.
+Run on an idle machine; numbers are minima of 5 repeats.
 """
 
 from __future__ import annotations
@@ -13,9 +15,17 @@ import numpy as np
 from numba import njit
 
 from sleighsync import build_system, run_ensemble
-from sleighsync.ensemble import DEFAULT_ATOL, DEFAULT_RTOL, rk_step
+from sleighsync.ensemble import DEFAULT_ATOL, DEFAULT_RTOL, rk_step, rk_step_lanes
 from sleighsync.integrate import TABLEAUX
-from sleighsync.model import initial_state, n_state, pack_params, rhs
+from sleighsync.model import (
+    LANES,
+    initial_state,
+    n_state,
+    n_work_lanes,
+    pack_params,
+    rhs,
+    rhs_lanes,
+)
 
 
 @njit
@@ -38,11 +48,48 @@ def _loop_step(p, y, n, reps, A, B, C, E, E3, rtol, atol):
     ynew = np.zeros(ny)
     work = np.zeros(4 * n)
     rhs(0.0, y, p, n, f0, work)
-    ns = 4 + 5 * n
+    ns = n_state(n)
     acc = 0.0
     for i in range(reps):
         acc += rk_step(0.001 * i, y, f0, 0.3, p, n, A, B, C, E, E3, K, ytmp, ynew, work, ns,
                        rtol, atol, ns)
+    return acc
+
+
+@njit
+def _loop_rhs_lanes(P, Y, n, reps):
+    K = np.zeros((2, Y.shape[0], LANES))
+    work = np.zeros((n_work_lanes(n), LANES))
+    t = np.zeros(LANES)
+    acc = 0.0
+    for i in range(reps):
+        for lane in range(LANES):
+            t[lane] = 0.001 * i
+        rhs_lanes(t, Y, P, n, K, 1, work)
+        acc += K[1, 4, 0]
+    return acc
+
+
+@njit
+def _loop_step_lanes(P, Y, n, reps, A, B, C, E, E3, rtol, atol):
+    ny = Y.shape[0]
+    K = np.zeros((B.shape[0] + 1, ny, LANES))
+    work = np.zeros((n_work_lanes(n), LANES))
+    t = np.zeros(LANES)
+    h = np.full(LANES, 0.3)
+    Yt = np.zeros((ny, LANES))
+    Yn = np.zeros((ny, LANES))
+    tt = np.zeros(LANES)
+    err = np.zeros(LANES)
+    rhs_lanes(t, Y, P, n, K, 0, work)
+    ns = n_state(n)
+    acc = 0.0
+    for i in range(reps):
+        for lane in range(LANES):
+            t[lane] = 0.001 * i
+        rk_step_lanes(t, Y, h, P, n, A, B, C, E, E3, K, Yt, Yn, work, ns, rtol, atol, ns, tt,
+                      err)
+        acc += err[0]
     return acc
 
 
@@ -63,21 +110,30 @@ def main() -> None:
     run = run_ensemble([system], 1000.0, threads=1)
     y = initial_state(system)
     y[: n_state(n)] = run.final[0]  # a state on the limit cycle
+    P = np.repeat(p[:, None], LANES, axis=1)
+    Y = np.repeat(y[:, None], LANES, axis=1)
+    coef = (tab.A, tab.B, tab.C, tab.E, tab.E3, DEFAULT_RTOL, DEFAULT_ATOL)
     _loop_rhs(p, y, n, 10)
-    _loop_step(p, y, n, 10, tab.A, tab.B, tab.C, tab.E, tab.E3, DEFAULT_RTOL, DEFAULT_ATOL)
+    _loop_step(p, y, n, 10, *coef)
+    _loop_rhs_lanes(P, Y, n, 10)
+    _loop_step_lanes(P, Y, n, 10, *coef)
     t_rhs = _best(_loop_rhs, p, y, n, 1_000_000) / 1e6
-    t_step = _best(_loop_step, p, y, n, 100_000, tab.A, tab.B, tab.C, tab.E, tab.E3,
-                   DEFAULT_RTOL, DEFAULT_ATOL) / 1e5
-    t_run = _best(lambda: run_ensemble([system] * 4, 1000.0, threads=1)) / 4
+    t_step = _best(_loop_step, p, y, n, 100_000, *coef) / 1e5
+    t_rhs_l = _best(_loop_rhs_lanes, P, Y, n, 1_000_000) / 1e6 / LANES
+    t_step_l = _best(_loop_step_lanes, P, Y, n, 100_000, *coef) / 1e5 / LANES
+    t_run = _best(lambda: run_ensemble([system] * LANES, 1000.0, threads=1)) / LANES
     row = run.table().iloc[0]
     attempts = int(row.n_steps + row.n_rejected)
     per = t_run / attempts
     s = tab.stages
-    print(f"field evaluation: {t_rhs * 1e9:.1f} ns")
-    print(f"one step: {t_step * 1e6:.3f} us = {s} evaluations {s * t_rhs * 1e6:.3f} us + "
-          f"stepper arithmetic {(t_step - s * t_rhs) * 1e6:.3f} us")
-    print(f"paper job: {t_run * 1e3:.2f} ms, {attempts} step attempts, {per * 1e6:.3f} us each; "
-          f"bookkeeping {(per - t_step) * 1e6:.3f} us per attempt")
+    print(f"DOP853, paper job (dphi = pi), {LANES} lanes, 1 thread")
+    print(f"field evaluation: scalar {t_rhs * 1e9:.1f} ns, lanes {t_rhs_l * 1e9:.1f} ns per lane")
+    for name, ts, tf in (("scalar", t_step, t_rhs), ("lanes ", t_step_l, t_rhs_l)):
+        print(f"one step, {name}: {ts * 1e6:.3f} us = {s} evaluations {s * tf * 1e6:.3f} us + "
+              f"stepper arithmetic {(ts - s * tf) * 1e6:.3f} us")
+    print(f"paper job in the engine: {t_run * 1e3:.2f} ms per trajectory, {attempts} step "
+          f"attempts, {per * 1e6:.3f} us each; bookkeeping {(per - t_step_l) * 1e6:.3f} us "
+          "per attempt")
 
 
 if __name__ == "__main__":

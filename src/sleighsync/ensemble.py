@@ -11,12 +11,13 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 import pandas as pd
-from numba import njit, prange
+from numba import njit
 
 from .angles import wrap_angle
 from .integrate import TABLEAUX, make_lane_stepper, make_stepper, pi_control
@@ -234,7 +235,7 @@ def _finish_lane(l, n, Y, sl, il, summ, final, status):
     status[k] = il[1, l]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # released GIL: chunks run in Python threads
 def run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3,
               err_order, dense, P_, A_ext, C_ext, D, sample_t, traj, summ, final, status):
     """Integrate trajectories ``lo..hi-1`` (one equation set, ``n`` sleighs), ``LANES`` at a
@@ -415,17 +416,32 @@ def run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, E
                 il[1, l] = 3
 
 
-@njit(cache=True, parallel=True)
-def run_batch(Pm, Y0, n, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3, err_order,
-              dense, P, A_ext, C_ext, D, sample_t, traj, summ, final, status, n_chunks):
-    """``run_lanes`` over ``n_chunks`` contiguous chunks of the rows, in parallel. Rows are
-    independent (no shared state), so any chunking gives the same numbers."""
+def run_batch(Pm, Y0, n, t_end, t_avg, rtol, atol, max_steps, tab, sample_t, traj, summ, final,
+              status, threads):
+    """``run_lanes`` over contiguous chunks of the rows on ``threads`` Python threads (the kernel
+    releases the GIL). Up to eight chunks per thread, of at least 64 rows where there are
+    enough, are handed out as threads become free, so a slower core or a costlier stretch of
+    rows does not leave the other threads idle. Rows are independent (no shared state), so any
+    chunking gives the same numbers.
+
+    Threads rather than a Numba ``prange``: the parallel wrapper made Numba generate the
+    runner's machine code a second time, which doubled the cold start.
+    """
     N = Pm.shape[0]
-    for c in prange(n_chunks):
-        lo = (N * c) // n_chunks
-        hi = (N * (c + 1)) // n_chunks
-        run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3,
-                  err_order, dense, P, A_ext, C_ext, D, sample_t, traj, summ, final, status)
+    n_chunks = max(1, min(-(-N // LANES), max(threads, min(8 * threads, N // 64))))
+
+    def chunk(c):
+        run_lanes(Pm, Y0, n, (N * c) // n_chunks, (N * (c + 1)) // n_chunks, t_end, t_avg, rtol,
+                  atol, max_steps, tab.A, tab.B, tab.C, tab.E, tab.E3, tab.error_order,
+                  tab.dense, tab.P, tab.A_ext, tab.C_ext, tab.D, sample_t, traj, summ, final,
+                  status)
+
+    if n_chunks == 1:
+        chunk(0)
+        return
+    with ThreadPoolExecutor(max_workers=min(threads, n_chunks)) as pool:
+        for f in [pool.submit(chunk, c) for c in range(n_chunks)]:
+            f.result()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -569,38 +585,30 @@ def run_ensemble(
     groups: dict[tuple[str, int], list[int]] = {}
     for k, s in enumerate(systems):
         groups.setdefault((s.model, s.n), []).append(k)
-    old = numba.get_num_threads()
-    try:
-        if threads is not None:
-            if int(threads) < 1:
-                raise ValueError(f"`threads` must be >= 1, got {threads!r}")
-            numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
-        nthreads = numba.get_num_threads()
-        for (_, n), idx in groups.items():
-            m = len(idx)
-            Pm = np.stack([pack_params(systems[k]) for k in idx])
-            Y0 = np.stack([initial_state(systems[k]) for k in idx])
-            ns = n_state(n)
-            g_traj = np.full((m, len(sample_t), ns), np.nan)
-            g_summ = np.full((m, N_SF * n + N_GF), np.nan)
-            g_final = np.full((m, ns), np.nan)
-            g_status = np.zeros(m, dtype=np.int64)
-            # several chunks per thread even out trajectories of unequal cost
-            n_chunks = max(1, min(-(-m // LANES), nthreads))
-            run_batch(Pm, Y0, n, float(t_end), t_avg[idx], float(rtol), float(atol),
-                      int(max_steps), tab.A, tab.B, tab.C, tab.E, tab.E3, tab.error_order,
-                      tab.dense, tab.P, tab.A_ext, tab.C_ext, tab.D, sample_t, g_traj, g_summ,
-                      g_final, g_status, n_chunks)
-            traj[idx, :, :ns] = g_traj
-            summ[idx, : N_SF * n + N_GF] = g_summ
-            final[idx, :ns] = g_final
-            status[idx] = g_status
-    finally:
-        numba.set_num_threads(old)
+    if threads is None:
+        threads = default_threads()
+    if isinstance(threads, bool) or int(threads) != threads or threads < 1:
+        raise ValueError(f"`threads` must be an integer >= 1, got {threads!r}")
+    for (_, n), idx in groups.items():
+        m = len(idx)
+        Pm = np.stack([pack_params(systems[k]) for k in idx])
+        Y0 = np.stack([initial_state(systems[k]) for k in idx])
+        ns = n_state(n)
+        g_traj = np.full((m, len(sample_t), ns), np.nan)
+        g_summ = np.full((m, N_SF * n + N_GF), np.nan)
+        g_final = np.full((m, ns), np.nan)
+        g_status = np.zeros(m, dtype=np.int64)
+        run_batch(Pm, Y0, n, float(t_end), t_avg[idx], float(rtol), float(atol), int(max_steps),
+                  tab, sample_t, g_traj, g_summ, g_final, g_status, int(threads))
+        traj[idx, :, :ns] = g_traj
+        summ[idx, : N_SF * n + N_GF] = g_summ
+        final[idx, :ns] = g_final
+        status[idx] = g_status
     return EnsembleResult(systems, summ, status, final, sample_t,
                           traj if len(sample_t) else None, float(t_end), t_avg, method,
                           float(rtol), float(atol))
 
 
 def default_threads() -> int:
+    """Threads the engine uses by default: ``NUMBA_NUM_THREADS`` if set, else every core."""
     return int(os.environ.get("NUMBA_NUM_THREADS", numba.config.NUMBA_NUM_THREADS))

@@ -25,8 +25,8 @@ from .spec import SweepSpec
 from .tasks import Tasks
 
 BACKENDS = ("local", "dask")
-# numba's workqueue threading layer must not be entered by two threads at once; a Dask worker
-# with several threads would do that, so chunk computations in one process take turns
+# a chunk computation already keeps every core busy (``threads``, default all); a Dask worker
+# with several threads would oversubscribe them, so chunk computations in one process take turns
 _ENGINE_LOCK = threading.Lock()
 _TASKS: dict[str, Tasks] = {}
 
