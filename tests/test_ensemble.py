@@ -157,3 +157,23 @@ def test_amplitude_and_speed_extremes_match_dense_samples():
             # cubic Hermite per step (only first derivatives of u are at hand): ~1e-3 relative
             assert abs(r.summary.umax[i] - u.max()) < 5e-4
             assert abs(r.summary.umin[i] - u.min()) < 5e-4
+
+
+def test_amplitude_bound_never_below_the_interpolant():
+    """The engine skips the amplitude search in a step when _r2_bound says the step cannot
+    beat the maximum so far; the bound must hold for every interpolant, tight or not."""
+    from sleighsync.ensemble import _quintic, _r2_bound
+
+    rng = np.random.default_rng(5)
+    xs = np.linspace(0.0, 1.0, 401)
+    worst = 0.0
+    for _ in range(3000):
+        X0, X1, Y0, Y1 = rng.normal(0, 1, 4)
+        VX0, VX1, VY0, VY1, AX0, AX1, AY0, AY1 = rng.normal(0, 3, 8) * rng.uniform(0, 2)
+        h = rng.uniform(0.01, 2.0)
+        r2 = max(_quintic(X0, VX0, AX0, X1, VX1, AX1, h, x)[0] ** 2
+                 + _quintic(Y0, VY0, AY0, Y1, VY1, AY1, h, x)[0] ** 2 for x in xs)
+        bound = _r2_bound(X0, VX0, AX0, X1, VX1, AX1, Y0, VY0, AY0, Y1, VY1, AY1, h)
+        assert bound >= r2
+        worst = max(worst, r2 / bound)
+    assert worst > 0.5  # and it is not vacuous

@@ -111,6 +111,22 @@ def _max_r2_quintic(X0, VX0, AX0, X1, VX1, AX1, Y0, VY0, AY0, Y1, VY1, AY1, h):
 
 
 @njit(cache=True)
+def _r2_bound(X0, VX0, AX0, X1, VX1, AX1, Y0, VY0, AY0, Y1, VY1, AY1, h):
+    """An upper bound of X^2 + Y^2 over the step for the quintic Hermite interpolants.
+
+    ``X(x) = X0 + (X1 - X0) H3(x) + h VX0 H1(x) + h VX1 H4(x) + h^2 (AX0 H2(x) + AX1 H5(x))``
+    with ``0 <= H3 <= 1``, ``|H1|, |H4| <= 16/81`` and ``|H2|, |H5| <= 0.01728`` on [0, 1]
+    (the ``0.5`` of the curvature terms included), so ``|X| <= max(|X0|, |X1|) + ...``. The
+    constants are rounded up and the result is inflated by 1e-12 to cover rounding.
+    """
+    bx = (max(abs(X0), abs(X1)) + 0.19754 * h * (abs(VX0) + abs(VX1))
+          + 0.017281 * h * h * (abs(AX0) + abs(AX1)))
+    by = (max(abs(Y0), abs(Y1)) + 0.19754 * h * (abs(VY0) + abs(VY1))
+          + 0.017281 * h * h * (abs(AY0) + abs(AY1)))
+    return (bx * bx + by * by) * (1.0 + 1e-12)
+
+
+@njit(cache=True)
 def _cubic_extrema(y0, v0, y1, v1, h):
     """(min, max) over the step of the cubic Hermite interpolant: ends and stationary points."""
     a = y0
@@ -388,9 +404,13 @@ def run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, E
             if il[3, l] == 1:
                 # max |R| in the step from the quintic Hermite interpolant of (X, Y) (position,
                 # velocity and acceleration at both ends: K[0] and K[s] hold the derivatives)
-                sl[9, l] = max(sl[9, l], _max_r2_quintic(
-                    y1[0], y1[2], K[0, 2, l], yn1[0], yn1[2], K[s, 2, l],
-                    y1[1], y1[3], K[0, 3, l], yn1[1], yn1[3], K[s, 3, l], h))
+                # only where the interpolant can exceed the maximum so far (a strict bound: the
+                # search below would return nothing larger, so skipping it changes no bit)
+                if _r2_bound(y1[0], y1[2], K[0, 2, l], yn1[0], yn1[2], K[s, 2, l], y1[1],
+                             y1[3], K[0, 3, l], yn1[1], yn1[3], K[s, 3, l], h) > sl[9, l]:
+                    sl[9, l] = max(sl[9, l], _max_r2_quintic(
+                        y1[0], y1[2], K[0, 2, l], yn1[0], yn1[2], K[s, 2, l],
+                        y1[1], y1[3], K[0, 3, l], yn1[1], yn1[3], K[s, 3, l], h))
                 for i in range(n):
                     kk = 4 + 5 * i
                     lo_, hi_ = _cubic_extrema(y1[kk], K[0, kk, l], yn1[kk], K[s, kk, l], h)
