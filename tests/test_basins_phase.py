@@ -64,3 +64,8 @@ def test_basins_cli_writes_image_and_data(tmp_path, capsys):
     capsys.readouterr()
     assert main(["basins", "--n-sleighs", "3"]) == 2
     assert "two sleighs" in capsys.readouterr().err
+    # what the grid sets cannot also be set by --param: refused, not silently replaced
+    assert main(["basins", "--param", "theta0=1,2"]) == 2
+    assert "--param theta0 is not allowed here" in capsys.readouterr().err
+    assert main(["basins", "--X0", "0", "0.1", "--param", "X0=0.3"]) == 2
+    assert "--param X0 is not allowed here" in capsys.readouterr().err

@@ -138,12 +138,18 @@ def test_conflicting_theta0_refused(capsys):
     assert "either --theta0 or --param theta0" in capsys.readouterr().err
 
 
-def test_failed_run_has_no_numbers(capsys):
+def test_failed_run_has_no_numbers(capsys, tmp_path):
+    out = tmp_path / "failed.nc"
     rc = main(["simulate", "--t-end", "50", "--average-periods", "2", "--param", "B=1e300",
-               "--json"])
+               "--json", "--output", str(out)])
     d = json.loads(capsys.readouterr().out)
     assert rc == 1 and d["status"] != "ok"
     assert d["ubar"] == [None, None] and d["residuals"]["power"] is None
+    # the file says so too, and where the run stopped
+    ds = xr.open_dataset(out, engine="h5netcdf")
+    assert ds.attrs["status"] == d["status"] and ds.attrs["t_reached"] < 50.0
+    ok = simulate(build_system(), 50.0, average_periods=2, sample_interval=1.0).trajectory
+    assert ok.attrs["status"] == "ok" and ok.attrs["t_reached"] == 50.0
 
 
 def test_written_files_get_the_usual_mode(tmp_path):
@@ -163,3 +169,13 @@ def test_written_files_get_the_usual_mode(tmp_path):
 def test_options_a_command_would_ignore_are_refused(args, capsys):
     assert main(args) == 2
     assert "unrecognized arguments" in capsys.readouterr().err
+
+
+def test_params_json_lists_every_parameter_with_a_usable_default(capsys):
+    from sleighsync.params import FORCING_PARAMS, PLATFORM_PARAMS, SLEIGH_PARAMS
+
+    assert main(["params", "--json"]) == 0
+    rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)}
+    assert set(rows) == set(SLEIGH_PARAMS) | set(PLATFORM_PARAMS) | set(FORCING_PARAMS)
+    assert rows["Omega"]["default"] == "beta*sqrt(K/M)"  # a rule, not null
+    assert rows["m"]["default"] == 1.0 and rows["m"]["allowed"] == "a finite number > 0"

@@ -82,3 +82,26 @@ def test_bad_input_exits_2(tmp_path, capsys):
     assert err.count("\n") == 1 and "--model" in err
     assert cli.main(["reproduce", "--quick"]) == 2
     assert "--out" in capsys.readouterr().err
+
+
+def test_rerun_with_one_set_leaves_only_its_files(quick_out, tmp_path):
+    """A --model run into the folder of an earlier --model all run removes the other sets'
+    figures and data (listed in the old manifest) instead of leaving them beside the report."""
+    import json
+    import shutil
+
+    out = str(tmp_path / "again")
+    shutil.copytree(quick_out, out)
+    foreign = os.path.join(out, "notes.txt")
+    with open(foreign, "w") as fh:
+        fh.write("mine")
+    assert cli.main(["reproduce", "--out", out, "--quick", "--quiet", "--model",
+                     "as-printed"]) == 0
+    manifest = json.load(open(os.path.join(out, "manifest.json")))
+    assert manifest["models"] == ["as-printed"]
+    for rel in manifest["files"]:
+        assert os.path.isfile(os.path.join(out, rel)), rel
+    for m in PAPER_MODELS:
+        path = os.path.join(out, f"{FIGURES[0]}{suffix(m)}.png")
+        assert os.path.exists(path) == (m == "as-printed"), path
+    assert open(foreign).read() == "mine"  # a file no manifest listed is never touched

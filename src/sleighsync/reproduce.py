@@ -10,6 +10,7 @@ integrating anything.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import sys
@@ -273,6 +274,35 @@ def save_clips(model: str, config: Config, out: str) -> dict[str, str]:
 
 
 # ------------------------------------------------------------------------------------------------
+MANIFEST = "manifest.json"
+
+
+def _replace_manifest(out: str, files: list[str], models: list[str], config: str) -> None:
+    """Record this run's files in ``out/manifest.json`` and remove the files an earlier run
+    into the same folder listed but this one did not write (another equation set's figures,
+    say), so the folder holds one consistent reproduction. Only files of a manifest are ever
+    removed."""
+    rel = sorted({os.path.relpath(f, out) for f in files})
+    path = os.path.join(out, MANIFEST)
+    try:
+        with open(path) as fh:
+            old = json.load(fh).get("files", [])
+    except (OSError, ValueError, AttributeError):
+        old = []
+    for f in set(old) - set(rel):
+        full = os.path.normpath(os.path.join(out, f))
+        if os.path.commonpath([os.path.abspath(full), os.path.abspath(out)]) == \
+                os.path.abspath(out) and os.path.isfile(full):
+            os.unlink(full)
+    doc = json.dumps({"models": models, "config": config, "files": rel}, indent=1) + "\n"
+
+    def write(tmp: str) -> None:
+        with open(tmp, "w") as fh:
+            fh.write(doc)
+
+    write_atomic(path, write)
+
+
 def reproduce(out: str, models: Sequence[str] = PAPER_MODELS, *, config: Config = FULL,
               quiet: bool = False) -> dict:
     """Compute, save, draw and report every set in ``models`` into ``out``.
@@ -319,6 +349,7 @@ def reproduce(out: str, models: Sequence[str] = PAPER_MODELS, *, config: Config 
         prog.advance()
     finally:
         prog.close()
+    _replace_manifest(out, files, models, config.name)
     wall = time.perf_counter() - t0
     if not quiet:
         print(f"reproduce ({config.name}): {len(files)} files in {out} in {wall:.1f} s",

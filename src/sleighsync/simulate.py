@@ -133,8 +133,11 @@ def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
     attrs: dict[str, Any] = {}
     for key, val in system.to_dict().items():
         attrs[key] = np.asarray(val) if isinstance(val, list) else val
+    row = res.row(k)
     attrs.update(method=res.method, rtol=res.rtol, atol=res.atol, t_end=res.t_end,
-                 average_window_start=float(res.t_avg[k]))
+                 average_window_start=float(res.t_avg[k]),
+                 status=row["status"],  # "ok", or why the run stopped early at t_reached
+                 t_reached=row["t_reached"], n_steps=row["n_steps"])
     ds.attrs.update(attrs)
     return ds
 

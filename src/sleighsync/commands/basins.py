@@ -47,6 +47,12 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    gridded = {"theta0": "--n-theta"} | ({"X0": "--X0"} if args.X0 else {})
+    for item in args.param:
+        name = item.split("=", 1)[0].strip()
+        if name in gridded:
+            raise ValueError(f"--param {name} is not allowed here: the basins grid sets the "
+                             f"initial {name} (see {gridded[name]})")
     system = system_from_args(args)
     if system.n != 2:
         raise ValueError(f"basins need two sleighs, got --n-sleighs {system.n}")

@@ -17,12 +17,20 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+# a default that is a rule rather than a number (NaN in the declaration)
+_DEFAULT_RULE = "beta*sqrt(K/M)"
+
+
+def _default(p):
+    return _DEFAULT_RULE if math.isnan(p.default) else p.default
+
+
 def run(args: argparse.Namespace) -> int:
     groups = (("per sleigh (scalar, or a comma list with one value per sleigh)", SLEIGH_PARAMS),
               ("platform", PLATFORM_PARAMS), ("forcing", FORCING_PARAMS))
     if args.json:
         print(dump_json([{"name": p.name, "group": g.split()[0] + (" " + g.split()[1]
-                          if g.startswith("per") else ""), "default": p.default,
+                          if g.startswith("per") else ""), "default": _default(p),
                           "allowed": p.allowed(), "unit": p.unit,
                           "description": p.description} for g, ps in groups
                          for p in ps.values()]))
@@ -30,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     for title, ps in groups:
         print(f"{title}:")
         for p in ps.values():
-            default = "beta*sqrt(K/M)" if math.isnan(p.default) else f"{p.default:g}"
+            default = _DEFAULT_RULE if math.isnan(p.default) else f"{p.default:g}"
             unit = f" [{p.unit}]" if p.unit else ""
             print(f"  {p.name:7s} default {default:15s} {p.allowed():24s} {p.description}{unit}")
     return 0
