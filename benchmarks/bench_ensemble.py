@@ -95,9 +95,11 @@ def main() -> None:
     tab1 = one.table()
     rows.append(("sleighsync, 1 trajectory, 1 thread", best, int(tab1.n_fev[0]),
                  np.max(np.abs(tab1[["ubar_1", "ubar_2"]].to_numpy()[0] - ref))))
-    t0 = time.perf_counter()
-    many = run_ensemble([sysp] * 256, 1000.0)
-    t256 = (time.perf_counter() - t0) / 256
+    t256 = math.inf
+    for _ in range(2 if args.quick else 3):
+        t0 = time.perf_counter()
+        many = run_ensemble([sysp] * 256, 1000.0)
+        t256 = min(t256, (time.perf_counter() - t0) / 256)
     tab = many.table()
     rows.append(("sleighsync, 256 trajectories, all cores (per trajectory)", t256,
                  int(tab.n_fev[0]), np.max(np.abs(tab[["ubar_1", "ubar_2"]].to_numpy() - ref))))

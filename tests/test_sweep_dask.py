@@ -115,3 +115,18 @@ def test_killed_worker_mid_sweep_still_completes_every_row(cluster, tmp_path):
     ref_out = tmp_path / "local"
     run_sweep(spec, ref_out)
     pd.testing.assert_frame_equal(got, load_sweep(ref_out), check_exact=True)
+
+
+def test_unreachable_scheduler_is_one_line_within_the_timeout(tmp_path, capsys):
+    import time
+
+    t0 = time.perf_counter()
+    rc = main(["sweep", SMALL, "--out", str(tmp_path / "s"), "--scheduler",
+               "tcp://127.0.0.1:9", "--connect-timeout", "2"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "connecting to tcp://127.0.0.1:9" in err
+    assert "cannot connect within 2 s" in err
+    assert time.perf_counter() - t0 < 20
+    assert main(["sweep", SMALL, "--out", str(tmp_path / "s"), "--scheduler",
+                 "tcp://127.0.0.1:9", "--connect-timeout", "0"]) == 2
+    assert "--connect-timeout must be a number of seconds > 0" in capsys.readouterr().err

@@ -10,7 +10,7 @@ import sys
 from .._io import check_out_dir
 from ..progress import Progress
 from ..sweep import SweepStore, load_sweep, run_sweep
-from ._common import positive_int
+from ._common import number, positive_int
 
 
 def register(sub) -> None:
@@ -32,6 +32,8 @@ def register(sub) -> None:
                         "LocalCluster workers")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="join a running Dask scheduler, e.g. tcp://HOST:8786")
+    p.add_argument("--connect-timeout", type=number, default=30.0, metavar="SECONDS",
+                   help="how long to wait for --scheduler to answer (default 30)")
     p.add_argument("--dask-local", type=positive_int, default=None, metavar="N",
                    help="start a LocalCluster of N single-threaded workers on 127.0.0.1")
     p.add_argument("--resume", action="store_true",
@@ -70,10 +72,14 @@ def run(args: argparse.Namespace) -> int:
     # a line every 10 s off a terminal (logs of long sweeps), a bar on one, nothing if quiet
     progress = None if args.quiet else Progress("sweep", unit="trajectories", interval=10.0,
                                                  transient=False)
+    if args.scheduler and not args.quiet:
+        print(f"sweep: connecting to {args.scheduler} (waiting up to {args.connect_timeout:g} s;"
+              " --connect-timeout)", file=sys.stderr)
     try:
         res = run_sweep(args.spec, args.out, backend=backend, workers=args.workers,
                         scheduler=args.scheduler, dask_local=args.dask_local,
-                        resume=args.resume, force=args.force, progress=progress)
+                        resume=args.resume, force=args.force, progress=progress,
+                        connect_timeout=args.connect_timeout)
     except RuntimeError as exc:  # a chunk failed on the cluster; finished chunks are kept
         print(f"sleighsync: error: {exc}", file=sys.stderr)
         return 1

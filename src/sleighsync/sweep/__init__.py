@@ -47,7 +47,8 @@ class SweepRun:
 def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike, *,
               backend: str = "local", workers: int | None = None, scheduler: str | None = None,
               dask_local: int | None = None, resume: bool = False, force: bool = False,
-              progress: Progress | None = None, manifest_interval: float = 2.0) -> SweepRun:
+              progress: Progress | None = None, manifest_interval: float = 2.0,
+              connect_timeout: float = 30.0) -> SweepRun:
     """Run (or resume) a sweep into the store ``out``, computing only the missing chunks.
 
     Parameters
@@ -83,7 +84,8 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
     tasks = Tasks(spec)
     tasks.validate()
     schema = tasks.schema()
-    runner = make_backend(backend, workers=workers, scheduler=scheduler, dask_local=dask_local)
+    runner = make_backend(backend, workers=workers, scheduler=scheduler, dask_local=dask_local,
+                          connect_timeout=connect_timeout)
     store, resumed = SweepStore.prepare(out, spec, tasks.n_chunks, schema.names, force=force)
     t0 = time.perf_counter()
     with store:

@@ -129,8 +129,8 @@ class DaskBackend:
             try:
                 self.client = Client(self.scheduler, timeout=self.timeout)
             except (OSError, TimeoutError) as exc:
-                raise ValueError(f"--scheduler {self.scheduler}: cannot connect "
-                                 f"({type(exc).__name__}: {exc})") from None
+                raise ValueError(f"--scheduler {self.scheduler}: cannot connect within "
+                                 f"{self.timeout:g} s ({type(exc).__name__}: {exc})") from None
         else:
             self.cluster = LocalCluster(n_workers=self.n_workers, threads_per_worker=1,
                                         processes=True, host="127.0.0.1",
@@ -177,7 +177,8 @@ class DaskBackend:
 
 
 def make_backend(backend: str = "local", *, workers: int | None = None,
-                 scheduler: str | None = None, dask_local: int | None = None):
+                 scheduler: str | None = None, dask_local: int | None = None,
+                 connect_timeout: float = 30.0):
     """The backend object for the CLI/API options (validated, one-line errors)."""
     if backend not in BACKENDS:
         raise ValueError(f"--backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
@@ -190,4 +191,8 @@ def make_backend(backend: str = "local", *, workers: int | None = None,
                          "own workers)")
     if dask_local is not None and workers is not None:
         raise ValueError("give either --workers or --dask-local, not both")
-    return DaskBackend(scheduler=scheduler, n_workers=dask_local or workers)
+    if not (isinstance(connect_timeout, (int, float)) and connect_timeout > 0):
+        raise ValueError(f"--connect-timeout must be a number of seconds > 0, got "
+                         f"{connect_timeout!r}")
+    return DaskBackend(scheduler=scheduler, n_workers=dask_local or workers,
+                       timeout=float(connect_timeout))
