@@ -62,14 +62,17 @@ BAD = [
     (["--param", "m=abc"], "`m` must be a finite number > 0, got 'abc'"),
     (["--param", "B=1,2,3", "--n-sleighs", "2"], "one value or one per sleigh (2), got 3"),
     (["--theta0", "1", "2", "3", "--n-sleighs", "2"], "--theta0 takes one value per sleigh"),
-    (["--t-end", "0"], "`t_end` must be > 0"),
-    (["--t-end=-5"], "`t_end` must be > 0"),
+    (["--t-end", "0"], "--t-end must be > 0"),  # the option typed, not the API's `t_end`
+    (["--t-end=-5"], "--t-end must be > 0"),
     (["--n-sleighs", "0"], "--n-sleighs: must be >= 1"),
-    (["--rtol", "0"], "`rtol` must be in (0, 1)"),
-    (["--rtol=-1e-3"], "`rtol` must be in (0, 1)"),
+    (["--rtol", "0"], "--rtol must be in (0, 1)"),
+    (["--rtol=-1e-3"], "--rtol must be in (0, 1)"),
+    (["--sample-interval", "0"], "--sample-interval must be > 0"),
     (["--model", "nope"], "invalid choice: 'nope'"),
     (["--dphi", "pie"], "not a number: 'pie'"),
-    (["--t-end", "10", "--average-periods", "5"], "do not fit in t_end"),
+    (["--t-end", "10", "--average-periods", "5"],
+     "--average-periods = 5 periods of 6.28319 s do not fit in --t-end = 10 s; allowed: at most "
+     "1 period, or --t-end >= 31.4159 s"),
     (["--param", "m"], "--param expects NAME=VALUE"),
 ]
 

@@ -49,13 +49,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# API arguments that the commands expose as options of the same name; the API's messages name
+# them as `t_end` and the like, the user typed --t-end. (Parameters are not here: they are
+# given as --param NAME=VALUE and the messages name them as NAME, which is what was typed.)
+_RUN_OPTIONS = ("t_end", "rtol", "atol", "method", "average_periods", "sample_interval",
+                "max_steps")
+
+
+def option_names(message: str, args: argparse.Namespace | None) -> str:
+    """``message`` with `` `t_end` `` and the like replaced by the options of this command."""
+    if args is None:
+        return message
+    for dest in _RUN_OPTIONS:
+        if dest in vars(args):
+            message = message.replace(f"`{dest}`", "--" + dest.replace("_", "-"))
+    return message
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    args = None
     try:
         args = parser.parse_args(argv)
         rc = args.func(args)
     except (UsageError, ValueError) as exc:
-        print(f"sleighsync: error: {exc}", file=sys.stderr)
+        print(f"sleighsync: error: {option_names(str(exc), args)}", file=sys.stderr)
         return 2
     except OSError as exc:  # a file could not be read or written
         where = f" {exc.filename!r}" if getattr(exc, "filename", None) else ""

@@ -519,11 +519,12 @@ def average_window_start(system: System, t_end: float, average_periods: int) -> 
     t_avg = t_end - average_periods * system.period
     if t_avg < -1e-12 * t_end:
         most = int(t_end // system.period)
-        allowed = (f"at most {most} periods, or t_end >= {average_periods * system.period:.6g} s"
-                   if most >= 1 else f"t_end >= {average_periods * system.period:.6g} s")
+        need = f"`t_end` >= {average_periods * system.period:.6g} s"
+        allowed = (f"at most {most} period{'s' if most > 1 else ''}, or {need}" if most >= 1
+                   else need)
         raise ValueError(
             f"`average_periods` = {average_periods} periods of {system.period:.6g} s do not fit "
-            f"in t_end = {t_end:g} s; allowed: {allowed}"
+            f"in `t_end` = {t_end:g} s; allowed: {allowed}"
         )
     return max(t_avg, 0.0)
 
