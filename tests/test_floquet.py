@@ -185,3 +185,16 @@ def test_continuation_follows_each_branch_once():
     c = continue_dphi(sys2, starts=(math.pi, math.pi), span=(math.pi - 0.2, math.pi + 0.2),
                       step=0.1)
     assert c.table.branch.nunique() == 1
+
+
+def test_rest_state_symmetry_multiplier_from_a_degenerate_eigenspace():
+    """With no torque (B = 0) the orbit is a rest state and every pair of headings is one: the
+    multiplier 1 is double and eig returns e_theta1, e_theta2, neither of them the generator.
+    The symmetry multiplier must still be a 1, and the other 1 (the free heading difference)
+    makes the state neutral, not stable."""
+    o = find_orbit(build_system(B=0.0, theta0=[0.3, 1.1]))
+    assert abs(o.multipliers[o.symmetry_index] - 1.0) < 1e-9
+    assert abs(o.max_modulus - 1.0) < 1e-9 and not o.stable
+    fixed = find_orbit(build_system(model="fixed", n_sleighs=2, B=0.0))
+    assert all(abs(fixed.multipliers[j] - 1.0) < 1e-9 for j in fixed.symmetry_indices)
+    assert fixed.max_modulus < 0.1 and fixed.stable

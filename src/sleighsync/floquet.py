@@ -340,6 +340,15 @@ def _symmetry_indices(system: System, mult: np.ndarray, vecs: np.ndarray,
     xi = generators(system, r)[act_idx]
     Q, _ = np.linalg.qr(xi)
     score = np.linalg.norm(Q.T @ vecs, axis=0) / np.linalg.norm(vecs, axis=0)
+    # a repeated multiplier has an eigenspace, and eig returns an arbitrary basis of it: at a
+    # rest state (B = 0) the headings form a family, so 1 is double with eigenvectors e_theta1,
+    # e_theta2, neither of them the generator. Score such a cluster by how close its span
+    # comes to the generators (largest cosine of the principal angles).
+    for j in range(len(mult)):
+        cl = np.flatnonzero(np.abs(mult - mult[j]) <= 1e-7 * max(1.0, abs(mult[j])))
+        if cl.size > 1:
+            Qc, _ = np.linalg.qr(vecs[:, cl])
+            score[j] = max(score[j], float(np.linalg.svd(Qc.conj().T @ Q, compute_uv=False)[0]))
     # among ties prefer the eigenvalue nearest 1 (a degenerate eigenspace at 1)
     order = sorted(range(len(mult)), key=lambda j: (-round(score[j], 6), abs(mult[j] - 1)))
     return sorted(order[:xi.shape[1]])
