@@ -196,3 +196,160 @@ def test_sampled_trajectory_matches_the_final_state_and_the_start():
     ns = n_state(2)
     np.testing.assert_array_equal(res.traj[0, 0], initial_state(sys)[:ns])
     np.testing.assert_allclose(res.traj[0, -1], res.final[0], rtol=0, atol=1e-12)
+
+
+def _one_at_a_time(system, t_end, average_periods, sample_interval, method="dop853",
+                   rtol=1e-8, atol=1e-8, max_steps=2_000_000):
+    """The engine's algorithm for one trajectory, driven from Python with the scalar compiled
+    field and stepper (rk_step, initial_step, dense_eval) and no lanes, no bound on the
+    amplitude search, no chunks: the reference the lane engine must equal to the bit."""
+    from sleighsync.ensemble import (
+        N_GF,
+        N_SF,
+        _cubic_extrema,
+        _max_r2_quintic,
+        average_window_start,
+        dense_eval,
+        initial_step,
+    )
+    from sleighsync.integrate import pi_control
+    from sleighsync.model import N_SLEIGH_Q, N_WINDOW_Q, invariants
+
+    tab = TABLEAUX[method]
+    n = system.n
+    p = pack_params(system)
+    y = initial_state(system)
+    ny, ns = y.size, n_state(n)
+    qs, qg = ns, ns + N_SLEIGH_Q * n
+    S = tab.stages
+    t_avg = average_window_start(system, t_end, average_periods)
+    nsamp = int(math.floor(t_end / sample_interval + 1e-9)) + 1
+    sample_t = np.minimum(np.arange(nsamp) * sample_interval, t_end)
+    traj = np.full((nsamp, ns), np.nan)
+    summ = np.full(N_SF * n + N_GF, np.nan)
+    f0, f1, ytmp, ynew, yout = (np.zeros(ny) for _ in range(5))
+    K = np.zeros((S + 1, ny))
+    Kx = np.zeros((max(tab.A_ext.shape[0], 1), ny))
+    work = np.zeros(4 * n)
+    rhs(0.0, y, p, n, f0, work)
+    P0x, P0y, E0, sc0 = invariants(y, p, n, work)
+    h = initial_step(0.0, y, f0, p, n, ns, tab.error_order, rtol, atol, ytmp, f1, work)
+    t, nfev, nsteps, nrej, isamp = 0.0, 2, 0, 0, 0
+    in_window = t_avg <= 0.0
+    traj[0] = y[:ns]
+    isamp = 1
+    err_prev, rejected, status = 1e-4, False, 0
+    res_mom2 = res_pow = res_con = flux = 0.0
+    pscale, emax = sc0, abs(E0)
+    summ[5::N_SF][:n], summ[6::N_SF][:n] = np.inf, -np.inf
+    amp2 = 0.0
+    while t < t_end and status == 0:
+        target = t_end if in_window else t_avg
+        hh, land = h, False
+        if t + hh >= target or t + 1.0000001 * hh >= target:
+            hh, land = target - t, True
+        err = rk_step(t, y, f0, hh, p, n, tab.A, tab.B, tab.C, tab.E, tab.E3, K, ytmp, ynew,
+                      work, ns, rtol, atol, ns)
+        nfev += S
+        bad = not (err == err) or err == np.inf
+        accept, hnew = pi_control(1e10 if bad else err, err_prev, hh, rejected,
+                                  tab.error_order)
+        if not accept:
+            nrej, rejected, h = nrej + 1, True, hnew
+            if not (h >= 1e-13 * max(1.0, abs(t))):
+                status = 1 if bad else 2
+            continue
+        if not np.isfinite(ynew).all():
+            status = 1
+            break
+        tnew = target if land else t + hh
+        Px, Py, En, sc = invariants(ynew, p, n, work)
+        dpx = Px - P0x + 2.0 * p[3] * ynew[qg]
+        dpy = Py - P0y + 2.0 * p[3] * ynew[qg + 1]
+        res_mom2 = max(res_mom2, dpx * dpx + dpy * dpy)
+        pscale = max(pscale, sc)
+        res_pow = max(res_pow, abs(En - E0 - ynew[qg + 2]))
+        emax = max(emax, abs(En))
+        flux += abs(ynew[qg + 2] - y[qg + 2])
+        for i in range(n):
+            res_con = max(res_con, abs(ynew[qs + N_SLEIGH_Q * i + 5]))
+        have_ext = False
+        while isamp < nsamp and sample_t[isamp] <= tnew:
+            have_ext = dense_eval(tab.dense, tab.P, tab.A_ext, tab.C_ext, tab.D, t, hh, y, ynew,
+                                  K, (sample_t[isamp] - t) / hh, p, n, yout, ytmp, work, Kx,
+                                  have_ext)
+            traj[isamp] = yout[:ns]
+            isamp += 1
+        if have_ext:
+            nfev += tab.A_ext.shape[0]
+        if in_window:
+            amp2 = max(amp2, _max_r2_quintic(y[0], y[2], K[0, 2], ynew[0], ynew[2], K[S, 2],
+                                             y[1], y[3], K[0, 3], ynew[1], ynew[3], K[S, 3],
+                                             hh))
+            for i in range(n):
+                k = 4 + 5 * i
+                lo, hi = _cubic_extrema(y[k], K[0, k], ynew[k], K[S, k], hh)
+                summ[i * N_SF + 5] = min(summ[i * N_SF + 5], lo)
+                summ[i * N_SF + 6] = max(summ[i * N_SF + 6], hi)
+        y, ynew = ynew.copy(), y
+        f0[:] = K[S]
+        t, nsteps, err_prev, rejected, h = tnew, nsteps + 1, max(err, 1e-4), False, hnew
+        if land and not in_window:
+            in_window = True
+            for i in range(n):
+                y[qs + N_SLEIGH_Q * i: qs + N_SLEIGH_Q * i + N_WINDOW_Q] = 0.0
+                summ[i * N_SF + 5] = summ[i * N_SF + 6] = y[4 + 5 * i]
+            amp2 = y[0] ** 2 + y[1] ** 2
+        if nsteps >= max_steps and t < t_end:
+            status = 3
+    tw = t - t_avg if t_avg > 0.0 else t
+    for i in range(n):
+        for f in range(N_WINDOW_Q):
+            summ[i * N_SF + f] = y[qs + N_SLEIGH_Q * i + f] / tw
+    g = N_SF * n
+    res_mom = math.sqrt(res_mom2)
+    summ[g:g + N_GF] = (math.sqrt(amp2), res_mom / pscale, res_pow / (emax + flux), res_con,
+                        res_mom, res_pow, nsteps, nrej, nfev, t)
+    return status, summ, y[:ns], traj
+
+
+@pytest.mark.parametrize("model,n", [("consistent", 2), ("as-printed-signfix", 3),
+                                     ("fixed", 1), ("consistent", 1)])
+def test_lane_engine_equals_a_one_trajectory_driver_over_whole_runs(model, n):
+    rng = np.random.default_rng(n + len(model))
+    systems = [random_system(rng, n, model=model) for _ in range(LANES + 2)]
+    got = run_ensemble(systems, 40.0, average_periods=3, sample_interval=0.7)
+    for k in (0, LANES, LANES + 1):  # first lanes and refilled ones
+        status, summ, final, traj = _one_at_a_time(systems[k], 40.0, 3, 0.7)
+        assert got.status[k] == status == 0
+        assert np.array_equal(got.summary[k], summ), k
+        assert np.array_equal(got.final[k], final)
+        assert np.array_equal(got.traj[k], traj)
+
+
+def test_non_finite_derivative_at_the_step_end_rejects_the_step_in_every_lane():
+    """Only the last (FSAL) stage is f at the new point; its error weight is 0, and 0 * inf =
+    NaN is what makes rk_step fail such a step. The lane stepper must not skip it."""
+    from sleighsync.integrate import make_lane_stepper
+
+    tab = TABLEAUX["dop853"]
+    S, ny = tab.stages, 3
+
+    @njit
+    def inf_at_the_end(t, y, p, n, K, si, work):  # only the FSAL stage, only where t >= 1
+        for j in range(y.shape[0]):
+            for lane in range(LANES):
+                K[si, j, lane] = np.inf if (si == S and t[lane] >= 1.0) else 1.0
+
+    step = make_lane_stepper(inf_at_the_end, LANES)
+    K = np.ones((S + 1, ny, LANES))
+    t = np.full(LANES, 0.5)
+    h = np.array([0.5, 0.25] * LANES)[:LANES]  # even lanes end at t = 1
+    err = np.zeros(LANES)
+    Yn = np.zeros((ny, LANES))
+    step(t, np.zeros((ny, LANES)), h, np.zeros((1, LANES)), 1, tab.A, tab.B, tab.C, tab.E,
+         tab.E3, K, np.zeros((ny, LANES)), Yn, np.zeros((1, LANES)), ny, 1e-8, 1e-8, ny,
+         np.zeros(LANES), err)
+    assert np.isfinite(Yn).all()  # the new state itself is fine
+    for lane in range(LANES):
+        assert np.isnan(err[lane]) == (lane % 2 == 0), (lane, err)

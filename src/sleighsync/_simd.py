@@ -4,8 +4,11 @@ The lane stepper (:func:`sleighsync.integrate.make_lane_stepper`) keeps ``LANES`
 side by side in the last axis of its arrays. Numba does not vectorise those short loops by
 itself (it cannot rule out that the arrays overlap), so the stage sums, which are nothing but
 loads, fused multiply-adds and stores, are written here as explicit ``<W x double>``
-operations. Each is exactly the elementwise scalar operation (``llvm.fma`` rounds once, as the
-contracted scalar ``d + a * s`` does), so results are bit-for-bit those of scalar code.
+operations. Each is the elementwise scalar operation written the same way: a multiply and an
+add carrying LLVM's ``contract`` flag, as Numba's ``fastmath={"contract"}`` emits for
+``d + a * s``, so the backend fuses them into one FMA exactly where it fuses the scalar code
+(on every CPU with FMA; on one without, neither is fused) and the results are bit-for-bit
+those of the scalar code.
 
 ``make_vector_ops(W)`` returns ``(vzero, vfma, vaxpy)`` for width ``W``; offsets are element
 offsets into C-contiguous arrays of any dimension:
@@ -45,10 +48,8 @@ def make_vector_ops(W: int):
         return builder.shuffle_vector(v, ir.Constant(vty, ir.Undefined),
                                       ir.Constant(ir.VectorType(i32, W), [0] * W))
 
-    def fma(builder, a, b, c):
-        fnty = ir.FunctionType(vty, [vty, vty, vty])
-        f = builder.module.declare_intrinsic(f"llvm.fma.v{W}f64", (), fnty)
-        return builder.call(f, [a, b, c])
+    def fma(builder, a, b, c):  # c + a * b, contractible like the scalar code
+        return builder.fadd(c, builder.fmul(a, b, flags=("contract",)), flags=("contract",))
 
     @intrinsic
     def vzero(typingctx, d, i):

@@ -436,31 +436,49 @@ def run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, E
                 il[1, l] = 3
 
 
-def run_batch(Pm, Y0, n, t_end, t_avg, rtol, atol, max_steps, tab, sample_t, traj, summ, final,
-              status, threads):
-    """``run_lanes`` over contiguous chunks of the rows on ``threads`` Python threads (the kernel
-    releases the GIL). Up to eight chunks per thread, of at least 64 rows where there are
-    enough, are handed out as threads become free, so a slower core or a costlier stretch of
-    rows does not leave the other threads idle. Rows are independent (no shared state), so any
-    chunking gives the same numbers.
+@dataclass
+class _Group:
+    """The rows of one (equation set, number of sleighs) group and their output arrays."""
+
+    n: int
+    Pm: np.ndarray
+    Y0: np.ndarray
+    t_avg: np.ndarray
+    traj: np.ndarray
+    summ: np.ndarray
+    final: np.ndarray
+    status: np.ndarray
+
+
+def run_batch(groups, t_end, rtol, atol, max_steps, tab, sample_t, threads):
+    """``run_lanes`` over contiguous chunks of every group's rows on ``threads`` Python threads
+    (the kernel releases the GIL). A group gets up to eight chunks per thread, of at least 64
+    rows where there are enough; all chunks of all groups are handed out as threads become
+    free, so a slower core, a costlier stretch of rows or many small groups do not leave
+    threads idle. Rows are independent (no shared state), so any chunking gives the same
+    numbers.
 
     Threads rather than a Numba ``prange``: the parallel wrapper made Numba generate the
     runner's machine code a second time, which doubled the cold start.
     """
-    N = Pm.shape[0]
-    n_chunks = max(1, min(-(-N // LANES), max(threads, min(8 * threads, N // 64))))
+    jobs = []
+    for g in groups:
+        N = g.Pm.shape[0]
+        n_chunks = max(1, min(-(-N // LANES), max(threads, min(8 * threads, N // 64))))
+        jobs += [(g, (N * c) // n_chunks, (N * (c + 1)) // n_chunks) for c in range(n_chunks)]
 
-    def chunk(c):
-        run_lanes(Pm, Y0, n, (N * c) // n_chunks, (N * (c + 1)) // n_chunks, t_end, t_avg, rtol,
-                  atol, max_steps, tab.A, tab.B, tab.C, tab.E, tab.E3, tab.error_order,
-                  tab.dense, tab.P, tab.A_ext, tab.C_ext, tab.D, sample_t, traj, summ, final,
-                  status)
+    def chunk(job):
+        g, lo, hi = job
+        run_lanes(g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, rtol, atol, max_steps, tab.A, tab.B,
+                  tab.C, tab.E, tab.E3, tab.error_order, tab.dense, tab.P, tab.A_ext, tab.C_ext,
+                  tab.D, sample_t, g.traj, g.summ, g.final, g.status)
 
-    if n_chunks == 1:
-        chunk(0)
+    if len(jobs) == 1 or threads == 1:
+        for job in jobs:
+            chunk(job)
         return
-    with ThreadPoolExecutor(max_workers=min(threads, n_chunks)) as pool:
-        for f in [pool.submit(chunk, c) for c in range(n_chunks)]:
+    with ThreadPoolExecutor(max_workers=min(threads, len(jobs))) as pool:
+        for f in [pool.submit(chunk, job) for job in jobs]:
             f.result()
 
 
@@ -610,21 +628,24 @@ def run_ensemble(
         threads = default_threads()
     if isinstance(threads, bool) or int(threads) != threads or threads < 1:
         raise ValueError(f"`threads` must be an integer >= 1, got {threads!r}")
+    threads = min(int(threads), max(numba.config.NUMBA_NUM_THREADS, 1))  # at most the cores
+    parts = []
     for (_, n), idx in groups.items():
         m = len(idx)
-        Pm = np.stack([pack_params(systems[k]) for k in idx])
-        Y0 = np.stack([initial_state(systems[k]) for k in idx])
         ns = n_state(n)
-        g_traj = np.full((m, len(sample_t), ns), np.nan)
-        g_summ = np.full((m, N_SF * n + N_GF), np.nan)
-        g_final = np.full((m, ns), np.nan)
-        g_status = np.zeros(m, dtype=np.int64)
-        run_batch(Pm, Y0, n, float(t_end), t_avg[idx], float(rtol), float(atol), int(max_steps),
-                  tab, sample_t, g_traj, g_summ, g_final, g_status, int(threads))
-        traj[idx, :, :ns] = g_traj
-        summ[idx, : N_SF * n + N_GF] = g_summ
-        final[idx, :ns] = g_final
-        status[idx] = g_status
+        parts.append((idx, _Group(
+            n, np.stack([pack_params(systems[k]) for k in idx]),
+            np.stack([initial_state(systems[k]) for k in idx]), t_avg[idx],
+            np.full((m, len(sample_t), ns), np.nan), np.full((m, N_SF * n + N_GF), np.nan),
+            np.full((m, ns), np.nan), np.zeros(m, dtype=np.int64))))
+    run_batch([g for _, g in parts], float(t_end), float(rtol), float(atol), int(max_steps),
+              tab, sample_t, threads)
+    for idx, g in parts:
+        ns = n_state(g.n)
+        traj[idx, :, :ns] = g.traj
+        summ[idx, : N_SF * g.n + N_GF] = g.summ
+        final[idx, :ns] = g.final
+        status[idx] = g.status
     return EnsembleResult(systems, summ, status, final, sample_t,
                           traj if len(sample_t) else None, float(t_end), t_avg, method,
                           float(rtol), float(atol))

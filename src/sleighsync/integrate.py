@@ -376,7 +376,9 @@ def make_lane_stepper(fun, lanes: int):
         use3 = E3[0] != 0.0 or E3[s] != 0.0 or E3[s - 1] != 0.0
         # error norms, lanes innermost; the stage scratch is free now: rows 0, 1 of ytmp hold
         # a component's two error estimates, err and tt the lanes' sums of squares. Zero
-        # weights are skipped (adding 0 * K changes nothing for a finite K).
+        # weights are skipped (adding 0 * K changes nothing for a finite K), except for the
+        # last stage: f at the new point feeds no other stage, and its 0 * inf = NaN is what
+        # makes rk_step reject a step whose end has a non-finite derivative.
         for l in range(L):
             err[l] = 0.0
             tt[l] = 0.0
@@ -385,11 +387,11 @@ def make_lane_stepper(fun, lanes: int):
             vzero(ytmp, L)
             for k in range(s + 1):
                 ek = E[k]
-                if ek != 0.0:
+                if ek != 0.0 or k == s:
                     vfma(ytmp, 0, ek, K, (k * ny + j) * L)
                 if use3:
                     ek = E3[k]
-                    if ek != 0.0:
+                    if ek != 0.0 or k == s:
                         vfma(ytmp, L, ek, K, (k * ny + j) * L)
             for l in range(L):
                 sc = atol + rtol * max(abs(y[j, l]), abs(ynew[j, l]))

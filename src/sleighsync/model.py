@@ -272,14 +272,18 @@ def rhs_lanes(t, y, p, n, K, si, work):
     qs = 4 + 5 * n
     a0 = 4 * n  # rows: a11, a12, a22, r1, r2, AX, AY, power, sin and cos of Omega t
     dy = K[si]
+    # (an argument outside the range is replaced by 0 here, so that no NaN or huge value
+    # reaches the float-to-int conversion; the loop below puts libm's values in its place)
     for l in range(LANES):
-        sf, cf = sincos_reduced(p[4, l] * t[l])
+        ph = p[4, l] * t[l]
+        sf, cf = sincos_reduced(ph if in_range(ph) else 0.0)
         work[a0 + 8, l] = sf
         work[a0 + 9, l] = cf
     for i in range(n):
         k = 4 + 5 * i
         for l in range(LANES):
-            st, ct = sincos_reduced(y[k + 2, l])
+            th = y[k + 2, l]
+            st, ct = sincos_reduced(th if in_range(th) else 0.0)
             work[i, l] = ct
             work[n + i, l] = st
     # libm where the reduction does not apply (huge or non-finite arguments): a branch that is

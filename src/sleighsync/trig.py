@@ -49,7 +49,9 @@ REDUCTION_LIMIT = 1e5
 def sincos_reduced(x):
     """``(sin x, cos x)`` for ``|x| < REDUCTION_LIMIT`` only: no branch, no call, so that
     loops over independent arguments stay straight-line code. Outside that range the result
-    is meaningless; :func:`sincos` checks the range."""
+    is meaningless and the float-to-int conversion inside is undefined for NaN and huge
+    values: callers pass only arguments for which :func:`in_range` holds (:func:`sincos`
+    checks it)."""
     fn = (x * _INVPIO2 + _ROUND) - _ROUND  # nearest integer to x / (pi/2)
     q = int(fn) & 3
     r = x - fn * _PIO2_1  # exact: fn has at most 17 bits, _PIO2_1 33
