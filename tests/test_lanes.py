@@ -175,7 +175,11 @@ def test_lane_step_is_the_scalar_step_in_every_lane(method):
 
 def test_a_row_does_not_depend_on_its_batch_or_lane():
     """The same system first, in the middle, last and alone, among batches of every size
-    around the lane count: the same bits every time (idle lanes, refilled lanes, chunks)."""
+    around the lane count: the same bits every time (idle lanes, refilled lanes, chunks, and
+    the one-lane runner that takes batches smaller than LANES against the LANES-lane one)."""
+    from sleighsync.ensemble import RUNNERS
+
+    assert set(RUNNERS) == {1, LANES}
     rng = np.random.default_rng(11)
     target = build_system(dphi=1.3, theta0=[0.4, 2.9])
     others = [random_system(rng, 2) for _ in range(2 * LANES + 1)]

@@ -13,6 +13,7 @@ import os
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from types import FunctionType
 
 import numba
 import numpy as np
@@ -27,6 +28,7 @@ from .model import (
     N_WINDOW_Q,
     initial_state,
     invariants,
+    make_rhs_lanes,
     n_state,
     n_total,
     n_work_lanes,
@@ -251,8 +253,12 @@ def _finish_lane(l, n, Y, sl, il, summ, final, status):
     status[k] = il[1, l]
 
 
-@njit(cache=True, nogil=True)  # released GIL: chunks run in Python threads
-def run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3,
+# what _run_lanes runs with: make_runner compiles copies with their own values of these
+_L = LANES
+_STEP = rk_step_lanes
+
+
+def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3,
               err_order, dense, P_, A_ext, C_ext, D, sample_t, traj, summ, final, status):
     """Integrate trajectories ``lo..hi-1`` (one equation set, ``n`` sleighs), ``LANES`` at a
     time: every lane has its own adaptive step, status and accumulators; a lane whose
@@ -262,12 +268,12 @@ def run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, E
     into ``summ``, the final dynamical state into ``final`` and the status code into
     ``status``; every row depends on its own trajectory only.
     """
-    L = LANES
     ny = n_total(n)
     ns = n_state(n)
     qs = ns
     s = B.shape[0]
     npar = Pm.shape[1]
+    L = _L
     P = np.zeros((npar, L))
     Y = np.zeros((ny, L))
     Yn = np.zeros((ny, L))
@@ -338,8 +344,8 @@ def run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, E
                 land[l] = True
             hh[l] = h
         # the field reads only the dynamical states, so stages skip the quadratures
-        rk_step_lanes(tl, Y, hh, P, n, A, B, C, E, E3, K, Yt, Yn, work, ns, rtol, atol, ns,
-                      tt, err)
+        _STEP(tl, Y, hh, P, n, A, B, C, E, E3, K, Yt, Yn, work, ns, rtol, atol, ns,
+              tt, err)
         for l in range(L):
             if not active[l]:
                 continue
@@ -436,6 +442,30 @@ def run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, E
                 il[1, l] = 3
 
 
+def make_runner(lanes: int):
+    """``_run_lanes`` compiled for ``lanes`` lanes: its own field and stepper, its own name.
+
+    A module-level function with the lane count and the stepper in its globals, not a closure:
+    Numba keys a cached closure on its pickled cells, and a compiled function pickles with a
+    per-process id, so a closure over the stepper would be compiled again in every process.
+    Each variant gets its own name, hence its own cache file.
+    """
+    name = f"run_lanes_{lanes}"
+    env = dict(_run_lanes.__globals__)
+    env.update(_L=lanes, _STEP=make_lane_stepper(make_rhs_lanes(lanes), lanes))
+    f = FunctionType(_run_lanes.__code__, env, name)
+    f.__qualname__ = name
+    f.__doc__ = _run_lanes.__doc__
+    f.__module__ = _run_lanes.__module__
+    return njit(cache=True, nogil=True)(f)  # nogil: chunks run in Python threads
+
+
+# the engine: LANES lanes; a group too small to fill them runs in one lane (same bits, a lane's
+# arithmetic never depends on the lane count), so that a single run does not pay for idle lanes
+RUNNERS = {LANES: make_runner(LANES), 1: make_runner(1)}
+run_lanes = RUNNERS[LANES]
+
+
 @dataclass
 class _Group:
     """The rows of one (equation set, number of sleighs) group and their output arrays."""
@@ -464,12 +494,14 @@ def run_batch(groups, t_end, rtol, atol, max_steps, tab, sample_t, threads):
     jobs = []
     for g in groups:
         N = g.Pm.shape[0]
-        n_chunks = max(1, min(-(-N // LANES), max(threads, min(8 * threads, N // 64))))
-        jobs += [(g, (N * c) // n_chunks, (N * (c + 1)) // n_chunks) for c in range(n_chunks)]
+        lanes = LANES if N >= LANES else 1
+        n_chunks = max(1, min(-(-N // lanes), max(threads, min(8 * threads, N // 64))))
+        jobs += [(g, RUNNERS[lanes], (N * c) // n_chunks, (N * (c + 1)) // n_chunks)
+                 for c in range(n_chunks)]
 
     def chunk(job):
-        g, lo, hi = job
-        run_lanes(g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, rtol, atol, max_steps, tab.A, tab.B,
+        g, run, lo, hi = job
+        run(g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, rtol, atol, max_steps, tab.A, tab.B,
                   tab.C, tab.E, tab.E3, tab.error_order, tab.dense, tab.P, tab.A_ext, tab.C_ext,
                   tab.D, sample_t, g.traj, g.summ, g.final, g.status)
 

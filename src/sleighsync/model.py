@@ -252,181 +252,191 @@ def n_work_lanes(n):
     return 4 * n + 10
 
 
-@njit(cache=True, fastmath={"contract"})  # same flags as rhs
-def rhs_lanes(t, y, p, n, K, si, work):
-    """:func:`rhs` for ``LANES`` trajectories at once, lanes innermost; writes ``K[si]``.
+def make_rhs_lanes(lanes: int):
+    """:func:`rhs` for ``lanes`` trajectories at once (the count bound at compile time: loops of
+    a known length are what lets the processor overlap the lanes)."""
+    L = lanes
 
-    ``t`` is ``(LANES,)``, ``y`` ``(ny, LANES)`` (only the rows the field reads need be valid),
-    ``p`` ``(len(pack_params), LANES)``, ``K`` ``(stages, ny, LANES)``, ``work``
-    ``(n_work_lanes(n), LANES)``; every lane has the same equation set and ``n``. Each lane
-    does exactly the operations of :func:`rhs` in the same order, independently of the others,
-    so a lane's result never depends on its neighbours; interleaving the lanes' independent
-    dependency chains (``sin``/``cos`` of the heading, the 2x2 solve) is what makes the
-    engine about a quarter faster per trajectory than one trajectory at a time
-    (``docs/performance.md``). ``tests/test_model.py`` holds it equal to :func:`rhs`.
+    @njit(cache=True, fastmath={"contract"})  # same flags as rhs
+    def rhs_lanes(t, y, p, n, K, si, work):
+        """:func:`rhs` for ``L`` trajectories at once, lanes innermost; writes ``K[si]``.
 
-    Afterwards ``work[i]``, ``work[n + i]`` hold ``cos``/``sin theta_i``, ``work[3n + i]`` the
-    constraint force, as :func:`rhs` leaves them for :func:`invariants`.
-    """
-    model = int(p[0, 0])
-    qs = 4 + 5 * n
-    a0 = 4 * n  # rows: a11, a12, a22, r1, r2, AX, AY, power, sin and cos of Omega t
-    dy = K[si]
-    # (an argument outside the range is replaced by 0 here, so that no NaN or huge value
-    # reaches the float-to-int conversion; the loop below puts libm's values in its place)
-    for l in range(LANES):
-        ph = p[4, l] * t[l]
-        sf, cf = sincos_reduced(ph if in_range(ph) else 0.0)
-        work[a0 + 8, l] = sf
-        work[a0 + 9, l] = cf
-    for i in range(n):
-        k = 4 + 5 * i
-        for l in range(LANES):
-            th = y[k + 2, l]
-            st, ct = sincos_reduced(th if in_range(th) else 0.0)
-            work[i, l] = ct
-            work[n + i, l] = st
-    # libm where the reduction does not apply (huge or non-finite arguments): a branch that is
-    # practically never taken, kept out of the loops above so that they stay straight-line
-    for l in range(LANES):
-        ph = p[4, l] * t[l]
-        if not in_range(ph):
-            work[a0 + 8, l] = math.sin(ph)
-            work[a0 + 9, l] = math.cos(ph)
+        ``t`` is ``(L,)``, ``y`` ``(ny, L)`` (only the rows the field reads need be valid),
+        ``p`` ``(len(pack_params), L)``, ``K`` ``(stages, ny, L)``, ``work``
+        ``(n_work_lanes(n), L)``; every lane has the same equation set and ``n``. Each lane
+        does exactly the operations of :func:`rhs` in the same order, independently of the others,
+        so a lane's result never depends on its neighbours; interleaving the lanes' independent
+        dependency chains (``sin``/``cos`` of the heading, the 2x2 solve) is what makes the
+        engine faster per trajectory than one trajectory at a time (``docs/performance.md``).
+        ``tests/test_lanes.py`` holds it equal to :func:`rhs`, to the bit.
+
+        Afterwards ``work[i]``, ``work[n + i]`` hold ``cos``/``sin theta_i``, ``work[3n + i]`` the
+        constraint force, as :func:`rhs` leaves them for :func:`invariants`.
+        """
+        model = int(p[0, 0])
+        qs = 4 + 5 * n
+        a0 = 4 * n  # rows: a11, a12, a22, r1, r2, AX, AY, power, sin and cos of Omega t
+        dy = K[si]
+        # (an argument outside the range is replaced by 0 here, so that no NaN or huge value
+        # reaches the float-to-int conversion; the loop below puts libm's values in its place)
+        for l in range(L):
+            ph = p[4, l] * t[l]
+            sf, cf = sincos_reduced(ph if in_range(ph) else 0.0)
+            work[a0 + 8, l] = sf
+            work[a0 + 9, l] = cf
         for i in range(n):
-            th = y[4 + 5 * i + 2, l]
-            if not in_range(th):
-                work[i, l] = math.cos(th)
-                work[n + i, l] = math.sin(th)
-    if model == 3:
+            k = 4 + 5 * i
+            for l in range(L):
+                th = y[k + 2, l]
+                st, ct = sincos_reduced(th if in_range(th) else 0.0)
+                work[i, l] = ct
+                work[n + i, l] = st
+        # libm where the reduction does not apply (huge or non-finite arguments): a branch that is
+        # practically never taken, kept out of the loops above so that they stay straight-line
+        for l in range(L):
+            ph = p[4, l] * t[l]
+            if not in_range(ph):
+                work[a0 + 8, l] = math.sin(ph)
+                work[a0 + 9, l] = math.cos(ph)
+            for i in range(n):
+                th = y[4 + 5 * i + 2, l]
+                if not in_range(th):
+                    work[i, l] = math.cos(th)
+                    work[n + i, l] = math.sin(th)
+        if model == 3:
+            for i in range(n):
+                o = 5 + 7 * i
+                d = 5 + 7 * n + 7 * i
+                k = 4 + 5 * i
+                for l in range(L):
+                    m = p[o, l]
+                    b = p[o + 2, l]
+                    cr = p[o + 4, l]
+                    tau = p[d + 5, l] * work[a0 + 8, l] + p[d + 6, l] * work[a0 + 9, l]
+                    u = y[k, l]
+                    w = y[k + 1, l]
+                    ct = work[i, l]
+                    st = work[n + i, l]
+                    du = b * w * w - p[d + 2, l] * u
+                    dw = (-m * b * u * w - cr * w + tau) * p[d + 4, l]
+                    work[3 * n + i, l] = m * (u * w + b * dw)
+                    work[2 * n + i, l] = tau
+                    dy[k, l] = du
+                    dy[k + 1, l] = dw
+                    dy[k + 2, l] = w
+                    dy[k + 3, l] = u * ct - b * w * st
+                    dy[k + 4, l] = u * st + b * w * ct
+            for l in range(L):
+                dy[0, l] = 0.0
+                dy[1, l] = 0.0
+                dy[2, l] = 0.0
+                dy[3, l] = 0.0
+                work[a0 + 5, l] = 0.0
+                work[a0 + 6, l] = 0.0
+        else:
+            g = 1.0 if model == 0 else 2.0  # the printed factor 2 on A and on lam
+            for l in range(L):
+                work[a0, l] = p[2, l]
+                work[a0 + 1, l] = 0.0
+                work[a0 + 2, l] = p[2, l]
+                work[a0 + 3, l] = -2.0 * p[3, l] * y[0, l]
+                work[a0 + 4, l] = -2.0 * p[3, l] * y[1, l]
+            for i in range(n):
+                o = 5 + 7 * i
+                d = 5 + 7 * n + 7 * i
+                k = 4 + 5 * i
+                for l in range(L):
+                    b = p[o + 2, l]
+                    c = p[o + 3, l]
+                    cr = p[o + 4, l]
+                    tau = p[d + 5, l] * work[a0 + 8, l] + p[d + 6, l] * work[a0 + 9, l]
+                    u = y[k, l]
+                    w = y[k + 1, l]
+                    ct = work[i, l]
+                    st = work[n + i, l]
+                    work[2 * n + i, l] = tau
+                    alpha = p[d, l]
+                    s = -1.0 if model == 1 else b
+                    beta = alpha * (u * w + s * (tau - cr * w) * p[d + 1, l])
+                    work[3 * n + i, l] = beta
+                    ga = g * g * alpha
+                    work[a0, l] += ga * st * st
+                    work[a0 + 1, l] -= ga * st * ct
+                    work[a0 + 2, l] += ga * ct * ct
+                    work[a0 + 3, l] += c * u * ct + g * beta * st
+                    work[a0 + 4, l] += c * u * st - g * beta * ct
+            for l in range(L):
+                a11 = work[a0, l]
+                a12 = work[a0 + 1, l]
+                a22 = work[a0 + 2, l]
+                r1 = work[a0 + 3, l]
+                r2 = work[a0 + 4, l]
+                inv_det = 1.0 / (a11 * a22 - a12 * a12)
+                AX = (a22 * r1 - a12 * r2) * inv_det
+                AY = (a11 * r2 - a12 * r1) * inv_det
+                work[a0 + 5, l] = AX
+                work[a0 + 6, l] = AY
+                dy[0, l] = y[2, l]
+                dy[1, l] = y[3, l]
+                dy[2, l] = AX
+                dy[3, l] = AY
+            for i in range(n):
+                o = 5 + 7 * i
+                d = 5 + 7 * n + 7 * i
+                k = 4 + 5 * i
+                for l in range(L):
+                    b = p[o + 2, l]
+                    cr = p[o + 4, l]
+                    ct = work[i, l]
+                    st = work[n + i, l]
+                    tau = work[2 * n + i, l]
+                    AX = work[a0 + 5, l]
+                    AY = work[a0 + 6, l]
+                    u = y[k, l]
+                    w = y[k + 1, l]
+                    lam = p[d, l] * g * (-AX * st + AY * ct) + work[3 * n + i, l]
+                    work[3 * n + i, l] = lam
+                    dy[k, l] = b * w * w - p[d + 2, l] * u - g * (AX * ct + AY * st)
+                    dy[k + 1, l] = (-b * lam - cr * w + tau) * p[d + 1, l]
+                    dy[k + 2, l] = w
+                    dy[k + 3, l] = y[2, l] + u * ct - b * w * st
+                    dy[k + 4, l] = y[3, l] + u * st + b * w * ct
+        # quadratures
+        for l in range(L):
+            work[a0 + 7, l] = 0.0
         for i in range(n):
             o = 5 + 7 * i
-            d = 5 + 7 * n + 7 * i
             k = 4 + 5 * i
-            for l in range(LANES):
-                m = p[o, l]
-                b = p[o + 2, l]
-                cr = p[o + 4, l]
-                tau = p[d + 5, l] * work[a0 + 8, l] + p[d + 6, l] * work[a0 + 9, l]
-                u = y[k, l]
-                w = y[k + 1, l]
-                ct = work[i, l]
-                st = work[n + i, l]
-                du = b * w * w - p[d + 2, l] * u
-                dw = (-m * b * u * w - cr * w + tau) * p[d + 4, l]
-                work[3 * n + i, l] = m * (u * w + b * dw)
-                work[2 * n + i, l] = tau
-                dy[k, l] = du
-                dy[k + 1, l] = dw
-                dy[k + 2, l] = w
-                dy[k + 3, l] = u * ct - b * w * st
-                dy[k + 4, l] = u * st + b * w * ct
-        for l in range(LANES):
-            dy[0, l] = 0.0
-            dy[1, l] = 0.0
-            dy[2, l] = 0.0
-            dy[3, l] = 0.0
-            work[a0 + 5, l] = 0.0
-            work[a0 + 6, l] = 0.0
-    else:
-        g = 1.0 if model == 0 else 2.0  # the printed factor 2 on A and on lam
-        for l in range(LANES):
-            work[a0, l] = p[2, l]
-            work[a0 + 1, l] = 0.0
-            work[a0 + 2, l] = p[2, l]
-            work[a0 + 3, l] = -2.0 * p[3, l] * y[0, l]
-            work[a0 + 4, l] = -2.0 * p[3, l] * y[1, l]
-        for i in range(n):
-            o = 5 + 7 * i
-            d = 5 + 7 * n + 7 * i
-            k = 4 + 5 * i
-            for l in range(LANES):
+            q = qs + 6 * i
+            for l in range(L):
                 b = p[o + 2, l]
                 c = p[o + 3, l]
                 cr = p[o + 4, l]
-                tau = p[d + 5, l] * work[a0 + 8, l] + p[d + 6, l] * work[a0 + 9, l]
                 u = y[k, l]
                 w = y[k + 1, l]
+                dy[q, l] = u
+                dy[q + 1, l] = w
+                dy[q + 2, l] = y[k + 2, l]
+                dy[q + 3, l] = u * u
+                dy[q + 4, l] = w * w
                 ct = work[i, l]
                 st = work[n + i, l]
-                work[2 * n + i, l] = tau
-                alpha = p[d, l]
-                s = -1.0 if model == 1 else b
-                beta = alpha * (u * w + s * (tau - cr * w) * p[d + 1, l])
-                work[3 * n + i, l] = beta
-                ga = g * g * alpha
-                work[a0, l] += ga * st * st
-                work[a0 + 1, l] -= ga * st * ct
-                work[a0 + 2, l] += ga * ct * ct
-                work[a0 + 3, l] += c * u * ct + g * beta * st
-                work[a0 + 4, l] += c * u * st - g * beta * ct
-        for l in range(LANES):
-            a11 = work[a0, l]
-            a12 = work[a0 + 1, l]
-            a22 = work[a0 + 2, l]
-            r1 = work[a0 + 3, l]
-            r2 = work[a0 + 4, l]
-            inv_det = 1.0 / (a11 * a22 - a12 * a12)
-            AX = (a22 * r1 - a12 * r2) * inv_det
-            AY = (a11 * r2 - a12 * r1) * inv_det
-            work[a0 + 5, l] = AX
-            work[a0 + 6, l] = AY
-            dy[0, l] = y[2, l]
-            dy[1, l] = y[3, l]
-            dy[2, l] = AX
-            dy[3, l] = AY
-        for i in range(n):
-            o = 5 + 7 * i
-            d = 5 + 7 * n + 7 * i
-            k = 4 + 5 * i
-            for l in range(LANES):
-                b = p[o + 2, l]
-                cr = p[o + 4, l]
-                ct = work[i, l]
-                st = work[n + i, l]
-                tau = work[2 * n + i, l]
+                lam = work[3 * n + i, l]
                 AX = work[a0 + 5, l]
                 AY = work[a0 + 6, l]
-                u = y[k, l]
-                w = y[k + 1, l]
-                lam = p[d, l] * g * (-AX * st + AY * ct) + work[3 * n + i, l]
-                work[3 * n + i, l] = lam
-                dy[k, l] = b * w * w - p[d + 2, l] * u - g * (AX * ct + AY * st)
-                dy[k + 1, l] = (-b * lam - cr * w + tau) * p[d + 1, l]
-                dy[k + 2, l] = w
-                dy[k + 3, l] = y[2, l] + u * ct - b * w * st
-                dy[k + 4, l] = y[3, l] + u * st + b * w * ct
-    # quadratures
-    for l in range(LANES):
-        work[a0 + 7, l] = 0.0
-    for i in range(n):
-        o = 5 + 7 * i
-        k = 4 + 5 * i
-        q = qs + 6 * i
-        for l in range(LANES):
-            b = p[o + 2, l]
-            c = p[o + 3, l]
-            cr = p[o + 4, l]
-            u = y[k, l]
-            w = y[k + 1, l]
-            dy[q, l] = u
-            dy[q + 1, l] = w
-            dy[q + 2, l] = y[k + 2, l]
-            dy[q + 3, l] = u * u
-            dy[q + 4, l] = w * w
-            ct = work[i, l]
-            st = work[n + i, l]
-            lam = work[3 * n + i, l]
-            AX = work[a0 + 5, l]
-            AY = work[a0 + 6, l]
-            dy[q + 5, l] = (lam * p[5 + 7 * n + 7 * i + 3, l] - (-AX * st + AY * ct) - u * w
-                            - b * dy[k + 1, l])
-            work[a0 + 7, l] += work[2 * n + i, l] * w - c * u * u - cr * w * w
-    q = qs + 6 * n
-    for l in range(LANES):
-        dy[q, l] = y[0, l]
-        dy[q + 1, l] = y[1, l]
-        dy[q + 2, l] = work[a0 + 7, l]
+                dy[q + 5, l] = (lam * p[5 + 7 * n + 7 * i + 3, l] - (-AX * st + AY * ct) - u * w
+                                - b * dy[k + 1, l])
+                work[a0 + 7, l] += work[2 * n + i, l] * w - c * u * u - cr * w * w
+        q = qs + 6 * n
+        for l in range(L):
+            dy[q, l] = y[0, l]
+            dy[q + 1, l] = y[1, l]
+            dy[q + 2, l] = work[a0 + 7, l]
+
+    return rhs_lanes
+
+
+rhs_lanes = make_rhs_lanes(LANES)
 
 
 @njit(cache=True)
