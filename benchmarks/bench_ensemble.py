@@ -7,8 +7,9 @@ Jobs
   DOP853, (c) the engine on that one trajectory, on 256 copies (all cores);
 * the Fig. 5 sweep: 20 random heading pairs x 360 dphi = 7,200 trajectories, every ubar checked
   against the engine's DOP853 at rtol 1e-13 (itself checked against SciPy DOP853 at 1e-12);
-* cold and warm start (a fresh process with an empty / the warm compile cache) and the sweep's
-  peak memory, each in a subprocess.
+* cold and warm start (a fresh process with an empty / the warm compile cache; a single run
+  and a batch of four, which use different compiled runners) and the sweep's peak memory, each
+  in a subprocess.
 
 Prints seconds per trajectory, right-hand-side evaluations, the ubar error against a SciPy
 DOP853 rtol 1e-12 reference and speed-up ratios against SciPy RK45. ``--quick`` shrinks the sweep.
@@ -123,19 +124,24 @@ def main() -> None:
     print(f"Fig. 5 sweep: {len(systems)} trajectories in {t_sweep:.2f} s wall; worst ubar error "
           f"vs DOP853 rtol 1e-13: {err_sweep:.1e}; failed: {nbad}")
 
-    # cold / warm start and peak memory, each in a fresh process
+    # cold / warm start and peak memory, each in a fresh process. The engine has two compiled
+    # runners (one lane for batches smaller than four, four lanes otherwise): a first single
+    # run compiles the one, a first batch the other; each is timed with an empty cache.
     env = dict(os.environ)
-    with tempfile.TemporaryDirectory() as cache:
-        env["NUMBA_CACHE_DIR"] = cache
+    with tempfile.TemporaryDirectory() as one, tempfile.TemporaryDirectory() as four:
+        env["NUMBA_CACHE_DIR"] = one
         cold = run_sub((1, 1), env)
         warm = run_sub((1, 1), env)
+        env["NUMBA_CACHE_DIR"] = four
+        cold4 = run_sub((1, 4), env)
         mem = run_sub((n_dphi, 20), env)
     print(f"cold start (empty compile cache), import + compile + one 1000 s run: "
           f"{cold['total']:.1f} s")
+    print(f"cold start (empty compile cache), import + compile + a batch of four 1000 s runs: "
+          f"{cold4['total']:.1f} s")
     print(f"warm start (cache filled), import + one 1000 s run: {warm['total']:.1f} s")
     print(f"Fig. 5 sweep in a fresh warm process: run {mem['run']:.2f} s, total "
           f"{mem['total']:.2f} s, peak RSS {mem['maxrss_mb']:.0f} MB")
-
 
 if __name__ == "__main__":
     main()
