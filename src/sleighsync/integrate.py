@@ -47,6 +47,12 @@ class Tableau:
     C_ext: np.ndarray
     D: np.ndarray
 
+    def __post_init__(self) -> None:
+        s = len(self.B)
+        if self.A.shape != (s + 1, s + 1) or not np.array_equal(self.A[s, :s], self.B):
+            raise ValueError(f"tableau {self.name}: A must be (s+1)x(s+1) with the FSAL row "
+                             "A[s, :s] equal to B")
+
     @property
     def stages(self) -> int:
         return len(self.B)
@@ -338,6 +344,21 @@ def make_lane_stepper(fun, lanes: int):
     L = lanes
     vzero, vfma, vaxpy = make_vector_ops(L)
 
+    @njit(cache=True, inline="always")
+    def combine(dst, y, h, K, A, i, rows, ny):
+        """``dst = y + h * sum_{k < i} A[i, k] K[k]`` over the first ``rows`` components, every
+        lane at once: vector operations on rows of L contiguous values, bit-for-bit the scalar
+        sums (zero coefficients skipped, the order k = 0, 1, ... as in rk_step)."""
+        for j in range(rows):
+            vzero(dst, j * L)
+        for k in range(i):
+            a = A[i, k]
+            if a != 0.0:
+                for j in range(rows):
+                    vfma(dst, j * L, a, K, (k * ny + j) * L)
+        for j in range(rows):
+            vaxpy(dst, j * L, y, j * L, h)
+
     @njit(cache=True, fastmath={"contract"})
     def rk_step_lanes(t, y, h, p, n, A, B, C, E, E3, K, ytmp, ynew, work, n_err, rtol, atol,
                       n_feed, tt, err):
@@ -346,30 +367,12 @@ def make_lane_stepper(fun, lanes: int):
         ``err`` (the same formula as ``rk_step``)."""
         s = B.shape[0]
         ny = y.shape[0]
-        # lane-wide vector operations on rows of L contiguous values (bit-for-bit the scalar
-        # sums, over k = 0, 1, ... as in rk_step)
         for i in range(1, s):
-            for j in range(n_feed):
-                vzero(ytmp, j * L)
-            for k in range(i):
-                a = A[i, k]
-                if a != 0.0:
-                    for j in range(n_feed):
-                        vfma(ytmp, j * L, a, K, (k * ny + j) * L)
-            for j in range(n_feed):
-                vaxpy(ytmp, j * L, y, j * L, h)
+            combine(ytmp, y, h, K, A, i, n_feed, ny)
             for l in range(L):
                 tt[l] = t[l] + C[i] * h[l]
             fun(tt, ytmp, p, n, K, i, work)
-        for j in range(ny):
-            vzero(ynew, j * L)
-        for k in range(s):
-            bk = B[k]
-            if bk != 0.0:
-                for j in range(ny):
-                    vfma(ynew, j * L, bk, K, (k * ny + j) * L)
-        for j in range(ny):
-            vaxpy(ynew, j * L, y, j * L, h)
+        combine(ynew, y, h, K, A, s, ny, ny)  # the FSAL row of A is B
         for l in range(L):
             tt[l] = t[l] + h[l]
         fun(tt, ynew, p, n, K, s, work)
