@@ -1,9 +1,11 @@
-"""Many trajectories at once: one compiled loop, parallel over trajectories, summaries on the fly.
+"""Many trajectories at once: compiled runners on a thread pool, summaries on the fly.
 
-Each trajectory has its own adaptive step and its own status; memory grows with the number of
-trajectories, never with time (unless sampled trajectories are asked for). A trajectory run
-alone and inside a batch takes exactly the same floating-point operations, so its summary is
-bit-for-bit the same, whatever the batch or the thread count.
+Each thread advances ``LANES`` trajectories side by side (one lane for batches smaller than
+that); each trajectory has its own adaptive step and its own status; memory grows with the
+number of trajectories, never with time (unless sampled trajectories are asked for). A
+trajectory run alone and inside a batch takes exactly the same floating-point operations, so
+its summary is bit-for-bit the same, whatever the batch, its lane or the thread count.
+How and why: ``docs/performance.md``.
 """
 
 from __future__ import annotations
@@ -452,7 +454,8 @@ def make_runner(lanes: int):
     """
     name = f"run_lanes_{lanes}"
     env = dict(_run_lanes.__globals__)
-    env.update(_L=lanes, _STEP=make_lane_stepper(make_rhs_lanes(lanes), lanes))
+    step = rk_step_lanes if lanes == LANES else make_lane_stepper(make_rhs_lanes(lanes), lanes)
+    env.update(_L=lanes, _STEP=step)
     f = FunctionType(_run_lanes.__code__, env, name)
     f.__qualname__ = name
     f.__doc__ = _run_lanes.__doc__
