@@ -512,9 +512,16 @@ def run_batch(groups, t_end, rtol, atol, max_steps, tab, sample_t, threads):
         for job in jobs:
             chunk(job)
         return
-    with ThreadPoolExecutor(max_workers=min(threads, len(jobs))) as pool:
+    pool = ThreadPoolExecutor(max_workers=min(threads, len(jobs)))
+    try:
         for f in [pool.submit(chunk, job) for job in jobs]:
             f.result()
+    except BaseException:
+        # Ctrl-C or a failure: drop the chunks not started (the running ones cannot be
+        # interrupted inside the kernel and finish in the background) instead of running them
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
 
 
 # ---------------------------------------------------------------------------------------------
