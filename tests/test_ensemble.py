@@ -177,3 +177,27 @@ def test_amplitude_bound_never_below_the_interpolant():
         assert bound >= r2
         worst = max(worst, r2 / bound)
     assert worst > 0.5  # and it is not vacuous
+
+
+def test_ctrl_c_stops_a_batch_instead_of_running_the_queued_chunks():
+    import subprocess
+    import sys
+
+    script = (
+        "import os, signal, threading, time\n"
+        "from sleighsync import build_system, run_ensemble\n"
+        "systems = [build_system(dphi=0.001 * k) for k in range(2000)]\n"
+        "run_ensemble(systems[:8], 200.0)\n"
+        "threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
+        "t0 = time.perf_counter()\n"
+        "try:\n"
+        "    run_ensemble(systems, 1000.0, threads=2)\n"
+        "    print('finished', time.perf_counter() - t0)\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted', time.perf_counter() - t0)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=300)
+    word, secs = out.stdout.split()
+    # the whole batch takes about 3.5 s on two cores; the interrupt arrives at once
+    assert word == "interrupted" and float(secs) < 2.0, out.stdout + out.stderr
