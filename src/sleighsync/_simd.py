@@ -11,7 +11,8 @@ add carrying LLVM's ``contract`` flag, as Numba's ``fastmath={"contract"}`` emit
 those of the scalar code.
 
 ``make_vector_ops(W)`` returns ``(vzero, vfma, vaxpy)`` for width ``W``; offsets are element
-offsets into C-contiguous arrays of any dimension:
+offsets into C-contiguous arrays of any dimension. Nothing checks bounds (as in any Numba
+kernel): the caller guarantees ``W`` values from each offset, and ``len(h) >= W``.
 
 * ``vzero(d, i)``: ``d.flat[i:i+W] = 0``;
 * ``vfma(d, i, a, s, j)``: ``d.flat[i:i+W] += a * s.flat[j:j+W]`` (``a`` a scalar);
@@ -28,10 +29,13 @@ from numba.core.errors import TypingError
 from numba.extending import intrinsic
 
 
-def _check(*arrays):
+def _check(arrays, offsets=()):
     for a in arrays:
         if not (isinstance(a, types.Array) and a.dtype == types.float64 and a.layout == "C"):
             raise TypingError(f"vector ops need C-contiguous float64 arrays, got {a}")
+    for o in offsets:
+        if not isinstance(o, types.Integer):
+            raise TypingError(f"vector op offsets must be integers, got {o}")
 
 
 @cache
@@ -53,7 +57,7 @@ def make_vector_ops(W: int):
 
     @intrinsic
     def vzero(typingctx, d, i):
-        _check(d)
+        _check((d,), (i,))
 
         def codegen(context, builder, sig, args):
             builder.store(ir.Constant(vty, [0.0] * W), ptr(context, builder, sig.args[0],
@@ -64,7 +68,7 @@ def make_vector_ops(W: int):
 
     @intrinsic
     def vfma(typingctx, d, i, a, s, j):
-        _check(d, s)
+        _check((d, s), (i, j))
 
         def codegen(context, builder, sig, args):
             dp = ptr(context, builder, sig.args[0], args[0], args[1])
@@ -79,7 +83,7 @@ def make_vector_ops(W: int):
 
     @intrinsic
     def vaxpy(typingctx, d, i, y, j, h):
-        _check(d, y, h)
+        _check((d, y, h), (i, j))
 
         def codegen(context, builder, sig, args):
             dp = ptr(context, builder, sig.args[0], args[0], args[1])
