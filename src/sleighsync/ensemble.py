@@ -450,7 +450,8 @@ def make_runner(lanes: int):
     A module-level function with the lane count and the stepper in its globals, not a closure:
     Numba keys a cached closure on its pickled cells, and a compiled function pickles with a
     per-process id, so a closure over the stepper would be compiled again in every process.
-    Each variant gets its own name, hence its own cache file.
+    Each variant gets its own name, hence its own cache file. The globals are a snapshot of
+    this module's at import (everything ``_run_lanes`` calls is defined above it).
     """
     name = f"run_lanes_{lanes}"
     env = dict(_run_lanes.__globals__)
@@ -504,9 +505,9 @@ def run_batch(groups, t_end, rtol, atol, max_steps, tab, sample_t, threads):
 
     def chunk(job):
         g, run, lo, hi = job
-        run(g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, rtol, atol, max_steps, tab.A, tab.B,
-                  tab.C, tab.E, tab.E3, tab.error_order, tab.dense, tab.P, tab.A_ext, tab.C_ext,
-                  tab.D, sample_t, g.traj, g.summ, g.final, g.status)
+        run(g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, rtol, atol, max_steps, tab.A, tab.B, tab.C,
+            tab.E, tab.E3, tab.error_order, tab.dense, tab.P, tab.A_ext, tab.C_ext, tab.D,
+            sample_t, g.traj, g.summ, g.final, g.status)
 
     if len(jobs) == 1 or threads == 1:
         for job in jobs:
