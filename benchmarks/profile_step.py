@@ -1,8 +1,9 @@
 """Where a step's time goes, one trajectory at a time against LANES side by side (1 thread).
 
-Times the compiled scalar field and step (``rhs``, ``rk_step``), the lane field and step
-(``rhs_lanes``, ``rk_step_lanes``, per lane), and a whole 1000 s paper job in the engine
-(``LANES`` copies on one thread, per trajectory), and prints the breakdown per step attempt.
+Times the compiled one-trajectory field and step (``rhs``, the one-lane field behind a wrapper,
+and ``rk_step``), the lane field and step (``rhs_lanes``, ``rk_step_lanes``, per lane), and a
+whole 1000 s paper job in the engine (``LANES`` copies on one thread, per trajectory), and
+prints the breakdown per step attempt.
 Run on an idle machine; numbers are minima of 5 repeats.
 """
 
@@ -31,7 +32,7 @@ from sleighsync.model import (
 @njit
 def _loop_rhs(p, y, n, reps):
     dy = np.zeros_like(y)
-    work = np.zeros(4 * n)
+    work = np.zeros(n_work_lanes(n))
     acc = 0.0
     for i in range(reps):
         rhs(0.001 * i, y, p, n, dy, work)
@@ -46,7 +47,7 @@ def _loop_step(p, y, n, reps, A, B, C, E, E3, rtol, atol):
     f0 = np.zeros(ny)
     ytmp = np.zeros(ny)
     ynew = np.zeros(ny)
-    work = np.zeros(4 * n)
+    work = np.zeros(n_work_lanes(n))
     rhs(0.0, y, p, n, f0, work)
     ns = n_state(n)
     acc = 0.0

@@ -10,7 +10,7 @@ import pytest
 from sleighsync import build_system
 from sleighsync.ensemble import dense_eval, rk_step
 from sleighsync.integrate import TABLEAUX
-from sleighsync.model import initial_state, n_state, pack_params, rhs
+from sleighsync.model import initial_state, n_state, n_work_lanes, pack_params, rhs
 
 
 @pytest.mark.parametrize("name", list(TABLEAUX))
@@ -51,7 +51,7 @@ def _fixed_step(name, h, t_end):
     y = initial_state(sys)
     ny = y.size
     n = 1
-    work = np.zeros(4)
+    work = np.zeros(n_work_lanes(1))
     f0 = np.zeros(ny)
     rhs(0.0, y, p, n, f0, work)
     K = np.zeros((tab.stages + 1, ny))
@@ -86,7 +86,7 @@ def test_dense_output_order(name, order):
     for h in hs:
         y = initial_state(sys)
         ny = y.size
-        work = np.zeros(4)
+        work = np.zeros(n_work_lanes(1))
         f0 = np.zeros(ny)
         rhs(0.0, y, p, 1, f0, work)
         K = np.zeros((tab.stages + 1, ny))
@@ -146,7 +146,7 @@ def _fixed_step_paper(name, h, t_end):
     p = pack_params(sys)
     y = initial_state(sys)
     ny, n = y.size, 2
-    work, f0 = np.zeros(8), np.zeros(ny)
+    work, f0 = np.zeros(n_work_lanes(n)), np.zeros(ny)
     rhs(0.0, y, p, n, f0, work)
     K = np.zeros((tab.stages + 1, ny))
     ytmp, ynew = np.zeros(ny), np.zeros(ny)

@@ -131,7 +131,7 @@ def test_lane_field_is_the_scalar_field_in_every_lane(model, n):
     rhs_lanes(t, Y, P, n, K, 1, work)
     for lane in range(LANES):
         dy = np.zeros(ny)
-        w1 = np.zeros(4 * n)
+        w1 = np.zeros(n_work_lanes(n))
         rhs(t[lane], Y[:, lane].copy(), P[:, lane].copy(), n, dy, w1)
         assert np.array_equal(K[1, :, lane], dy), lane
         # what invariants() and the constraint diagnostics read: trig and lam
@@ -162,7 +162,7 @@ def test_lane_step_is_the_scalar_step_in_every_lane(method):
         y = Y[:, lane].copy()
         p = P[:, lane].copy()
         f0 = np.zeros(ny)
-        w1 = np.zeros(4 * n)
+        w1 = np.zeros(n_work_lanes(n))
         rhs(t[lane], y, p, n, f0, w1)
         K1 = np.zeros((S + 1, ny))
         yt, yn = np.zeros(ny), np.zeros(ny)
@@ -234,7 +234,7 @@ def _one_at_a_time(system, t_end, average_periods, sample_interval, method="dop8
     f0, f1, ytmp, ynew, yout = (np.zeros(ny) for _ in range(5))
     K = np.zeros((S + 1, ny))
     Kx = np.zeros((max(tab.A_ext.shape[0], 1), ny))
-    work = np.zeros(4 * n)
+    work = np.zeros(n_work_lanes(n))
     rhs(0.0, y, p, n, f0, work)
     P0x, P0y, E0, sc0 = invariants(y, p, n, work)
     h = initial_step(0.0, y, f0, p, n, ns, tab.error_order, rtol, atol, ytmp, f1, work)
@@ -357,3 +357,10 @@ def test_non_finite_derivative_at_the_step_end_rejects_the_step_in_every_lane():
     assert np.isfinite(Yn).all()  # the new state itself is fine
     for lane in range(LANES):
         assert np.isnan(err[lane]) == (lane % 2 == 0), (lane, err)
+
+
+def test_scalar_field_refuses_a_scratch_array_too_small():
+    sys = build_system()
+    y = initial_state(sys)
+    with pytest.raises(ValueError, match="n_work_lanes"):
+        rhs(0.0, y, pack_params(sys), 2, np.zeros_like(y), np.zeros(4 * 2))

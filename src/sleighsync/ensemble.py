@@ -295,7 +295,7 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, 
     fc = np.empty(ny)
     ytmp1 = np.empty(ny)
     f1 = np.empty(ny)
-    work1 = np.empty(4 * n)
+    work1 = np.empty(n_work_lanes(n))
     y1 = np.empty(ny)
     yn1 = np.empty(ny)
     K1 = np.empty((s + 1, ny))

@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit
 
 from .params import MODELS, System
-from .trig import in_range, sincos, sincos_reduced
+from .trig import in_range, sincos_reduced
 
 MODEL_IDS = {name: i for i, name in enumerate(MODELS)}
 CONSISTENT, AS_PRINTED, SIGNFIX, FIXED = (MODEL_IDS[m] for m in MODELS)
@@ -108,141 +108,6 @@ def initial_state(system: System, n_max: int | None = None) -> np.ndarray:
     return y
 
 
-@njit(cache=True, fastmath={"contract"})  # FMA only: no reassociation, no finite-math
-def rhs(t, y, p, n, dy, work):
-    """Right-hand side for every equation set. Writes ``dy``; ``work`` is scratch of size 4n.
-
-    Also fills ``work[3n + i]`` with the constraint force ``lam_i`` and returns ``(AX, AY)``.
-    """
-    model = int(p[0])
-    M = p[2]
-    K = p[3]
-    Om = p[4]
-    X = y[0]
-    Y = y[1]
-    VX = y[2]
-    VY = y[3]
-    qs = 4 + 5 * n
-    AX = 0.0
-    AY = 0.0
-    sf, cf = sincos(Om * t)  # forcing phase, shared by every sleigh's torque
-    if model == 3:
-        # fixed ground, equations (2)-(3)
-        for i in range(n):
-            o = 5 + 7 * i
-            m = p[o]
-            b = p[o + 2]
-            c = p[o + 3]
-            cr = p[o + 4]
-            d = 5 + 7 * n + 7 * i
-            tau = p[d + 5] * sf + p[d + 6] * cf
-            k = 4 + 5 * i
-            u = y[k]
-            w = y[k + 1]
-            st, ct = sincos(y[k + 2])
-            du = b * w * w - p[d + 2] * u
-            dw = (-m * b * u * w - cr * w + tau) * p[d + 4]
-            work[3 * n + i] = m * (u * w + b * dw)
-            work[i] = ct
-            work[n + i] = st
-            work[2 * n + i] = tau
-            dy[k] = du
-            dy[k + 1] = dw
-            dy[k + 2] = w
-            dy[k + 3] = u * ct - b * w * st
-            dy[k + 4] = u * st + b * w * ct
-        dy[0] = 0.0
-        dy[1] = 0.0
-        dy[2] = 0.0
-        dy[3] = 0.0
-    else:
-        g = 1.0 if model == 0 else 2.0  # the printed factor 2 on A and on lam
-        a11 = M
-        a12 = 0.0
-        a22 = M
-        r1 = -2.0 * K * X
-        r2 = -2.0 * K * Y
-        for i in range(n):
-            o = 5 + 7 * i
-            m = p[o]
-            b = p[o + 2]
-            c = p[o + 3]
-            cr = p[o + 4]
-            d = 5 + 7 * n + 7 * i
-            tau = p[d + 5] * sf + p[d + 6] * cf
-            k = 4 + 5 * i
-            u = y[k]
-            w = y[k + 1]
-            st, ct = sincos(y[k + 2])
-            work[i] = ct
-            work[n + i] = st
-            work[2 * n + i] = tau
-            alpha = p[d]
-            s = -1.0 if model == 1 else b  # printed: -(tau - c_r w)/I; derived: +b(...)/I
-            beta = alpha * (u * w + s * (tau - cr * w) * p[d + 1])
-            work[3 * n + i] = beta
-            # lam = alpha*g*(A.e2) + beta,   e2 = (-st, ct)
-            ga = g * g * alpha
-            a11 += ga * st * st
-            a12 -= ga * st * ct
-            a22 += ga * ct * ct
-            r1 += c * u * ct + g * beta * st
-            r2 += c * u * st - g * beta * ct
-        inv_det = 1.0 / (a11 * a22 - a12 * a12)
-        AX = (a22 * r1 - a12 * r2) * inv_det
-        AY = (a11 * r2 - a12 * r1) * inv_det
-        for i in range(n):
-            o = 5 + 7 * i
-            b = p[o + 2]
-            cr = p[o + 4]
-            ct = work[i]
-            st = work[n + i]
-            tau = work[2 * n + i]
-            k = 4 + 5 * i
-            u = y[k]
-            w = y[k + 1]
-            d = 5 + 7 * n + 7 * i
-            lam = p[d] * g * (-AX * st + AY * ct) + work[3 * n + i]
-            work[3 * n + i] = lam
-            dy[k] = b * w * w - p[d + 2] * u - g * (AX * ct + AY * st)
-            dy[k + 1] = (-b * lam - cr * w + tau) * p[d + 1]
-            dy[k + 2] = w
-            dy[k + 3] = VX + u * ct - b * w * st
-            dy[k + 4] = VY + u * st + b * w * ct
-        dy[0] = VX
-        dy[1] = VY
-        dy[2] = AX
-        dy[3] = AY
-    # quadratures
-    power = 0.0
-    for i in range(n):
-        o = 5 + 7 * i
-        m = p[o]
-        b = p[o + 2]
-        c = p[o + 3]
-        cr = p[o + 4]
-        k = 4 + 5 * i
-        u = y[k]
-        w = y[k + 1]
-        q = qs + 6 * i
-        dy[q] = u
-        dy[q + 1] = w
-        dy[q + 2] = y[k + 2]
-        dy[q + 3] = u * u
-        dy[q + 4] = w * w
-        ct = work[i]
-        st = work[n + i]
-        lam = work[3 * n + i]
-        # slip acceleration: Newton's law with the applied forces minus the kinematics
-        dy[q + 5] = lam * p[5 + 7 * n + 7 * i + 3] - (-AX * st + AY * ct) - u * w - b * dy[k + 1]
-        power += work[2 * n + i] * w - c * u * u - cr * w * w
-    q = qs + 6 * n
-    dy[q] = X
-    dy[q + 1] = Y
-    dy[q + 2] = power
-    return AX, AY
-
-
 LANES = 4  # trajectories advanced together by the engine (``rhs_lanes``); see its docstring
 
 
@@ -253,25 +118,26 @@ def n_work_lanes(n):
 
 
 def make_rhs_lanes(lanes: int):
-    """:func:`rhs` for ``lanes`` trajectories at once (the count bound at compile time: loops of
-    a known length are what lets the processor overlap the lanes)."""
+    """The vector field (the only implementation; equations in the module docstring) for
+    ``lanes`` trajectories at once, the count bound at compile time: loops of a known length
+    are what lets the processor overlap the lanes. :func:`rhs` is its one-lane form."""
     L = lanes
 
-    @njit(cache=True, fastmath={"contract"})  # same flags as rhs
+    @njit(cache=True, fastmath={"contract"})  # FMA only: no reassociation, no finite-math
     def rhs_lanes(t, y, p, n, K, si, work):
-        """:func:`rhs` for ``L`` trajectories at once, lanes innermost; writes ``K[si]``.
+        """The field for ``L`` trajectories at once, lanes innermost; writes ``K[si]``.
 
         ``t`` is ``(L,)``, ``y`` ``(ny, L)`` (only the rows the field reads need be valid),
         ``p`` ``(len(pack_params), L)``, ``K`` ``(stages, ny, L)``, ``work``
-        ``(n_work_lanes(n), L)``; every lane has the same equation set and ``n``. Each lane
-        does exactly the operations of :func:`rhs` in the same order, independently of the others,
-        so a lane's result never depends on its neighbours; interleaving the lanes' independent
+        ``(n_work_lanes(n), L)``; every lane has the same equation set and ``n``. Every lane
+        does the same operations in the same order, independently of the others, so a lane's
+        result never depends on its neighbours or on ``L``; interleaving the lanes' independent
         dependency chains (``sin``/``cos`` of the heading, the 2x2 solve) is what makes the
         engine faster per trajectory than one trajectory at a time (``docs/performance.md``).
-        ``tests/test_lanes.py`` holds it equal to :func:`rhs`, to the bit.
+        ``tests/test_lanes.py`` holds four lanes equal to four one-lane calls, to the bit.
 
-        Afterwards ``work[i]``, ``work[n + i]`` hold ``cos``/``sin theta_i``, ``work[3n + i]`` the
-        constraint force, as :func:`rhs` leaves them for :func:`invariants`.
+        Afterwards ``work[i]``, ``work[n + i]`` hold ``cos``/``sin theta_i``, ``work[2n + i]``
+        the torque and ``work[3n + i]`` the constraint force, for :func:`invariants`.
         """
         model = int(p[0, 0])
         qs = 4 + 5 * n
@@ -437,6 +303,26 @@ def make_rhs_lanes(lanes: int):
 
 
 rhs_lanes = make_rhs_lanes(LANES)
+_rhs_one = make_rhs_lanes(1)
+
+
+@njit(cache=True)
+def rhs(t, y, p, n, dy, work):
+    """The right-hand side of one trajectory: :func:`make_rhs_lanes`'s field with one lane.
+
+    ``y``, ``p``, ``dy`` and ``work`` are contiguous 1-D arrays (``work``: scratch of
+    ``n_work_lanes(n)`` values); writes ``dy``. Afterwards ``work[i]``, ``work[n + i]`` hold
+    ``cos``/``sin theta_i`` (as :func:`invariants` reads them), ``work[2n + i]`` the torque and
+    ``work[3n + i]`` the constraint force ``lam_i``. Returns ``(AX, AY)``. One implementation
+    of the field serves both this and the engine's lanes, so they cannot drift apart.
+    """
+    if work.shape[0] < n_work_lanes(n):  # no bounds checks in compiled code: refuse here
+        raise ValueError("rhs: `work` must hold n_work_lanes(n) values")
+    tt = np.empty(1)
+    tt[0] = t
+    _rhs_one(tt, y.reshape((y.shape[0], 1)), p.reshape((p.shape[0], 1)), n,
+             dy.reshape((1, dy.shape[0], 1)), 0, work.reshape((work.shape[0], 1)))
+    return work[4 * n + 5], work[4 * n + 6]
 
 
 @njit(cache=True)
@@ -486,7 +372,7 @@ def vector_field(system: System):
     ns = n_state(n)
     full = np.zeros(n_total(n))
     dfull = np.zeros(n_total(n))
-    work = np.zeros(4 * n)
+    work = np.zeros(n_work_lanes(n))
 
     def f(t: float, y: np.ndarray) -> np.ndarray:
         full[:ns] = y
@@ -501,6 +387,6 @@ def constraint_forces(system: System, t: float, y: np.ndarray) -> tuple[np.ndarr
     n = system.n
     full = np.zeros(n_total(n))
     full[: n_state(n)] = y[: n_state(n)]
-    work = np.zeros(4 * n)
+    work = np.zeros(n_work_lanes(n))
     AX, AY = rhs(float(t), full, pack_params(system), n, np.zeros_like(full), work)
-    return work[3 * n:].copy(), np.array([AX, AY])
+    return work[3 * n: 4 * n].copy(), np.array([AX, AY])

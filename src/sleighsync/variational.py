@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from .integrate import TABLEAUX, make_stepper, pi_control
-from .model import n_state, n_total, rhs
+from .model import n_state, n_total, n_work_lanes, rhs
 
 
 @njit(cache=True, fastmath=False)
@@ -308,7 +308,7 @@ def field(p: np.ndarray, n: int):
     """Reduced field ``f(t, r)`` taken from :func:`sleighsync.model.rhs` (for checks)."""
     full = np.zeros(n_total(n))
     dfull = np.zeros(n_total(n))
-    work = np.zeros(4 * n)
+    work = np.zeros(n_work_lanes(n))
     idx = reduced_index(n)
 
     def f(t: float, r: np.ndarray) -> np.ndarray:
