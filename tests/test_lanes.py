@@ -1,7 +1,7 @@
 """The lane engine's building blocks, each against the plain scalar code it replaces.
 
 The engine advances ``LANES`` trajectories side by side (``model.rhs_lanes``,
-``integrate.make_lane_stepper``, ``_simd`` vector ops, ``trig.sincos``). Each lane must do
+``integrate.make_lane_stepper``, ``_simd`` vector ops, ``trig.sincos_reduced``). Each lane must do
 exactly what the scalar field and stepper do, whatever its neighbours hold: these tests demand
 bit-for-bit equality, and 1 ulp of libm for the sine and cosine.
 """
@@ -29,13 +29,13 @@ from sleighsync.model import (
     rhs,
     rhs_lanes,
 )
-from sleighsync.trig import REDUCTION_LIMIT, sincos
+from sleighsync.trig import REDUCTION_LIMIT, in_range, sincos_reduced
 
 
 @njit
 def _sincos_many(xs, out):
     for k in range(xs.shape[0]):
-        s, c = sincos(xs[k])
+        s, c = sincos_reduced(xs[k])
         out[k, 0] = s
         out[k, 1] = c
 
@@ -61,15 +61,24 @@ def test_sincos_within_one_ulp_of_libm():
     assert _ulps(out[:, 1], np.cos(xs)).max() <= 1.0
 
 
-def test_sincos_falls_back_to_libm_outside_the_reduction_range():
-    xs = np.array([REDUCTION_LIMIT, -REDUCTION_LIMIT, 3.7e5, 1e22, -1e300, np.inf, -np.inf,
-                   np.nan])
-    out = np.empty((xs.size, 2))
-    _sincos_many(xs, out)
-    with np.errstate(invalid="ignore"):  # NaN in, NaN out; inf -> NaN
-        ref = np.sin(xs), np.cos(xs)
-    np.testing.assert_array_equal(out[:, 0], ref[0])
-    np.testing.assert_array_equal(out[:, 1], ref[1])
+def test_field_takes_libm_outside_the_reduction_range():
+    """Headings and forcing phases beyond |x| = 1e5 (and NaN) take libm's sin and cos."""
+    for x in (REDUCTION_LIMIT, -REDUCTION_LIMIT, 3.7e5, 1e22, -1e300, np.inf, -np.inf, np.nan):
+        assert not in_range(x)
+    assert in_range(np.nextafter(REDUCTION_LIMIT, 0)) and in_range(-1.0)
+    sys = build_system(dphi=0.7)
+    p = pack_params(sys)
+    n = 2
+    for th, t in ((2.5e5, 3.7e5), (-1e22, 2.0e6), (np.nan, 1e22)):
+        y = initial_state(sys)
+        y[6] = th
+        work = np.zeros(n_work_lanes(n))
+        rhs(t, y, p, n, np.zeros_like(y), work)
+        with np.errstate(invalid="ignore"):
+            ref = np.cos(th), np.sin(th)
+        np.testing.assert_array_equal(work[[0, n]], ref)  # heading of sleigh 1: libm's
+        ph = sys.Omega * t  # rows 4n + 8, 4n + 9: sin and cos of the forcing phase
+        np.testing.assert_array_equal(work[4 * n + 8: 4 * n + 10], [math.sin(ph), math.cos(ph)])
 
 
 @pytest.mark.parametrize("W", [1, 4, 8])

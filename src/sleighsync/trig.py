@@ -1,4 +1,4 @@
-"""``sincos(x)``: sine and cosine from one argument reduction, compiled inline with Numba.
+"""``sincos_reduced(x)``: sine and cosine from one argument reduction, inlined by Numba.
 
 The vector field needs ``cos theta_i`` and ``sin theta_i`` of every sleigh and the forcing
 phase at every evaluation; with libm these are separate calls (about 20 ns for the pair on the
@@ -13,14 +13,15 @@ inlined, with one reduction shared by both results:
   below 1 ulp), with the tail ``y1`` folded in;
 * the quadrant by selection, without branches.
 
-Valid for ``|x| < 1e5`` (``k`` below 2^16, so ``k * pi/2_1`` is exact); beyond that, and for
-NaN or infinities, it falls back to ``math.sin``/``math.cos``. ``tests/test_trig.py`` checks it
-against libm on millions of arguments: never more than 1 ulp apart.
+Valid for ``|x| < 1e5`` (``k`` below 2^16, so ``k * pi/2_1`` is exact), which
+:func:`in_range` tells; there is no branch inside, so that a loop over lanes stays
+straight-line code. The caller takes ``math.sin``/``math.cos`` where ``in_range`` is False
+(huge, infinite or NaN arguments), as ``model.make_rhs_lanes`` does in a separate loop.
+``tests/test_lanes.py`` checks it against libm on a million arguments: never more than 1 ulp
+apart.
 """
 
 from __future__ import annotations
-
-import math
 
 from numba import njit
 
@@ -50,8 +51,7 @@ def sincos_reduced(x):
     """``(sin x, cos x)`` for ``|x| < REDUCTION_LIMIT`` only: no branch, no call, so that
     loops over independent arguments stay straight-line code. Outside that range the result
     is meaningless and the float-to-int conversion inside is undefined for NaN and huge
-    values: callers pass only arguments for which :func:`in_range` holds (:func:`sincos`
-    checks it)."""
+    values: callers pass only arguments for which :func:`in_range` holds."""
     fn = (x * _INVPIO2 + _ROUND) - _ROUND  # nearest integer to x / (pi/2)
     q = int(fn) & 3
     r = x - fn * _PIO2_1  # exact: fn has at most 17 bits, _PIO2_1 33
@@ -83,10 +83,3 @@ def in_range(x):
     """True when :func:`sincos_reduced` is valid for ``x`` (False for NaN and infinities)."""
     return abs(x) < REDUCTION_LIMIT
 
-
-@njit(cache=True, fastmath={"contract"}, inline="always")
-def sincos(x):
-    """``(sin x, cos x)`` to within 1 ulp of libm, for every ``x``; see the module docstring."""
-    if not in_range(x):  # large, infinite or NaN: libm (NaN stays NaN)
-        return math.sin(x), math.cos(x)
-    return sincos_reduced(x)
