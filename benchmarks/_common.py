@@ -11,7 +11,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from sleighsync import build_system
-from sleighsync.ensemble import average_window_start
+from sleighsync.engine.ensemble import average_window_start
 
 PAPER_THETA0 = (3.216, 5.972)
 

@@ -32,7 +32,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 from _common import machine, paper_system, scipy_ubar  # noqa: E402
 
 from sleighsync import run_ensemble  # noqa: E402
-from sleighsync.ensemble import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL  # noqa: E402
+from sleighsync.engine.ensemble import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 

@@ -16,9 +16,8 @@ import numpy as np
 from numba import njit
 
 from sleighsync import build_system, run_ensemble
-from sleighsync.ensemble import DEFAULT_ATOL, DEFAULT_RTOL, rk_step, rk_step_lanes
-from sleighsync.integrate import TABLEAUX
-from sleighsync.model import (
+from sleighsync.engine.ensemble import DEFAULT_ATOL, DEFAULT_RTOL, rk_step, rk_step_lanes
+from sleighsync.engine.model import (
     LANES,
     initial_state,
     n_state,
@@ -27,6 +26,7 @@ from sleighsync.model import (
     rhs,
     rhs_lanes,
 )
+from sleighsync.engine.stepper import TABLEAUX
 
 
 @njit

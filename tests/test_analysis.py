@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 import xarray as xr
 
-from sleighsync import analysis as A
 from sleighsync import build_system, simulate
+from sleighsync.paper import analysis as A
 
 
 def _ds(u, w, t, x=None, y=None) -> xr.Dataset:

@@ -8,10 +8,10 @@ import numpy as np
 import xarray as xr
 
 from sleighsync import build_system, simulate
-from sleighsync.basins import CLASSES, basins, class_counts
 from sleighsync.cli import main
-from sleighsync.floquet import find_orbit
-from sleighsync.phase import kuramoto, phase_locking
+from sleighsync.stability.basins import CLASSES, basins, class_counts
+from sleighsync.stability.floquet import find_orbit
+from sleighsync.stability.phase import kuramoto, phase_locking
 
 
 def _synthetic(offset: float, detune: float = 1.0, omega: float = 1.0) -> xr.Dataset:

@@ -16,7 +16,7 @@ import sympy as sp
 
 from sleighsync import derive as D
 from sleighsync.cli import main
-from sleighsync.model import constraint_forces, vector_field
+from sleighsync.engine.model import constraint_forces, vector_field
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from sleighsync import figures
-from sleighsync.reproduce import Config, compute
+from sleighsync.paper import figures
+from sleighsync.paper.reproduce import Config, compute
 from sleighsync.style import sleigh_color
 
 TINY = Config(n_dphi=8, n_draws=2, t_end=120.0, betas=(2.0,), n_beta_draws=1, traj_t_end=120.0,

@@ -10,15 +10,15 @@ import pytest
 
 from sleighsync import build_system, run_ensemble
 from sleighsync.cli import main
-from sleighsync.floquet import (
+from sleighsync.engine.model import pack_params
+from sleighsync.engine.variational import field, jacobian, reduced_from_full
+from sleighsync.stability.floquet import (
     continue_dphi,
     convergence_orders,
     find_orbit,
     monodromy_fd,
     period_map,
 )
-from sleighsync.model import pack_params
-from sleighsync.variational import field, jacobian, reduced_from_full
 
 
 def _match(a: np.ndarray, b: np.ndarray) -> float:
@@ -93,7 +93,7 @@ def test_symmetry_multiplier_and_fd_multipliers_at_pi(antiphase):
 
 def test_the_symmetry_is_exact_for_the_period_map(antiphase):
     s, o = antiphase
-    from sleighsync.floquet import act
+    from sleighsync.stability.floquet import act
 
     a = [0.83]
     lhs = period_map(s, act(s, o.state + 0.01, a))[0]
@@ -179,7 +179,7 @@ def test_continue_cli_rejects_bad_input(capsys):
 
 def test_continuation_follows_each_branch_once():
     """Starts that converge onto one orbit give one branch, not copies of it."""
-    from sleighsync.floquet import continue_dphi
+    from sleighsync.stability.floquet import continue_dphi
 
     sys2 = build_system(theta0=[0.5, 2.5])
     c = continue_dphi(sys2, starts=(math.pi, math.pi), span=(math.pi - 0.2, math.pi + 0.2),

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from sleighsync import _jitcache
+from sleighsync.engine import _jitcache
 
 
 def test_cache_cleared_on_source_change(tmp_path, monkeypatch):
@@ -21,3 +21,7 @@ def test_cache_cleared_on_source_change(tmp_path, monkeypatch):
     _jitcache.sync_cache()  # changed source: kernels go, bytecode stays
     assert not list(cache.glob("*.nb*"))
     assert (cache / "model.cpython-311.pyc").exists()
+    (cache / "ensemble.run_batch-1.py311.nbi").write_text("index")
+    (tmp_path / "new_kernel.py").write_text("y = 1\n")  # a module no list names: still covered
+    _jitcache.sync_cache()
+    assert not list(cache.glob("*.nb*"))

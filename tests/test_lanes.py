@@ -16,10 +16,9 @@ from conftest import random_system
 from numba import njit
 
 from sleighsync import build_system, run_ensemble
-from sleighsync._simd import make_vector_ops
-from sleighsync.ensemble import rk_step, rk_step_lanes
-from sleighsync.integrate import TABLEAUX
-from sleighsync.model import (
+from sleighsync.engine._simd import make_vector_ops
+from sleighsync.engine.ensemble import rk_step, rk_step_lanes
+from sleighsync.engine.model import (
     LANES,
     initial_state,
     n_state,
@@ -29,7 +28,8 @@ from sleighsync.model import (
     rhs,
     rhs_lanes,
 )
-from sleighsync.trig import REDUCTION_LIMIT, in_range, sincos_reduced
+from sleighsync.engine.stepper import TABLEAUX
+from sleighsync.engine.trig import REDUCTION_LIMIT, in_range, sincos_reduced
 
 
 @njit
@@ -186,7 +186,7 @@ def test_a_row_does_not_depend_on_its_batch_or_lane():
     """The same system first, in the middle, last and alone, among batches of every size
     around the lane count: the same bits every time (idle lanes, refilled lanes, chunks, and
     the one-lane runner that takes batches smaller than LANES against the LANES-lane one)."""
-    from sleighsync.ensemble import RUNNERS
+    from sleighsync.engine.ensemble import RUNNERS
 
     assert set(RUNNERS) == {1, LANES}
     rng = np.random.default_rng(11)
@@ -216,7 +216,7 @@ def _one_at_a_time(system, t_end, average_periods, sample_interval, method="dop8
     """The engine's algorithm for one trajectory, driven from Python with the scalar compiled
     field and stepper (rk_step, initial_step, dense_eval) and no lanes, no bound on the
     amplitude search, no chunks: the reference the lane engine must equal to the bit."""
-    from sleighsync.ensemble import (
+    from sleighsync.engine.ensemble import (
         N_GF,
         N_SF,
         _cubic_extrema,
@@ -225,8 +225,8 @@ def _one_at_a_time(system, t_end, average_periods, sample_interval, method="dop8
         dense_eval,
         initial_step,
     )
-    from sleighsync.integrate import pi_control
-    from sleighsync.model import N_SLEIGH_Q, N_WINDOW_Q, invariants
+    from sleighsync.engine.model import N_SLEIGH_Q, N_WINDOW_Q, invariants
+    from sleighsync.engine.stepper import pi_control
 
     tab = TABLEAUX[method]
     n = system.n
@@ -343,7 +343,7 @@ def test_lane_engine_equals_a_one_trajectory_driver_over_whole_runs(model, n):
 def test_non_finite_derivative_at_the_step_end_rejects_the_step_in_every_lane():
     """Only the last (FSAL) stage is f at the new point; its error weight is 0, and 0 * inf =
     NaN is what makes rk_step fail such a step. The lane stepper must not skip it."""
-    from sleighsync.integrate import make_lane_stepper
+    from sleighsync.engine.stepper import make_lane_stepper
 
     tab = TABLEAUX["dop853"]
     S, ny = tab.stages, 3

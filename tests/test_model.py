@@ -9,7 +9,7 @@ import pytest
 from conftest import newton_euler_reference, printed_rhs_reference, random_system
 
 from sleighsync import build_system, simulate
-from sleighsync.model import constraint_forces, vector_field
+from sleighsync.engine.model import constraint_forces, vector_field
 
 
 @pytest.mark.parametrize("model,signfix", [("as-printed", False), ("as-printed-signfix", True)])

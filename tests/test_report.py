@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sleighsync import report as R
-from sleighsync.reproduce import Config, ModelData, compute
+from sleighsync.paper import report as R
+from sleighsync.paper.reproduce import Config, ModelData, compute
 
 SMALL = Config(n_dphi=8, n_draws=3, t_end=400.0, betas=(1.6,), n_beta_draws=2,
                traj_t_end=400.0, samples_per_period=32, average_periods=10,

@@ -8,8 +8,9 @@ import pandas as pd
 import pytest
 import xarray as xr
 
-from sleighsync import cli, report
-from sleighsync.reproduce import FIGURES, PAPER_MODELS, QUICK, load_data, suffix
+from sleighsync import cli
+from sleighsync.paper import report
+from sleighsync.paper.reproduce import FIGURES, PAPER_MODELS, QUICK, load_data, suffix
 
 
 @pytest.fixture(scope="session")

@@ -4,11 +4,7 @@ Front doors: :func:`simulate` (one run: summary + trajectory), :func:`run_ensemb
 one summary row each), :func:`build_system` / :class:`System` (validated parameters).
 """
 
-from ._jitcache import sync_cache
-
-sync_cache()  # before any compiled kernel is loaded from disk
-
-from .ensemble import EnsembleResult, run_ensemble  # noqa: E402
+from .engine.ensemble import EnsembleResult, run_ensemble  # noqa: E402
 from .params import MODELS, Forcing, Platform, Sleigh, System, build_system, parse_number, vary  # noqa: E402
 from .simulate import SimulationResult, Summary, simulate  # noqa: E402
 from .sweep import load_sweep  # noqa: E402

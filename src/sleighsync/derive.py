@@ -398,7 +398,7 @@ def check(n: int, samples: int = 200, seed: int = 0,
     Evaluates both at ``samples`` random states and parameter sets (:func:`random_case`);
     ``progress(k)`` is called after sample ``k``.
     """
-    from .model import vector_field
+    from .engine.model import vector_field
 
     f_sym = numeric_rhs(n)
     rng = np.random.default_rng(seed)

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from .ensemble import (
+from .engine.ensemble import (
     DEFAULT_ATOL,
     DEFAULT_AVERAGE_PERIODS,
     DEFAULT_MAX_STEPS,
@@ -18,7 +18,7 @@ from .ensemble import (
     EnsembleResult,
     run_ensemble,
 )
-from .model import N_SLEIGH_Y
+from .engine.model import N_SLEIGH_Y
 from .params import System
 
 DEFAULT_SAMPLE_INTERVAL = 0.05

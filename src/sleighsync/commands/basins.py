@@ -8,8 +8,8 @@ import sys
 import time
 
 from .._io import check_writable
-from ..basins import basins, class_counts, plot_basins
 from ..progress import Progress
+from ..stability.basins import basins, class_counts, plot_basins
 from ._common import (
     add_system_options,
     dump_json,

@@ -9,8 +9,8 @@ import sys
 import time
 
 from .._io import check_writable
-from ..floquet import DEFAULT_STARTS, continue_dphi
 from ..progress import Progress
+from ..stability.floquet import DEFAULT_STARTS, continue_dphi
 from ._common import add_system_options, dump_json, number, system_from_args, write_atomic
 
 

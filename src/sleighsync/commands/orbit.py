@@ -7,7 +7,7 @@ import argparse
 import sys
 import time
 
-from ..floquet import DEFAULT_ATOL, DEFAULT_RTOL, convergence_orders, find_orbit
+from ..stability.floquet import DEFAULT_ATOL, DEFAULT_RTOL, convergence_orders, find_orbit
 from ._common import add_system_options, dump_json, number, positive_int, system_from_args
 
 

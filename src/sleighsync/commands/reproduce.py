@@ -7,7 +7,7 @@ import argparse
 import os
 
 from .._io import check_out_dir
-from ..reproduce import FULL, PAPER_MODELS, QUICK, reproduce
+from ..paper.reproduce import FULL, PAPER_MODELS, QUICK, reproduce
 
 
 def register(sub) -> None:

@@ -20,7 +20,7 @@ from typing import Any, Self
 
 import pandas as pd
 
-from ..ensemble import run_ensemble
+from ..engine.ensemble import run_ensemble
 from .spec import SweepSpec
 from .tasks import Tasks
 
@@ -86,7 +86,7 @@ class LocalBackend:
         pass
 
     def describe(self) -> dict[str, Any]:
-        from ..ensemble import default_threads
+        from ..engine.ensemble import default_threads
 
         return {"backend": "local", "threads": self.threads or default_threads()}
 

@@ -27,14 +27,14 @@ from typing import Any
 
 import numpy as np
 
-from ..ensemble import (
+from ..engine.ensemble import (
     DEFAULT_ATOL,
     DEFAULT_AVERAGE_PERIODS,
     DEFAULT_MAX_STEPS,
     DEFAULT_METHOD,
     DEFAULT_RTOL,
 )
-from ..integrate import TABLEAUX
+from ..engine.stepper import TABLEAUX
 from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, parse_number
 
 COMBINE = ("product", "zip")

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from ..ensemble import GLOBAL_FIELDS, SLEIGH_FIELDS, average_window_start
+from ..engine.ensemble import GLOBAL_FIELDS, SLEIGH_FIELDS, average_window_start
 from ..params import SLEIGH_PARAMS, System, build_system
 from .spec import GridAxis, RandomAxis, SpecError, SweepSpec
 

@@ -20,8 +20,8 @@ from dataclasses import replace
 import numpy as np
 import xarray as xr
 
-from .ensemble import run_ensemble
-from .params import System
+from ..engine.ensemble import run_ensemble
+from ..params import System
 
 CLASSES = ("aligned", "opposed", "drift+", "drift-", "other", "failed")
 CLASS_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#98df8a", "#7f7f7f", "#000000")

@@ -29,11 +29,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .angles import wrap_angle
-from .ensemble import run_ensemble
-from .model import pack_params
-from .params import System, build_system
-from .variational import flow, reduced_from_full
+from ..angles import wrap_angle
+from ..engine.ensemble import run_ensemble
+from ..engine.model import pack_params
+from ..engine.variational import flow, reduced_from_full
+from ..params import System, build_system
 
 DEFAULT_RTOL = 1e-12
 DEFAULT_ATOL = 1e-14

@@ -724,7 +724,7 @@ def to_html(rep: Report, images: dict[str, dict[str, str]] | None = None,
 def write(rep: Report, out: str, images: dict[str, dict[str, str]] | None = None,
           clips: dict[str, str] | None = None) -> list[str]:
     """Write ``out/report.md`` and ``out/report.html``; returns their paths."""
-    from ._io import write_atomic  # the project's one atomic writer
+    from .._io import write_atomic  # the project's one atomic writer
 
     md = os.path.join(out, "report.md")
     ht = os.path.join(out, "report.html")

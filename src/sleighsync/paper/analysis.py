@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from .angles import TWO_PI, wrap_angle, wrap_half_turn  # noqa: F401 - part of this API
+from ..angles import TWO_PI, wrap_angle, wrap_half_turn  # noqa: F401 - part of this API
 
 
 # ------------------------------------------------------------------------------------------------

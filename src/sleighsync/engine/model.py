@@ -39,7 +39,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .params import MODELS, System
+from ..params import MODELS, System
 from .trig import in_range, sincos_reduced
 
 MODEL_IDS = {name: i for i, name in enumerate(MODELS)}

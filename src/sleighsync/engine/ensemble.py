@@ -22,8 +22,8 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from .angles import wrap_angle
-from .integrate import TABLEAUX, make_lane_stepper, make_stepper, pi_control
+from ..angles import wrap_angle
+from ..params import System
 from .model import (
     LANES,
     N_SLEIGH_Q,
@@ -38,7 +38,7 @@ from .model import (
     rhs,
     rhs_lanes,
 )
-from .params import System
+from .stepper import TABLEAUX, make_lane_stepper, make_stepper, pi_control
 
 _STEPPER = make_stepper(rhs)
 rk_step = _STEPPER.rk_step

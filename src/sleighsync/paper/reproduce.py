@@ -22,11 +22,11 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from ._io import write_atomic
-from .ensemble import run_ensemble
-from .params import build_system
-from .progress import Progress
-from .simulate import trajectory_dataset
+from .._io import write_atomic
+from ..engine.ensemble import run_ensemble
+from ..params import build_system
+from ..progress import Progress
+from ..simulate import trajectory_dataset
 
 PAPER_MODELS = ("consistent", "as-printed", "as-printed-signfix")
 QUARTERS = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)
@@ -155,7 +155,7 @@ def compute_stability(model: str, config: Config) -> tuple[pd.DataFrame, pd.Data
     continuation's branch table and its boundaries table, the critical multiplier split into
     ``critical_re`` / ``critical_im`` (Parquet has no complex type).
     """
-    from .floquet import continue_dphi
+    from ..stability.floquet import continue_dphi
 
     th = initial_headings(config)[0]
     cont = continue_dphi(build_system(theta0=[float(th[0]), float(th[1])], model=model),
@@ -258,7 +258,7 @@ def save_figures(data: ModelData, out: str) -> dict[str, str]:
 def save_clips(model: str, config: Config, out: str) -> dict[str, str]:
     """Animated gifs of draw 0 at dphi = 0 and pi (end of the run) via
     :func:`sleighsync.animate.render_clip`; returns {caption: path}."""
-    from .animate import render_clip
+    from ..animate import render_clip
 
     th = initial_headings(config)[0]
     clips = {}

@@ -23,8 +23,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .integrate import TABLEAUX, make_stepper, pi_control
 from .model import n_state, n_total, n_work_lanes, rhs
+from .stepper import TABLEAUX, make_stepper, pi_control
 
 
 @njit(cache=True, fastmath=False)

@@ -51,9 +51,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon, Rectangle
 from PIL import GifImagePlugin, Image
 
-from .ensemble import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
-from .params import System
-from .style import PLATFORM_COLOR, SPRING_COLOR, WALL_COLOR, sleigh_color
+from ..engine.ensemble import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
+from ..params import System
+from ..style import PLATFORM_COLOR, SPRING_COLOR, WALL_COLOR, sleigh_color
 
 FORMATS = {".mp4": "mp4", ".gif": "gif", ".html": "html"}
 DEFAULT_FPS = 30.0
@@ -892,7 +892,7 @@ def render_trajectory(system: System, trajectory: xr.Dataset, out_path: str, t0:
     self-contained player). The file is written atomically. ``progress(done, total)`` is
     called after every frame. Other parameters: see :class:`FrameRenderer`.
     """
-    from ._io import write_atomic  # the project's one atomic writer
+    from .._io import write_atomic  # the project's one atomic writer
 
     fmt = output_format(out_path)
     if fmt == "mp4":
@@ -984,7 +984,7 @@ def render_clip(system: System, out_path: str, t0: float | None = None,
     >>> render_clip(build_system(dphi=math.pi, theta0=[0.5, 2.5]), "pi.gif", 90, 100, fps=15,
     ...             size=(640, 360))  # doctest: +SKIP
     """
-    from .simulate import simulate
+    from ..simulate import simulate
 
     if t_end is None:
         t_end = float(t1) if t1 is not None else DEFAULT_T_END

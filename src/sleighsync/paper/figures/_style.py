@@ -8,7 +8,7 @@ import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
 
-from ..style import SLEIGH_COLORS, sleigh_color
+from ...style import SLEIGH_COLORS, sleigh_color
 
 __all__ = ["SLEIGH_COLORS", "dphi_label", "new_figure", "sleigh_color", "steady_window"]
 
