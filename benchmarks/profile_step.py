@@ -16,7 +16,8 @@ import numpy as np
 from numba import njit
 
 from sleighsync import build_system, run_ensemble
-from sleighsync.engine.ensemble import DEFAULT_ATOL, DEFAULT_RTOL, rk_step, rk_step_lanes
+from sleighsync.engine._runner import rk_step, rk_step_lanes
+from sleighsync.engine.ensemble import DEFAULT_ATOL, DEFAULT_RTOL
 from sleighsync.engine.model import (
     LANES,
     initial_state,
@@ -26,7 +27,7 @@ from sleighsync.engine.model import (
     rhs,
     rhs_lanes,
 )
-from sleighsync.engine.stepper import TABLEAUX
+from sleighsync.engine.tableaux import TABLEAUX
 
 
 @njit

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from sleighsync import build_system
-from sleighsync.engine.ensemble import dense_eval, rk_step
+from sleighsync.engine._runner import dense_eval, rk_step
 from sleighsync.engine.model import initial_state, n_state, n_work_lanes, pack_params, rhs
-from sleighsync.engine.stepper import TABLEAUX
+from sleighsync.engine.tableaux import TABLEAUX
 
 
 @pytest.mark.parametrize("name", list(TABLEAUX))

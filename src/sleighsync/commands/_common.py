@@ -9,7 +9,7 @@ from typing import Any
 
 from .._io import write_atomic  # noqa: F401 - re-exported for the commands
 from ..engine.ensemble import DEFAULT_ATOL, DEFAULT_AVERAGE_PERIODS, DEFAULT_METHOD, DEFAULT_RTOL
-from ..engine.stepper import METHODS
+from ..engine.tableaux import METHODS
 from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, System, build_system, parse_number
 
 CLI_PARAMS = tuple(ALL_PARAMS)  # every declared parameter; `sleighsync params` describes them

@@ -24,7 +24,8 @@ import numpy as np
 from numba import njit
 
 from .model import n_state, n_total, n_work_lanes, rhs
-from .stepper import TABLEAUX, make_stepper, pi_control
+from .stepper import make_stepper, pi_control
+from .tableaux import TABLEAUX
 
 
 @njit(cache=True, fastmath=False)

@@ -34,7 +34,7 @@ from ..engine.ensemble import (
     DEFAULT_METHOD,
     DEFAULT_RTOL,
 )
-from ..engine.stepper import TABLEAUX
+from ..engine.tableaux import TABLEAUX
 from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, parse_number
 
 COMBINE = ("product", "zip")
