@@ -162,7 +162,7 @@ def test_amplitude_and_speed_extremes_match_dense_samples():
 def test_amplitude_bound_never_below_the_interpolant():
     """The engine skips the amplitude search in a step when _r2_bound says the step cannot
     beat the maximum so far; the bound must hold for every interpolant, tight or not."""
-    from sleighsync.engine.ensemble import _quintic, _r2_bound
+    from sleighsync.engine._runner import _quintic, _r2_bound
 
     rng = np.random.default_rng(5)
     xs = np.linspace(0.0, 1.0, 401)

@@ -16,8 +16,8 @@ from conftest import random_system
 from numba import njit
 
 from sleighsync import build_system, run_ensemble
+from sleighsync.engine._runner import rk_step, rk_step_lanes
 from sleighsync.engine._simd import make_vector_ops
-from sleighsync.engine.ensemble import rk_step, rk_step_lanes
 from sleighsync.engine.model import (
     LANES,
     initial_state,
@@ -28,7 +28,7 @@ from sleighsync.engine.model import (
     rhs,
     rhs_lanes,
 )
-from sleighsync.engine.stepper import TABLEAUX
+from sleighsync.engine.tableaux import TABLEAUX
 from sleighsync.engine.trig import REDUCTION_LIMIT, in_range, sincos_reduced
 
 
@@ -186,7 +186,7 @@ def test_a_row_does_not_depend_on_its_batch_or_lane():
     """The same system first, in the middle, last and alone, among batches of every size
     around the lane count: the same bits every time (idle lanes, refilled lanes, chunks, and
     the one-lane runner that takes batches smaller than LANES against the LANES-lane one)."""
-    from sleighsync.engine.ensemble import RUNNERS
+    from sleighsync.engine._runner import RUNNERS
 
     assert set(RUNNERS) == {1, LANES}
     rng = np.random.default_rng(11)
@@ -216,15 +216,15 @@ def _one_at_a_time(system, t_end, average_periods, sample_interval, method="dop8
     """The engine's algorithm for one trajectory, driven from Python with the scalar compiled
     field and stepper (rk_step, initial_step, dense_eval) and no lanes, no bound on the
     amplitude search, no chunks: the reference the lane engine must equal to the bit."""
-    from sleighsync.engine.ensemble import (
+    from sleighsync.engine._runner import (
         N_GF,
         N_SF,
         _cubic_extrema,
         _max_r2_quintic,
-        average_window_start,
         dense_eval,
         initial_step,
     )
+    from sleighsync.engine.ensemble import average_window_start
     from sleighsync.engine.model import N_SLEIGH_Q, N_WINDOW_Q, invariants
     from sleighsync.engine.stepper import pi_control
 
