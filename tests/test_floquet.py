@@ -12,8 +12,8 @@ from sleighsync import build_system, run_ensemble
 from sleighsync.cli import main
 from sleighsync.engine.model import pack_params
 from sleighsync.engine.variational import field, jacobian, reduced_from_full
+from sleighsync.stability.continuation import continue_dphi
 from sleighsync.stability.floquet import (
-    continue_dphi,
     convergence_orders,
     find_orbit,
     monodromy_fd,
@@ -179,7 +179,7 @@ def test_continue_cli_rejects_bad_input(capsys):
 
 def test_continuation_follows_each_branch_once():
     """Starts that converge onto one orbit give one branch, not copies of it."""
-    from sleighsync.stability.floquet import continue_dphi
+    from sleighsync.stability.continuation import continue_dphi
 
     sys2 = build_system(theta0=[0.5, 2.5])
     c = continue_dphi(sys2, starts=(math.pi, math.pi), span=(math.pi - 0.2, math.pi + 0.2),

@@ -10,7 +10,7 @@ import time
 
 from .._io import check_writable
 from ..progress import Progress
-from ..stability.floquet import DEFAULT_STARTS, continue_dphi
+from ..stability.continuation import DEFAULT_STARTS, continue_dphi
 from ._common import add_system_options, dump_json, number, system_from_args, write_atomic
 
 

@@ -155,7 +155,7 @@ def compute_stability(model: str, config: Config) -> tuple[pd.DataFrame, pd.Data
     continuation's branch table and its boundaries table, the critical multiplier split into
     ``critical_re`` / ``critical_im`` (Parquet has no complex type).
     """
-    from ..stability.floquet import continue_dphi
+    from ..stability.continuation import continue_dphi
 
     th = initial_headings(config)[0]
     cont = continue_dphi(build_system(theta0=[float(th[0]), float(th[1])], model=model),
