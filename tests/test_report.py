@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from sleighsync.paper import claims as C
 from sleighsync.paper import report as R
 from sleighsync.paper.reproduce import Config, ModelData, compute
 
@@ -32,65 +33,65 @@ def _at(d: ModelData, dphi: float):
 
 
 def test_verdict_rule():
-    assert R.verdict_of({"a": True, "b": True}) == R.HOLDS
-    assert R.verdict_of({"a": True, "b": False}) == R.PARTLY
-    assert R.verdict_of({"a": False, "b": False}) == R.FAILS
-    assert R.verdict_of({}) == R.FAILS
+    assert C.verdict_of({"a": True, "b": True}) == C.HOLDS
+    assert C.verdict_of({"a": True, "b": False}) == C.PARTLY
+    assert C.verdict_of({"a": False, "b": False}) == C.FAILS
+    assert C.verdict_of({}) == C.FAILS
 
 
 def test_unequal_speeds_at_pi_flip_the_claim(data):
-    before = R.claim_dphi_pi(data)
-    assert before.checks["equal speeds"] and before.verdict == R.HOLDS
+    before = C.claim_dphi_pi(data)
+    assert before.checks["equal speeds"] and before.verdict == C.HOLDS
     bad = _copy(data)
     m = _at(bad, math.pi)
     bad.sweep.loc[m, "ubar_2"] = bad.sweep.loc[m, "ubar_1"] + 1e-3
-    after = R.claim_dphi_pi(bad)
+    after = C.claim_dphi_pi(bad)
     assert not after.checks["equal speeds"]
-    assert after.verdict == R.PARTLY
+    assert after.verdict == C.PARTLY
     # the Fig. 5b claim reads the same rows: zero at pi must fail too
-    assert not R.claim_fig5b(bad).checks["zero at pi"]
+    assert not C.claim_fig5b(bad).checks["zero at pi"]
 
 
 def test_heading_difference_at_zero_flips(data):
-    assert R.claim_dphi0(data).checks["headings pi apart"]
+    assert C.claim_dphi0(data).checks["headings pi apart"]
     bad = _copy(data)
     bad.sweep.loc[_at(bad, 0.0), "heading_difference"] = 0.0
-    assert not R.claim_dphi0(bad).checks["headings pi apart"]
-    assert R.claim_dphi0(bad).verdict != R.HOLDS
+    assert not C.claim_dphi0(bad).checks["headings pi apart"]
+    assert C.claim_dphi0(bad).verdict != C.HOLDS
 
 
 def test_mean_heading_claim_flips(data):
-    assert R.claim_fig6(data).verdict == R.HOLDS
+    assert C.claim_fig6(data).verdict == C.HOLDS
     bad = _copy(data)
     m = _at(bad, math.pi)
     bad.sweep.loc[m & (bad.sweep["draw"] == 1), "thetabar_1"] += 0.2
-    assert R.claim_fig6(bad).verdict == R.FAILS
+    assert C.claim_fig6(bad).verdict == C.FAILS
 
 
 def test_amplitude_claim_flips(data):
-    assert R.claim_fig7(data).checks["negligible at 0"]
+    assert C.claim_fig7(data).checks["negligible at 0"]
     bad = _copy(data)
     bad.sweep.loc[_at(bad, 0.0), "platform_amplitude"] = 10.0
-    ms = R.claim_fig7(bad)
+    ms = C.claim_fig7(bad)
     assert not ms.checks["negligible at 0"]
     assert not ms.checks["larger at pi/2 and 3pi/2 than at 0"]
 
 
 def test_figure8_claim_flips_on_an_ellipse(data):
-    assert R.claim_figure8(data).verdict == R.HOLDS
+    assert C.claim_figure8(data).verdict == C.HOLDS
     bad = _copy(data)
     t = bad.traj["time"].values
     w = 2 * math.pi / bad.period
     bad.traj["u"].loc[{"dphi": 0.0, "sleigh": 1}] = 0.1 * np.cos(w * t)
     bad.traj["omega"].loc[{"dphi": 0.0, "sleigh": 1}] = 0.4 * np.sin(w * t)
-    ms = R.claim_figure8(bad)
-    assert not ms.checks["figure-8 at dphi = 0"] and ms.verdict == R.PARTLY
+    ms = C.claim_figure8(bad)
+    assert not ms.checks["figure-8 at dphi = 0"] and ms.verdict == C.PARTLY
 
 
 def test_beta_claim_compares_with_beta_one(data):
     bad = _copy(data)
     bad.beta.loc[np.isclose(bad.beta["dphi"], math.pi), "ubar_1"] += 1e-3
-    ms = R.claim_beta(bad)
+    ms = C.claim_beta(bad)
     assert not ms.checks["beta = 1.6 as at beta = 1"]
     assert "equal speeds at pi" in ms.values["beta = 1.6"]
 
@@ -101,12 +102,12 @@ def test_lock_band_claim_reads_the_sweep(data):
     d = good.sweep["dphi"]
     band = (d <= math.pi / 2 - 0.045) | (d >= 3 * math.pi / 2 + 0.045)
     good.sweep.loc[band, "heading_difference"] = math.pi  # locked, whatever the draw
-    assert R.claim_fig5a(good).checks[key]
+    assert C.claim_fig5a(good).checks[key]
     bad = _copy(good)
     m = _at(bad, math.pi / 4) & (bad.sweep["draw"] == 0)
     bad.sweep.loc[m, "heading_difference"] = 2.5  # one draw disagrees at 45 degrees
-    assert not R.claim_fig5a(bad).checks[key]
-    assert R.claim_fig5a(bad).values != R.claim_fig5a(good).values
+    assert not C.claim_fig5a(bad).checks[key]
+    assert C.claim_fig5a(bad).values != C.claim_fig5a(good).values
 
 
 def test_summary_follows_the_verdicts(data):
@@ -122,13 +123,13 @@ def test_summary_follows_the_verdicts(data):
     assert s["consistent"] > s["as-printed"]
     assert rep.best_match() == "consistent"
     md = R.to_markdown(rep)
-    for c in R.CLAIMS:
+    for c in C.CLAIMS:
         row = [ln for ln in md.splitlines() if ln.startswith(f"| {R._md_cell(c.claim)} |")][0]
         assert row.endswith(f"| {rep.verdict(c.key, 'consistent')} | "
                             f"{rep.verdict(c.key, 'as-printed')} |")
     assert "matched best by the **consistent** equations" in md
     html = R.to_html(rep)
-    assert html.count("<h3>") == len(R.CLAIMS)
+    assert html.count("<h3>") == len(C.CLAIMS)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -168,21 +169,21 @@ def locked(data) -> ModelData:
     d.sweep.loc[band, "heading_difference"] = math.pi
     quarter = np.isclose(x, math.pi / 2) | np.isclose(x, 3 * math.pi / 2)
     d.sweep.loc[quarter, "heading_difference"] = 0.3 * d.sweep.loc[quarter, "draw"]
-    ms = R.claim_fig5a(d)
+    ms = C.claim_fig5a(d)
     assert all(v for k, v in ms.checks.items() if k.startswith("sweep:"))
     return d
 
 
-def _with(d: ModelData, lose: float, rival: float) -> R.Measurement:
+def _with(d: ModelData, lose: float, rival: float) -> C.Measurement:
     e = _copy(d)
     e.branches, e.boundaries = _branches(lose, rival)
-    return R.claim_fig5a(e)
+    return C.claim_fig5a(e)
 
 
 def test_continuation_boundary_within_eps_holds(locked):
     ms = _with(locked, math.pi / 2 - 0.02, math.pi / 2 + 0.3)
     assert ms.checks[C_SYNC] and ms.checks[C_EPS]
-    assert ms.verdict == R.HOLDS
+    assert ms.verdict == C.HOLDS
     eps = ms.values["continuation: eps = pi/2 - band end, band start - 3pi/2"]
     assert eps.startswith("0.0200, 0.0200")
 
@@ -190,9 +191,9 @@ def test_continuation_boundary_within_eps_holds(locked):
 def test_continuation_boundary_beyond_eps_flips(locked):
     ms = _with(locked, math.pi / 2 - 0.1, math.pi / 2 + 0.3)  # lost 0.1 before pi/2
     assert not ms.checks[C_SYNC] and not ms.checks[C_EPS]
-    assert ms.verdict == R.PARTLY  # the sweep still passes: the sources disagree
+    assert ms.verdict == C.PARTLY  # the sweep still passes: the sources disagree
     ms = _with(locked, math.pi / 2 + 0.042, math.pi / 2 + 0.3)  # stable past pi/2: eps < 0
-    assert ms.checks[C_SYNC] and not ms.checks[C_EPS] and ms.verdict == R.PARTLY
+    assert ms.checks[C_SYNC] and not ms.checks[C_EPS] and ms.verdict == C.PARTLY
     assert "pi/2 - that = -0.0420" in ms.values[
         "continuation: branch stable at 0 stops being stable at"]
 
@@ -212,14 +213,14 @@ def test_a_rival_stable_branch_ends_the_band(locked):
 def test_without_continuation_only_the_sweep_decides(locked):
     d = _copy(locked)
     d.branches = d.boundaries = None
-    ms = R.claim_fig5a(d)
+    ms = C.claim_fig5a(d)
     assert set(ms.checks) == {k for k in ms.checks if k.startswith("sweep:")}
-    assert ms.verdict == R.HOLDS
+    assert ms.verdict == C.HOLDS
 
 
 def test_real_continuation_agrees_with_the_sweep_and_the_symmetry(data):
-    lo = R.sync_band(data.branches, data.boundaries, "low")
-    hi = R.sync_band(data.branches, data.boundaries, "high")
+    lo = C.sync_band(data.branches, data.boundaries, "low")
+    hi = C.sync_band(data.branches, data.boundaries, "high")
     assert lo.found and hi.found
     # the heading relation the orbits have at 0 is the one every sweep run ends in
     hd0 = np.abs(data.sweep.loc[_at(data, 0.0), "heading_difference"].to_numpy(float))
