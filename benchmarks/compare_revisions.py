@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -76,8 +77,10 @@ def main() -> None:
     from _common import machine
 
     with tempfile.TemporaryDirectory() as tmp:
-        trees = {"base": extract(a.base, os.path.join(tmp, "base")),
-                 "head": os.path.join(ROOT, "src")}
+        head = os.path.join(tmp, "head", "src")  # a snapshot: edits during the run do not leak in
+        shutil.copytree(os.path.join(ROOT, "src"), head,
+                        ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+        trees = {"base": extract(a.base, os.path.join(tmp, "base")), "head": head}
         times: dict[str, list[float]] = {k: [] for k in trees}
         tables = {}
         for name, src in trees.items():  # warm each cache and keep the tables

@@ -42,9 +42,9 @@ def _loop_rhs(p, y, n, reps):
 
 
 @njit
-def _loop_step(p, y, n, reps, A, B, C, E, E3, rtol, atol):
+def _loop_step(p, y, n, reps, tab, rtol, atol):
     ny = y.shape[0]
-    K = np.zeros((B.shape[0] + 1, ny))
+    K = np.zeros((tab.B.shape[0] + 1, ny))
     f0 = np.zeros(ny)
     ytmp = np.zeros(ny)
     ynew = np.zeros(ny)
@@ -53,8 +53,7 @@ def _loop_step(p, y, n, reps, A, B, C, E, E3, rtol, atol):
     ns = n_state(n)
     acc = 0.0
     for i in range(reps):
-        acc += rk_step(0.001 * i, y, f0, 0.3, p, n, A, B, C, E, E3, K, ytmp, ynew, work, ns,
-                       rtol, atol, ns)
+        acc += rk_step(0.001 * i, y, f0, 0.3, p, n, tab, K, ytmp, ynew, work, ns, rtol, atol, ns)
     return acc
 
 
@@ -73,9 +72,9 @@ def _loop_rhs_lanes(P, Y, n, reps):
 
 
 @njit
-def _loop_step_lanes(P, Y, n, reps, A, B, C, E, E3, rtol, atol):
+def _loop_step_lanes(P, Y, n, reps, tab, rtol, atol):
     ny = Y.shape[0]
-    K = np.zeros((B.shape[0] + 1, ny, LANES))
+    K = np.zeros((tab.B.shape[0] + 1, ny, LANES))
     work = np.zeros((n_work_lanes(n), LANES))
     t = np.zeros(LANES)
     h = np.full(LANES, 0.3)
@@ -89,8 +88,7 @@ def _loop_step_lanes(P, Y, n, reps, A, B, C, E, E3, rtol, atol):
     for i in range(reps):
         for lane in range(LANES):
             t[lane] = 0.001 * i
-        rk_step_lanes(t, Y, h, P, n, A, B, C, E, E3, K, Yt, Yn, work, ns, rtol, atol, ns, tt,
-                      err)
+        rk_step_lanes(t, Y, h, P, n, tab, K, Yt, Yn, work, ns, rtol, atol, ns, tt, err)
         acc += err[0]
     return acc
 
@@ -114,7 +112,7 @@ def main() -> None:
     y[: n_state(n)] = run.final[0]  # a state on the limit cycle
     P = np.repeat(p[:, None], LANES, axis=1)
     Y = np.repeat(y[:, None], LANES, axis=1)
-    coef = (tab.A, tab.B, tab.C, tab.E, tab.E3, DEFAULT_RTOL, DEFAULT_ATOL)
+    coef = (tab, DEFAULT_RTOL, DEFAULT_ATOL)
     _loop_rhs(p, y, n, 10)
     _loop_step(p, y, n, 10, *coef)
     _loop_rhs_lanes(P, Y, n, 10)

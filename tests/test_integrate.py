@@ -10,7 +10,7 @@ import pytest
 from sleighsync import build_system
 from sleighsync.engine._runner import dense_eval, rk_step
 from sleighsync.engine.model import initial_state, n_state, n_work_lanes, pack_params, rhs
-from sleighsync.engine.tableaux import TABLEAUX
+from sleighsync.engine.tableaux import TABLEAUX, make_tableau
 
 
 @pytest.mark.parametrize("name", list(TABLEAUX))
@@ -36,6 +36,29 @@ def test_tableau_identities(name):
             assert abs(tab.B @ c ** k - 1.0 / (k + 1)) < 1e-13
 
 
+def _dopri5_kwargs():
+    tab = TABLEAUX["dopri5"]
+    return dict(A=tab.A.copy(), B=tab.B.copy(), C=tab.C.copy(), E=tab.E.copy(), P=tab.P.copy(),
+                order=5, error_order=4, embedded_order=4)
+
+
+@pytest.mark.parametrize("break_it, message", [
+    (lambda kw: kw["B"].__setitem__(2, kw["B"][2] + 1e-9), "FSAL row"),
+    (lambda kw: (kw["B"].__setitem__(2, kw["B"][2] + 1e-9),
+                 kw["A"][6].__setitem__(2, kw["A"][6, 2] + 1e-9)), "row sums"),
+    (lambda kw: kw["A"].__setitem__((1, 3), 0.1), "strictly lower triangular"),
+    (lambda kw: kw["E"].__setitem__(0, kw["E"][0] + 1e-6), "embedded solution"),
+    (lambda kw: kw.update(order=6), "order-6 quadrature"),
+    (lambda kw: kw["P"].__setitem__((2, 1), 0.0), "dense polynomial"),
+])
+def test_make_tableau_refuses_a_broken_method(break_it, message):
+    make_tableau("dopri5", **_dopri5_kwargs())  # the intact table passes
+    kw = _dopri5_kwargs()
+    break_it(kw)
+    with pytest.raises(ValueError, match=message):
+        make_tableau("dopri5-broken", **kw)
+
+
 def _exact_problem():
     """Consistent model, one sleigh at theta = 0, no damping along u, no torque:
     the platform oscillates as X0 cos(w t), w = sqrt(2K/M), and u = X0 w sin(w t)."""
@@ -58,7 +81,7 @@ def _fixed_step(name, h, t_end):
     ytmp, ynew = np.zeros(ny), np.zeros(ny)
     t = 0.0
     for _ in range(int(round(t_end / h))):
-        rk_step(t, y, f0, h, p, n, tab.A, tab.B, tab.C, tab.E, tab.E3, K, ytmp, ynew, work,
+        rk_step(t, y, f0, h, p, n, tab, K, ytmp, ynew, work,
                 n_state(n), 1e-6, 1e-6, ny)
         y[:] = ynew
         f0[:] = K[tab.stages]
@@ -92,9 +115,9 @@ def test_dense_output_order(name, order):
         K = np.zeros((tab.stages + 1, ny))
         ytmp, ynew, out = np.zeros(ny), np.zeros(ny), np.zeros(ny)
         Kx = np.zeros((max(tab.A_ext.shape[0], 1), ny))
-        rk_step(0.0, y, f0, h, p, 1, tab.A, tab.B, tab.C, tab.E, tab.E3, K, ytmp, ynew, work,
+        rk_step(0.0, y, f0, h, p, 1, tab, K, ytmp, ynew, work,
                 5, 1e-6, 1e-6, ny)
-        dense_eval(tab.dense, tab.P, tab.A_ext, tab.C_ext, tab.D, 0.0, h, y, ynew, K, 0.5, p,
+        dense_eval(tab, 0.0, h, y, ynew, K, 0.5, p,
                    1, out, ytmp, work, Kx, False)
         errs.append(abs(out[0] - 0.3 * math.cos(w * 0.5 * h)))
     rate = math.log2(errs[0] / errs[1])
@@ -151,7 +174,7 @@ def _fixed_step_paper(name, h, t_end):
     K = np.zeros((tab.stages + 1, ny))
     ytmp, ynew = np.zeros(ny), np.zeros(ny)
     for k in range(int(round(t_end / h))):
-        rk_step(k * h, y, f0, h, p, n, tab.A, tab.B, tab.C, tab.E, tab.E3, K, ytmp, ynew, work,
+        rk_step(k * h, y, f0, h, p, n, tab, K, ytmp, ynew, work,
                 n_state(n), 1e-6, 1e-6, ny)
         y[:] = ynew
         f0[:] = K[tab.stages]

@@ -165,7 +165,7 @@ def test_lane_step_is_the_scalar_step_in_every_lane(method):
     rhs_lanes(t, Y, P, n, K, 0, work)
     Yt, Yn = np.zeros((ny, LANES)), np.zeros((ny, LANES))
     tt, err = np.zeros(LANES), np.zeros(LANES)
-    rk_step_lanes(t, Y, h, P, n, tab.A, tab.B, tab.C, tab.E, tab.E3, K, Yt, Yn, work, ns,
+    rk_step_lanes(t, Y, h, P, n, tab, K, Yt, Yn, work, ns,
                   1e-8, 1e-8, ns, tt, err)
     for lane in range(LANES):
         y = Y[:, lane].copy()
@@ -175,7 +175,7 @@ def test_lane_step_is_the_scalar_step_in_every_lane(method):
         rhs(t[lane], y, p, n, f0, w1)
         K1 = np.zeros((S + 1, ny))
         yt, yn = np.zeros(ny), np.zeros(ny)
-        e = rk_step(t[lane], y, f0, h[lane], p, n, tab.A, tab.B, tab.C, tab.E, tab.E3, K1, yt,
+        e = rk_step(t[lane], y, f0, h[lane], p, n, tab, K1, yt,
                     yn, w1, ns, 1e-8, 1e-8, ns)
         assert np.array_equal(Yn[:, lane], yn)
         assert np.array_equal(K[:, :, lane], K1)
@@ -261,7 +261,7 @@ def _one_at_a_time(system, t_end, average_periods, sample_interval, method="dop8
         hh, land = h, False
         if t + hh >= target or t + 1.0000001 * hh >= target:
             hh, land = target - t, True
-        err = rk_step(t, y, f0, hh, p, n, tab.A, tab.B, tab.C, tab.E, tab.E3, K, ytmp, ynew,
+        err = rk_step(t, y, f0, hh, p, n, tab, K, ytmp, ynew,
                       work, ns, rtol, atol, ns)
         nfev += S
         bad = not (err == err) or err == np.inf
@@ -288,7 +288,7 @@ def _one_at_a_time(system, t_end, average_periods, sample_interval, method="dop8
             res_con = max(res_con, abs(ynew[qs + N_SLEIGH_Q * i + 5]))
         have_ext = False
         while isamp < nsamp and sample_t[isamp] <= tnew:
-            have_ext = dense_eval(tab.dense, tab.P, tab.A_ext, tab.C_ext, tab.D, t, hh, y, ynew,
+            have_ext = dense_eval(tab, t, hh, y, ynew,
                                   K, (sample_t[isamp] - t) / hh, p, n, yout, ytmp, work, Kx,
                                   have_ext)
             traj[isamp] = yout[:ns]
@@ -360,9 +360,8 @@ def test_non_finite_derivative_at_the_step_end_rejects_the_step_in_every_lane():
     h = np.array([0.5, 0.25] * LANES)[:LANES]  # even lanes end at t = 1
     err = np.zeros(LANES)
     Yn = np.zeros((ny, LANES))
-    step(t, np.zeros((ny, LANES)), h, np.zeros((1, LANES)), 1, tab.A, tab.B, tab.C, tab.E,
-         tab.E3, K, np.zeros((ny, LANES)), Yn, np.zeros((1, LANES)), ny, 1e-8, 1e-8, ny,
-         np.zeros(LANES), err)
+    step(t, np.zeros((ny, LANES)), h, np.zeros((1, LANES)), 1, tab, K, np.zeros((ny, LANES)),
+         Yn, np.zeros((1, LANES)), ny, 1e-8, 1e-8, ny, np.zeros(LANES), err)
     assert np.isfinite(Yn).all()  # the new state itself is fine
     for lane in range(LANES):
         assert np.isnan(err[lane]) == (lane % 2 == 0), (lane, err)

@@ -25,7 +25,16 @@ from .model import (
     rhs,
     rhs_lanes,
 )
-from .stepper import make_lane_stepper, make_stepper, pi_control
+from .stepper import (
+    ERR_FLOOR,
+    landing,
+    make_lane_stepper,
+    make_stepper,
+    next_err_prev,
+    pi_control,
+    step_underflow,
+    trial_error,
+)
 
 _STEPPER = make_stepper(rhs)
 rk_step = _STEPPER.rk_step
@@ -177,7 +186,7 @@ def _load_lane(l, k, Pm, Y0, n, t_avg, err_order, rtol, atol, sample_t, traj, su
     #              P0x, P0y, E0, t_avg
     sl[0, l] = 0.0
     sl[1, l] = h
-    sl[2, l] = 1e-4
+    sl[2, l] = ERR_FLOOR
     sl[3, l] = 0.0
     sl[4, l] = 0.0
     sl[5, l] = 0.0
@@ -239,8 +248,8 @@ _L = LANES
 _STEP = rk_step_lanes
 
 
-def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, E, E3,
-              err_order, dense, P_, A_ext, C_ext, D, sample_t, traj, summ, final, status):
+def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, sample_t, traj,
+               summ, final, status):
     """Integrate trajectories ``lo..hi-1`` (one equation set, ``n`` sleighs), ``LANES`` at a
     time: every lane has its own adaptive step, status and accumulators; a lane whose
     trajectory ends takes the next one. Averages are over ``[t_avg, t_end]``.
@@ -252,7 +261,9 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, 
     ny = n_total(n)
     ns = n_state(n)
     qs = ns
-    s = B.shape[0]
+    s = tab.B.shape[0]
+    err_order = tab.error_order
+    n_ext = tab.A_ext.shape[0]
     npar = Pm.shape[1]
     L = _L
     P = np.zeros((npar, L))
@@ -279,7 +290,7 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, 
     yn1 = np.empty(ny)
     K1 = np.empty((s + 1, ny))
     yout = np.empty(ny)
-    Kx = np.empty((max(A_ext.shape[0], 1), ny))
+    Kx = np.empty((max(n_ext, 1), ny))
     qg = qs + N_SLEIGH_Q * n
     nsamp = sample_t.shape[0]
     nxt = lo
@@ -319,14 +330,9 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, 
             t = sl[0, l]
             target = t_end if il[3, l] == 1 else sl[13, l]
             h = sl[1, l]
-            land[l] = False
-            if t + h >= target or t + 1.0000001 * h >= target:
-                h = target - t
-                land[l] = True
-            hh[l] = h
+            hh[l], land[l] = landing(t, h, target)
         # the field reads only the dynamical states, so stages skip the quadratures
-        _STEP(tl, Y, hh, P, n, A, B, C, E, E3, K, Yt, Yn, work, ns, rtol, atol, ns,
-              tt, err)
+        _STEP(tl, Y, hh, P, n, tab, K, Yt, Yn, work, ns, rtol, atol, ns, tt, err)
         for l in range(L):
             if not active[l]:
                 continue
@@ -334,15 +340,14 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, 
             e = err[l]
             t = sl[0, l]
             h = hh[l]
-            last_trial_nonfinite = not (e == e) or e == np.inf
-            if last_trial_nonfinite:  # NaN or inf in the trial step: shrink it
-                e = 1e10
+            last_trial_nonfinite = not (e == e) or e == np.inf  # NaN or inf in the trial step
+            e = trial_error(e)
             accept, hnew = pi_control(e, sl[2, l], h, il[2, l] == 1, err_order)
             if not accept:
                 il[6, l] += 1
                 il[2, l] = 1
                 sl[1, l] = hnew
-                if not (hnew >= 1e-13 * max(1.0, abs(t))):  # NaN-safe
+                if step_underflow(hnew, t):
                     il[1, l] = 1 if last_trial_nonfinite else 2
                 continue
             ok = True
@@ -380,13 +385,13 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, 
                 have_ext = False
                 while isamp < nsamp and sample_t[isamp] <= tnew:
                     x = (sample_t[isamp] - t) / h
-                    have_ext = dense_eval(dense, P_, A_ext, C_ext, D, t, h, y1, yn1, K1, x, p,
+                    have_ext = dense_eval(tab, t, h, y1, yn1, K1, x, p,
                                           n, yout, ytmp1, work1, Kx, have_ext)
                     for j in range(ns):
                         traj[k, isamp, j] = yout[j]
                     isamp += 1
                 if have_ext:
-                    il[7, l] += A_ext.shape[0]
+                    il[7, l] += n_ext
                 il[4, l] = isamp
             if il[3, l] == 1:
                 # max |R| in the step from the quintic Hermite interpolant of (X, Y) (position,
@@ -408,7 +413,7 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, A, B, C, 
                 K[0, j, l] = K[s, j, l]
             sl[0, l] = tnew
             il[5, l] += 1
-            sl[2, l] = max(e, 1e-4)
+            sl[2, l] = next_err_prev(e)
             il[2, l] = 0
             sl[1, l] = hnew
             if land[l] and il[3, l] == 0:

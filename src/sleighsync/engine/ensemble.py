@@ -70,9 +70,8 @@ def run_batch(groups, t_end, rtol, atol, max_steps, tab, sample_t, threads):
 
     def chunk(job):
         g, run, lo, hi = job
-        run(g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, rtol, atol, max_steps, tab.A, tab.B, tab.C,
-            tab.E, tab.E3, tab.error_order, tab.dense, tab.P, tab.A_ext, tab.C_ext, tab.D,
-            sample_t, g.traj, g.summ, g.final, g.status)
+        run(g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, rtol, atol, max_steps, tab, sample_t,
+            g.traj, g.summ, g.final, g.status)
 
     if len(jobs) == 1 or threads == 1:
         for job in jobs:

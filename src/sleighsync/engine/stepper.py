@@ -18,35 +18,77 @@ import numpy as np
 from numba import njit
 
 from ._simd import make_vector_ops
-
+from .tableaux import DENSE_POLYNOMIAL
 
 # ---------------------------------------------------------------------------------------------
+# The step-size controller: Gustafsson's PI controller with Hairer's DOPRI5 constants, for every
+# method and every caller (the batch runner, the variational flow). Numba freezes these module
+# constants into the compiled code.
+SAFETY = 0.9  # fraction of the optimal step factor actually taken
+MIN_FACTOR = 0.2  # minimum allowed decrease in a step size
+MAX_FACTOR = 10.0  # maximum allowed increase in a step size
+PI_BETA = 0.04  # weight of the previous error; the current one has 1/q - 0.75 PI_BETA
+ERR_FLOOR = 1e-4  # the previous error is taken as at least this (and as this before step one)
+NONFINITE_ERR = 1e10  # error given to a trial step whose estimate is NaN or inf: shrink hard
+LANDING_SLACK = 1.0000001  # a step that ends within this factor of a target lands on it
+MIN_STEP_REL = 1e-13  # a step smaller than this times max(1, |t|) is an underflow
+
+
 @njit(cache=True)
 def pi_control(err, err_prev, h, rejected_before, error_order):
     """PI step-size controller (Gustafsson), with Hairer's DOPRI5 constants for every method.
 
-    beta = 0.04, safety 0.9, step factor in [0.2, 10]; measured better than the pure I
-    controller (beta = 0, Hairer's DOP853 default) on the sleigh problems, which gave three
-    times the rejections (``docs/performance.md``).
+    ``PI_BETA`` = 0.04, ``SAFETY`` 0.9, step factor in [``MIN_FACTOR``, ``MAX_FACTOR``];
+    measured better than the pure I controller (beta = 0, Hairer's DOP853 default) on the
+    sleigh problems, which gave three times the rejections (``docs/performance.md``).
 
     Returns ``(accept, h_next)``. After a rejection the step may not grow.
     """
     q = error_order + 1.0
-    beta = 0.04
-    alpha = 1.0 / q - 0.75 * beta
-    safety = 0.9
+    alpha = 1.0 / q - 0.75 * PI_BETA
     if err <= 1.0:
         if err == 0.0:
-            fac = 10.0
+            fac = MAX_FACTOR
         else:
-            fac = safety * err ** (-alpha) * err_prev ** beta
-        fac = min(10.0, max(0.2, fac))
+            fac = SAFETY * err ** (-alpha) * err_prev ** PI_BETA
+        fac = min(MAX_FACTOR, max(MIN_FACTOR, fac))
         if rejected_before:
             fac = min(1.0, fac)
         return True, h * fac
-    fac = max(0.2, safety * err ** (-1.0 / q))
+    fac = max(MIN_FACTOR, SAFETY * err ** (-1.0 / q))
     return False, h * fac
 
+
+@njit(cache=True, inline="always")
+def landing(t, h, target):
+    """``(step, lands)``: the step to try from ``t`` towards ``target``. A step that would end
+    within ``LANDING_SLACK`` of the target is stretched or cut to land on it exactly.
+
+    The rule after a landing, the same for every caller: the next step is the controller's
+    proposal from the landing step itself (``pi_control``'s ``h_next``)."""
+    if t + LANDING_SLACK * h >= target:
+        return target - t, True
+    return h, False
+
+
+@njit(cache=True, inline="always")
+def trial_error(err):
+    """The error norm to control with: ``NONFINITE_ERR`` when the estimate is NaN or inf."""
+    if not (err == err) or err == np.inf:
+        return NONFINITE_ERR
+    return err
+
+
+@njit(cache=True, inline="always")
+def step_underflow(h, t):
+    """True when the step ``h`` has shrunk below ``MIN_STEP_REL * max(1, |t|)`` (or is NaN)."""
+    return not (h >= MIN_STEP_REL * max(1.0, abs(t)))
+
+
+@njit(cache=True, inline="always")
+def next_err_prev(err):
+    """The previous-error memory of the controller after an accepted step."""
+    return max(err, ERR_FLOOR)
 
 
 @dataclass(frozen=True)
@@ -67,9 +109,9 @@ def make_stepper(fun) -> Stepper:
     """
 
     @njit(cache=True, fastmath={"contract"})  # FMA: deterministic, ~2% faster
-    def rk_step(t, y, f0, h, p, n, A, B, C, E, E3, K, ytmp, ynew, work, n_err, rtol, atol,
-                n_feed):
-        """One step of size ``h`` from ``(t, y)`` with ``f0 = f(t, y)``.
+    def rk_step(t, y, f0, h, p, n, tab, K, ytmp, ynew, work, n_err, rtol, atol, n_feed):
+        """One step of size ``h`` from ``(t, y)`` with ``f0 = f(t, y)`` by the method ``tab``
+        (a :class:`~sleighsync.engine.tableaux.Tableau`).
 
         Only the first ``n_feed`` components of the stage values are formed: the rest
         (quadratures, positions) must not be read by the field, and are needed only in
@@ -79,6 +121,7 @@ def make_stepper(fun) -> Stepper:
         ``ynew``.
         Returns the scaled RMS error norm over the first ``n_err`` components.
         """
+        A, B, C, E, E3 = tab.A, tab.B, tab.C, tab.E, tab.E3
         s = B.shape[0]
         ny = y.shape[0]
         for j in range(ny):
@@ -166,16 +209,17 @@ def make_stepper(fun) -> Stepper:
 
 
     @njit(cache=True)
-    def dense_eval(tab_dense, P, A_ext, C_ext, D, t, h, y, ynew, K, x, p, n, out, ytmp, work,
-                   Kx, have_ext):
+    def dense_eval(tab, t, h, y, ynew, K, x, p, n, out, ytmp, work, Kx, have_ext):
         """Dense output at ``t + x h`` for ``x`` in [0, 1] into ``out``.
 
-        ``tab_dense == 1``: ``y + h sum_k K_k sum_r P[k, r] x^(r+1)``. ``tab_dense == 2``: DOP853's
-        7th-order interpolant; its 3 extra stages are evaluated into ``Kx`` once per step (when
-        ``have_ext`` is False) and the function returns True so the caller can reuse them.
+        ``tab.dense == DENSE_POLYNOMIAL``: ``y + h sum_k K_k sum_r P[k, r] x^(r+1)``;
+        ``DENSE_EXTRA_STAGES``: DOP853's 7th-order interpolant; its 3 extra stages are evaluated
+        into ``Kx`` once per step (when ``have_ext`` is False) and the function returns True so
+        the caller can reuse them.
         """
+        P, A_ext, C_ext, D = tab.P, tab.A_ext, tab.C_ext, tab.D
         ny = y.shape[0]
-        if tab_dense == 1:
+        if tab.dense == DENSE_POLYNOMIAL:
             s1 = P.shape[0]
             q = P.shape[1]
             for j in range(ny):
@@ -263,11 +307,12 @@ def make_lane_stepper(fun, lanes: int):
             vaxpy(dst, j * L, y, j * L, h)
 
     @njit(cache=True, fastmath={"contract"})
-    def rk_step_lanes(t, y, h, p, n, A, B, C, E, E3, K, ytmp, ynew, work, n_err, rtol, atol,
-                      n_feed, tt, err):
-        """One step per lane from ``(t[l], y[:, l])`` of size ``h[l]``; ``K[0]`` must hold
-        ``f(t, y)``. Fills ``K`` (row s is the FSAL stage), ``ynew`` and the error norms
-        ``err`` (the same formula as ``rk_step``)."""
+    def rk_step_lanes(t, y, h, p, n, tab, K, ytmp, ynew, work, n_err, rtol, atol, n_feed, tt,
+                      err):
+        """One step per lane from ``(t[l], y[:, l])`` of size ``h[l]`` by the method ``tab``;
+        ``K[0]`` must hold ``f(t, y)``. Fills ``K`` (row s is the FSAL stage), ``ynew`` and the
+        error norms ``err`` (the same formula as ``rk_step``)."""
+        A, B, C, E, E3 = tab.A, tab.B, tab.C, tab.E, tab.E3
         s = B.shape[0]
         ny = y.shape[0]
         for i in range(1, s):

@@ -1,52 +1,115 @@
 """Explicit embedded Runge-Kutta methods as tableau data.
 
-A method is a :class:`Tableau` (Butcher coefficients, error weights, dense-output data); the
-compiled stepper (:mod:`.stepper`) takes any of them.
+A method is one :class:`Tableau` value: Butcher coefficients, error weights and dense-output
+data, built by keyword with :func:`make_tableau`, which checks the method's identities. The value
+is a named tuple of arrays and integers, which Numba passes into compiled code at no cost, so
+the compiled stepper (:mod:`.stepper`) takes any method as one argument.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from fractions import Fraction as F
+from typing import NamedTuple
 
 import numpy as np
 
 from . import _dop853_tableau as _d8
 
 
-@dataclass(frozen=True, eq=False)
-class Tableau:
+class Tableau(NamedTuple):
     """An explicit embedded Runge-Kutta pair with FSAL and a dense output.
 
-    ``A`` is (s+1)x(s+1) including the FSAL row (the new point), ``E`` are error weights over the
-    s+1 stages, ``E3`` an optional second estimator (DOP853's combined 5th/3rd-order estimate).
-    Dense output: ``dense == 1`` polynomial ``P`` ((s+1) x q, SciPy's RK45 form); ``dense == 2``
-    DOP853's extra stages ``A_ext``/``C_ext`` and ``D``.
+    ``A`` is (s+1)x(s+1) including the FSAL row (the new point), ``E`` are error weights over
+    the s+1 stages, ``E3`` a second estimator (DOP853's combined 5th/3rd-order estimate; zeros
+    when unused). Dense output: ``dense == 1`` polynomial ``P`` ((s+1) x q, SciPy's RK45
+    form); ``dense == 2`` DOP853's extra stages ``A_ext``/``C_ext`` and ``D``. ``order`` is the
+    order of the propagated solution, ``error_order`` that of the error estimate (the
+    controller's exponent is ``1 / (error_order + 1)``).
     """
 
-    name: str
-    order: int
-    error_order: int
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
     E: np.ndarray
     E3: np.ndarray
-    dense: int
     P: np.ndarray
     A_ext: np.ndarray
     C_ext: np.ndarray
     D: np.ndarray
-
-    def __post_init__(self) -> None:
-        s = len(self.B)
-        if self.A.shape != (s + 1, s + 1) or not np.array_equal(self.A[s, :s], self.B):
-            raise ValueError(f"tableau {self.name}: A must be (s+1)x(s+1) with the FSAL row "
-                             "A[s, :s] equal to B")
+    order: int
+    error_order: int
+    dense: int
 
     @property
     def stages(self) -> int:
         return len(self.B)
+
+
+DENSE_POLYNOMIAL = 1  # dense output y + h sum_k K_k sum_r P[k, r] x^(r+1)
+DENSE_EXTRA_STAGES = 2  # DOP853's interpolant with extra stages (Hairer's CONTD8)
+_TOL = 1e-13  # identities of float coefficients hold to rounding (entries up to ~40 in DOP853)
+
+
+def _check(name: str, ok: bool, what: str) -> None:
+    if not ok:
+        raise ValueError(f"tableau {name}: {what}")
+
+
+def make_tableau(name: str, *, A, B, C, E, order: int, error_order: int, embedded_order: int,
+                 E3=None, E3_order: int | None = None, P=None, A_ext=None, C_ext=None,
+                 D=None) -> Tableau:
+    """Build a :class:`Tableau` and check the method's identities.
+
+    Checked: shapes; ``A`` strictly lower triangular with the FSAL row ``A[s, :s] = B`` and
+    ``C[s] = 1``; row sums ``A.sum(1) = C``; the quadrature conditions
+    ``sum_i B_i C_i^(k-1) = 1/k`` for ``k = 1..order``; for each error estimate ``E`` the
+    embedded solution ``B - E`` satisfies them up to its own order (``embedded_order``,
+    ``E3_order``); the dense output reproduces ``B`` at the end of the step (``P``) or has
+    consistent extra stages (``A_ext`` row sums ``= C_ext``). Raises ``ValueError`` naming the
+    identity that fails.
+    """
+    A, B, C, E = (np.asarray(x, dtype=float) for x in (A, B, C, E))
+    s = len(B)
+    _check(name, A.shape == (s + 1, s + 1), f"A must be (s+1)x(s+1) = {s + 1}x{s + 1}")
+    _check(name, C.shape == (s + 1,) and E.shape == (s + 1,), "C and E need s+1 entries")
+    _check(name, not np.any(np.triu(A)), "A must be strictly lower triangular (explicit)")
+    _check(name, np.array_equal(A[s, :s], B) and C[s] == 1.0,
+           "the FSAL row A[s, :s] must equal B, with C[s] = 1")
+    _check(name, np.allclose(A.sum(1), C, rtol=0, atol=_TOL), "row sums of A must equal C")
+    Bx = np.append(B, 0.0)
+
+    def quadrature(b, k):
+        return abs(float(b @ C ** (k - 1)) - 1.0 / k) <= _TOL
+
+    for k in range(1, order + 1):
+        _check(name, quadrature(Bx, k), f"B fails the order-{k} quadrature condition")
+    E3 = np.zeros(s + 1) if E3 is None else np.asarray(E3, dtype=float)
+    for w, o, label in ((E, embedded_order, "E"), (E3, E3_order, "E3")):
+        if o is None:
+            _check(name, not np.any(w), f"{label} is given without its order")
+            continue
+        for k in range(1, o + 1):
+            _check(name, quadrature(Bx - w, k),
+                   f"the embedded solution B - {label} fails the order-{k} condition")
+    if P is not None:
+        P = np.asarray(P, dtype=float)
+        _check(name, P.shape[0] == s + 1, "P needs one row per stage (s+1)")
+        _check(name, np.allclose(P.sum(1), Bx, rtol=0, atol=_TOL),
+               "the dense polynomial must end at the step's solution (P summed over powers = B)")
+        dense = DENSE_POLYNOMIAL
+        A_ext = D = np.zeros((1, 1))
+        C_ext = np.zeros(1)
+    else:
+        A_ext, C_ext, D = (np.asarray(x, dtype=float) for x in (A_ext, C_ext, D))
+        n_ext = len(C_ext)
+        _check(name, A_ext.shape == (n_ext, s + 1 + n_ext) and D.shape[1] == s + 1 + n_ext,
+               "A_ext and D need s+1 plus one column per extra stage")
+        _check(name, np.allclose(A_ext.sum(1), C_ext, rtol=0, atol=_TOL),
+               "row sums of A_ext must equal C_ext")
+        dense = DENSE_EXTRA_STAGES
+        P = np.zeros((1, 1))
+    _check(name, error_order >= 1 and order > embedded_order, "orders out of order")
+    return Tableau(A, B, C, E, E3, P, A_ext, C_ext, D, int(order), int(error_order), dense)
 
 
 def _arr(rows) -> np.ndarray:
@@ -87,9 +150,8 @@ def _dopri5() -> Tableau:
          F(-1453857185, 822651844)],
         [F(0), F(40617522, 29380423), F(-110615467, 29380423), F(69997945, 29380423)],
     ]
-    z = np.zeros((1, 1))
-    return Tableau("dopri5", 5, 4, A, _arr(b[:6]), _arr(c), _arr(E), np.zeros(7), 1,
-                   _arr(P), z, np.zeros(1), z)
+    return make_tableau("dopri5", A=A, B=_arr(b[:6]), C=_arr(c), E=_arr(E), P=_arr(P), order=5,
+                        error_order=4, embedded_order=4)
 
 
 def _dop853() -> Tableau:
@@ -100,8 +162,11 @@ def _dop853() -> Tableau:
     E5[: len(_d8.E5)] = _d8.E5
     E3 = np.zeros(s + 1)
     E3[: len(_d8.E3)] = _d8.E3
-    return Tableau("dop853", 8, 7, A, np.array(_d8.B), C, E5, E3, 2, np.zeros((1, 1)),
-                   np.array(_d8.A)[s + 1:], np.array(_d8.C)[s + 1:], np.array(_d8.D))
+    # the error estimate combines a 5th- and a 3rd-order embedded solution into an O(h^8) one
+    return make_tableau("dop853", A=A, B=np.array(_d8.B), C=C, E=E5, E3=E3, order=8,
+                        error_order=7, embedded_order=5, E3_order=3,
+                        A_ext=np.array(_d8.A)[s + 1:], C_ext=np.array(_d8.C)[s + 1:],
+                        D=np.array(_d8.D))
 
 
 TABLEAUX: dict[str, Tableau] = {"dopri5": _dopri5(), "dop853": _dop853()}

@@ -24,7 +24,16 @@ import numpy as np
 from numba import njit
 
 from .model import n_state, n_total, n_work_lanes, rhs
-from .stepper import make_stepper, pi_control
+from .stepper import (
+    ERR_FLOOR,
+    NONFINITE_ERR,
+    landing,
+    make_stepper,
+    next_err_prev,
+    pi_control,
+    step_underflow,
+    trial_error,
+)
 from .tableaux import TABLEAUX
 
 
@@ -216,15 +225,17 @@ _initial_step = _STEPPER.initial_step
 
 
 @njit(cache=True)
-def _flow(p, y0, n, t0, times, rtol, atol, max_steps, A, B, C, E, E3, order, err_order, out):
-    """Integrate from ``(t0, y0)`` landing exactly on each of ``times`` (increasing).
+def _flow(p, y0, n, t0, times, rtol, atol, max_steps, tab, out):
+    """Integrate from ``(t0, y0)`` landing exactly on each of ``times`` (increasing), with the
+    method ``tab`` and the project's one controller and landing rule (:mod:`.stepper`).
 
     Row ``k`` of ``out`` receives the state at ``times[k]``. Every component (state and tangent
     columns) is error-controlled, so the monodromy is as accurate as the orbit. Returns
     ``(status, n_steps)``: status 0 ok, 1 non-finite, 2 step underflow, 3 too many steps.
     """
     ny = y0.shape[0]
-    s = B.shape[0]
+    s = tab.B.shape[0]
+    err_order = tab.error_order
     y = y0.copy()
     ynew = np.empty(ny)
     ytmp = np.empty(ny)
@@ -235,27 +246,21 @@ def _flow(p, y0, n, t0, times, rtol, atol, max_steps, A, B, C, E, E3, order, err
     rhs_var(t0, y, p, n, f0, work)
     h = _initial_step(t0, y, f0, p, n, ny, err_order, rtol, atol, ytmp, f1, work)
     t = t0
-    err_prev = 1e-4
+    err_prev = ERR_FLOOR
     rejected = False
     nsteps = 0
     for it in range(times.shape[0]):
         target = times[it]
         while t < target:
-            hh = h
-            land = False
-            if t + 1.0000001 * hh >= target:
-                hh = target - t
-                land = True
-            err = _rk_step(t, y, f0, hh, p, n, A, B, C, E, E3, K, ytmp, ynew, work, ny,
-                           rtol, atol, ny)
-            if not math.isfinite(err):
-                err = 1e10
+            hh, land = landing(t, h, target)
+            raw = _rk_step(t, y, f0, hh, p, n, tab, K, ytmp, ynew, work, ny, rtol, atol, ny)
+            err = trial_error(raw)
             accept, hnew = pi_control(err, err_prev, hh, rejected, err_order)
             if not accept:
                 rejected = True
                 h = hnew
-                if h < 1e-13 * max(1.0, abs(t)):
-                    return 2, nsteps
+                if step_underflow(h, t):
+                    return (1 if err == NONFINITE_ERR else 2), nsteps
                 continue
             for j in range(ny):
                 if not math.isfinite(ynew[j]):
@@ -264,10 +269,9 @@ def _flow(p, y0, n, t0, times, rtol, atol, max_steps, A, B, C, E, E3, order, err
                 f0[j] = K[s, j]
             t = target if land else t + hh
             nsteps += 1
-            err_prev = max(err, 1e-4)
+            err_prev = next_err_prev(err)
             rejected = False
-            # a landing step is short: keep the controller's proposal from the full step
-            h = max(hnew, h) if land else hnew
+            h = hnew
             if nsteps >= max_steps:
                 return 3, nsteps
         for j in range(ny):
@@ -287,8 +291,7 @@ def flow(p: np.ndarray, y0: np.ndarray, n: int, t0: float, times, *, rtol: float
         raise ValueError("`times` must be increasing and >= t0")
     out = np.empty((len(times), len(y0)))
     status, _ = _flow(p, np.asarray(y0, dtype=float), n, float(t0), times, float(rtol),
-                      float(atol), int(max_steps), tab.A, tab.B, tab.C, tab.E, tab.E3,
-                      tab.order, tab.error_order, out)
+                      float(atol), int(max_steps), tab, out)
     if status != 0:
         raise RuntimeError(f"variational integration failed (status {status})")
     return out
