@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: test reproduce install bench lint clean
+.PHONY: test test-fast reproduce install bench lint clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,10 @@ install: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# the inner loop: everything but the tests marked slow (under a minute on 2 cores, warm)
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
 
 reproduce: $(STAMP)
 	$(VENV)/bin/sleighsync reproduce --out results --model all

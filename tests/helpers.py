@@ -1,4 +1,4 @@
-"""Shared fixtures and independent reference implementations for the tests."""
+"""Independent reference implementations and random systems for the tests (imported)."""
 
 from __future__ import annotations
 

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 import xarray as xr
 
-from sleighsync import build_system, simulate
+from sleighsync import simulate
 from sleighsync.paper import analysis as A
 
 
@@ -50,9 +50,10 @@ def test_period_average_of_known_signal():
         A.period_average(ds, "u", 2.01, 2)
 
 
-def test_period_average_agrees_with_integrator_quadrature():
+@pytest.mark.slow
+def test_period_average_agrees_with_integrator_quadrature(paper_system):
     """Trapezoid over whole periods of the sampled trajectory vs the compiled quadratures."""
-    s = build_system(dphi=math.pi, theta0=[0.5, 2.5])
+    s = paper_system
     res = simulate(s, 40 * s.period, average_periods=10, sample_interval=s.period / 64)
     ubar = A.period_average(res.trajectory, "u", s.period, 10)
     thbar = A.period_average(res.trajectory, "theta", s.period, 10)

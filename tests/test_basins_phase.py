@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 import xarray as xr
 
 from sleighsync import build_system, simulate
@@ -41,6 +42,7 @@ def test_phase_measures_of_the_sync_states():
     assert kuramoto(inph).final > 0.999
 
 
+@pytest.mark.slow
 def test_basins_agree_with_the_orbits():
     drift = basins(build_system(dphi=math.pi / 2), 4, chunks=2)
     counts = class_counts(drift)

@@ -78,7 +78,7 @@ def test_structured_solution_solves_the_lagrange_equations():
         assert np.max(np.abs(res(t, list(y), list(D.param_vector(system))))) < 1e-10
 
 
-@pytest.mark.parametrize("n", [1, 2])
+@pytest.mark.parametrize("n", [1, pytest.param(2, marks=pytest.mark.slow)])
 def test_fixed_ground_limit_reproduces_eqs_2_3(n):
     d = D.derive(n)
     for i, lim in enumerate(D.fixed_ground_limit(n)):
@@ -119,7 +119,7 @@ def _rate_is(expr, target, d) -> bool:
     return _cos2_zero(lx * nx / dx + ly * ny / dy + rest, d)
 
 
-@pytest.mark.parametrize("n", [1, 2])
+@pytest.mark.parametrize("n", [1, pytest.param(2, marks=pytest.mark.slow)])
 def test_momentum_conserved_symbolically_when_K_is_0(n):
     d = D.derive(n)
     px = d.M * d.VX + sum(d.par[i]["m"] * d.xdot[i] for i in range(n))

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import random_system
+from helpers import random_system
 from scipy.integrate import solve_ivp
 
 from sleighsync import build_system, run_ensemble, simulate
@@ -93,6 +93,7 @@ def _scipy_reference(sys, t_end, average_periods):
     return b.y[ns:, -1] / (t_end - t_avg)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dphi,theta0", [(math.pi, (3.216, 5.972)), (1.0, (0.3, 4.0))])
 def test_agrees_with_scipy_dop853_tight(dphi, theta0):
     sys = build_system(dphi=dphi, theta0=list(theta0))
@@ -179,6 +180,7 @@ def test_amplitude_bound_never_below_the_interpolant():
     assert worst > 0.5  # and it is not vacuous
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_a_batch_instead_of_running_the_queued_chunks():
     import subprocess
     import sys

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import newton_euler_reference, printed_rhs_reference, random_system
+from helpers import newton_euler_reference, printed_rhs_reference, random_system
 
 from sleighsync import build_system, simulate
 from sleighsync.engine.model import constraint_forces, vector_field
@@ -142,8 +142,8 @@ def test_paper_dphi_zero_and_pi():
     assert abs(sp.ubar[0] - sp.ubar[1]) < 1e-8
 
 
-def test_trajectory_dataset_and_positions():
-    sys = build_system(dphi=math.pi, theta0=[0.5, 2.5])
+def test_trajectory_dataset_and_positions(paper_system):
+    sys = paper_system
     r = simulate(sys, 50.0, average_periods=2, sample_interval=0.1)
     ds = r.trajectory
     assert set(["X", "Y", "Xdot", "Ydot", "u", "omega", "theta", "x", "y", "tau"]) <= set(ds)

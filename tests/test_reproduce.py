@@ -12,6 +12,8 @@ from sleighsync import cli
 from sleighsync.paper import report
 from sleighsync.paper.reproduce import FIGURES, PAPER_MODELS, QUICK, load_data, suffix
 
+pytestmark = pytest.mark.slow  # the quick reproduction takes half a minute
+
 
 @pytest.fixture(scope="session")
 def quick_out(tmp_path_factory):

@@ -21,7 +21,7 @@ from sleighsync.sweep import SweepSpec, run_sweep
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMALL = os.path.join(ROOT, "examples", "sweep-small.toml")
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.timeout(180), pytest.mark.slow]  # real clusters: seconds each
 
 
 @pytest.fixture(scope="module")

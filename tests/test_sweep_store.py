@@ -130,6 +130,7 @@ chunk_size = 4
 """
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_sigkill_mid_sweep_then_resume_equals_uninterrupted_run(tmp_path):
     spec_path = tmp_path / "kill.toml"
