@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import random_system
+from helpers import random_system
 from numba import njit
 
 from sleighsync import build_system, run_ensemble
@@ -217,15 +217,14 @@ def _one_at_a_time(system, t_end, average_periods, sample_interval, method="dop8
     field and stepper (rk_step, initial_step, dense_eval) and no lanes, no bound on the
     amplitude search, no chunks: the reference the lane engine must equal to the bit."""
     from sleighsync.engine._runner import (
-        N_GF,
-        N_SF,
         _cubic_extrema,
         _max_r2_quintic,
         dense_eval,
         initial_step,
     )
     from sleighsync.engine.ensemble import average_window_start
-    from sleighsync.engine.model import N_SLEIGH_Q, N_WINDOW_Q, invariants
+    from sleighsync.engine.layout import N_GF, N_SF, N_SLEIGH_Q, N_WINDOW_Q
+    from sleighsync.engine.model import invariants
     from sleighsync.engine.stepper import pi_control
 
     tab = TABLEAUX[method]

@@ -18,7 +18,20 @@ from .engine.ensemble import (
     EnsembleResult,
     run_ensemble,
 )
-from .engine.model import N_SLEIGH_Y
+from .engine.layout import (
+    N_SLEIGH_Y,
+    S_TH,
+    S_U,
+    S_W,
+    S_X,
+    S_Y,
+    SLEIGH_FIELDS,
+    Y_SLEIGH,
+    Y_X,
+    Y_XD,
+    Y_Y,
+    Y_YD,
+)
 from .params import System
 
 DEFAULT_SAMPLE_INTERVAL = 0.05
@@ -67,8 +80,7 @@ class Summary:
             return None if v is None or (isinstance(v, float) and math.isnan(v)) else v
 
         return cls(
-            ubar=per("ubar"), omegabar=per("omegabar"), thetabar=per("thetabar"),
-            u2bar=per("u2bar"), omega2bar=per("omega2bar"), umin=per("umin"), umax=per("umax"),
+            **{name: per(name) for name in SLEIGH_FIELDS},
             heading_difference=row.get("heading_difference"),
             platform_amplitude=row["platform_amplitude"],
             residuals={"momentum": opt(row["res_momentum"]), "power": opt(row["res_power"]),
@@ -103,13 +115,13 @@ def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
     n = system.n
     tr = res.traj[k]
     t = res.sample_t
-    good = np.isfinite(tr[:, 0])  # samples beyond a failure stay NaN: drop them
+    good = np.isfinite(tr[:, Y_X])  # samples beyond a failure stay NaN: drop them
     tr = tr[good]
     t = t[good]
     sl = np.arange(1, n + 1)
 
     def per(j: int) -> np.ndarray:
-        return np.stack([tr[:, 4 + N_SLEIGH_Y * i + j] for i in range(n)], axis=1)
+        return np.stack([tr[:, Y_SLEIGH + N_SLEIGH_Y * i + j] for i in range(n)], axis=1)
 
     phi = np.array(system.sleigh_values("phi"))
     B = np.array(system.sleigh_values("B"))
@@ -118,11 +130,11 @@ def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
              "theta": "rad", "u": "m/s", "omega": "rad/s", "tau": "N m"}
     ds = xr.Dataset(
         {
-            "X": ("time", tr[:, 0]), "Y": ("time", tr[:, 1]),
-            "Xdot": ("time", tr[:, 2]), "Ydot": ("time", tr[:, 3]),
-            "u": (("time", "sleigh"), per(0)), "omega": (("time", "sleigh"), per(1)),
-            "theta": (("time", "sleigh"), per(2)), "x": (("time", "sleigh"), per(3)),
-            "y": (("time", "sleigh"), per(4)), "tau": (("time", "sleigh"), tau),
+            "X": ("time", tr[:, Y_X]), "Y": ("time", tr[:, Y_Y]),
+            "Xdot": ("time", tr[:, Y_XD]), "Ydot": ("time", tr[:, Y_YD]),
+            "u": (("time", "sleigh"), per(S_U)), "omega": (("time", "sleigh"), per(S_W)),
+            "theta": (("time", "sleigh"), per(S_TH)), "x": (("time", "sleigh"), per(S_X)),
+            "y": (("time", "sleigh"), per(S_Y)), "tau": (("time", "sleigh"), tau),
         },
         coords={"time": ("time", t, {"units": "s"}), "sleigh": sl},
     )

@@ -13,10 +13,66 @@ from types import FunctionType
 import numpy as np
 from numba import njit
 
+from .layout import (
+    G_INT_X,
+    G_INT_Y,
+    G_POWER,
+    GF_AMP,
+    GF_NFEV,
+    GF_NREJ,
+    GF_NSTEPS,
+    GF_RES_CON,
+    GF_RES_MOM,
+    GF_RES_MOM_ABS,
+    GF_RES_POW,
+    GF_RES_POW_ABS,
+    GF_T_REACHED,
+    IL_IN_WINDOW,
+    IL_ISAMP,
+    IL_NFEV,
+    IL_NREJ,
+    IL_NSTEPS,
+    IL_REJECTED,
+    IL_STATUS,
+    IL_TRAJ,
+    N_IL,
+    N_SF,
+    N_SL,
+    N_SLEIGH_Q,
+    N_SLEIGH_Y,
+    N_WINDOW_Q,
+    N_WORK_TRIG,
+    P_K,
+    Q_SLIP,
+    S_U,
+    SF_UMAX,
+    SF_UMIN,
+    SL_AMP2,
+    SL_E0,
+    SL_EMAX,
+    SL_ERR_PREV,
+    SL_FLUX,
+    SL_H,
+    SL_P0X,
+    SL_P0Y,
+    SL_PSCALE,
+    SL_RES_CON,
+    SL_RES_MOM2,
+    SL_RES_POW,
+    SL_T,
+    SL_T_AVG,
+    ST_MAX_STEPS,
+    ST_NONFINITE,
+    ST_OK,
+    ST_UNDERFLOW,
+    Y_SLEIGH,
+    Y_X,
+    Y_XD,
+    Y_Y,
+    Y_YD,
+)
 from .model import (
     LANES,
-    N_SLEIGH_Q,
-    N_WINDOW_Q,
     invariants,
     make_rhs_lanes,
     n_state,
@@ -41,15 +97,6 @@ rk_step = _STEPPER.rk_step
 initial_step = _STEPPER.initial_step
 dense_eval = _STEPPER.dense_eval
 rk_step_lanes = make_lane_stepper(rhs_lanes, LANES)
-
-# per-sleigh summary fields, then global ones (the order of the compiled summary array)
-SLEIGH_FIELDS = ("ubar", "omegabar", "thetabar", "u2bar", "omega2bar", "umin", "umax")
-GLOBAL_FIELDS = ("platform_amplitude", "res_momentum", "res_power", "res_constraint",
-                 "res_momentum_abs", "res_power_abs", "n_steps", "n_rejected", "n_fev",
-                 "t_reached")
-N_SF = len(SLEIGH_FIELDS)
-N_GF = len(GLOBAL_FIELDS)
-
 
 @njit(cache=True)
 def _quintic(y0, v0, a0, y1, v1, a1, h, x):
@@ -174,73 +221,159 @@ def _load_lane(l, k, Pm, Y0, n, t_avg, err_order, rtol, atol, sample_t, traj, su
             traj[k, isamp, j] = yc[j]
         isamp += 1
     for i in range(n):
-        summ[k, i * N_SF + 5] = np.inf
-        summ[k, i * N_SF + 6] = -np.inf
+        summ[k, i * N_SF + SF_UMIN] = np.inf
+        summ[k, i * N_SF + SF_UMAX] = -np.inf
     amp2 = 0.0
     if in_window:
-        amp2 = yc[0] * yc[0] + yc[1] * yc[1]
+        amp2 = yc[Y_X] * yc[Y_X] + yc[Y_Y] * yc[Y_Y]
         for i in range(n):
-            summ[k, i * N_SF + 5] = yc[4 + 5 * i]
-            summ[k, i * N_SF + 6] = yc[4 + 5 * i]
-    # float slots: t, h, err_prev, res_mom2, res_pow, res_con, pscale, emax, flux, amp2,
-    #              P0x, P0y, E0, t_avg
-    sl[0, l] = 0.0
-    sl[1, l] = h
-    sl[2, l] = ERR_FLOOR
-    sl[3, l] = 0.0
-    sl[4, l] = 0.0
-    sl[5, l] = 0.0
-    sl[6, l] = sc0
-    sl[7, l] = abs(E0)
-    sl[8, l] = 0.0
-    sl[9, l] = amp2
-    sl[10, l] = P0x
-    sl[11, l] = P0y
-    sl[12, l] = E0
-    sl[13, l] = t_avg[k]
-    # int slots: trajectory, status, rejected, in_window, isamp, n_steps, n_rejected, n_fev
-    il[0, l] = k
-    il[1, l] = 0 if h > 0.0 else 1  # NaN step: the initial state or derivative not finite
-    il[2, l] = 0
-    il[3, l] = 1 if in_window else 0
-    il[4, l] = isamp
-    il[5, l] = 0
-    il[6, l] = 0
-    il[7, l] = 2
+            u0 = yc[Y_SLEIGH + N_SLEIGH_Y * i + S_U]
+            summ[k, i * N_SF + SF_UMIN] = u0
+            summ[k, i * N_SF + SF_UMAX] = u0
+    sl[SL_T, l] = 0.0
+    sl[SL_H, l] = h
+    sl[SL_ERR_PREV, l] = ERR_FLOOR
+    sl[SL_RES_MOM2, l] = 0.0
+    sl[SL_RES_POW, l] = 0.0
+    sl[SL_RES_CON, l] = 0.0
+    sl[SL_PSCALE, l] = sc0
+    sl[SL_EMAX, l] = abs(E0)
+    sl[SL_FLUX, l] = 0.0
+    sl[SL_AMP2, l] = amp2
+    sl[SL_P0X, l] = P0x
+    sl[SL_P0Y, l] = P0y
+    sl[SL_E0, l] = E0
+    sl[SL_T_AVG, l] = t_avg[k]
+    il[IL_TRAJ, l] = k
+    # a NaN step: the initial state or its derivative is not finite
+    il[IL_STATUS, l] = ST_OK if h > 0.0 else ST_NONFINITE
+    il[IL_REJECTED, l] = 0
+    il[IL_IN_WINDOW, l] = 1 if in_window else 0
+    il[IL_ISAMP, l] = isamp
+    il[IL_NSTEPS, l] = 0
+    il[IL_NREJ, l] = 0
+    il[IL_NFEV, l] = 2  # the derivative at the start and the starting-step probe
 
 
 @njit(cache=True)
 def _finish_lane(l, n, Y, sl, il, summ, final, status):
     """Write the summary, final state and status of the trajectory in lane ``l``."""
-    k = il[0, l]
+    k = il[IL_TRAJ, l]
     qs = n_state(n)
-    t = sl[0, l]
-    t_avg = sl[13, l]
-    in_window = il[3, l] == 1
+    t = sl[SL_T, l]
+    t_avg = sl[SL_T_AVG, l]
+    in_window = il[IL_IN_WINDOW, l] == 1
     tw = t - t_avg if t_avg > 0.0 else t
     if tw <= 0.0:
         tw = np.nan
     for i in range(n):
         q = qs + N_SLEIGH_Q * i
-        for f in range(N_WINDOW_Q):
+        for f in range(N_WINDOW_Q):  # the first summary fields are these window averages
             summ[k, i * N_SF + f] = Y[q + f, l] / tw if in_window else np.nan
     g = N_SF * n
-    res_mom = math.sqrt(sl[3, l])
-    pscale = sl[6, l]
-    summ[k, g] = math.sqrt(sl[9, l]) if in_window else np.nan
-    summ[k, g + 1] = res_mom / pscale if pscale > 0 else res_mom
-    escale = sl[7, l] + sl[8, l]  # relative to the energy present plus the energy exchanged
-    summ[k, g + 2] = sl[4, l] / escale if escale > 0 else sl[4, l]
-    summ[k, g + 3] = sl[5, l]
-    summ[k, g + 4] = res_mom
-    summ[k, g + 5] = sl[4, l]
-    summ[k, g + 6] = il[5, l]
-    summ[k, g + 7] = il[6, l]
-    summ[k, g + 8] = il[7, l]
-    summ[k, g + 9] = t
+    res_mom = math.sqrt(sl[SL_RES_MOM2, l])
+    pscale = sl[SL_PSCALE, l]
+    summ[k, g + GF_AMP] = math.sqrt(sl[SL_AMP2, l]) if in_window else np.nan
+    summ[k, g + GF_RES_MOM] = res_mom / pscale if pscale > 0 else res_mom
+    # relative to the energy present plus the energy exchanged
+    escale = sl[SL_EMAX, l] + sl[SL_FLUX, l]
+    res_pow = sl[SL_RES_POW, l]
+    summ[k, g + GF_RES_POW] = res_pow / escale if escale > 0 else res_pow
+    summ[k, g + GF_RES_CON] = sl[SL_RES_CON, l]
+    summ[k, g + GF_RES_MOM_ABS] = res_mom
+    summ[k, g + GF_RES_POW_ABS] = res_pow
+    summ[k, g + GF_NSTEPS] = il[IL_NSTEPS, l]
+    summ[k, g + GF_NREJ] = il[IL_NREJ, l]
+    summ[k, g + GF_NFEV] = il[IL_NFEV, l]
+    summ[k, g + GF_T_REACHED] = t
     for j in range(qs):
         final[k, j] = Y[j, l]
-    status[k] = il[1, l]
+    status[k] = il[IL_STATUS, l]
+
+
+@njit(cache=True, inline="always")  # runs on every accepted step: inlined (measured)
+def _record_invariants(l, y1, yn1, p, n, work1, sl):
+    """After an accepted step: the momentum balance (total momentum plus the springs' impulse
+    is conserved), the power balance (energy minus the work done and dissipated) and the
+    constraint residual (largest slip of a contact point), as running maxima."""
+    qs = n_state(n)
+    qg = qs + N_SLEIGH_Q * n
+    Px, Py, En, sc = invariants(yn1, p, n, work1)
+    dpx = Px - sl[SL_P0X, l] + 2.0 * p[P_K] * yn1[qg + G_INT_X]
+    dpy = Py - sl[SL_P0Y, l] + 2.0 * p[P_K] * yn1[qg + G_INT_Y]
+    # squared: one square root at the end
+    sl[SL_RES_MOM2, l] = max(sl[SL_RES_MOM2, l], dpx * dpx + dpy * dpy)
+    sl[SL_PSCALE, l] = max(sl[SL_PSCALE, l], sc)
+    sl[SL_RES_POW, l] = max(sl[SL_RES_POW, l], abs(En - sl[SL_E0, l] - yn1[qg + G_POWER]))
+    sl[SL_EMAX, l] = max(sl[SL_EMAX, l], abs(En))
+    sl[SL_FLUX, l] += abs(yn1[qg + G_POWER] - y1[qg + G_POWER])
+    for i in range(n):
+        sl[SL_RES_CON, l] = max(sl[SL_RES_CON, l], abs(yn1[qs + N_SLEIGH_Q * i + Q_SLIP]))
+
+
+@njit(cache=True)
+def _record_samples(l, k, t, h, tnew, tab, y1, yn1, K, p, n, sample_t, traj, il, K1, yout,
+                    ytmp1, work1, Kx):
+    """The samples that fall in the accepted step ``[t, tnew]``, from the method's dense
+    output (which never changes the step sequence); counts the extra stages it evaluates.
+
+    The caller calls it only for a step that holds a sample: passing its many arrays on every
+    step cost 19 % of the run (measured), and inlining it made the runner slower still."""
+    isamp = il[IL_ISAMP, l]
+    nsamp = sample_t.shape[0]
+    ny = n_total(n)
+    ns = n_state(n)
+    for r in range(K.shape[0]):
+        for j in range(ny):
+            K1[r, j] = K[r, j, l]
+    have_ext = False
+    while isamp < nsamp and sample_t[isamp] <= tnew:
+        x = (sample_t[isamp] - t) / h
+        have_ext = dense_eval(tab, t, h, y1, yn1, K1, x, p, n, yout, ytmp1, work1, Kx,
+                              have_ext)
+        for j in range(ns):
+            traj[k, isamp, j] = yout[j]
+        isamp += 1
+    if have_ext:
+        il[IL_NFEV, l] += tab.A_ext.shape[0]
+    il[IL_ISAMP, l] = isamp
+
+
+@njit(cache=True, inline="always")  # runs on every accepted step: inlined (measured)
+def _record_extrema(l, k, h, y1, yn1, K, n, sl, summ):
+    """Inside the averaging window: the largest platform displacement and each sleigh's speed
+    extremes over the accepted step, from Hermite interpolants of the step's end values and
+    derivatives (``K[0]`` and ``K[s]`` hold the derivatives at both ends)."""
+    s = K.shape[0] - 1
+    # max |R| from the quintic Hermite interpolant of (X, Y) (position, velocity and
+    # acceleration at both ends), searched only where it can exceed the maximum so far (a
+    # strict bound: the search would return nothing larger, so skipping it changes no bit)
+    if _r2_bound(y1[Y_X], y1[Y_XD], K[0, Y_XD, l], yn1[Y_X], yn1[Y_XD], K[s, Y_XD, l],
+                 y1[Y_Y], y1[Y_YD], K[0, Y_YD, l], yn1[Y_Y], yn1[Y_YD], K[s, Y_YD, l],
+                 h) > sl[SL_AMP2, l]:
+        sl[SL_AMP2, l] = max(sl[SL_AMP2, l], _max_r2_quintic(
+            y1[Y_X], y1[Y_XD], K[0, Y_XD, l], yn1[Y_X], yn1[Y_XD], K[s, Y_XD, l],
+            y1[Y_Y], y1[Y_YD], K[0, Y_YD, l], yn1[Y_Y], yn1[Y_YD], K[s, Y_YD, l], h))
+    for i in range(n):
+        ku = Y_SLEIGH + N_SLEIGH_Y * i + S_U
+        lo_, hi_ = _cubic_extrema(y1[ku], K[0, ku, l], yn1[ku], K[s, ku, l], h)
+        summ[k, i * N_SF + SF_UMIN] = min(summ[k, i * N_SF + SF_UMIN], lo_)
+        summ[k, i * N_SF + SF_UMAX] = max(summ[k, i * N_SF + SF_UMAX], hi_)
+
+
+@njit(cache=True)
+def _open_window(l, k, n, Y, sl, il, summ):
+    """The lane has landed on the start of the averaging window: restart the window
+    quadratures, the speed extremes and the amplitude from the current state."""
+    qs = n_state(n)
+    il[IL_IN_WINDOW, l] = 1
+    for i in range(n):
+        for f in range(N_WINDOW_Q):
+            Y[qs + N_SLEIGH_Q * i + f, l] = 0.0
+        u = Y[Y_SLEIGH + N_SLEIGH_Y * i + S_U, l]
+        summ[k, i * N_SF + SF_UMIN] = u
+        summ[k, i * N_SF + SF_UMAX] = u
+    sl[SL_AMP2, l] = Y[Y_X, l] * Y[Y_X, l] + Y[Y_Y, l] * Y[Y_Y, l]
 
 
 # what _run_lanes runs with: make_runner compiles copies with their own values of these
@@ -260,10 +393,8 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
     """
     ny = n_total(n)
     ns = n_state(n)
-    qs = ns
     s = tab.B.shape[0]
     err_order = tab.error_order
-    n_ext = tab.A_ext.shape[0]
     npar = Pm.shape[1]
     L = _L
     P = np.zeros((npar, L))
@@ -278,8 +409,8 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
     tl = np.zeros(L)
     land = np.zeros(L, dtype=np.bool_)
     active = np.zeros(L, dtype=np.bool_)
-    sl = np.zeros((14, L))
-    il = np.zeros((8, L), dtype=np.int64)
+    sl = np.zeros((N_SL, L))
+    il = np.zeros((N_IL, L), dtype=np.int64)
     # one-lane scratch for starts, invariants and the dense output
     yc = np.empty(ny)
     fc = np.empty(ny)
@@ -290,8 +421,7 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
     yn1 = np.empty(ny)
     K1 = np.empty((s + 1, ny))
     yout = np.empty(ny)
-    Kx = np.empty((max(n_ext, 1), ny))
-    qg = qs + N_SLEIGH_Q * n
+    Kx = np.empty((max(tab.A_ext.shape[0], 1), ny))
     nsamp = sample_t.shape[0]
     nxt = lo
     for l in range(L):
@@ -307,7 +437,7 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
         # lanes that are done hand over their row and take the next trajectory
         any_active = False
         for l in range(L):
-            while active[l] and (il[1, l] != 0 or not (sl[0, l] < t_end)):
+            while active[l] and (il[IL_STATUS, l] != ST_OK or not (sl[SL_T, l] < t_end)):
                 _finish_lane(l, n, Y, sl, il, summ, final, status)
                 if nxt < hi:
                     _load_lane(l, nxt, Pm, Y0, n, t_avg, err_order, rtol, atol, sample_t,
@@ -322,110 +452,68 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
         if not any_active:
             break
         for l in range(L):
-            tl[l] = sl[0, l]
+            tl[l] = sl[SL_T, l]
             if not active[l]:
                 hh[l] = 0.0
                 land[l] = False
                 continue
-            t = sl[0, l]
-            target = t_end if il[3, l] == 1 else sl[13, l]
-            h = sl[1, l]
-            hh[l], land[l] = landing(t, h, target)
+            target = t_end if il[IL_IN_WINDOW, l] == 1 else sl[SL_T_AVG, l]
+            hh[l], land[l] = landing(sl[SL_T, l], sl[SL_H, l], target)
         # the field reads only the dynamical states, so stages skip the quadratures
         _STEP(tl, Y, hh, P, n, tab, K, Yt, Yn, work, ns, rtol, atol, ns, tt, err)
         for l in range(L):
             if not active[l]:
                 continue
-            il[7, l] += s
+            il[IL_NFEV, l] += s
             e = err[l]
-            t = sl[0, l]
+            t = sl[SL_T, l]
             h = hh[l]
             last_trial_nonfinite = not (e == e) or e == np.inf  # NaN or inf in the trial step
             e = trial_error(e)
-            accept, hnew = pi_control(e, sl[2, l], h, il[2, l] == 1, err_order)
+            accept, hnew = pi_control(e, sl[SL_ERR_PREV, l], h, il[IL_REJECTED, l] == 1,
+                                      err_order)
             if not accept:
-                il[6, l] += 1
-                il[2, l] = 1
-                sl[1, l] = hnew
+                il[IL_NREJ, l] += 1
+                il[IL_REJECTED, l] = 1
+                sl[SL_H, l] = hnew
                 if step_underflow(hnew, t):
-                    il[1, l] = 1 if last_trial_nonfinite else 2
+                    il[IL_STATUS, l] = ST_NONFINITE if last_trial_nonfinite else ST_UNDERFLOW
                 continue
             ok = True
             for j in range(ny):
                 if not math.isfinite(Yn[j, l]):
                     ok = False
             if not ok:
-                il[1, l] = 1
+                il[IL_STATUS, l] = ST_NONFINITE
                 continue
-            k = il[0, l]
-            tnew = (sl[13, l] if il[3, l] == 0 else t_end) if land[l] else t + h
+            k = il[IL_TRAJ, l]
+            in_window = il[IL_IN_WINDOW, l] == 1
+            tnew = (t_end if in_window else sl[SL_T_AVG, l]) if land[l] else t + h
             p = Pm[k]
             for j in range(ny):
                 y1[j] = Y[j, l]
                 yn1[j] = Yn[j, l]
-            for i in range(2 * n):
+            for i in range(N_WORK_TRIG * n):
                 work1[i] = work[i, l]  # trig of the new point, from the FSAL evaluation
-            # invariants at the new point: momentum balance, power balance, constraint
-            Px, Py, En, sc = invariants(yn1, p, n, work1)
-            dpx = Px - sl[10, l] + 2.0 * p[3] * yn1[qg]  # p[3]: this trajectory's K
-            dpy = Py - sl[11, l] + 2.0 * p[3] * yn1[qg + 1]
-            sl[3, l] = max(sl[3, l], dpx * dpx + dpy * dpy)  # squared: one sqrt at the end
-            sl[6, l] = max(sl[6, l], sc)
-            sl[4, l] = max(sl[4, l], abs(En - sl[12, l] - yn1[qg + 2]))
-            sl[7, l] = max(sl[7, l], abs(En))
-            sl[8, l] += abs(yn1[qg + 2] - y1[qg + 2])
-            for i in range(n):
-                sl[5, l] = max(sl[5, l], abs(yn1[qs + N_SLEIGH_Q * i + 5]))
-            # samples from the method's dense output (never changes the step sequence)
-            isamp = il[4, l]
-            if isamp < nsamp and sample_t[isamp] <= tnew:
-                for r in range(s + 1):
-                    for j in range(ny):
-                        K1[r, j] = K[r, j, l]
-                have_ext = False
-                while isamp < nsamp and sample_t[isamp] <= tnew:
-                    x = (sample_t[isamp] - t) / h
-                    have_ext = dense_eval(tab, t, h, y1, yn1, K1, x, p,
-                                          n, yout, ytmp1, work1, Kx, have_ext)
-                    for j in range(ns):
-                        traj[k, isamp, j] = yout[j]
-                    isamp += 1
-                if have_ext:
-                    il[7, l] += n_ext
-                il[4, l] = isamp
-            if il[3, l] == 1:
-                # max |R| in the step from the quintic Hermite interpolant of (X, Y) (position,
-                # velocity and acceleration at both ends: K[0] and K[s] hold the derivatives)
-                # only where the interpolant can exceed the maximum so far (a strict bound: the
-                # search below would return nothing larger, so skipping it changes no bit)
-                if _r2_bound(y1[0], y1[2], K[0, 2, l], yn1[0], yn1[2], K[s, 2, l], y1[1],
-                             y1[3], K[0, 3, l], yn1[1], yn1[3], K[s, 3, l], h) > sl[9, l]:
-                    sl[9, l] = max(sl[9, l], _max_r2_quintic(
-                        y1[0], y1[2], K[0, 2, l], yn1[0], yn1[2], K[s, 2, l],
-                        y1[1], y1[3], K[0, 3, l], yn1[1], yn1[3], K[s, 3, l], h))
-                for i in range(n):
-                    kk = 4 + 5 * i
-                    lo_, hi_ = _cubic_extrema(y1[kk], K[0, kk, l], yn1[kk], K[s, kk, l], h)
-                    summ[k, i * N_SF + 5] = min(summ[k, i * N_SF + 5], lo_)
-                    summ[k, i * N_SF + 6] = max(summ[k, i * N_SF + 6], hi_)
+            _record_invariants(l, y1, yn1, p, n, work1, sl)
+            isamp = il[IL_ISAMP, l]
+            if isamp < nsamp and sample_t[isamp] <= tnew:  # rare: a call only when needed
+                _record_samples(l, k, t, h, tnew, tab, y1, yn1, K, p, n, sample_t, traj, il,
+                                K1, yout, ytmp1, work1, Kx)
+            if in_window:
+                _record_extrema(l, k, h, y1, yn1, K, n, sl, summ)
             for j in range(ny):
                 Y[j, l] = yn1[j]
                 K[0, j, l] = K[s, j, l]
-            sl[0, l] = tnew
-            il[5, l] += 1
-            sl[2, l] = next_err_prev(e)
-            il[2, l] = 0
-            sl[1, l] = hnew
-            if land[l] and il[3, l] == 0:
-                il[3, l] = 1
-                for i in range(n):
-                    for f in range(N_WINDOW_Q):
-                        Y[qs + N_SLEIGH_Q * i + f, l] = 0.0
-                    summ[k, i * N_SF + 5] = Y[4 + 5 * i, l]
-                    summ[k, i * N_SF + 6] = Y[4 + 5 * i, l]
-                sl[9, l] = Y[0, l] * Y[0, l] + Y[1, l] * Y[1, l]
-            if il[5, l] >= max_steps and sl[0, l] < t_end:
-                il[1, l] = 3
+            sl[SL_T, l] = tnew
+            il[IL_NSTEPS, l] += 1
+            sl[SL_ERR_PREV, l] = next_err_prev(e)
+            il[IL_REJECTED, l] = 0
+            sl[SL_H, l] = hnew
+            if land[l] and not in_window:
+                _open_window(l, k, n, Y, sl, il, summ)
+            if il[IL_NSTEPS, l] >= max_steps and sl[SL_T, l] < t_end:
+                il[IL_STATUS, l] = ST_MAX_STEPS
 
 
 def make_runner(lanes: int):

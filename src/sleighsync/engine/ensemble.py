@@ -22,7 +22,8 @@ import pandas as pd
 
 from ..angles import wrap_angle
 from ..params import System
-from ._runner import GLOBAL_FIELDS, N_GF, N_SF, RUNNERS, SLEIGH_FIELDS
+from ._runner import RUNNERS
+from .layout import GLOBAL_FIELDS, INT_FIELDS, N_GF, N_SF, SLEIGH_FIELDS, STATUS
 from .model import LANES, initial_state, n_state, pack_params
 from .tableaux import TABLEAUX
 
@@ -31,9 +32,6 @@ DEFAULT_RTOL = 1e-8
 DEFAULT_ATOL = 1e-8
 DEFAULT_MAX_STEPS = 2_000_000
 DEFAULT_AVERAGE_PERIODS = 30
-
-STATUS = {0: "ok", 1: "non-finite state", 2: "step size underflow", 3: "too many steps"}
-
 
 @dataclass
 class _Group:
@@ -117,13 +115,12 @@ class EnsembleResult:
                 d[f"{name}_{i + 1}"] = float(s[N_SF * i + f])
         for f, name in enumerate(GLOBAL_FIELDS):
             v = float(s[N_SF * n + f])
-            d[name] = int(v) if name in ("n_steps", "n_rejected", "n_fev") else v
+            d[name] = int(v) if name in INT_FIELDS else v
         if n >= 2:
             d["heading_difference"] = wrap_angle(d["thetabar_2"] - d["thetabar_1"])
         if d["status"] != "ok":  # a run that stopped early has no averages or residuals
             for key in list(d):
-                if key.split("_")[0] in ("ubar", "omegabar", "thetabar", "u2bar",
-                                         "omega2bar", "umin", "umax") or key.startswith("res_") \
+                if key.rsplit("_", 1)[0] in SLEIGH_FIELDS or key.startswith("res_") \
                         or key in ("platform_amplitude", "heading_difference"):
                     d[key] = math.nan
         if sysk.model == "fixed":  # the ground takes up momentum: no balance to check

@@ -20,12 +20,10 @@ Equation sets (``MODEL_IDS``):
 ``fixed``
     Each sleigh on immovable ground, equations (2)-(3) (with ``c_r`` in (3)); platform held.
 
-State layout, ``n`` sleighs, ``ny = 11 n + 7``::
-
-    0..3                X, Y, Xdot, Ydot
-    4 + 5i + (0..4)     u_i, omega_i, theta_i, x_i, y_i   (x_i, y_i absolute, eqs. (14)-(15))
-    qs + 6i + (0..5)    quadratures: int u, int omega, int theta, int u^2, int omega^2, slip_i
-    qs + 6n + (0..2)    int X, int Y, int power       (qs = 4 + 5n)
+State layout (every index is named in :mod:`.layout`): the platform ``X, Y, Xdot, Ydot``, per
+sleigh ``u_i, omega_i, theta_i, x_i, y_i`` (``x_i, y_i`` absolute, eqs. (14)-(15)), then
+quadratures per sleigh (``int u, int omega, int theta, int u^2, int omega^2, slip_i``) and for
+the whole system (``int X, int Y, int power``).
 
 ``slip_i`` integrates the rate at which the transverse velocity of contact point P_i relative to
 the platform would change if the sleigh moved by Newton's law under the forces the model applies
@@ -39,27 +37,79 @@ import math
 import numpy as np
 from numba import njit
 
-from ..params import MODELS, System
+from ..params import System
+from .layout import (
+    AS_PRINTED,
+    CONSISTENT,
+    D_ALPHA,
+    D_B_COS,
+    D_B_SIN,
+    D_C_OVER_M,
+    D_INV_I,
+    D_INV_J,
+    D_INV_M,
+    FIXED,
+    G_INT_X,
+    G_INT_Y,
+    G_POWER,
+    MODEL_IDS,
+    N_DERIVED_P,
+    N_GLOBAL_P,
+    N_GLOBAL_Q,
+    N_SLEIGH_P,
+    N_SLEIGH_Q,
+    N_SLEIGH_Y,
+    N_WORK_BLOCKS,
+    N_WORK_GLOBAL,
+    P_K,
+    P_M,
+    P_MODEL,
+    P_N,
+    P_OMEGA,
+    Q_SLIP,
+    Q_TH,
+    Q_U,
+    Q_U2,
+    Q_W,
+    Q_W2,
+    S_TH,
+    S_U,
+    S_W,
+    S_X,
+    S_Y,
+    SLEIGH_P_NAMES,
+    SP_B,
+    SP_C,
+    SP_CR,
+    SP_I,
+    SP_M,
+    W_A11,
+    W_A12,
+    W_A22,
+    W_AX,
+    W_AY,
+    W_COS_WT,
+    W_POWER,
+    W_R1,
+    W_R2,
+    W_SIN_WT,
+    WB_COS,
+    WB_LAM,
+    WB_SIN,
+    WB_TAU,
+    Y_SLEIGH,
+    Y_X,
+    Y_XD,
+    Y_Y,
+    Y_YD,
+)
 from .trig import in_range, sincos_reduced
-
-MODEL_IDS = {name: i for i, name in enumerate(MODELS)}
-CONSISTENT, AS_PRINTED, SIGNFIX, FIXED = (MODEL_IDS[m] for m in MODELS)
-
-N_GLOBAL_P = 5  # model_id, n, M, K, Omega
-N_SLEIGH_P = 7  # m, I, b, c, c_r, B, phi
-SLEIGH_P_NAMES = ("m", "I", "b", "c", "c_r", "B", "phi")
-N_DERIVED_P = 7  # per sleigh, after the n blocks above: alpha, 1/I, c/m, 1/m, 1/(I + m b^2),
-#                   B cos(phi), B sin(phi)
-N_SLEIGH_Y = 5
-N_SLEIGH_Q = 6
-N_GLOBAL_Q = 3
-N_WINDOW_Q = 5  # per-sleigh quadratures that restart at the averaging window
 
 
 @njit(cache=True)
 def n_state(n):
     """Number of dynamical states (error-controlled): platform 4 + 5 per sleigh."""
-    return 4 + N_SLEIGH_Y * n
+    return Y_SLEIGH + N_SLEIGH_Y * n
 
 
 @njit(cache=True)
@@ -71,25 +121,39 @@ def n_total(n):
 def pack_params(system: System, n_max: int | None = None) -> np.ndarray:
     """Flat float64 parameter vector for the compiled kernels.
 
-    Layout: ``[model_id, n, M, K, Omega]``, then ``n`` blocks ``[m, I, b, c, c_r, B, phi]``
-    (block i at ``5 + 7 i``), then ``n`` blocks of derived constants ``[alpha, 1/I, c/m, 1/m,
-    1/(I + m b^2), B cos phi, B sin phi]`` (block i at ``5 + 7 n + 7 i``), with
+    Layout (:mod:`.layout`): ``[model_id, n, M, K, Omega]``, then ``n`` blocks
+    ``[m, I, b, c, c_r, B, phi]`` (``SP_*``), then ``n`` blocks of derived constants
+    ``[alpha, 1/I, c/m, 1/m, 1/(I + m b^2), B cos phi, B sin phi]`` (``D_*``), with
     ``alpha = m I / (I + m b^2)``; zero padding up to ``n_max`` sleighs. The derived constants
     spare the field its divisions, and the torque terms let one ``sincos(Omega t)`` serve every
     sleigh: ``B sin(Omega t + phi) = B cos(phi) sin(Omega t) + B sin(phi) cos(Omega t)``.
     """
     n = system.n
     n_max = n if n_max is None else n_max
-    p = np.zeros(N_GLOBAL_P + (N_SLEIGH_P + N_DERIVED_P) * n_max)
     pl = system.platform
-    p[:N_GLOBAL_P] = (MODEL_IDS[system.model], n, pl.M, pl.K, system.Omega)
-    for i, s in enumerate(system.sleighs):
-        o = N_GLOBAL_P + N_SLEIGH_P * i
-        p[o:o + N_SLEIGH_P] = [getattr(s, k) for k in SLEIGH_P_NAMES]
+    glob = [0.0] * N_GLOBAL_P  # lists, filled by name and written in one go: fast for batches
+    glob[P_MODEL] = MODEL_IDS[system.model]
+    glob[P_N] = n
+    glob[P_M] = pl.M
+    glob[P_K] = pl.K
+    glob[P_OMEGA] = system.Omega
+    blocks: list[float] = []
+    derived: list[float] = []
+    for s in system.sleighs:
+        blocks += [getattr(s, k) for k in SLEIGH_P_NAMES]
         J = s.I + s.m * s.b * s.b
-        d = N_GLOBAL_P + N_SLEIGH_P * n + N_DERIVED_P * i
-        p[d:d + N_DERIVED_P] = (s.m * s.I / J, 1.0 / s.I, s.c / s.m, 1.0 / s.m, 1.0 / J,
-                                s.B * math.cos(s.phi), s.B * math.sin(s.phi))
+        d = [0.0] * N_DERIVED_P
+        d[D_ALPHA] = s.m * s.I / J
+        d[D_INV_I] = 1.0 / s.I
+        d[D_C_OVER_M] = s.c / s.m
+        d[D_INV_M] = 1.0 / s.m
+        d[D_INV_J] = 1.0 / J
+        d[D_B_COS] = s.B * math.cos(s.phi)
+        d[D_B_SIN] = s.B * math.sin(s.phi)
+        derived += d
+    p = np.zeros(N_GLOBAL_P + (N_SLEIGH_P + N_DERIVED_P) * n_max)
+    vals = glob + blocks + derived
+    p[:len(vals)] = vals
     return p
 
 
@@ -99,12 +163,17 @@ def initial_state(system: System, n_max: int | None = None) -> np.ndarray:
     y = np.zeros(n_total(n if n_max is None else n_max))
     pl = system.platform
     if system.model != "fixed":
-        y[:4] = (pl.X0, pl.Y0, pl.Xdot0, pl.Ydot0)
+        y[Y_X] = pl.X0
+        y[Y_Y] = pl.Y0
+        y[Y_XD] = pl.Xdot0
+        y[Y_YD] = pl.Ydot0
     for i, s in enumerate(system.sleighs):
-        o = 4 + N_SLEIGH_Y * i
-        y[o:o + 3] = (s.u0, s.omega0, s.theta0)
-        y[o + 3] = y[0] + s.x0  # absolute position: platform centre + offset
-        y[o + 4] = y[1] + s.y0
+        o = Y_SLEIGH + N_SLEIGH_Y * i
+        y[o + S_U] = s.u0
+        y[o + S_W] = s.omega0
+        y[o + S_TH] = s.theta0
+        y[o + S_X] = y[Y_X] + s.x0  # absolute position: platform centre + offset
+        y[o + S_Y] = y[Y_Y] + s.y0
     return y
 
 
@@ -114,7 +183,7 @@ LANES = 4  # trajectories advanced together by the engine (``rhs_lanes``); see i
 @njit(cache=True)
 def n_work_lanes(n):
     """Rows of the scratch array ``work`` that :func:`rhs_lanes` needs."""
-    return 4 * n + 10
+    return N_WORK_BLOCKS * n + N_WORK_GLOBAL
 
 
 def make_rhs_lanes(lanes: int):
@@ -136,168 +205,176 @@ def make_rhs_lanes(lanes: int):
         engine faster per trajectory than one trajectory at a time (``docs/performance.md``).
         ``tests/test_lanes.py`` holds four lanes equal to four one-lane calls, to the bit.
 
-        Afterwards ``work[i]``, ``work[n + i]`` hold ``cos``/``sin theta_i``, ``work[2n + i]``
-        the torque and ``work[3n + i]`` the constraint force, for :func:`invariants`.
+        Afterwards the blocks ``WB_COS``, ``WB_SIN`` of ``work`` hold ``cos``/``sin theta_i``,
+        ``WB_TAU`` the torques and ``WB_LAM`` the constraint forces, for :func:`invariants`.
         """
-        model = int(p[0, 0])
-        qs = 4 + 5 * n
-        a0 = 4 * n  # rows: a11, a12, a22, r1, r2, AX, AY, power, sin and cos of Omega t
+        model = int(p[P_MODEL, 0])
+        qs = Y_SLEIGH + N_SLEIGH_Y * n  # first quadrature
+        wc = WB_COS * n  # rows of the work blocks
+        ws = WB_SIN * n
+        wt = WB_TAU * n
+        wl = WB_LAM * n
+        a0 = N_WORK_BLOCKS * n  # first global row of work
+        d0 = N_GLOBAL_P + N_SLEIGH_P * n  # first derived-constant block
         dy = K[si]
         # (an argument outside the range is replaced by 0 here, so that no NaN or huge value
         # reaches the float-to-int conversion; the loop below puts libm's values in its place)
         for l in range(L):
-            ph = p[4, l] * t[l]
+            ph = p[P_OMEGA, l] * t[l]
             sf, cf = sincos_reduced(ph if in_range(ph) else 0.0)
-            work[a0 + 8, l] = sf
-            work[a0 + 9, l] = cf
+            work[a0 + W_SIN_WT, l] = sf
+            work[a0 + W_COS_WT, l] = cf
         for i in range(n):
-            k = 4 + 5 * i
+            k = Y_SLEIGH + N_SLEIGH_Y * i
             for l in range(L):
-                th = y[k + 2, l]
+                th = y[k + S_TH, l]
                 st, ct = sincos_reduced(th if in_range(th) else 0.0)
-                work[i, l] = ct
-                work[n + i, l] = st
+                work[wc + i, l] = ct
+                work[ws + i, l] = st
         # libm where the reduction does not apply (huge or non-finite arguments): a branch that is
         # practically never taken, kept out of the loops above so that they stay straight-line
         for l in range(L):
-            ph = p[4, l] * t[l]
+            ph = p[P_OMEGA, l] * t[l]
             if not in_range(ph):
-                work[a0 + 8, l] = math.sin(ph)
-                work[a0 + 9, l] = math.cos(ph)
+                work[a0 + W_SIN_WT, l] = math.sin(ph)
+                work[a0 + W_COS_WT, l] = math.cos(ph)
             for i in range(n):
-                th = y[4 + 5 * i + 2, l]
+                th = y[Y_SLEIGH + N_SLEIGH_Y * i + S_TH, l]
                 if not in_range(th):
-                    work[i, l] = math.cos(th)
-                    work[n + i, l] = math.sin(th)
-        if model == 3:
+                    work[wc + i, l] = math.cos(th)
+                    work[ws + i, l] = math.sin(th)
+        if model == FIXED:
             for i in range(n):
-                o = 5 + 7 * i
-                d = 5 + 7 * n + 7 * i
-                k = 4 + 5 * i
+                o = N_GLOBAL_P + N_SLEIGH_P * i
+                d = d0 + N_DERIVED_P * i
+                k = Y_SLEIGH + N_SLEIGH_Y * i
                 for l in range(L):
-                    m = p[o, l]
-                    b = p[o + 2, l]
-                    cr = p[o + 4, l]
-                    tau = p[d + 5, l] * work[a0 + 8, l] + p[d + 6, l] * work[a0 + 9, l]
-                    u = y[k, l]
-                    w = y[k + 1, l]
-                    ct = work[i, l]
-                    st = work[n + i, l]
-                    du = b * w * w - p[d + 2, l] * u
-                    dw = (-m * b * u * w - cr * w + tau) * p[d + 4, l]
-                    work[3 * n + i, l] = m * (u * w + b * dw)
-                    work[2 * n + i, l] = tau
-                    dy[k, l] = du
-                    dy[k + 1, l] = dw
-                    dy[k + 2, l] = w
-                    dy[k + 3, l] = u * ct - b * w * st
-                    dy[k + 4, l] = u * st + b * w * ct
+                    m = p[o + SP_M, l]
+                    b = p[o + SP_B, l]
+                    cr = p[o + SP_CR, l]
+                    tau = (p[d + D_B_COS, l] * work[a0 + W_SIN_WT, l]
+                           + p[d + D_B_SIN, l] * work[a0 + W_COS_WT, l])
+                    u = y[k + S_U, l]
+                    w = y[k + S_W, l]
+                    ct = work[wc + i, l]
+                    st = work[ws + i, l]
+                    du = b * w * w - p[d + D_C_OVER_M, l] * u
+                    dw = (-m * b * u * w - cr * w + tau) * p[d + D_INV_J, l]
+                    work[wl + i, l] = m * (u * w + b * dw)
+                    work[wt + i, l] = tau
+                    dy[k + S_U, l] = du
+                    dy[k + S_W, l] = dw
+                    dy[k + S_TH, l] = w
+                    dy[k + S_X, l] = u * ct - b * w * st
+                    dy[k + S_Y, l] = u * st + b * w * ct
             for l in range(L):
-                dy[0, l] = 0.0
-                dy[1, l] = 0.0
-                dy[2, l] = 0.0
-                dy[3, l] = 0.0
-                work[a0 + 5, l] = 0.0
-                work[a0 + 6, l] = 0.0
+                dy[Y_X, l] = 0.0
+                dy[Y_Y, l] = 0.0
+                dy[Y_XD, l] = 0.0
+                dy[Y_YD, l] = 0.0
+                work[a0 + W_AX, l] = 0.0
+                work[a0 + W_AY, l] = 0.0
         else:
-            g = 1.0 if model == 0 else 2.0  # the printed factor 2 on A and on lam
+            g = 1.0 if model == CONSISTENT else 2.0  # the printed factor 2 on A and on lam
             for l in range(L):
-                work[a0, l] = p[2, l]
-                work[a0 + 1, l] = 0.0
-                work[a0 + 2, l] = p[2, l]
-                work[a0 + 3, l] = -2.0 * p[3, l] * y[0, l]
-                work[a0 + 4, l] = -2.0 * p[3, l] * y[1, l]
+                work[a0 + W_A11, l] = p[P_M, l]
+                work[a0 + W_A12, l] = 0.0
+                work[a0 + W_A22, l] = p[P_M, l]
+                work[a0 + W_R1, l] = -2.0 * p[P_K, l] * y[Y_X, l]
+                work[a0 + W_R2, l] = -2.0 * p[P_K, l] * y[Y_Y, l]
             for i in range(n):
-                o = 5 + 7 * i
-                d = 5 + 7 * n + 7 * i
-                k = 4 + 5 * i
+                o = N_GLOBAL_P + N_SLEIGH_P * i
+                d = d0 + N_DERIVED_P * i
+                k = Y_SLEIGH + N_SLEIGH_Y * i
                 for l in range(L):
-                    b = p[o + 2, l]
-                    c = p[o + 3, l]
-                    cr = p[o + 4, l]
-                    tau = p[d + 5, l] * work[a0 + 8, l] + p[d + 6, l] * work[a0 + 9, l]
-                    u = y[k, l]
-                    w = y[k + 1, l]
-                    ct = work[i, l]
-                    st = work[n + i, l]
-                    work[2 * n + i, l] = tau
-                    alpha = p[d, l]
-                    s = -1.0 if model == 1 else b
-                    beta = alpha * (u * w + s * (tau - cr * w) * p[d + 1, l])
-                    work[3 * n + i, l] = beta
+                    b = p[o + SP_B, l]
+                    c = p[o + SP_C, l]
+                    cr = p[o + SP_CR, l]
+                    tau = (p[d + D_B_COS, l] * work[a0 + W_SIN_WT, l]
+                           + p[d + D_B_SIN, l] * work[a0 + W_COS_WT, l])
+                    u = y[k + S_U, l]
+                    w = y[k + S_W, l]
+                    ct = work[wc + i, l]
+                    st = work[ws + i, l]
+                    work[wt + i, l] = tau
+                    alpha = p[d + D_ALPHA, l]
+                    s = -1.0 if model == AS_PRINTED else b
+                    beta = alpha * (u * w + s * (tau - cr * w) * p[d + D_INV_I, l])
+                    work[wl + i, l] = beta
                     ga = g * g * alpha
-                    work[a0, l] += ga * st * st
-                    work[a0 + 1, l] -= ga * st * ct
-                    work[a0 + 2, l] += ga * ct * ct
-                    work[a0 + 3, l] += c * u * ct + g * beta * st
-                    work[a0 + 4, l] += c * u * st - g * beta * ct
+                    work[a0 + W_A11, l] += ga * st * st
+                    work[a0 + W_A12, l] -= ga * st * ct
+                    work[a0 + W_A22, l] += ga * ct * ct
+                    work[a0 + W_R1, l] += c * u * ct + g * beta * st
+                    work[a0 + W_R2, l] += c * u * st - g * beta * ct
             for l in range(L):
-                a11 = work[a0, l]
-                a12 = work[a0 + 1, l]
-                a22 = work[a0 + 2, l]
-                r1 = work[a0 + 3, l]
-                r2 = work[a0 + 4, l]
+                a11 = work[a0 + W_A11, l]
+                a12 = work[a0 + W_A12, l]
+                a22 = work[a0 + W_A22, l]
+                r1 = work[a0 + W_R1, l]
+                r2 = work[a0 + W_R2, l]
                 inv_det = 1.0 / (a11 * a22 - a12 * a12)
                 AX = (a22 * r1 - a12 * r2) * inv_det
                 AY = (a11 * r2 - a12 * r1) * inv_det
-                work[a0 + 5, l] = AX
-                work[a0 + 6, l] = AY
-                dy[0, l] = y[2, l]
-                dy[1, l] = y[3, l]
-                dy[2, l] = AX
-                dy[3, l] = AY
+                work[a0 + W_AX, l] = AX
+                work[a0 + W_AY, l] = AY
+                dy[Y_X, l] = y[Y_XD, l]
+                dy[Y_Y, l] = y[Y_YD, l]
+                dy[Y_XD, l] = AX
+                dy[Y_YD, l] = AY
             for i in range(n):
-                o = 5 + 7 * i
-                d = 5 + 7 * n + 7 * i
-                k = 4 + 5 * i
+                o = N_GLOBAL_P + N_SLEIGH_P * i
+                d = d0 + N_DERIVED_P * i
+                k = Y_SLEIGH + N_SLEIGH_Y * i
                 for l in range(L):
-                    b = p[o + 2, l]
-                    cr = p[o + 4, l]
-                    ct = work[i, l]
-                    st = work[n + i, l]
-                    tau = work[2 * n + i, l]
-                    AX = work[a0 + 5, l]
-                    AY = work[a0 + 6, l]
-                    u = y[k, l]
-                    w = y[k + 1, l]
-                    lam = p[d, l] * g * (-AX * st + AY * ct) + work[3 * n + i, l]
-                    work[3 * n + i, l] = lam
-                    dy[k, l] = b * w * w - p[d + 2, l] * u - g * (AX * ct + AY * st)
-                    dy[k + 1, l] = (-b * lam - cr * w + tau) * p[d + 1, l]
-                    dy[k + 2, l] = w
-                    dy[k + 3, l] = y[2, l] + u * ct - b * w * st
-                    dy[k + 4, l] = y[3, l] + u * st + b * w * ct
+                    b = p[o + SP_B, l]
+                    cr = p[o + SP_CR, l]
+                    ct = work[wc + i, l]
+                    st = work[ws + i, l]
+                    tau = work[wt + i, l]
+                    AX = work[a0 + W_AX, l]
+                    AY = work[a0 + W_AY, l]
+                    u = y[k + S_U, l]
+                    w = y[k + S_W, l]
+                    lam = p[d + D_ALPHA, l] * g * (-AX * st + AY * ct) + work[wl + i, l]
+                    work[wl + i, l] = lam
+                    dy[k + S_U, l] = b * w * w - p[d + D_C_OVER_M, l] * u - g * (AX * ct + AY * st)
+                    dy[k + S_W, l] = (-b * lam - cr * w + tau) * p[d + D_INV_I, l]
+                    dy[k + S_TH, l] = w
+                    dy[k + S_X, l] = y[Y_XD, l] + u * ct - b * w * st
+                    dy[k + S_Y, l] = y[Y_YD, l] + u * st + b * w * ct
         # quadratures
         for l in range(L):
-            work[a0 + 7, l] = 0.0
+            work[a0 + W_POWER, l] = 0.0
         for i in range(n):
-            o = 5 + 7 * i
-            k = 4 + 5 * i
-            q = qs + 6 * i
+            o = N_GLOBAL_P + N_SLEIGH_P * i
+            d = d0 + N_DERIVED_P * i
+            k = Y_SLEIGH + N_SLEIGH_Y * i
+            q = qs + N_SLEIGH_Q * i
             for l in range(L):
-                b = p[o + 2, l]
-                c = p[o + 3, l]
-                cr = p[o + 4, l]
-                u = y[k, l]
-                w = y[k + 1, l]
-                dy[q, l] = u
-                dy[q + 1, l] = w
-                dy[q + 2, l] = y[k + 2, l]
-                dy[q + 3, l] = u * u
-                dy[q + 4, l] = w * w
-                ct = work[i, l]
-                st = work[n + i, l]
-                lam = work[3 * n + i, l]
-                AX = work[a0 + 5, l]
-                AY = work[a0 + 6, l]
-                dy[q + 5, l] = (lam * p[5 + 7 * n + 7 * i + 3, l] - (-AX * st + AY * ct) - u * w
-                                - b * dy[k + 1, l])
-                work[a0 + 7, l] += work[2 * n + i, l] * w - c * u * u - cr * w * w
-        q = qs + 6 * n
+                b = p[o + SP_B, l]
+                c = p[o + SP_C, l]
+                cr = p[o + SP_CR, l]
+                u = y[k + S_U, l]
+                w = y[k + S_W, l]
+                dy[q + Q_U, l] = u
+                dy[q + Q_W, l] = w
+                dy[q + Q_TH, l] = y[k + S_TH, l]
+                dy[q + Q_U2, l] = u * u
+                dy[q + Q_W2, l] = w * w
+                ct = work[wc + i, l]
+                st = work[ws + i, l]
+                lam = work[wl + i, l]
+                AX = work[a0 + W_AX, l]
+                AY = work[a0 + W_AY, l]
+                dy[q + Q_SLIP, l] = (lam * p[d + D_INV_M, l] - (-AX * st + AY * ct) - u * w
+                                     - b * dy[k + S_W, l])
+                work[a0 + W_POWER, l] += work[wt + i, l] * w - c * u * u - cr * w * w
+        q = qs + N_SLEIGH_Q * n
         for l in range(L):
-            dy[q, l] = y[0, l]
-            dy[q + 1, l] = y[1, l]
-            dy[q + 2, l] = work[a0 + 7, l]
+            dy[q + G_INT_X, l] = y[Y_X, l]
+            dy[q + G_INT_Y, l] = y[Y_Y, l]
+            dy[q + G_POWER, l] = work[a0 + W_POWER, l]
 
     return rhs_lanes
 
@@ -311,10 +388,11 @@ def rhs(t, y, p, n, dy, work):
     """The right-hand side of one trajectory: :func:`make_rhs_lanes`'s field with one lane.
 
     ``y``, ``p``, ``dy`` and ``work`` are contiguous 1-D arrays (``work``: scratch of
-    ``n_work_lanes(n)`` values); writes ``dy``. Afterwards ``work[i]``, ``work[n + i]`` hold
-    ``cos``/``sin theta_i`` (as :func:`invariants` reads them), ``work[2n + i]`` the torque and
-    ``work[3n + i]`` the constraint force ``lam_i``. Returns ``(AX, AY)``. One implementation
-    of the field serves both this and the engine's lanes, so they cannot drift apart.
+    ``n_work_lanes(n)`` values); writes ``dy``. Afterwards ``work`` holds what
+    :func:`make_rhs_lanes` leaves there (``cos``/``sin theta_i``, as :func:`invariants` reads
+    them, the torques and the constraint forces ``lam_i``). Returns ``(AX, AY)``. One
+    implementation of the field serves both this and the engine's lanes, so they cannot drift
+    apart.
     """
     if work.shape[0] < n_work_lanes(n):  # no bounds checks in compiled code: refuse here
         raise ValueError("rhs: `work` must hold n_work_lanes(n) values")
@@ -322,7 +400,8 @@ def rhs(t, y, p, n, dy, work):
     tt[0] = t
     _rhs_one(tt, y.reshape((y.shape[0], 1)), p.reshape((p.shape[0], 1)), n,
              dy.reshape((1, dy.shape[0], 1)), 0, work.reshape((work.shape[0], 1)))
-    return work[4 * n + 5], work[4 * n + 6]
+    a0 = N_WORK_BLOCKS * n
+    return work[a0 + W_AX], work[a0 + W_AY]
 
 
 @njit(cache=True)
@@ -333,28 +412,28 @@ def invariants(y, p, n, work):
     roots on the per-step path.
 
     Uses the relative-coordinate kinematics: sleigh velocity = V + u e1 + b w e2. ``work`` must
-    hold ``cos theta_i`` and ``sin theta_i`` of this state in its first 2n entries, as
-    :func:`rhs` leaves them (the caller evaluates the field at ``y`` anyway: FSAL).
-    On fixed ground (``model == 3``) the platform terms vanish.
+    hold ``cos theta_i`` and ``sin theta_i`` of this state in its blocks ``WB_COS``,
+    ``WB_SIN``, as :func:`rhs` leaves them (the caller evaluates the field at ``y`` anyway:
+    FSAL). On fixed ground (``FIXED``) the platform terms vanish.
     """
-    M = p[2]
-    K = p[3]
-    VX = y[2]
-    VY = y[3]
+    M = p[P_M]
+    K = p[P_K]
+    VX = y[Y_XD]
+    VY = y[Y_YD]
     Px = M * VX
     Py = M * VY
     scale = M * (abs(VX) + abs(VY))
-    E = 0.5 * M * (VX * VX + VY * VY) + K * (y[0] * y[0] + y[1] * y[1])
+    E = 0.5 * M * (VX * VX + VY * VY) + K * (y[Y_X] * y[Y_X] + y[Y_Y] * y[Y_Y])
     for i in range(n):
-        o = 5 + 7 * i
-        m = p[o]
-        I = p[o + 1]
-        b = p[o + 2]
-        k = 4 + 5 * i
-        u = y[k]
-        w = y[k + 1]
-        ct = work[i]
-        st = work[n + i]
+        o = N_GLOBAL_P + N_SLEIGH_P * i
+        m = p[o + SP_M]
+        I = p[o + SP_I]
+        b = p[o + SP_B]
+        k = Y_SLEIGH + N_SLEIGH_Y * i
+        u = y[k + S_U]
+        w = y[k + S_W]
+        ct = work[WB_COS * n + i]
+        st = work[WB_SIN * n + i]
         vx = VX + u * ct - b * w * st
         vy = VY + u * st + b * w * ct
         v2 = vx * vx + vy * vy
@@ -366,7 +445,7 @@ def invariants(y, p, n, work):
 
 
 def vector_field(system: System):
-    """``f(t, y) -> dy`` over the dynamical states only (4 + 5N), for SciPy and checks."""
+    """``f(t, y) -> dy`` over the dynamical states only (``n_state``), for SciPy and checks."""
     n = system.n
     p = pack_params(system)
     ns = n_state(n)
@@ -389,4 +468,4 @@ def constraint_forces(system: System, t: float, y: np.ndarray) -> tuple[np.ndarr
     full[: n_state(n)] = y[: n_state(n)]
     work = np.zeros(n_work_lanes(n))
     AX, AY = rhs(float(t), full, pack_params(system), n, np.zeros_like(full), work)
-    return work[3 * n: 4 * n].copy(), np.array([AX, AY])
+    return work[WB_LAM * n: (WB_LAM + 1) * n].copy(), np.array([AX, AY])

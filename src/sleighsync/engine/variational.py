@@ -9,8 +9,8 @@ The reduced state drops the sleigh positions ``x_i, y_i`` (they drift and never 
 ``len(y) = nr (1 + ncol)``, so the same field serves the bare flow (``ncol = 0``), the monodromy
 (``ncol = nr``) and a monodromy plus one parameter sensitivity (``ncol = nr + 1``, see
 :func:`rhs_var`). The derivative is forward mode through the very formulas of
-:func:`sleighsync.model.rhs` (same models, same parameter vector from
-:func:`sleighsync.model.pack_params`), so it is exact up to round-off.
+:func:`sleighsync.engine.model.rhs` (same models, same parameter vector from
+:func:`sleighsync.engine.model.pack_params`), so it is exact up to round-off.
 
 :func:`flow` integrates it with the project's generic stepper between given times, landing
 exactly on each requested time.
@@ -23,7 +23,45 @@ import math
 import numpy as np
 from numba import njit
 
-from .model import n_state, n_total, n_work_lanes, rhs
+from .layout import (
+    AS_PRINTED,
+    CONSISTENT,
+    FIXED,
+    N_GLOBAL_P,
+    N_SLEIGH_P,
+    N_SLEIGH_R,
+    N_SLEIGH_Y,
+    N_VAR_WORK,
+    P_K,
+    P_M,
+    P_MODEL,
+    P_OMEGA,
+    R_SLEIGH,
+    S_TH,
+    S_U,
+    S_W,
+    SP_B,
+    SP_BAMP,
+    SP_C,
+    SP_CR,
+    SP_I,
+    SP_M,
+    SP_PHI,
+    VW_ALPHA,
+    VW_BETA,
+    VW_COS,
+    VW_DBETA_DU,
+    VW_DBETA_DW,
+    VW_DTAU,
+    VW_SIN,
+    VW_TAU,
+    Y_SLEIGH,
+    Y_X,
+    Y_XD,
+    Y_Y,
+    Y_YD,
+)
+from .model import n_total, n_work_lanes, rhs
 from .stepper import (
     ERR_FLOOR,
     NONFINITE_ERR,
@@ -39,84 +77,84 @@ from .tableaux import TABLEAUX
 
 @njit(cache=True, fastmath=False)
 def rhs_var(t, y, p, n, dy, work):
-    """Reduced field plus its tangent-linear columns. ``work``: scratch of size >= 8 n.
+    """Reduced field plus its tangent-linear columns. ``work``: scratch of size >= N_VAR_WORK n.
 
     Column ``k < nr`` obeys ``v' = J v``. When ``ncol = nr + 1`` the last column is the
     sensitivity to a shift ``d`` of every torque phase by ``i d`` (sleigh ``i``, 0-based), that
     is to ``dphi`` when ``phi = (0, dphi, 2 dphi, ...)``: ``s' = J s + df/dd``.
     """
-    model = int(p[0])
-    M = p[2]
-    K = p[3]
-    Om = p[4]
-    nr = 4 + 3 * n
+    model = int(p[P_MODEL])
+    M = p[P_M]
+    K = p[P_K]
+    Om = p[P_OMEGA]
+    nr = R_SLEIGH + N_SLEIGH_R * n
     ncol = y.shape[0] // nr - 1
-    # work layout: ct, st, tau, beta (later lam), dtau/dd, alpha, dbeta/du, dbeta/dw
-    if model == 3:
+    # work blocks (layout.VW_*): cos, sin, tau, beta, dtau/dd, alpha, dbeta/du, dbeta/dw
+    if model == FIXED:
         for i in range(n):
-            o = 5 + 7 * i
-            m = p[o]
-            I = p[o + 1]
-            b = p[o + 2]
-            c = p[o + 3]
-            cr = p[o + 4]
-            ph = Om * t + p[o + 6]
-            tau = p[o + 5] * math.sin(ph)
-            dtau = i * p[o + 5] * math.cos(ph)
-            k = 4 + 3 * i
-            u = y[k]
-            w = y[k + 1]
+            o = N_GLOBAL_P + N_SLEIGH_P * i
+            m = p[o + SP_M]
+            I = p[o + SP_I]
+            b = p[o + SP_B]
+            c = p[o + SP_C]
+            cr = p[o + SP_CR]
+            ph = Om * t + p[o + SP_PHI]
+            tau = p[o + SP_BAMP] * math.sin(ph)
+            dtau = i * p[o + SP_BAMP] * math.cos(ph)
+            k = R_SLEIGH + N_SLEIGH_R * i
+            u = y[k + S_U]
+            w = y[k + S_W]
             J = I + m * b * b
-            dy[k] = b * w * w - c / m * u
-            dy[k + 1] = (-m * b * u * w - cr * w + tau) / J
-            dy[k + 2] = w
+            dy[k + S_U] = b * w * w - c / m * u
+            dy[k + S_W] = (-m * b * u * w - cr * w + tau) / J
+            dy[k + S_TH] = w
             for col in range(ncol):
                 base = nr * (col + 1)
-                du = y[base + k]
-                dw = y[base + k + 1]
-                dy[base + k] = 2.0 * b * w * dw - c / m * du
+                du = y[base + k + S_U]
+                dw = y[base + k + S_W]
+                dy[base + k + S_U] = 2.0 * b * w * dw - c / m * du
                 dwd = (-m * b * (du * w + u * dw) - cr * dw) / J
                 if col == nr:
                     dwd += dtau / J
-                dy[base + k + 1] = dwd
-                dy[base + k + 2] = dw
+                dy[base + k + S_W] = dwd
+                dy[base + k + S_TH] = dw
         for col in range(ncol + 1):
             base = nr * col
-            for j in range(4):
+            for j in range(R_SLEIGH):
                 dy[base + j] = 0.0
         return
-    g = 1.0 if model == 0 else 2.0
+    g = 1.0 if model == CONSISTENT else 2.0
     a11 = M
     a12 = 0.0
     a22 = M
-    r1 = -2.0 * K * y[0]
-    r2 = -2.0 * K * y[1]
+    r1 = -2.0 * K * y[Y_X]
+    r2 = -2.0 * K * y[Y_Y]
     for i in range(n):
-        o = 5 + 7 * i
-        m = p[o]
-        I = p[o + 1]
-        b = p[o + 2]
-        cr = p[o + 4]
-        c = p[o + 3]
-        ph = Om * t + p[o + 6]
-        tau = p[o + 5] * math.sin(ph)
-        k = 4 + 3 * i
-        u = y[k]
-        w = y[k + 1]
-        th = y[k + 2]
+        o = N_GLOBAL_P + N_SLEIGH_P * i
+        m = p[o + SP_M]
+        I = p[o + SP_I]
+        b = p[o + SP_B]
+        cr = p[o + SP_CR]
+        c = p[o + SP_C]
+        ph = Om * t + p[o + SP_PHI]
+        tau = p[o + SP_BAMP] * math.sin(ph)
+        k = R_SLEIGH + N_SLEIGH_R * i
+        u = y[k + S_U]
+        w = y[k + S_W]
+        th = y[k + S_TH]
         ct = math.cos(th)
         st = math.sin(th)
         alpha = m * I / (I + m * b * b)
-        s = -1.0 if model == 1 else b
+        s = -1.0 if model == AS_PRINTED else b
         beta = alpha * (u * w + s * (tau - cr * w) / I)
-        work[i] = ct
-        work[n + i] = st
-        work[2 * n + i] = tau
-        work[3 * n + i] = beta
-        work[4 * n + i] = i * p[o + 5] * math.cos(ph)
-        work[5 * n + i] = alpha
-        work[6 * n + i] = alpha * w
-        work[7 * n + i] = alpha * (u - s * cr / I)
+        work[VW_COS * n + i] = ct
+        work[VW_SIN * n + i] = st
+        work[VW_TAU * n + i] = tau
+        work[VW_BETA * n + i] = beta
+        work[VW_DTAU * n + i] = i * p[o + SP_BAMP] * math.cos(ph)
+        work[VW_ALPHA * n + i] = alpha
+        work[VW_DBETA_DU * n + i] = alpha * w
+        work[VW_DBETA_DW * n + i] = alpha * (u - s * cr / I)
         ga = g * g * alpha
         a11 += ga * st * st
         a12 -= ga * st * ct
@@ -126,53 +164,53 @@ def rhs_var(t, y, p, n, dy, work):
     det = a11 * a22 - a12 * a12
     AX = (a22 * r1 - a12 * r2) / det
     AY = (a11 * r2 - a12 * r1) / det
-    dy[0] = y[2]
-    dy[1] = y[3]
-    dy[2] = AX
-    dy[3] = AY
+    dy[Y_X] = y[Y_XD]
+    dy[Y_Y] = y[Y_YD]
+    dy[Y_XD] = AX
+    dy[Y_YD] = AY
     for i in range(n):
-        o = 5 + 7 * i
-        m = p[o]
-        I = p[o + 1]
-        b = p[o + 2]
-        c = p[o + 3]
-        cr = p[o + 4]
-        ct = work[i]
-        st = work[n + i]
-        k = 4 + 3 * i
-        w = y[k + 1]
-        u = y[k]
-        lam = work[5 * n + i] * g * (-AX * st + AY * ct) + work[3 * n + i]
-        dy[k] = b * w * w - c / m * u - g * (AX * ct + AY * st)
-        dy[k + 1] = (-b * lam - cr * w + work[2 * n + i]) / I
-        dy[k + 2] = w
+        o = N_GLOBAL_P + N_SLEIGH_P * i
+        m = p[o + SP_M]
+        I = p[o + SP_I]
+        b = p[o + SP_B]
+        c = p[o + SP_C]
+        cr = p[o + SP_CR]
+        ct = work[VW_COS * n + i]
+        st = work[VW_SIN * n + i]
+        k = R_SLEIGH + N_SLEIGH_R * i
+        w = y[k + S_W]
+        u = y[k + S_U]
+        lam = work[VW_ALPHA * n + i] * g * (-AX * st + AY * ct) + work[VW_BETA * n + i]
+        dy[k + S_U] = b * w * w - c / m * u - g * (AX * ct + AY * st)
+        dy[k + S_W] = (-b * lam - cr * w + work[VW_TAU * n + i]) / I
+        dy[k + S_TH] = w
     # tangent columns: differentiate r and the 2x2 matrix, then dA = Amat^-1 (dr - dAmat A)
     for col in range(ncol):
         base = nr * (col + 1)
         sens = col == nr
-        dr1 = -2.0 * K * y[base]
-        dr2 = -2.0 * K * y[base + 1]
+        dr1 = -2.0 * K * y[base + Y_X]
+        dr2 = -2.0 * K * y[base + Y_Y]
         d11 = 0.0
         d12 = 0.0
         d22 = 0.0
         for i in range(n):
-            o = 5 + 7 * i
-            b = p[o + 2]
-            c = p[o + 3]
-            I = p[o + 1]
-            k = 4 + 3 * i
-            u = y[k]
-            ct = work[i]
-            st = work[n + i]
-            beta = work[3 * n + i]
-            alpha = work[5 * n + i]
-            du = y[base + k]
-            dw = y[base + k + 1]
-            dth = y[base + k + 2]
-            dbeta = work[6 * n + i] * du + work[7 * n + i] * dw
+            o = N_GLOBAL_P + N_SLEIGH_P * i
+            b = p[o + SP_B]
+            c = p[o + SP_C]
+            I = p[o + SP_I]
+            k = R_SLEIGH + N_SLEIGH_R * i
+            u = y[k + S_U]
+            ct = work[VW_COS * n + i]
+            st = work[VW_SIN * n + i]
+            beta = work[VW_BETA * n + i]
+            alpha = work[VW_ALPHA * n + i]
+            du = y[base + k + S_U]
+            dw = y[base + k + S_W]
+            dth = y[base + k + S_TH]
+            dbeta = work[VW_DBETA_DU * n + i] * du + work[VW_DBETA_DW * n + i] * dw
             if sens:
-                s = -1.0 if model == 1 else b
-                dbeta += alpha * s * work[4 * n + i] / I
+                s = -1.0 if model == AS_PRINTED else b
+                dbeta += alpha * s * work[VW_DTAU * n + i] / I
             dct = -st * dth
             dst = ct * dth
             dr1 += c * (du * ct + u * dct) + g * (dbeta * st + beta * dst)
@@ -185,38 +223,38 @@ def rhs_var(t, y, p, n, dy, work):
         e2 = dr2 - (d12 * AX + d22 * AY)
         dAX = (a22 * e1 - a12 * e2) / det
         dAY = (a11 * e2 - a12 * e1) / det
-        dy[base] = y[base + 2]
-        dy[base + 1] = y[base + 3]
-        dy[base + 2] = dAX
-        dy[base + 3] = dAY
+        dy[base + Y_X] = y[base + Y_XD]
+        dy[base + Y_Y] = y[base + Y_YD]
+        dy[base + Y_XD] = dAX
+        dy[base + Y_YD] = dAY
         for i in range(n):
-            o = 5 + 7 * i
-            m = p[o]
-            I = p[o + 1]
-            b = p[o + 2]
-            c = p[o + 3]
-            cr = p[o + 4]
-            k = 4 + 3 * i
-            w = y[k + 1]
-            ct = work[i]
-            st = work[n + i]
-            alpha = work[5 * n + i]
-            du = y[base + k]
-            dw = y[base + k + 1]
-            dth = y[base + k + 2]
+            o = N_GLOBAL_P + N_SLEIGH_P * i
+            m = p[o + SP_M]
+            I = p[o + SP_I]
+            b = p[o + SP_B]
+            c = p[o + SP_C]
+            cr = p[o + SP_CR]
+            k = R_SLEIGH + N_SLEIGH_R * i
+            w = y[k + S_W]
+            ct = work[VW_COS * n + i]
+            st = work[VW_SIN * n + i]
+            alpha = work[VW_ALPHA * n + i]
+            du = y[base + k + S_U]
+            dw = y[base + k + S_W]
+            dth = y[base + k + S_TH]
             dct = -st * dth
             dst = ct * dth
-            dbeta = work[6 * n + i] * du + work[7 * n + i] * dw
+            dbeta = work[VW_DBETA_DU * n + i] * du + work[VW_DBETA_DW * n + i] * dw
             dtau = 0.0
             if sens:
-                s = -1.0 if model == 1 else b
-                dtau = work[4 * n + i]
+                s = -1.0 if model == AS_PRINTED else b
+                dtau = work[VW_DTAU * n + i]
                 dbeta += alpha * s * dtau / I
             dlam = alpha * g * (-dAX * st - AX * dst + dAY * ct + AY * dct) + dbeta
-            dy[base + k] = (2.0 * b * w * dw - c / m * du
+            dy[base + k + S_U] = (2.0 * b * w * dw - c / m * du
                             - g * (dAX * ct + AX * dct + dAY * st + AY * dst))
-            dy[base + k + 1] = (-b * dlam - cr * dw + dtau) / I
-            dy[base + k + 2] = dw
+            dy[base + k + S_W] = (-b * dlam - cr * dw + dtau) / I
+            dy[base + k + S_TH] = dw
 
 
 _STEPPER = make_stepper(rhs_var)
@@ -242,7 +280,7 @@ def _flow(p, y0, n, t0, times, rtol, atol, max_steps, tab, out):
     f0 = np.empty(ny)
     f1 = np.empty(ny)
     K = np.empty((s + 1, ny))
-    work = np.empty(8 * n)
+    work = np.empty(N_VAR_WORK * n)
     rhs_var(t0, y, p, n, f0, work)
     h = _initial_step(t0, y, f0, p, n, ny, err_order, rtol, atol, ytmp, f1, work)
     t = t0
@@ -297,19 +335,25 @@ def flow(p: np.ndarray, y0: np.ndarray, n: int, t0: float, times, *, rtol: float
     return out
 
 
+def n_reduced(n: int) -> int:
+    """Length of the reduced state: the platform and (u, omega, theta) per sleigh."""
+    return R_SLEIGH + N_SLEIGH_R * n
+
+
 def reduced_from_full(y: np.ndarray, n: int) -> np.ndarray:
-    """Reduced state (drop positions) from a full dynamical state of length 4 + 5n."""
+    """Reduced state (drop positions) from a full dynamical state (``n_state(n)`` values)."""
     idx = reduced_index(n)
     return np.asarray(y, dtype=float)[idx].copy()
 
 
 def reduced_index(n: int) -> np.ndarray:
     """Indices of the reduced state inside the full dynamical state."""
-    return np.array([0, 1, 2, 3] + [4 + 5 * i + k for i in range(n) for k in range(3)])
+    return np.array([Y_X, Y_Y, Y_XD, Y_YD] + [Y_SLEIGH + N_SLEIGH_Y * i + k for i in range(n)
+                                              for k in (S_U, S_W, S_TH)])
 
 
 def field(p: np.ndarray, n: int):
-    """Reduced field ``f(t, r)`` taken from :func:`sleighsync.model.rhs` (for checks)."""
+    """Reduced field ``f(t, r)`` taken from :func:`sleighsync.engine.model.rhs` (for checks)."""
     full = np.zeros(n_total(n))
     dfull = np.zeros(n_total(n))
     work = np.zeros(n_work_lanes(n))
@@ -321,7 +365,6 @@ def field(p: np.ndarray, n: int):
         rhs(float(t), full, p, n, dfull, work)
         return dfull[idx].copy()
 
-    assert n_state(n) == 4 + 5 * n
     return f
 
 
@@ -330,14 +373,14 @@ def jacobian(p: np.ndarray, n: int, t: float, r: np.ndarray, sensitivity: bool =
 
     With ``sensitivity`` also returns ``df/dd`` (the phase-shift derivative).
     """
-    nr = 4 + 3 * n
+    nr = n_reduced(n)
     ncol = nr + 1 if sensitivity else nr
     y = np.zeros(nr * (ncol + 1))
     y[:nr] = r
     for k in range(nr):
         y[nr * (k + 1) + k] = 1.0
     dy = np.zeros_like(y)
-    rhs_var(float(t), y, p, n, dy, np.zeros(8 * n))
+    rhs_var(float(t), y, p, n, dy, np.zeros(N_VAR_WORK * n))
     J = dy[nr:nr * (nr + 1)].reshape(nr, nr).T
     if sensitivity:
         return J, dy[nr * (nr + 1):].copy()

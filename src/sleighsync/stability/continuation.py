@@ -18,6 +18,7 @@ import pandas as pd
 
 from ..angles import wrap_angle
 from ..engine.model import pack_params
+from ..engine.variational import n_reduced
 from ..params import System, build_system
 from .floquet import (
     DEFAULT_ATOL,
@@ -45,7 +46,7 @@ def with_dphi(system: System, dphi: float) -> System:
 
 def _tangent(system: System, orbit: Orbit, rtol: float, atol: float) -> np.ndarray:
     """``d(r, a)/d dphi`` along the branch: ``-F_z^{-1} F_d`` (active comps + angles)."""
-    nr = 4 + 3 * system.n
+    nr = n_reduced(system.n)
     act_idx = _active(system)
     th = _theta_index(system.n)
     fixed_cols = th[:_n_gen(system)]
@@ -182,7 +183,7 @@ def _bisect(system, lo: tuple[float, Orbit], hi: tuple[float, Orbit], width: flo
 def _follow(system: System, branch: int, d0: float, o0: Orbit, direction: int, span, step,
             min_step, width, kw, progress) -> tuple[list, list[Boundary], list[Orbit]]:
     """Follow one branch from ``(d0, o0)`` in one direction; rows, boundaries, orbits."""
-    nr = 4 + 3 * system.n
+    nr = n_reduced(system.n)
     rows, bounds, orbits = [], [], []
     d, o = d0, o0
     h = step

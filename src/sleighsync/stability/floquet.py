@@ -9,7 +9,7 @@ unknown drift angle ``a`` per period (mean yaw rate ``a / T``). :func:`find_orbi
     F(r, a) = g_{-a} P(r) - r = 0,   theta_1(0) held at its guess (the phase condition)
 
 by Newton's method, with ``dP/dr`` (the monodromy) from the tangent-linear field of
-:mod:`sleighsync.variational`. The Floquet multipliers are the eigenvalues of
+:mod:`sleighsync.engine.variational`. The Floquet multipliers are the eigenvalues of
 ``G_{-a} dP/dr``, the linearisation of ``r -> g_{-a} P(r)``; the generator of the symmetry,
 ``xi(r)``, is an eigenvector with multiplier exactly 1, and is identified by its eigenvector.
 
@@ -27,8 +27,9 @@ import numpy as np
 
 from ..angles import wrap_angle
 from ..engine.ensemble import run_ensemble
-from ..engine.model import pack_params
-from ..engine.variational import flow, reduced_from_full
+from ..engine.layout import N_SLEIGH_R, R_SLEIGH, S_TH, S_U, S_W, Y_X, Y_XD, Y_Y, Y_YD
+from ..engine.model import n_state, pack_params
+from ..engine.variational import flow, n_reduced, reduced_from_full
 from ..params import System
 
 DEFAULT_RTOL = 1e-12
@@ -38,14 +39,20 @@ SYNC_TOL = 1e-6  # relative tolerance of the in-phase / anti-phase and heading t
 
 # ---------------------------------------------------------------------------------------------
 # the symmetry
+def _sleigh_index(n: int, offset: int) -> np.ndarray:
+    """Indices of one component (``S_U``, ``S_W``, ``S_TH``) of every sleigh in the reduced
+    state."""
+    return np.array([R_SLEIGH + N_SLEIGH_R * i + offset for i in range(n)])
+
+
 def _theta_index(n: int) -> np.ndarray:
-    return np.array([4 + 3 * i + 2 for i in range(n)])
+    return _sleigh_index(n, S_TH)
 
 
 def _active(system: System) -> np.ndarray:
     """Reduced components that move: all, or (fixed ground) the sleigh components only."""
-    nr = 4 + 3 * system.n
-    return np.arange(4, nr) if system.model == "fixed" else np.arange(nr)
+    nr = n_reduced(system.n)
+    return np.arange(R_SLEIGH, nr) if system.model == "fixed" else np.arange(nr)
 
 
 def _n_gen(system: System) -> int:
@@ -60,7 +67,7 @@ def act(system: System, r: np.ndarray, a: Sequence[float]) -> np.ndarray:
         out[th] += np.asarray(a, dtype=float)
         return out
     c, s = math.cos(a[0]), math.sin(a[0])
-    for i in (0, 2):
+    for i in (Y_X, Y_XD):  # the pairs (X, Y) and (Xdot, Ydot)
         x, y = r[i], r[i + 1]
         out[i] = c * x - s * y
         out[i + 1] = s * x + c * y
@@ -70,25 +77,25 @@ def act(system: System, r: np.ndarray, a: Sequence[float]) -> np.ndarray:
 
 def _linear_act(system: System, a: Sequence[float]) -> np.ndarray:
     """Matrix of the linear part of ``g_a`` on the reduced state."""
-    nr = 4 + 3 * system.n
+    nr = n_reduced(system.n)
     G = np.eye(nr)
     if system.model != "fixed":
         c, s = math.cos(a[0]), math.sin(a[0])
-        for i in (0, 2):
+        for i in (Y_X, Y_XD):
             G[i:i + 2, i:i + 2] = [[c, -s], [s, c]]
     return G
 
 
 def generators(system: System, r: np.ndarray) -> np.ndarray:
     """Columns ``xi_k(r) = d/da_k g_a r`` at ``a = 0`` (shape nr x number of angles)."""
-    nr = 4 + 3 * system.n
+    nr = n_reduced(system.n)
     th = _theta_index(system.n)
     if system.model == "fixed":
         X = np.zeros((nr, system.n))
         X[th, np.arange(system.n)] = 1.0
         return X
     xi = np.zeros((nr, 1))
-    xi[0, 0], xi[1, 0], xi[2, 0], xi[3, 0] = -r[1], r[0], -r[3], r[2]
+    xi[Y_X, 0], xi[Y_Y, 0], xi[Y_XD, 0], xi[Y_YD, 0] = -r[Y_Y], r[Y_X], -r[Y_YD], r[Y_XD]
     xi[th, 0] = 1.0
     return xi
 
@@ -104,7 +111,7 @@ def period_map(system: System, r: np.ndarray, *, periods: int = 1, columns: int 
     the derivative with respect to a shift of ``dphi``).
     """
     n = system.n
-    nr = 4 + 3 * n
+    nr = n_reduced(n)
     p = pack_params(system) if p is None else p
     y0 = np.zeros(nr * (columns + 1))
     y0[:nr] = r
@@ -120,7 +127,7 @@ def monodromy_fd(system: System, r: np.ndarray, a: Sequence[float], *, periods: 
                  h: float = 1e-6, rtol: float = DEFAULT_RTOL,
                  atol: float = DEFAULT_ATOL) -> np.ndarray:
     """Central finite differences of ``r -> g_{-a} P(r)`` (the checked fallback)."""
-    nr = 4 + 3 * system.n
+    nr = n_reduced(system.n)
     neg = [-x for x in a]
     D = np.zeros((nr, nr))
     for k in range(nr):
@@ -224,7 +231,7 @@ def _solve_newton(system: System, r0: np.ndarray, alpha0: np.ndarray | None, *, 
                   tol: float, max_iter: int, rtol: float, atol: float, jac: str,
                   p: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[float], bool]:
     """Newton on ``F(r, a)``; the fixed heading(s) carry the phase condition."""
-    nr = 4 + 3 * system.n
+    nr = n_reduced(system.n)
     act_idx = _active(system)
     th = _theta_index(system.n)
     fixed_cols = th[:_n_gen(system)]  # held headings; their columns become d/da
@@ -291,18 +298,18 @@ def classify(system: System, samples: np.ndarray,
     """
     n = system.n
     N = samples.shape[0] - 1
-    u = samples[:, [4 + 3 * i for i in range(n)]]
-    th = samples[:, [4 + 3 * i + 2 for i in range(n)]]
+    u = samples[:, _sleigh_index(n, S_U)]
+    th = samples[:, _sleigh_index(n, S_TH)]
     w = np.full(N + 1, 1.0 / N)
     w[0] = w[-1] = 0.5 / N
     ubar = tuple(float(x) for x in w @ u)
     thetabar = tuple(float(x) for x in w @ th)
-    amp = float(np.max(np.hypot(samples[:, 0], samples[:, 1])))
+    amp = float(np.max(np.hypot(samples[:, Y_X], samples[:, Y_Y])))
     if n == 1:
         return "single", None, "single", ubar, thetabar, amp
     # compare (u, omega): u alone cannot tell, since a sleigh under -tau follows the mirror
     # image (u, -omega, -theta), so u often has period T/2 and matches either way
-    wv = samples[:, [4 + 3 * i + 1 for i in range(n)]]
+    wv = samples[:, _sleigh_index(n, S_W)]
     per_u, per_w = u[:-1], wv[:-1]
     su = max(float(np.max(np.abs(per_u))), 1e-300)
     sw = max(float(np.max(np.abs(per_w))), 1e-300)
@@ -390,20 +397,20 @@ def find_orbit(system: System, guess: np.ndarray | None = None, *, alpha: Sequen
     if n_samples < 2 or n_samples % 2:
         raise ValueError(f"`n_samples` must be an even integer >= 2, got {n_samples!r}")
     n = system.n
-    nr = 4 + 3 * n
+    nr = n_reduced(n)
     if guess is None:
         r0 = guess_from_simulation(system, guess_time)
     else:
         g = np.asarray(guess, dtype=float).ravel()
-        if g.size == 4 + 5 * n and g.size != nr:
+        if g.size == n_state(n) and g.size != nr:
             r0 = reduced_from_full(g, n)
         elif g.size == nr:
             r0 = g.copy()
         else:
-            raise ValueError(f"`guess` must hold {nr} (reduced) or {4 + 5 * n} values, "
+            raise ValueError(f"`guess` must hold {nr} (reduced) or {n_state(n)} values, "
                              f"got {g.size}")
     if system.model == "fixed":
-        r0[:4] = 0.0
+        r0[:R_SLEIGH] = 0.0  # the platform does not move on fixed ground
     p = pack_params(system)
     a0 = None if alpha is None else np.asarray(alpha, dtype=float).ravel()
     r, a, residuals, ok = _solve_newton(system, r0, a0, periods=int(periods), tol=tol,
@@ -413,7 +420,7 @@ def find_orbit(system: System, guess: np.ndarray | None = None, *, alpha: Sequen
 
 
 def _finish(system, r, a, residuals, ok, periods, rtol, atol, jacobian, n_samples, p) -> Orbit:
-    nr = 4 + 3 * system.n
+    nr = n_reduced(system.n)
     act_idx = _active(system)
     T = periods * system.period
     if jacobian == "fd":

@@ -15,11 +15,10 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from ..engine.ensemble import GLOBAL_FIELDS, SLEIGH_FIELDS, average_window_start
+from ..engine.ensemble import average_window_start
+from ..engine.layout import GLOBAL_FIELDS, INT_FIELDS, SLEIGH_FIELDS
 from ..params import SLEIGH_PARAMS, System, build_system
 from .spec import GridAxis, RandomAxis, SpecError, SweepSpec
-
-INT_FIELDS = ("n_steps", "n_rejected", "n_fev")
 
 
 class Tasks:

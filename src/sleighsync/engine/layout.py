@@ -1,0 +1,121 @@
+"""Every index into a packed array of the engine, named once.
+
+The compiled kernels work on flat float64 arrays: the state ``y``, the parameter vector ``p``,
+the scratch ``work`` of the vector field, the runner's per-lane slots ``sl`` / ``il`` and the
+summary row. Their layouts are declared here as module-level integers; Numba freezes module
+globals into the machine code as constants, so ``y[k + S_TH]`` costs exactly what ``y[k + 2]``
+did. A kernel reads ``p[d + D_INV_I, l]``, ``if model == FIXED:``, ``sl[SL_T_AVG, l]``, never a
+bare number. (This module is in the compiled folder, so editing it invalidates the compile
+cache like any kernel source: ``_jitcache``.)
+
+State ``y`` of ``n`` sleighs (``n_total(n) = 11 n + 7`` values)::
+
+    Y_X, Y_Y, Y_XD, Y_YD                platform X, Y, Xdot, Ydot
+    Y_SLEIGH + N_SLEIGH_Y i + S_*       u_i, omega_i, theta_i, x_i, y_i   (x_i, y_i absolute)
+    qs + N_SLEIGH_Q i + Q_*             quadratures: int u, int omega, int theta, int u^2,
+                                        int omega^2, slip_i              (qs = n_state(n))
+    qs + N_SLEIGH_Q n + G_*             int X, int Y, int power
+
+Reduced state ``r`` of the stability code (positions dropped, ``4 + 3 n`` values)::
+
+    Y_X .. Y_YD, then R_SLEIGH + N_SLEIGH_R i + S_U / S_W / S_TH
+
+Parameter vector ``p`` (:func:`sleighsync.engine.model.pack_params`)::
+
+    P_MODEL, P_N, P_M, P_K, P_OMEGA                  global (N_GLOBAL_P values)
+    N_GLOBAL_P + N_SLEIGH_P i + SP_*                 m, I, b, c, c_r, B, phi of sleigh i
+    N_GLOBAL_P + N_SLEIGH_P n + N_DERIVED_P i + D_*  derived constants of sleigh i
+"""
+
+from __future__ import annotations
+
+from ..params import MODELS, SLEIGH_PARAMS
+
+# ---------------------------------------------------------------------------- equation sets
+CONSISTENT, AS_PRINTED, SIGNFIX, FIXED = 0, 1, 2, 3  # ids of params.MODELS
+MODEL_IDS = {"consistent": CONSISTENT, "as-printed": AS_PRINTED,
+             "as-printed-signfix": SIGNFIX, "fixed": FIXED}
+
+# ---------------------------------------------------------------------------- state
+Y_X, Y_Y, Y_XD, Y_YD = 0, 1, 2, 3  # platform displacement and velocity
+Y_SLEIGH = 4  # first sleigh block
+N_SLEIGH_Y = 5  # values per sleigh block
+S_U, S_W, S_TH, S_X, S_Y = 0, 1, 2, 3, 4  # offsets in a sleigh block: u, omega, theta, x, y
+N_SLEIGH_Q = 6  # quadratures per sleigh
+Q_U, Q_W, Q_TH, Q_U2, Q_W2, Q_SLIP = 0, 1, 2, 3, 4, 5  # int u, omega, theta, u^2, omega^2, slip
+N_WINDOW_Q = 5  # the first five restart at the averaging window (slip accumulates over the run)
+N_GLOBAL_Q = 3
+G_INT_X, G_INT_Y, G_POWER = 0, 1, 2  # int X, int Y, int (sum tau w - c u^2 - c_r w^2)
+
+# reduced state (stability code): the platform, then (u, omega, theta) per sleigh
+R_SLEIGH = 4
+N_SLEIGH_R = 3
+
+# ---------------------------------------------------------------------------- parameters
+N_GLOBAL_P = 5
+P_MODEL, P_N, P_M, P_K, P_OMEGA = 0, 1, 2, 3, 4  # model id, n, platform M, spring K, Omega
+SLEIGH_P_NAMES = ("m", "I", "b", "c", "c_r", "B", "phi")
+"""The per-sleigh parameters the vector field reads, in packed order (names of
+:data:`sleighsync.params.SLEIGH_PARAMS`)."""
+N_SLEIGH_P = len(SLEIGH_P_NAMES)
+SP_M, SP_I, SP_B, SP_C, SP_CR, SP_BAMP, SP_PHI = 0, 1, 2, 3, 4, 5, 6
+N_DERIVED_P = 7
+# derived per sleigh: m I / (I + m b^2), 1/I, c/m, 1/m, 1/(I + m b^2), B cos(phi), B sin(phi)
+D_ALPHA, D_INV_I, D_C_OVER_M, D_INV_M, D_INV_J, D_B_COS, D_B_SIN = 0, 1, 2, 3, 4, 5, 6
+
+# ---------------------------------------------------------------------------- field scratch
+# ``work`` of the lane field: four blocks of n rows, then the global rows
+WB_COS, WB_SIN, WB_TAU, WB_LAM = 0, 1, 2, 3  # block k holds row k n + i for sleigh i
+N_WORK_BLOCKS = 4
+N_WORK_TRIG = 2  # the first two blocks, cos and sin of the headings (what invariants reads)
+# global rows, after the blocks: the platform's 2x2 system, its solution, power, sin/cos(Omega t)
+W_A11, W_A12, W_A22, W_R1, W_R2, W_AX, W_AY, W_POWER, W_SIN_WT, W_COS_WT = range(10)
+N_WORK_GLOBAL = 10
+
+# ``work`` of the variational field: blocks of n values
+VW_COS, VW_SIN, VW_TAU, VW_BETA, VW_DTAU, VW_ALPHA, VW_DBETA_DU, VW_DBETA_DW = range(8)
+N_VAR_WORK = 8
+
+# ---------------------------------------------------------------------------- runner slots
+# float slots of a lane
+(SL_T, SL_H, SL_ERR_PREV, SL_RES_MOM2, SL_RES_POW, SL_RES_CON, SL_PSCALE, SL_EMAX, SL_FLUX,
+ SL_AMP2, SL_P0X, SL_P0Y, SL_E0, SL_T_AVG) = range(14)
+N_SL = 14
+# integer slots of a lane
+IL_TRAJ, IL_STATUS, IL_REJECTED, IL_IN_WINDOW, IL_ISAMP, IL_NSTEPS, IL_NREJ, IL_NFEV = range(8)
+N_IL = 8
+
+# ---------------------------------------------------------------------------- status
+ST_OK, ST_NONFINITE, ST_UNDERFLOW, ST_MAX_STEPS = 0, 1, 2, 3
+STATUS = {ST_OK: "ok", ST_NONFINITE: "non-finite state", ST_UNDERFLOW: "step size underflow",
+          ST_MAX_STEPS: "too many steps"}
+
+# ---------------------------------------------------------------------------- summary row
+SLEIGH_FIELDS = ("ubar", "omegabar", "thetabar", "u2bar", "omega2bar", "umin", "umax")
+"""Per-sleigh summary fields (columns ``NAME_i``); the first ``N_WINDOW_Q`` are the window
+averages of the quadratures ``Q_U .. Q_W2``, in that order."""
+N_SF = len(SLEIGH_FIELDS)
+SF_UBAR, SF_OMEGABAR, SF_THETABAR, SF_U2BAR, SF_OMEGA2BAR, SF_UMIN, SF_UMAX = range(N_SF)
+GLOBAL_FIELDS = ("platform_amplitude", "res_momentum", "res_power", "res_constraint",
+                 "res_momentum_abs", "res_power_abs", "n_steps", "n_rejected", "n_fev",
+                 "t_reached")
+"""Summary fields of the whole run, after the ``N_SF`` fields of every sleigh."""
+N_GF = len(GLOBAL_FIELDS)
+(GF_AMP, GF_RES_MOM, GF_RES_POW, GF_RES_CON, GF_RES_MOM_ABS, GF_RES_POW_ABS, GF_NSTEPS,
+ GF_NREJ, GF_NFEV, GF_T_REACHED) = range(N_GF)
+INT_FIELDS = ("n_steps", "n_rejected", "n_fev")
+
+
+def _check() -> None:
+    """The declarations agree with each other (a failed edit fails at import, not in a run)."""
+    assert list(MODEL_IDS) == list(MODELS) and sorted(MODEL_IDS.values()) == list(range(4))
+    assert all(name in SLEIGH_PARAMS for name in SLEIGH_P_NAMES)
+    assert SLEIGH_P_NAMES.index("phi") == SP_PHI and SLEIGH_P_NAMES.index("B") == SP_BAMP
+    assert [SLEIGH_FIELDS.index(f) for f in ("ubar", "omegabar", "thetabar", "u2bar",
+                                             "omega2bar")] == [Q_U, Q_W, Q_TH, Q_U2, Q_W2]
+    assert N_WINDOW_Q == Q_SLIP and GLOBAL_FIELDS[GF_T_REACHED] == "t_reached"
+    assert {WB_COS, WB_SIN} == set(range(N_WORK_TRIG))
+    assert all(f in GLOBAL_FIELDS for f in INT_FIELDS)
+
+
+_check()
