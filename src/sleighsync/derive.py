@@ -35,10 +35,13 @@ from typing import Any
 
 import numpy as np
 
+from .engine.layout import SLEIGH_P_NAMES
+
 SYMPY_MISSING = "sympy is not installed; install it with: pip install sleighsync[derive]"
 
-SLEIGH_SYMBOLS = ("m", "I", "b", "c", "c_r", "B", "phi")
-"""Per-sleigh parameters, in the order of :func:`param_vector` (after ``M, K, Omega``)."""
+SLEIGH_SYMBOLS = SLEIGH_P_NAMES
+"""Per-sleigh parameters (those the vector field reads, declared once in the engine's layout),
+in the order of :func:`param_vector` (after ``M, K, Omega``)."""
 
 
 def require_sympy():
@@ -181,24 +184,32 @@ def _symbols(n: int):
     return t, par
 
 
-@cache
-def derive(n: int) -> Derivation:
-    """Derive the reduced equations of motion of ``n`` sleighs on the spring-mounted platform.
+@dataclass
+class _Mechanics:
+    """Step 1 of :func:`derive`: the Lagrange-d'Alembert system before any reduction."""
 
-    Raises ``ValueError`` for ``n < 1`` and ``ImportError`` (one-line hint) without sympy.
-    Cached per ``n``: the returned object is shared, do not mutate it.
+    eom: list  # the Euler-Lagrange residuals in the coordinates q
+    lam_t: list  # the constraint multipliers (functions of t)
+    platform_q: tuple  # (X, Y) as functions of t
+    xr: list  # per sleigh: centre of mass relative to the platform, heading (functions of t)
+    yr: list
+    thq: list
+    frames: list  # per sleigh: body frame, centre of mass point
+    centres: list
+    taus: list  # per sleigh: the rotor torque
+    coneqs: list  # per sleigh: the constraint (5) as written for sympy
+    N: Any  # the inertial frame
+    platform_point: Any
+
+
+def _mechanics(sp, n: int, par: list, M, K, Om) -> _Mechanics:
+    """Configuration, bodies, constraints and loads; Lagrange's equations with multipliers.
+
+    Platform (X, Y); sleigh i: centre of mass relative to the platform (xr, yr), heading
+    theta; the knife edge at P = G - b e1 may not slip sideways relative to the platform.
     """
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"`n_sleighs` must be an integer >= 1, got {n!r}")
-    sp = require_sympy()
     me = sp.physics.mechanics
     ts = me.dynamicsymbols._t
-    t, par = _symbols(n)
-    M = sp.Symbol("M", positive=True)
-    K = sp.Symbol("K", nonnegative=True)
-    Om = sp.Symbol("Omega", positive=True)
-
-    # ---- configuration: platform (X, Y); sleigh i: relative CoM (xr, yr), heading theta
     Xq, Yq = me.dynamicsymbols("X Y")
     xr = me.dynamicsymbols(f"xr1:{n + 1}")
     yr = me.dynamicsymbols(f"yr1:{n + 1}")
@@ -242,23 +253,47 @@ def derive(n: int) -> Derivation:
     q = [Xq, Yq] + [c for i in range(n) for c in (xr[i], yr[i], thq[i])]
     lm = me.LagrangesMethod(L, q, forcelist=loads, frame=N, nonhol_coneqs=coneqs)
     eom = lm.form_lagranges_equations()
-    lam_t = list(lm.lam_vec)
+    return _Mechanics(list(eom), list(lm.lam_vec), (Xq, Yq), xr, yr, thq, frames, centres,
+                      taus, coneqs, N, Pl)
 
-    # ---- reduction to the speeds u_i = r_i'.e1_i and omega_i = theta_i'
+
+@dataclass
+class _Reduced:
+    """Step 2 of :func:`derive`: the plain symbols of the reduced state and the substitution
+    from the mechanics' functions of t to them."""
+
+    u: list
+    w: list
+    th: list
+    udot: list
+    wdot: list
+    lam: list
+    xs: list
+    ys: list
+    reduce: Callable[[Any], Any]  # expression in functions of t -> expression in the symbols
+
+
+def _reduction(sp, n: int, mech: _Mechanics, t) -> _Reduced:
+    """Replace the coordinates' velocities by the speeds ``u_i = r_i'.e1_i`` (relative to the
+    platform) and ``omega_i = theta_i'``, solving the constraint for the transverse velocity."""
+    me = sp.physics.mechanics
+    ts = me.dynamicsymbols._t
+    Xq, Yq = mech.platform_q
+    N, Pl = mech.N, mech.platform_point
     ud = me.dynamicsymbols(f"u1:{n + 1}")
     wd = me.dynamicsymbols(f"omega1:{n + 1}")
     first: dict = {Xq.diff(ts): sp.Symbol("Xdot"), Yq.diff(ts): sp.Symbol("Ydot")}
     second: dict = {Xq.diff(ts, 2): sp.Symbol("Xddot"), Yq.diff(ts, 2): sp.Symbol("Yddot")}
     for i in range(n):
-        G, S = centres[i], frames[i]
+        G, S = mech.centres[i], mech.frames[i]
         v_rel = G.vel(N) - Pl.vel(N)
-        qd = [xr[i].diff(ts), yr[i].diff(ts), thq[i].diff(ts)]
-        sol = _linsolve(sp, [v_rel.dot(S.x) - ud[i], coneqs[i], qd[2] - wd[i]], qd)
+        qd = [mech.xr[i].diff(ts), mech.yr[i].diff(ts), mech.thq[i].diff(ts)]
+        sol = _linsolve(sp, [v_rel.dot(S.x) - ud[i], mech.coneqs[i], qd[2] - wd[i]], qd)
         for k, expr in zip(qd, sol, strict=True):
-            expr = _trig1(sp, expr, thq[i])
+            expr = _trig1(sp, expr, mech.thq[i])
             first[k] = expr
             # second derivative through the chain rule, with theta' = omega
-            second[k.diff(ts)] = expr.diff(ts).subs(thq[i].diff(ts), wd[i])
+            second[k.diff(ts)] = expr.diff(ts).subs(mech.thq[i].diff(ts), wd[i])
     plain: dict = {Xq: sp.Symbol("X"), Yq: sp.Symbol("Y")}
     u, w, th, udot, wdot, lam, xs, ys = ([] for _ in range(8))
     for i in range(n):
@@ -272,7 +307,7 @@ def derive(n: int) -> Derivation:
         xs.append(sp.Symbol(f"x_{j}", real=True))
         ys.append(sp.Symbol(f"y_{j}", real=True))
         plain.update({ud[i].diff(ts): udot[i], wd[i].diff(ts): wdot[i], ud[i]: u[i],
-                      wd[i]: w[i], thq[i]: th[i], lam_t[i]: lam[i]})
+                      wd[i]: w[i], mech.thq[i]: th[i], mech.lam_t[i]: lam[i]})
     plain[ts] = t
 
     def reduce(expr):
@@ -280,7 +315,72 @@ def derive(n: int) -> Derivation:
         expr = sp.sympify(expr).xreplace(second).xreplace(first)
         return sp.expand(expr.xreplace(plain))
 
-    rows = [_trig_all(sp, reduce(e), [plain[q] for q in thq]) for e in eom]
+    return _Reduced(u, w, th, udot, wdot, lam, xs, ys, reduce)
+
+
+def _sleigh_solutions(sp, n: int, eom_rows: dict, red: _Reduced) -> tuple[list, list]:
+    """Step 4: per sleigh, ``(u', omega', lambda)`` in terms of the platform acceleration.
+
+    Rotating each sleigh's (xr, yr) equations onto its body axes (an invertible combination)
+    makes them short; then the three unknowns follow from a 3x3 linear solve. Returns the
+    solutions and the rotated rows."""
+    sleigh_solution, body_rows = [], []
+    for i in range(n):
+        ct, st = sp.cos(red.th[i]), sp.sin(red.th[i])
+        exr, eyr = eom_rows[("xr", i)], eom_rows[("yr", i)]
+        e1 = _trig1(sp, ct * exr + st * eyr, red.th[i])
+        e2 = _trig1(sp, -st * exr + ct * eyr, red.th[i])
+        body_rows.append((e1, e2))
+        eqs = [e1, e2, eom_rows[("th", i)]]
+        sol = _linsolve(sp, eqs, [red.udot[i], red.wdot[i], red.lam[i]])
+        sleigh_solution.append({k: sp.factor_terms(sp.cancel(v))
+                                for k, v in zip(("udot", "wdot", "lam"), sol, strict=True)})
+    return sleigh_solution, body_rows
+
+
+def _platform(sp, n: int, eom_rows: dict, sleigh_solution: list, red: _Reduced, M, AX, AY
+              ) -> tuple[tuple, tuple]:
+    """Step 5: the platform's equations and its explicit acceleration.
+
+    The X (Y) equation minus the sleighs' xr (yr) equations removes the sleigh accelerations,
+    leaving M A = spring + sum of reactions; with each lambda_i linear in A, A solves a 2x2
+    system. Returns ``((fx, fy), (AX, AY))`` with ``M A = (fx, fy)``."""
+    ex = sp.expand(eom_rows["X"] - sum(eom_rows[("xr", i)] for i in range(n)))
+    ey = sp.expand(eom_rows["Y"] - sum(eom_rows[("yr", i)] for i in range(n)))
+    if ex.has(*red.udot, *red.wdot) or ey.has(*red.udot, *red.wdot):  # pragma: no cover
+        raise RuntimeError("platform equations still contain sleigh accelerations")
+    fx = sp.expand(-(ex - ex.coeff(AX) * AX) * M / ex.coeff(AX))
+    fy = sp.expand(-(ey - ey.coeff(AY) * AY) * M / ey.coeff(AY))
+    lam_of_a = {red.lam[i]: sleigh_solution[i]["lam"] for i in range(n)}
+    accel = tuple(_linsolve(sp, [M * AX - fx.xreplace(lam_of_a), M * AY - fy.xreplace(lam_of_a)],
+                            [AX, AY]))
+    return (fx, fy), accel
+
+
+@cache
+def derive(n: int) -> Derivation:
+    """Derive the reduced equations of motion of ``n`` sleighs on the spring-mounted platform.
+
+    Steps: the Lagrange-d'Alembert system (:func:`_mechanics`), the reduction to the speeds
+    (:func:`_reduction`), the reduced residuals, per sleigh the solution for its accelerations
+    and constraint force (:func:`_sleigh_solutions`), the platform (:func:`_platform`), the
+    absolute velocities of the centres of mass.
+
+    Raises ``ValueError`` for ``n < 1`` and ``ImportError`` (one-line hint) without sympy.
+    Cached per ``n``: the returned object is shared, do not mutate it.
+    """
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"`n_sleighs` must be an integer >= 1, got {n!r}")
+    sp = require_sympy()
+    t, par = _symbols(n)
+    M = sp.Symbol("M", positive=True)
+    K = sp.Symbol("K", nonnegative=True)
+    Om = sp.Symbol("Omega", positive=True)
+    mech = _mechanics(sp, n, par, M, K, Om)
+    red = _reduction(sp, n, mech, t)
+
+    # ---- step 3: the reduced residuals, named by the coordinate they belong to
+    rows = [_trig_all(sp, red.reduce(e), red.th) for e in mech.eom]
     names = ("X", "Y", "Xdot", "Ydot", "Xddot", "Yddot")
     X, Y, VX, VY, AX, AY = sp.symbols(names, real=True)
     rename = {sp.Symbol(s): v for s, v in zip(names, (X, Y, VX, VY, AX, AY), strict=True)}
@@ -289,49 +389,27 @@ def derive(n: int) -> Derivation:
     for i in range(n):
         eom_rows[("xr", i)], eom_rows[("yr", i)], eom_rows[("th", i)] = rows[2 + 3 * i: 5 + 3 * i]
 
-    # ---- structured solution. Rotating each sleigh's (xr, yr) equations onto its body axes
-    # (an invertible combination) makes them short; then (u', omega', lambda) follow from a
-    # 3x3 linear solve in terms of the platform acceleration.
-    sleigh_solution, body_rows = [], []
-    for i in range(n):
-        ct, st = sp.cos(th[i]), sp.sin(th[i])
-        exr, eyr = eom_rows[("xr", i)], eom_rows[("yr", i)]
-        e1 = _trig1(sp, ct * exr + st * eyr, th[i])
-        e2 = _trig1(sp, -st * exr + ct * eyr, th[i])
-        body_rows.append((e1, e2))
-        eqs = [e1, e2, eom_rows[("th", i)]]
-        sol = _linsolve(sp, eqs, [udot[i], wdot[i], lam[i]])
-        sleigh_solution.append({k: sp.factor_terms(sp.cancel(v))
-                                for k, v in zip(("udot", "wdot", "lam"), sol, strict=True)})
-    # platform: X (Y) equation minus the sleighs' xr (yr) equations removes the sleigh
-    # accelerations, leaving M A = spring + sum of reactions
-    ex = sp.expand(eom_rows["X"] - sum(eom_rows[("xr", i)] for i in range(n)))
-    ey = sp.expand(eom_rows["Y"] - sum(eom_rows[("yr", i)] for i in range(n)))
-    if ex.has(*udot, *wdot) or ey.has(*udot, *wdot):  # pragma: no cover - derivation guard
-        raise RuntimeError("platform equations still contain sleigh accelerations")
-    fx = sp.expand(-(ex - ex.coeff(AX) * AX) * M / ex.coeff(AX))
-    fy = sp.expand(-(ey - ey.coeff(AY) * AY) * M / ey.coeff(AY))
-    lam_of_a = {lam[i]: sleigh_solution[i]["lam"] for i in range(n)}
-    accel = tuple(_linsolve(sp, [M * AX - fx.xreplace(lam_of_a), M * AY - fy.xreplace(lam_of_a)],
-                            [AX, AY]))
+    sleigh_solution, body_rows = _sleigh_solutions(sp, n, eom_rows, red)
+    platform_equations, accel = _platform(sp, n, eom_rows, sleigh_solution, red, M, AX, AY)
 
+    # ---- step 6: absolute velocities of the centres of mass, eqs (14)-(15)
     xdot, ydot = [], []
     for i in range(n):
-        v = centres[i].vel(N)
-        xdot.append(reduce(v.dot(N.x)).xreplace(rename))
-        ydot.append(reduce(v.dot(N.y)).xreplace(rename))
+        v = mech.centres[i].vel(mech.N)
+        xdot.append(red.reduce(v.dot(mech.N.x)).xreplace(rename))
+        ydot.append(red.reduce(v.dot(mech.N.y)).xreplace(rename))
 
     d = Derivation(
-        n=n, t=t, X=X, Y=Y, VX=VX, VY=VY, AX=AX, AY=AY, M=M, K=K, Omega=Om, u=u, w=w, th=th,
-        x=xs, y=ys, udot=udot, wdot=wdot, lam=lam, par=par,
-        tau=[reduce(tq) for tq in taus], eom=rows, eom_rows=eom_rows,
-        body_rows=body_rows, sleigh_solution=sleigh_solution, platform_equations=(fx, fy),
-        xdot=xdot, ydot=ydot, accel=accel,
+        n=n, t=t, X=X, Y=Y, VX=VX, VY=VY, AX=AX, AY=AY, M=M, K=K, Omega=Om, u=red.u, w=red.w,
+        th=red.th, x=red.xs, y=red.ys, udot=red.udot, wdot=red.wdot, lam=red.lam, par=par,
+        tau=[red.reduce(tq) for tq in mech.taus], eom=rows, eom_rows=eom_rows,
+        body_rows=body_rows, sleigh_solution=sleigh_solution,
+        platform_equations=platform_equations, xdot=xdot, ydot=ydot, accel=accel,
     )
     rhs = [VX, VY, accel[0], accel[1]]
     for i in range(n):
         e = d.explicit(i)
-        rhs += [e["udot"], e["wdot"], w[i], xdot[i], ydot[i]]
+        rhs += [e["udot"], e["wdot"], red.w[i], xdot[i], ydot[i]]
     d.rhs = rhs
     return d
 

@@ -238,6 +238,25 @@ class FrameRenderer:
 
     # -------------------------------------------------------------------- figure
     def _build_figure(self) -> None:
+        """The figure, its two axes and every artist; the moving ones are ``animated``."""
+        self._animated: list = []
+        self._make_axes()
+        self._draw_platform()
+        self._draw_sleighs()
+        self._draw_readouts()
+        self._draw_cycles()
+        self._draw_titles()
+        self._background = None
+
+    def _anim(self, artist, z: float):
+        """Mark ``artist`` as moving (drawn per frame over the saved background) at depth z."""
+        artist.set_animated(True)
+        artist.set_zorder(z)
+        self._animated.append(artist)
+        return artist
+
+    def _make_axes(self) -> None:
+        """The Agg figure (no pyplot), the square scene on the left, the cycle panel right."""
         W, H = self.width, self.height
         dpi = 100.0
         fs = 10.0 * min(H / 540.0, W / 960.0) ** 0.8 + 0.0
@@ -256,7 +275,7 @@ class FrameRenderer:
         cb = bottom + 0.16 * side
         cax = fig.add_axes((cl / W, cb / H, cw / W, ch / H))
         self.scene_ax, self.cycle_ax = ax, cax
-
+        self._box = {"top": top, "bottom": bottom, "cycle_left": cl, "cycle_width": cw}
         ax.set_aspect("equal", adjustable="box")
         ax.set_xticks([])
         ax.set_yticks([])
@@ -265,14 +284,9 @@ class FrameRenderer:
             s.set_color("#999999")
         self._set_view(0)
 
-        self._animated: list = []
-
-        def anim(a, z: float):
-            a.set_animated(True)
-            a.set_zorder(z)
-            self._animated.append(a)
-            return a
-
+    def _draw_platform(self) -> None:
+        """The platform square with its grid, the four springs and the walls."""
+        ax, anim = self.scene_ax, self._anim
         L = self.platform_half
         self._platform = anim(ax.add_patch(Rectangle((-L, -L), 2 * L, 2 * L,
                                                      facecolor=PLATFORM_COLOR,
@@ -294,6 +308,9 @@ class FrameRenderer:
         (walls,) = ax.plot(wx, wy, color=WALL_COLOR, lw=1.2, solid_capstyle="butt")
         anim(walls, 1.3)
 
+    def _draw_sleighs(self) -> None:
+        """Per sleigh in its colour: trail, outline, blade with P, shaft with C, arrow head."""
+        ax, anim, fs = self.scene_ax, self._anim, self._fs
         self._trails, self._outlines, self._blades, self._shafts, self._heads = [], [], [], [], []
         for i in range(self.n):
             col = sleigh_color(i + 1)
@@ -319,7 +336,10 @@ class FrameRenderer:
         dt = float(np.median(np.diff(self._track.t)))
         self._trail_samples = int(self.trail / dt) + 1
 
-        # scale bar (the scene has no ticks) and the platform read-out, drawn last
+    def _draw_readouts(self) -> None:
+        """The scale bar (the scene has no ticks) and the platform read-out, drawn last."""
+        ax, anim, fs = self.scene_ax, self._anim, self._fs
+        W, H, box = self.width, self.height, self._box
         bar = self.scale_bar / (2 * self.view_half)
         (sb,) = ax.plot([0.05, 0.05 + bar], [0.05, 0.05], color="black", lw=2.5,
                         transform=ax.transAxes, solid_capstyle="butt")
@@ -327,14 +347,16 @@ class FrameRenderer:
         anim(ax.text(0.05 + bar / 2, 0.065, f"{self.scale_bar:g} m", transform=ax.transAxes,
                      ha="center", va="bottom", fontsize=0.9 * fs), 10)
         # the platform read-out sits outside the scene: only its number is drawn per frame
-        ry = 0.35 * bottom / H + 0.012
-        rx = (cl + 0.55 * cw) / W
-        fig.text(rx, ry, "platform |(X, Y)| = ", ha="right", va="bottom", fontsize=0.85 * fs,
-                 color="#444444")
-        self._readout = anim(fig.text(rx, ry, "", ha="left", va="bottom", fontsize=0.85 * fs,
-                                      color="#444444"), 10)
+        ry = 0.35 * box["bottom"] / H + 0.012
+        rx = (box["cycle_left"] + 0.55 * box["cycle_width"]) / W
+        self.fig.text(rx, ry, "platform |(X, Y)| = ", ha="right", va="bottom",
+                      fontsize=0.85 * fs, color="#444444")
+        self._readout = anim(self.fig.text(rx, ry, "", ha="left", va="bottom",
+                                           fontsize=0.85 * fs, color="#444444"), 10)
 
-        # limit cycles: static curves over the window, moving markers
+    def _draw_cycles(self) -> None:
+        """The limit cycles over the window (static curves) with a moving marker per sleigh."""
+        cax, anim, fs = self.cycle_ax, self._anim, self._fs
         tr, fr = self._track, self._frame
         # the curve: samples inside the window between its first and last frame values
         w = (tr.t > self.times[0]) & (tr.t < self.times[-1])
@@ -361,6 +383,9 @@ class FrameRenderer:
                        ncol=1 if self.n <= 3 else 2)
         self._set_cycle_limits(cu, cw)
 
+    def _draw_titles(self) -> None:
+        """The subtitle (system, view) and the title: time (per frame), dphi and model."""
+        fig, fs, H, top = self.fig, self._fs, self.height, self._box["top"]
         s = self.system
         view = "fixed view" if self.fixed_view else "view follows the sleighs"
         gain = "" if self.gain == 1 else f"   ·   platform displacement drawn ×{self.gain:g}"
@@ -372,9 +397,8 @@ class FrameRenderer:
         ty = 1 - 0.12 * top / H
         fig.text(0.42, ty, f"      Δφ = {dphi}      model: {s.model}", ha="left", va="top",
                  fontsize=1.25 * fs, weight="bold")
-        self._title = anim(fig.text(0.42, ty, "", ha="right", va="top", fontsize=1.25 * fs,
-                                    weight="bold"), 20)
-        self._background = None
+        self._title = self._anim(fig.text(0.42, ty, "", ha="right", va="top",
+                                          fontsize=1.25 * fs, weight="bold"), 20)
 
     def _set_cycle_limits(self, u: np.ndarray, om: np.ndarray) -> None:
         for setter, a in ((self.cycle_ax.set_xlim, u), (self.cycle_ax.set_ylim, om)):
