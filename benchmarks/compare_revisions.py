@@ -4,7 +4,8 @@
 into a temporary folder and runs the same 7,200-trajectory sweep (20 random heading pairs x 360
 dphi, 1000 s, the engine's defaults) with it and with the working tree, alternating, each in a
 fresh process with its own compile cache (warmed once before the timed runs). It prints the
-best-of-N sweep time of each tree with the spread, their ratio, and whether every summary
+best-of-N sweep time of each tree (runs in ABBA order) with the spread, their ratio, and whether
+every summary
 column that both tables have is identical to the bit.
 
 It uses only the public API (``build_system``, ``run_ensemble(...).table()``), so it works across
@@ -88,8 +89,8 @@ def main() -> None:
             out = os.path.join(tmp, f"{name}.parquet")
             run(src, cache, sizes, out)
             tables[name] = pd.read_parquet(out)
-        for _ in range(a.repeats):
-            for name, src in trees.items():
+        for r in range(a.repeats):  # ABBA order: a drift of the machine favours neither tree
+            for name, src in (list(trees.items()) if r % 2 == 0 else list(trees.items())[::-1]):
                 times[name].append(run(src, os.path.join(tmp, f"cache-{name}"), sizes)["sweep"])
     base, head = tables["base"], tables["head"]
     common = [c for c in base.columns if c in head.columns]

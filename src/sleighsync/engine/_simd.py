@@ -1,6 +1,6 @@
 """Fixed-width vector operations on contiguous float64 data, as Numba intrinsics.
 
-The lane stepper (:func:`sleighsync.integrate.make_lane_stepper`) keeps ``LANES`` trajectories
+The lane stepper (:func:`sleighsync.engine.stepper.make_lane_stepper`) keeps ``LANES`` trajectories
 side by side in the last axis of its arrays. Numba does not vectorise those short loops by
 itself (it cannot rule out that the arrays overlap), so the stage sums, which are nothing but
 loads, fused multiply-adds and stores, are written here as explicit ``<W x double>``

@@ -282,7 +282,7 @@ def make_stepper(fun) -> Stepper:
 def make_lane_stepper(fun, lanes: int):
     """:func:`make_stepper`'s ``rk_step`` for ``lanes`` trajectories at once, lanes innermost.
 
-    ``fun(t, y, p, n, K, si, work)`` is a lane field (:func:`sleighsync.model.rhs_lanes`):
+    ``fun(t, y, p, n, K, si, work)`` is a lane field (:func:`sleighsync.engine.model.rhs_lanes`):
     ``t`` ``(lanes,)``, ``y`` ``(ny, lanes)``, writes ``K[si]``. Each lane takes exactly the
     operations of ``rk_step`` on its own ``t``, ``h`` and state, so the lanes are independent
     trajectories; only the scheduling is shared. ``lanes`` is bound at compile time (loops of a

@@ -4,8 +4,8 @@ limit-cycle comparisons, synchronization classification and the figure-8 test.
 Everything here is a pure function of arrays, xarray Datasets (as produced by
 :func:`sleighsync.simulate.trajectory_dataset`) or pandas tables (as produced by
 :meth:`sleighsync.EnsembleResult.table`, with the extra columns ``dphi``, ``draw``,
-``theta0_1``, ``theta0_2`` added by :mod:`sleighsync.reproduce`). Figures and the report import
-this module, never the reverse.
+``theta0_1``, ``theta0_2`` added by :mod:`sleighsync.paper.reproduce`). Figures and the report
+import this module, never the reverse.
 
 Limit-cycle metrics need trajectories sampled at ``period / N`` with an even ``N`` so that time
 shifts of whole samples (including half a period) are exact: interpolating would add an error of

@@ -3,7 +3,7 @@ draw the figures and write the claims report.
 
 Data flow: :func:`compute` (ensembles + trajectories + the Floquet continuation in dphi) ->
 :func:`save_data` (``DIR/data``: Parquet tables, netCDF trajectories) ->
-:mod:`sleighsync.figures` -> :mod:`sleighsync.report`.
+:mod:`sleighsync.paper.figures` -> :mod:`sleighsync.paper.report`.
 :func:`load_data` reads ``DIR/data`` back, so figures and the report can be redone without
 integrating anything.
 """
@@ -149,8 +149,8 @@ def compute_trajectories(model: str, config: Config) -> xr.Dataset:
 def compute_stability(model: str, config: Config) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Branches of periodic orbits continued in dphi and their stability boundaries.
 
-    :func:`sleighsync.floquet.continue_dphi` seeded at the four quarter dphi from draw 0's
-    headings (those of the trajectories), steps <= ``config.floquet_step``, every stability
+    :func:`sleighsync.stability.continuation.continue_dphi` seeded at the four quarter dphi from
+    draw 0's headings (those of the trajectories), steps <= ``config.floquet_step``, every stability
     change bisected to ``config.floquet_width``. Returns ``(branches, boundaries)``: the
     continuation's branch table and its boundaries table, the critical multiplier split into
     ``critical_re`` / ``critical_im`` (Parquet has no complex type).

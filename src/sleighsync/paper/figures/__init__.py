@@ -1,6 +1,6 @@
 """One module per paper figure. Each ``draw(...)`` takes data (tables or Datasets from
-:mod:`sleighsync.reproduce`) and returns a matplotlib Figure; they import
-:mod:`sleighsync.analysis`, never the reverse.
+:mod:`sleighsync.paper.reproduce`) and returns a matplotlib Figure; they import
+:mod:`sleighsync.paper.analysis`, never the reverse.
 
 =======  ======================================================  ==========
 figure   content                                                 panels
@@ -23,7 +23,8 @@ PANELS = {"fig3": 20, "fig4": 8, "fig5": 2, "fig6": 2, "fig7": 4}
 
 
 def draw(name: str, data) -> Figure:
-    """Draw figure ``name`` from one equation set's :class:`~sleighsync.reproduce.ModelData`."""
+    """Draw figure ``name`` from one equation set's
+    :class:`~sleighsync.paper.reproduce.ModelData`."""
     title = f" ({data.model} equations)"
     if name == "fig3":
         return fig3.draw(data.traj, data.period, title=title)
