@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from sleighsync import derive as D
+from sleighsync import symbolic as D
 from sleighsync.cli import main
 from sleighsync.engine.model import constraint_forces, vector_field
+from sleighsync.symbolic import derivation
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -26,7 +27,7 @@ def _cos2_zero(expr, d) -> bool:
     num, _ = sp.fraction(sp.together(expr))  # expanding a rational first would be very slow
     num = sp.expand(num)
     for th in d.th:
-        num = D._cos2(sp, num, th)
+        num = derivation._cos2(sp, num, th)
     return num == 0
 
 
@@ -228,7 +229,7 @@ def test_cli_without_sympy_says_install(capsys, monkeypatch):
 
 
 def test_import_does_not_need_sympy():
-    code = ("import sys; sys.modules['sympy'] = None; import sleighsync, sleighsync.derive, "
+    code = ("import sys; sys.modules['sympy'] = None; import sleighsync, sleighsync.symbolic, "
             "sleighsync.cli; sleighsync.cli.build_parser(); print('ok')")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=False)

@@ -44,7 +44,7 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        from .. import derive
+        from .. import symbolic as derive
         derive.require_sympy()
     except ImportError:
         raise ValueError("sympy is not installed; install it with: pip install "

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from .engine.layout import SLEIGH_P_NAMES
+from ..engine.layout import SLEIGH_P_NAMES
 
 SYMPY_MISSING = "sympy is not installed; install it with: pip install sleighsync[derive]"
 
@@ -447,7 +447,7 @@ def random_case(n: int, rng: np.random.Generator):
     Masses and inertias are positive; ``b, c, c_r, K`` nonnegative and exactly 0 one time in
     ten each (the limits the formulas must survive); torque amplitude and phase of any sign.
     """
-    from .params import build_system
+    from ..params import build_system
 
     def nonneg(scale: float, size: int | None = None):
         v = rng.uniform(0.0, scale, size)
@@ -476,7 +476,7 @@ def check(n: int, samples: int = 200, seed: int = 0,
     Evaluates both at ``samples`` random states and parameter sets (:func:`random_case`);
     ``progress(k)`` is called after sample ``k``.
     """
-    from .engine.model import vector_field
+    from ..engine.model import vector_field
 
     f_sym = numeric_rhs(n)
     rng = np.random.default_rng(seed)
