@@ -311,34 +311,6 @@ def _record_invariants(l, y1, yn1, p, n, work1, sl):
         sl[SL_RES_CON, l] = max(sl[SL_RES_CON, l], abs(yn1[qs + N_SLEIGH_Q * i + Q_SLIP]))
 
 
-@njit(cache=True)
-def _record_samples(l, k, t, h, tnew, tab, y1, yn1, K, p, n, sample_t, traj, il, K1, yout,
-                    ytmp1, work1, Kx):
-    """The samples that fall in the accepted step ``[t, tnew]``, from the method's dense
-    output (which never changes the step sequence); counts the extra stages it evaluates.
-
-    The caller calls it only for a step that holds a sample: passing its many arrays on every
-    step cost 19 % of the run (measured), and inlining it made the runner slower still."""
-    isamp = il[IL_ISAMP, l]
-    nsamp = sample_t.shape[0]
-    ny = n_total(n)
-    ns = n_state(n)
-    for r in range(K.shape[0]):
-        for j in range(ny):
-            K1[r, j] = K[r, j, l]
-    have_ext = False
-    while isamp < nsamp and sample_t[isamp] <= tnew:
-        x = (sample_t[isamp] - t) / h
-        have_ext = dense_eval(tab, t, h, y1, yn1, K1, x, p, n, yout, ytmp1, work1, Kx,
-                              have_ext)
-        for j in range(ns):
-            traj[k, isamp, j] = yout[j]
-        isamp += 1
-    if have_ext:
-        il[IL_NFEV, l] += tab.A_ext.shape[0]
-    il[IL_ISAMP, l] = isamp
-
-
 @njit(cache=True, inline="always")  # runs on every accepted step: inlined (measured)
 def _record_extrema(l, k, h, y1, yn1, K, n, sl, summ):
     """Inside the averaging window: the largest platform displacement and each sleigh's speed
@@ -496,10 +468,25 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
             for i in range(N_WORK_TRIG * n):
                 work1[i] = work[i, l]  # trig of the new point, from the FSAL evaluation
             _record_invariants(l, y1, yn1, p, n, work1, sl)
+            # samples in the step from the method's dense output (never changes the step
+            # sequence). Written out here on purpose: as a function, called or inlined, this
+            # block made the whole sweep 4-19 % slower (measured: docs/performance.md)
             isamp = il[IL_ISAMP, l]
-            if isamp < nsamp and sample_t[isamp] <= tnew:  # rare: a call only when needed
-                _record_samples(l, k, t, h, tnew, tab, y1, yn1, K, p, n, sample_t, traj, il,
-                                K1, yout, ytmp1, work1, Kx)
+            if isamp < nsamp and sample_t[isamp] <= tnew:
+                for r in range(s + 1):
+                    for j in range(ny):
+                        K1[r, j] = K[r, j, l]
+                have_ext = False
+                while isamp < nsamp and sample_t[isamp] <= tnew:
+                    x = (sample_t[isamp] - t) / h
+                    have_ext = dense_eval(tab, t, h, y1, yn1, K1, x, p, n, yout, ytmp1, work1,
+                                          Kx, have_ext)
+                    for j in range(ns):
+                        traj[k, isamp, j] = yout[j]
+                    isamp += 1
+                if have_ext:
+                    il[IL_NFEV, l] += tab.A_ext.shape[0]
+                il[IL_ISAMP, l] = isamp
             if in_window:
                 _record_extrema(l, k, h, y1, yn1, K, n, sl, summ)
             for j in range(ny):
