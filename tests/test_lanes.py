@@ -18,6 +18,7 @@ from numba import njit
 from sleighsync import build_system, run_ensemble
 from sleighsync.engine._runner import rk_step, rk_step_lanes
 from sleighsync.engine._simd import make_vector_ops
+from sleighsync.engine.layout import GF_NFEV, N_SF
 from sleighsync.engine.model import (
     LANES,
     initial_state,
@@ -223,7 +224,7 @@ def _one_at_a_time(system, t_end, average_periods, sample_interval, method="dop8
         initial_step,
     )
     from sleighsync.engine.ensemble import average_window_start
-    from sleighsync.engine.layout import N_GF, N_SF, N_SLEIGH_Q, N_WINDOW_Q
+    from sleighsync.engine.layout import GF_T_AVG, N_GF, N_SF, N_SLEIGH_Q, N_WINDOW_Q
     from sleighsync.engine.model import invariants
     from sleighsync.engine.stepper import pi_control
 
@@ -320,9 +321,10 @@ def _one_at_a_time(system, t_end, average_periods, sample_interval, method="dop8
             summ[i * N_SF + f] = y[qs + N_SLEIGH_Q * i + f] / tw
     g = N_SF * n
     res_mom = math.sqrt(res_mom2)
-    summ[g:g + N_GF] = (math.sqrt(amp2), res_mom / pscale, res_pow / (emax + flux), res_con,
-                        res_mom, res_pow, nsteps, nrej, nfev, t)
-    return status, summ, y[:ns], traj
+    # the fields up to the window start; the certificate's have tests of their own
+    summ[g:g + GF_T_AVG + 1] = (math.sqrt(amp2), res_mom / pscale, res_pow / (emax + flux),
+                                res_con, res_mom, res_pow, nsteps, nrej, nfev, t, t_avg)
+    return status, summ[:g + GF_T_AVG + 1], y[:ns], traj
 
 
 @pytest.mark.parametrize("model,n", [("consistent", 2), ("as-printed-signfix", 3),
@@ -334,7 +336,12 @@ def test_lane_engine_equals_a_one_trajectory_driver_over_whole_runs(model, n):
     for k in (0, LANES, LANES + 1):  # first lanes and refilled ones
         status, summ, final, traj = _one_at_a_time(systems[k], 40.0, 3, 0.7)
         assert got.status[k] == status == 0
-        assert np.array_equal(got.summary[k], summ), k
+        # the engine also evaluates the dense output at the stroboscopic samples of its
+        # steady-state certificate: more evaluations, every other number the same bits
+        nfev = N_SF * systems[k].n + GF_NFEV
+        assert got.summary[k][nfev] >= summ[nfev]
+        same = np.arange(len(summ)) != nfev
+        assert np.array_equal(got.summary[k][:len(summ)][same], summ[same]), k
         assert np.array_equal(got.final[k], final)
         assert np.array_equal(got.traj[k], traj)
 

@@ -15,6 +15,8 @@ from .engine.ensemble import (
     DEFAULT_MAX_STEPS,
     DEFAULT_METHOD,
     DEFAULT_RTOL,
+    DEFAULT_STEADY_TOL,
+    DEFAULT_T_MAX,
     EnsembleResult,
     run_ensemble,
 )
@@ -47,6 +49,17 @@ class Summary:
     sleigh). ``platform_amplitude``: max |(X, Y)| over the same window. ``residuals``: momentum
     (relative to the momentum scale, ``None`` on fixed ground), power (relative to the energy
     scale) and constraint (largest slip velocity of a contact point, m/s).
+
+    The steady-state certificate (:mod:`sleighsync.engine.steady`): ``steady_residual`` bounds
+    how far the window's ``ubar`` still is from its limit [m/s] (``None`` if it could not be
+    computed), ``converged`` whether that is within ``steady_tol``, ``steady_state`` one of
+    ``geometric`` (a geometric approach, or the noise floor: the residual applies), ``no
+    decay`` (quasi-periodic or chaotic motion, or a decay too slow to measure), ``too short``,
+    ``failed``; ``decay_rate`` the fitted rate per forcing period (the slowest Floquet
+    multiplier's modulus; ``None`` when the approach was too fast to see) and
+    ``drift_per_period`` the rotation of the headings per forcing period [rad] (0 for locked
+    headings; then ``thetabar`` depends on where the window sits, ``drift_per_period / T`` is
+    the drift rate).
     """
 
     ubar: tuple[float, ...]
@@ -67,6 +80,11 @@ class Summary:
     n_rejected: int
     n_fev: int
     model: str
+    converged: bool = False
+    steady_residual: float | None = None
+    steady_state: str = "too short"
+    decay_rate: float | None = None
+    drift_per_period: float | None = None
     params: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -91,7 +109,10 @@ class Summary:
             status=row["status"], t_end=t_end,
             average_window=(row["average_window_start"], row["t_reached"]),
             n_steps=row["n_steps"], n_rejected=row["n_rejected"], n_fev=row["n_fev"],
-            model=system.model, params=system.to_dict(),
+            model=system.model, converged=bool(row["converged"]),
+            steady_residual=opt(row["steady_residual"]), steady_state=row["steady_state"],
+            decay_rate=opt(row["decay_rate"]), drift_per_period=opt(row["drift_per_period"]),
+            params=system.to_dict(),
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -156,7 +177,7 @@ def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
 
 def simulate(
     system: System,
-    t_end: float = 1000.0,
+    t_end: float | None = None,
     *,
     average_periods: int = DEFAULT_AVERAGE_PERIODS,
     rtol: float = DEFAULT_RTOL,
@@ -164,6 +185,11 @@ def simulate(
     method: str = DEFAULT_METHOD,
     max_steps: int = DEFAULT_MAX_STEPS,
     sample_interval: float | None = DEFAULT_SAMPLE_INTERVAL,
+    sample: str = "interval",
+    sample_times=None,
+    steady: bool = False,
+    steady_tol: float = DEFAULT_STEADY_TOL,
+    t_max: float = DEFAULT_T_MAX,
 ) -> SimulationResult:
     """Integrate one system and summarise it.
 
@@ -172,7 +198,7 @@ def simulate(
     system
         A :class:`~sleighsync.params.System` (see :func:`~sleighsync.params.build_system`).
     t_end
-        Duration [s]; the paper uses 1000 s.
+        Duration [s] (default 1000, the paper's); not used with ``steady``.
     average_periods
         Averages over the last this-many whole forcing periods (default 30).
     rtol, atol, method, max_steps
@@ -182,6 +208,15 @@ def simulate(
     sample_interval
         Interval of the sampled trajectory [s] (dense output; it never changes the steps).
         ``None``: no trajectory.
+    sample
+        ``"interval"`` (every ``sample_interval`` seconds) or ``"stroboscopic"``: the state once
+        per forcing period, at ``t = k T`` (forcing phase 0), the stroboscopic map.
+    sample_times
+        Sample at these times instead (1-d, non-decreasing; ``solve_ivp``'s ``t_eval``).
+    steady, steady_tol, t_max
+        Run until steady: until the certificate says the window's ``ubar`` is within
+        ``steady_tol`` [m/s] of its limit, or until ``t_max`` [s] (then ``converged`` is
+        False); see :func:`~sleighsync.run_ensemble`.
 
     Returns
     -------
@@ -190,9 +225,20 @@ def simulate(
     """
     if not isinstance(system, System):
         raise ValueError(f"`system` must be a System, got {type(system).__name__}")
+    if sample not in ("interval", "stroboscopic"):
+        raise ValueError(f"`sample` must be 'interval' or 'stroboscopic', got {sample!r}")
+    t_run = (t_max if steady else (1000.0 if t_end is None else t_end))
+    if sample_times is not None:
+        sample_interval = None
+    elif sample == "stroboscopic":
+        if isinstance(t_run, (int, float)) and math.isfinite(t_run) and t_run > 0:
+            k = int(math.floor(t_run / system.period * (1 + 1e-12)))
+            sample_times = np.minimum(np.arange(k + 1) * system.period, float(t_run))
+        sample_interval = None
     res = run_ensemble([system], t_end, average_periods=average_periods, rtol=rtol, atol=atol,
                        method=method, max_steps=max_steps, sample_interval=sample_interval,
-                       threads=1)
-    summary = Summary.from_row(res.row(0), system, float(t_end))
+                       sample_times=sample_times, steady=steady, steady_tol=steady_tol,
+                       t_max=t_max, threads=1)
+    summary = Summary.from_row(res.row(0), system, float(res.t_end))
     traj = trajectory_dataset(res, 0) if res.traj is not None else None
     return SimulationResult(system, summary, traj)

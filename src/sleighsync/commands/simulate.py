@@ -8,6 +8,7 @@ import sys
 import time
 
 from .._io import check_writable
+from ..engine.ensemble import DEFAULT_STEADY_TOL, DEFAULT_T_MAX
 from ..simulate import DEFAULT_SAMPLE_INTERVAL, simulate
 from ._common import add_system_options, dump_json, number, system_from_args, write_atomic
 
@@ -20,9 +21,23 @@ def register(sub) -> None:
                     "constraint). Example: sleighsync simulate --dphi pi --theta0 0.5 2.5",
     )
     add_system_options(p)
+    p.set_defaults(t_end=None)  # 1000 s unless --steady (which runs until steady or --t-max)
+    s = p.add_argument_group("steady state (the certificate is on every run)")
+    s.add_argument("--steady", action="store_true",
+                   help="run until steady: until the certificate says the window's mean speeds "
+                        "are within --steady-tol of their limits, or until --t-max (then the "
+                        "run is flagged not converged); replaces --t-end")
+    s.add_argument("--t-max", type=number, default=DEFAULT_T_MAX,
+                   help=f"longest run with --steady [s] (default {DEFAULT_T_MAX:g})")
+    s.add_argument("--steady-tol", type=number, default=DEFAULT_STEADY_TOL,
+                   help="converged = the window's ubar within this of its limit [m/s] "
+                        f"(default {DEFAULT_STEADY_TOL:g})")
     p.add_argument("--sample-interval", type=number, default=DEFAULT_SAMPLE_INTERVAL,
                    help="trajectory sample interval [s] for --output "
                         f"(default {DEFAULT_SAMPLE_INTERVAL:g})")
+    p.add_argument("--stroboscopic", action="store_true",
+                   help="sample the trajectory for --output once per forcing period, at "
+                        "t = k T (the stroboscopic map), instead of every --sample-interval")
     p.add_argument("--output", metavar="FILE.nc", help="write the sampled trajectory (netCDF)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
@@ -42,10 +57,19 @@ def run(args: argparse.Namespace) -> int:
         check_writable(args.output, "--output")
     if args.sample_interval <= 0:
         raise ValueError(f"--sample-interval must be > 0, got {args.sample_interval:g}")
+    if args.steady and args.t_end is not None:
+        raise ValueError("--steady runs until steady or --t-max; it takes no --t-end")
+    for name in ("t_max", "steady_tol"):
+        if not getattr(args, name) > 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be > 0, got "
+                             f"{getattr(args, name):g}")
     t0 = time.perf_counter()
-    res = simulate(system, args.t_end, average_periods=args.average_periods, rtol=args.rtol,
-                   atol=args.atol, method=args.method,
-                   sample_interval=args.sample_interval if args.output else None)
+    res = simulate(system, None if args.steady else (args.t_end or 1000.0),
+                   average_periods=args.average_periods, rtol=args.rtol, atol=args.atol,
+                   method=args.method,
+                   sample_interval=args.sample_interval if args.output else None,
+                   sample="stroboscopic" if args.stroboscopic else "interval",
+                   steady=args.steady, steady_tol=args.steady_tol, t_max=args.t_max)
     wall = time.perf_counter() - t0
     s = res.summary
     if args.output:
@@ -57,11 +81,14 @@ def run(args: argparse.Namespace) -> int:
         d["method"] = args.method
         d["rtol"] = args.rtol
         d["atol"] = args.atol
+        d["steady_tol"] = args.steady_tol
         print(dump_json(d))
         return 0 if s.status == "ok" else 1
-    print(f"model {s.model}, {system.n} sleigh(s), Omega = {system.Omega:.6g} rad/s, "
-          f"t_end = {s.t_end:g} s, status {s.status}, {s.n_steps} steps, {wall:.2f} s wall")
     w0, w1 = s.average_window
+    length = (f"run until steady, stopped at t = {w1:g} s (t_max = {s.t_end:g} s)"
+              if args.steady else f"t_end = {s.t_end:g} s")
+    print(f"model {s.model}, {system.n} sleigh(s), Omega = {system.Omega:.6g} rad/s, "
+          f"{length}, status {s.status}, {s.n_steps} steps, {wall:.2f} s wall")
     if s.status != "ok":
         print(f"sleighsync: error: the run stopped early at t = {w1:.6g} s ({s.status}): no "
               "averages; try a tighter --rtol/--atol or check the parameters", file=sys.stderr)
@@ -79,6 +106,16 @@ def run(args: argparse.Namespace) -> int:
     r = s.residuals
     print(f"  residuals: momentum {_fmt(r['momentum'])} (relative), power {_fmt(r['power'])} "
           f"(relative), constraint {_fmt(r['constraint'])} m/s")
+    verdict = "converged" if s.converged else "NOT converged"
+    rate = ("too fast to see" if s.decay_rate is None
+            else f"{s.decay_rate:.6g} per forcing period")
+    print(f"  steady state: {verdict} (ubar within {_fmt(s.steady_residual)} m/s of its limit; "
+          f"--steady-tol {args.steady_tol:g}), {s.steady_state}, decay rate {rate}, drift "
+          f"{_fmt(s.drift_per_period)} rad per period")
+    if not s.converged:
+        hint = ("raise --t-max" if args.steady else "use --steady, or a longer --t-end")
+        print(f"sleighsync: warning: the averages have not settled to --steady-tol: {hint}",
+              file=sys.stderr)
     if args.output:
         print(f"trajectory written to {args.output}")
     return 0

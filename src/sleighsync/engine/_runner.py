@@ -18,6 +18,8 @@ from .layout import (
     G_INT_Y,
     G_POWER,
     GF_AMP,
+    GF_DECAY_RATE,
+    GF_DRIFT,
     GF_NFEV,
     GF_NREJ,
     GF_NSTEPS,
@@ -26,6 +28,9 @@ from .layout import (
     GF_RES_MOM_ABS,
     GF_RES_POW,
     GF_RES_POW_ABS,
+    GF_STEADY_CLASS,
+    GF_STEADY_RES,
+    GF_T_AVG,
     GF_T_REACHED,
     IL_IN_WINDOW,
     IL_ISAMP,
@@ -34,7 +39,9 @@ from .layout import (
     IL_NSTEPS,
     IL_REJECTED,
     IL_STATUS,
+    IL_STROBE_J,
     IL_TRAJ,
+    IL_WINDOWS,
     N_IL,
     N_SF,
     N_SL,
@@ -43,11 +50,13 @@ from .layout import (
     N_WINDOW_Q,
     N_WORK_TRIG,
     P_K,
+    P_OMEGA,
     Q_SLIP,
     S_U,
     SF_UMAX,
     SF_UMIN,
     SL_AMP2,
+    SL_DRIFT,
     SL_E0,
     SL_EMAX,
     SL_ERR_PREV,
@@ -59,8 +68,10 @@ from .layout import (
     SL_RES_CON,
     SL_RES_MOM2,
     SL_RES_POW,
+    SL_STROBE,
     SL_T,
     SL_T_AVG,
+    SL_T_END,
     ST_MAX_STEPS,
     ST_NONFINITE,
     ST_OK,
@@ -80,6 +91,17 @@ from .model import (
     n_work_lanes,
     rhs,
     rhs_lanes,
+)
+from .steady import (
+    M_FIT,
+    SC_GEOMETRIC,
+    block_periods,
+    certificate,
+    record_strobe,
+    reset_strobes,
+    settled_before_window,
+    strobe_rows,
+    window_opened,
 )
 from .stepper import (
     ERR_FLOOR,
@@ -197,10 +219,12 @@ def _cubic_extrema(y0, v0, y1, v1, h):
 
 
 @njit(cache=True)
-def _load_lane(l, k, Pm, Y0, n, t_avg, err_order, rtol, atol, sample_t, traj, summ, P, Y, Kl,
-               yc, fc, ytmp1, f1, work1, sl, il):
+def _load_lane(l, k, Pm, Y0, n, t_end, t_avg, m, err_order, rtol, atol, sample_t, traj, summ,
+               P, Y, Kl, yc, fc, ytmp1, f1, work1, sl, il, sr, el, ef):
     """Start trajectory ``k`` in lane ``l``: state, first derivative (``K[0]``), starting
-    step, invariants at t = 0, the samples at t = 0 and the lane's accumulators."""
+    step, invariants at t = 0, the samples at t = 0, the lane's accumulators and the grid of
+    its stroboscopic samples (anchored at the window start, so that the window's ends are on
+    it)."""
     ny = n_total(n)
     ns = n_state(n)
     for j in range(P.shape[0]):
@@ -244,6 +268,16 @@ def _load_lane(l, k, Pm, Y0, n, t_avg, err_order, rtol, atol, sample_t, traj, su
     sl[SL_P0Y, l] = P0y
     sl[SL_E0, l] = E0
     sl[SL_T_AVG, l] = t_avg[k]
+    sl[SL_T_END, l] = t_end
+    block = m * 2.0 * math.pi / p[P_OMEGA]  # the samples' spacing: m forcing periods
+    sl[SL_STROBE, l] = t_avg[k]
+    reset_strobes(l, n, sr, il, sl)
+    j = -int(math.floor(t_avg[k] / block))  # the first sample at or after t = 0
+    if t_avg[k] + j * block <= 0.0:  # a sample at t = 0: the initial state
+        record_strobe(l, n, yc, p, block, in_window, rtol, atol, sr, el, ef, il, sl)
+        j += 1
+    il[IL_STROBE_J, l] = j
+    il[IL_WINDOWS, l] = 1 if in_window else 0
     il[IL_TRAJ, l] = k
     # a NaN step: the initial state or its derivative is not finite
     il[IL_STATUS, l] = ST_OK if h > 0.0 else ST_NONFINITE
@@ -256,8 +290,9 @@ def _load_lane(l, k, Pm, Y0, n, t_avg, err_order, rtol, atol, sample_t, traj, su
 
 
 @njit(cache=True)
-def _finish_lane(l, n, Y, sl, il, summ, final, status):
-    """Write the summary, final state and status of the trajectory in lane ``l``."""
+def _finish_lane(l, n, m, n_blocks, Y, sl, il, summ, final, status, sr, el, ef):
+    """Write the summary (with the steady-state certificate), final state and status of the
+    trajectory in lane ``l``."""
     k = il[IL_TRAJ, l]
     qs = n_state(n)
     t = sl[SL_T, l]
@@ -286,6 +321,12 @@ def _finish_lane(l, n, Y, sl, il, summ, final, status):
     summ[k, g + GF_NREJ] = il[IL_NREJ, l]
     summ[k, g + GF_NFEV] = il[IL_NFEV, l]
     summ[k, g + GF_T_REACHED] = t
+    summ[k, g + GF_T_AVG] = t_avg
+    res, cls, rho = certificate(l, n, n_blocks, sr, el, ef, il, sl)
+    summ[k, g + GF_STEADY_RES] = res
+    summ[k, g + GF_STEADY_CLASS] = cls
+    summ[k, g + GF_DECAY_RATE] = rho ** (1.0 / m)  # per forcing period
+    summ[k, g + GF_DRIFT] = sl[SL_DRIFT, l] / m
     for j in range(qs):
         final[k, j] = Y[j, l]
     status[k] = il[IL_STATUS, l]
@@ -334,11 +375,14 @@ def _record_extrema(l, k, h, y1, yn1, K, n, sl, summ):
 
 
 @njit(cache=True)
-def _open_window(l, k, n, Y, sl, il, summ):
-    """The lane has landed on the start of the averaging window: restart the window
-    quadratures, the speed extremes and the amplitude from the current state."""
+def _open_window(l, k, n, Y, sl, il, summ, sr):
+    """The lane is at the start of an averaging window (a sample of the stroboscopic grid):
+    restart the window quadratures, the speed extremes, the amplitude and the certificate's
+    window sums from the current state."""
     qs = n_state(n)
     il[IL_IN_WINDOW, l] = 1
+    il[IL_WINDOWS, l] += 1
+    window_opened(l, n, sr, il)
     for i in range(n):
         for f in range(N_WINDOW_Q):
             Y[qs + N_SLEIGH_Q * i + f, l] = 0.0
@@ -353,11 +397,38 @@ _L = LANES
 _STEP = rk_step_lanes
 
 
-def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, sample_t, traj,
-               summ, final, status):
+STROBE_SLACK = 1e-9  # a sample this fraction of a block past a step's end belongs to it
+
+
+@njit(cache=True)
+def _window_ended(l, k, n, n_blocks, steady, steady_tol, t_max, block, Y, sl, il, summ, sr,
+                  el, ef):
+    """A lane has reached the end of its averaging window. Returns True when its trajectory is
+    done: always for a fixed-length run; when running until steady, once the window's
+    certificate holds or another window would end past ``t_max``. Otherwise a new window of
+    ``n_blocks`` samples opens here (a sample of the grid) and the run goes on."""
+    if not steady or il[IL_STATUS, l] != ST_OK:
+        return True
+    res, cls, _ = certificate(l, n, n_blocks, sr, el, ef, il, sl)
+    if cls == SC_GEOMETRIC and res <= steady_tol:
+        return True
+    j_end = il[IL_STROBE_J, l] - 1 + n_blocks  # the grid index of the new window's end
+    t_new_end = sl[SL_STROBE, l] + j_end * block
+    if t_new_end > t_max * (1.0 + 1e-12):
+        return True
+    sl[SL_T_AVG, l] = sl[SL_T, l]
+    sl[SL_T_END, l] = t_new_end
+    _open_window(l, k, n, Y, sl, il, summ, sr)
+    return False
+
+
+def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol, atol,
+               max_steps, tab, sample_t, traj, summ, final, status):
     """Integrate trajectories ``lo..hi-1`` (one equation set, ``n`` sleighs), ``LANES`` at a
     time: every lane has its own adaptive step, status and accumulators; a lane whose
-    trajectory ends takes the next one. Averages are over ``[t_avg, t_end]``.
+    trajectory ends takes the next one. Averages are over ``[t_avg, t_end]`` (``n_avg``
+    forcing periods); with ``steady``, ``t_end`` is the longest run and each trajectory stops
+    after the first window whose certificate is within ``steady_tol`` (:mod:`.steady`).
 
     Writes sampled dynamical states into ``traj`` (rows = ``sample_t``), the summary fields
     into ``summ``, the final dynamical state into ``final`` and the status code into
@@ -368,6 +439,8 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
     s = tab.B.shape[0]
     err_order = tab.error_order
     npar = Pm.shape[1]
+    m = block_periods(n_avg)  # forcing periods between the certificate's samples
+    n_blocks = n_avg // m
     L = _L
     P = np.zeros((npar, L))
     Y = np.zeros((ny, L))
@@ -383,6 +456,9 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
     active = np.zeros(L, dtype=np.bool_)
     sl = np.zeros((N_SL, L))
     il = np.zeros((N_IL, L), dtype=np.int64)
+    sr = np.zeros((strobe_rows(n), L))  # the steady-state certificate's per-lane memory
+    el = np.zeros((M_FIT, L))
+    ef = np.zeros((M_FIT, L))
     # one-lane scratch for starts, invariants and the dense output
     yc = np.empty(ny)
     fc = np.empty(ny)
@@ -398,8 +474,8 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
     nxt = lo
     for l in range(L):
         if nxt < hi:
-            _load_lane(l, nxt, Pm, Y0, n, t_avg, err_order, rtol, atol, sample_t, traj, summ,
-                       P, Y, K, yc, fc, ytmp1, f1, work1, sl, il)
+            _load_lane(l, nxt, Pm, Y0, n, t_end, t_avg, m, err_order, rtol, atol, sample_t,
+                       traj, summ, P, Y, K, yc, fc, ytmp1, f1, work1, sl, il, sr, el, ef)
             nxt += 1
             active[l] = True  # a start that failed is finished at once, below
         else:
@@ -409,11 +485,17 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
         # lanes that are done hand over their row and take the next trajectory
         any_active = False
         for l in range(L):
-            while active[l] and (il[IL_STATUS, l] != ST_OK or not (sl[SL_T, l] < t_end)):
-                _finish_lane(l, n, Y, sl, il, summ, final, status)
+            while active[l] and (il[IL_STATUS, l] != ST_OK
+                                 or not (sl[SL_T, l] < sl[SL_T_END, l])):
+                if il[IL_STATUS, l] == ST_OK and not _window_ended(
+                        l, il[IL_TRAJ, l], n, n_blocks, steady, steady_tol, t_end,
+                        m * 2.0 * math.pi / P[P_OMEGA, l], Y, sl, il, summ, sr, el, ef):
+                    break  # a new window: the lane goes on
+                _finish_lane(l, n, m, n_blocks, Y, sl, il, summ, final, status, sr, el, ef)
                 if nxt < hi:
-                    _load_lane(l, nxt, Pm, Y0, n, t_avg, err_order, rtol, atol, sample_t,
-                               traj, summ, P, Y, K, yc, fc, ytmp1, f1, work1, sl, il)
+                    _load_lane(l, nxt, Pm, Y0, n, t_end, t_avg, m, err_order, rtol, atol,
+                               sample_t, traj, summ, P, Y, K, yc, fc, ytmp1, f1, work1, sl, il,
+                               sr, el, ef)
                     nxt += 1
                 else:
                     active[l] = False
@@ -429,7 +511,7 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
                 hh[l] = 0.0
                 land[l] = False
                 continue
-            target = t_end if il[IL_IN_WINDOW, l] == 1 else sl[SL_T_AVG, l]
+            target = sl[SL_T_END, l] if il[IL_IN_WINDOW, l] == 1 else sl[SL_T_AVG, l]
             hh[l], land[l] = landing(sl[SL_T, l], sl[SL_H, l], target)
         # the field reads only the dynamical states, so stages skip the quadratures
         _STEP(tl, Y, hh, P, n, tab, K, Yt, Yn, work, ns, rtol, atol, ns, tt, err)
@@ -460,7 +542,7 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
                 continue
             k = il[IL_TRAJ, l]
             in_window = il[IL_IN_WINDOW, l] == 1
-            tnew = (t_end if in_window else sl[SL_T_AVG, l]) if land[l] else t + h
+            tnew = (sl[SL_T_END, l] if in_window else sl[SL_T_AVG, l]) if land[l] else t + h
             p = Pm[k]
             for j in range(ny):
                 y1[j] = Y[j, l]
@@ -468,11 +550,15 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
             for i in range(N_WORK_TRIG * n):
                 work1[i] = work[i, l]  # trig of the new point, from the FSAL evaluation
             _record_invariants(l, y1, yn1, p, n, work1, sl)
-            # samples in the step from the method's dense output (never changes the step
-            # sequence). Written out here on purpose: as a function, called or inlined, this
-            # block made the whole sweep 4-19 % slower (measured: docs/performance.md)
+            # samples and stroboscopic samples in the step from the method's dense output
+            # (never changes the step sequence). Written out here on purpose: as a function,
+            # called or inlined, the samples block made the whole sweep 4-19 % slower
+            # (measured: docs/performance.md)
+            block = m * 2.0 * math.pi / p[P_OMEGA]
             isamp = il[IL_ISAMP, l]
-            if isamp < nsamp and sample_t[isamp] <= tnew:
+            t_strobe = sl[SL_STROBE, l] + il[IL_STROBE_J, l] * block
+            if (isamp < nsamp and sample_t[isamp] <= tnew) or (
+                    t_strobe <= tnew + STROBE_SLACK * block):
                 for r in range(s + 1):
                     for j in range(ny):
                         K1[r, j] = K[r, j, l]
@@ -484,9 +570,25 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
                     for j in range(ns):
                         traj[k, isamp, j] = yout[j]
                     isamp += 1
+                il[IL_ISAMP, l] = isamp
+                while t_strobe <= tnew + STROBE_SLACK * block:
+                    x = min((t_strobe - t) / h, 1.0)
+                    have_ext = dense_eval(tab, t, h, y1, yn1, K1, x, p, n, yout, ytmp1, work1,
+                                          Kx, have_ext)
+                    record_strobe(l, n, yout, p, block, in_window, rtol, atol, sr, el, ef, il,
+                                  sl)
+                    il[IL_STROBE_J, l] += 1
+                    t_strobe = sl[SL_STROBE, l] + il[IL_STROBE_J, l] * block
+                    if steady and il[IL_WINDOWS, l] == 0 and settled_before_window(
+                            l, n, n_blocks, steady_tol, sr, el, ef, il, sl):
+                        # settled before the window: it opens at the next sample, if a whole
+                        # window fits before t_end
+                        t_end_new = t_strobe + n_blocks * block
+                        if t_strobe > tnew and t_end_new < sl[SL_T_END, l]:
+                            sl[SL_T_AVG, l] = t_strobe
+                            sl[SL_T_END, l] = t_end_new
                 if have_ext:
                     il[IL_NFEV, l] += tab.A_ext.shape[0]
-                il[IL_ISAMP, l] = isamp
             if in_window:
                 _record_extrema(l, k, h, y1, yn1, K, n, sl, summ)
             for j in range(ny):
@@ -498,8 +600,8 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, rtol, atol, max_steps, tab, samp
             il[IL_REJECTED, l] = 0
             sl[SL_H, l] = hnew
             if land[l] and not in_window:
-                _open_window(l, k, n, Y, sl, il, summ)
-            if il[IL_NSTEPS, l] >= max_steps and sl[SL_T, l] < t_end:
+                _open_window(l, k, n, Y, sl, il, summ, sr)
+            if il[IL_NSTEPS, l] >= max_steps and sl[SL_T, l] < sl[SL_T_END, l]:
                 il[IL_STATUS, l] = ST_MAX_STEPS
 
 

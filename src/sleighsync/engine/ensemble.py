@@ -25,6 +25,7 @@ from ..params import System
 from ._runner import RUNNERS
 from .layout import GLOBAL_FIELDS, INT_FIELDS, N_GF, N_SF, SLEIGH_FIELDS, STATUS
 from .model import LANES, initial_state, n_state, pack_params
+from .steady import SC_GEOMETRIC, STEADY_CLASSES
 from .tableaux import TABLEAUX
 
 DEFAULT_METHOD = "dop853"
@@ -32,6 +33,8 @@ DEFAULT_RTOL = 1e-8
 DEFAULT_ATOL = 1e-8
 DEFAULT_MAX_STEPS = 2_000_000
 DEFAULT_AVERAGE_PERIODS = 30
+DEFAULT_STEADY_TOL = 1e-8  # m/s: the window average of u within this of its limit
+DEFAULT_T_MAX = 20_000.0  # s: the longest run when running until steady
 
 @dataclass
 class _Group:
@@ -47,7 +50,8 @@ class _Group:
     status: np.ndarray
 
 
-def run_batch(groups, t_end, rtol, atol, max_steps, tab, sample_t, threads):
+def run_batch(groups, t_end, n_avg, steady, steady_tol, rtol, atol, max_steps, tab, sample_t,
+              threads):
     """``run_lanes`` over contiguous chunks of every group's rows on ``threads`` Python threads
     (the kernel releases the GIL). A group gets up to eight chunks per thread, of at least 64
     rows where there are enough; all chunks of all groups are handed out as threads become
@@ -68,8 +72,8 @@ def run_batch(groups, t_end, rtol, atol, max_steps, tab, sample_t, threads):
 
     def chunk(job):
         g, run, lo, hi = job
-        run(g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, rtol, atol, max_steps, tab, sample_t,
-            g.traj, g.summ, g.final, g.status)
+        run(g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, n_avg, steady, steady_tol, rtol, atol,
+            max_steps, tab, sample_t, g.traj, g.summ, g.final, g.status)
 
     if len(jobs) == 1 or threads == 1:
         for job in jobs:
@@ -90,7 +94,11 @@ def run_batch(groups, t_end, rtol, atol, max_steps, tab, sample_t, threads):
 # ---------------------------------------------------------------------------------------------
 @dataclass
 class EnsembleResult:
-    """Raw arrays of a batch; :meth:`table` gives one row per trajectory."""
+    """Raw arrays of a batch; :meth:`table` gives one row per trajectory.
+
+    ``t_end`` is the run length (the longest one when ``steady``); each row's averaging window
+    and end are in its summary (``average_window_start``, ``t_reached``).
+    """
 
     systems: list[System]
     summary: np.ndarray  # (ntraj, N_SF n_max + N_GF)
@@ -99,10 +107,13 @@ class EnsembleResult:
     sample_t: np.ndarray
     traj: np.ndarray | None  # (ntraj, nsamp, n_state(n_max)) or None
     t_end: float
-    t_avg: np.ndarray
+    t_avg: np.ndarray  # the window starts the runs were given (steady runs may move theirs)
     method: str
     rtol: float
     atol: float
+    average_periods: int = DEFAULT_AVERAGE_PERIODS
+    steady: bool = False
+    steady_tol: float = DEFAULT_STEADY_TOL
 
     def row(self, k: int) -> dict:
         """Summary of trajectory ``k`` as a flat dict (per-sleigh fields with 1-based suffixes)."""
@@ -126,7 +137,15 @@ class EnsembleResult:
         if sysk.model == "fixed":  # the ground takes up momentum: no balance to check
             d["res_momentum"] = math.nan
             d["res_momentum_abs"] = math.nan
-        d["average_window_start"] = float(self.t_avg[k])
+        cls = int(d["steady_class"])
+        if d["status"] != "ok":
+            d["steady_state"] = "failed"
+            for key in ("steady_residual", "decay_rate", "drift_per_period"):
+                d[key] = math.nan
+        else:
+            d["steady_state"] = STEADY_CLASSES[cls]
+        d["converged"] = bool(d["status"] == "ok" and cls == SC_GEOMETRIC
+                              and d["steady_residual"] <= self.steady_tol)
         return d
 
     def table(self) -> pd.DataFrame:
@@ -167,9 +186,40 @@ def check_run_options(t_end, rtol, atol, method, max_steps) -> None:
         raise ValueError(f"`max_steps` must be an integer >= 1, got {max_steps!r}")
 
 
+def _sample_times(sample_interval, sample_times, t_run: float, ntraj: int, nsd: int):
+    """The sample times of a batch: every ``sample_interval`` from 0, or ``sample_times``."""
+    if sample_interval is not None and sample_times is not None:
+        raise ValueError("give either `sample_interval` or `sample_times`, not both")
+    if sample_interval is not None:
+        if isinstance(sample_interval, bool) or not isinstance(sample_interval, (int, float)) \
+                or not math.isfinite(sample_interval) or sample_interval <= 0:
+            raise ValueError(f"`sample_interval` must be a number > 0, got {sample_interval!r}")
+        nsamp = int(math.floor(t_run / sample_interval + 1e-9)) + 1
+    elif sample_times is not None:
+        try:
+            st = np.asarray(sample_times, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError("`sample_times` must be a 1-d array of times [s]") from None
+        if st.ndim != 1 or not np.all(np.isfinite(st)) or np.any(np.diff(st) < 0) \
+                or (st.size and (st[0] < 0 or st[-1] > t_run)):
+            raise ValueError(f"`sample_times` must be a 1-d array of finite, non-decreasing "
+                             f"times in [0, {t_run:g}] s")
+        nsamp = st.size
+    else:
+        return np.zeros(0)
+    if nsamp * ntraj * nsd > 2e8:  # 1.6 GB of float64 samples
+        raise ValueError(
+            f"{nsamp:,} samples per trajectory ({ntraj} trajectories) are more than 2e8 values; "
+            "allowed: fewer samples (a larger `sample_interval`) or a shorter run")
+    if sample_times is not None:
+        return st
+    # clipped: arange(n) * dt can overshoot t_run by an ulp and lose the last sample
+    return np.minimum(np.arange(nsamp) * float(sample_interval), float(t_run))
+
+
 def run_ensemble(
     systems: Sequence[System],
-    t_end: float = 1000.0,
+    t_end: float | None = None,
     *,
     average_periods: int = DEFAULT_AVERAGE_PERIODS,
     rtol: float = DEFAULT_RTOL,
@@ -177,6 +227,10 @@ def run_ensemble(
     method: str = DEFAULT_METHOD,
     max_steps: int = DEFAULT_MAX_STEPS,
     sample_interval: float | None = None,
+    sample_times=None,
+    steady: bool = False,
+    steady_tol: float = DEFAULT_STEADY_TOL,
+    t_max: float = DEFAULT_T_MAX,
     threads: int | None = None,
 ) -> EnsembleResult:
     """Integrate every system in ``systems``; one summary row each.
@@ -187,38 +241,53 @@ def run_ensemble(
         :class:`System` objects; they may differ in any parameter, the number of sleighs and the
         equation set.
     t_end
-        Duration of every run [s].
+        Duration of every run [s] (default 1000, the paper's); not used with ``steady``.
     average_periods
         Averages are taken over the last this-many whole forcing periods.
     rtol, atol, method, max_steps
         Integrator options (``method`` one of ``dopri5``, ``dop853``).
-    sample_interval
-        Keep sampled trajectories at this interval [s] (dense output); ``None`` keeps none.
+    sample_interval, sample_times
+        Keep sampled trajectories (dense output, which never changes a step) every
+        ``sample_interval`` seconds from 0, or at the given ``sample_times`` (1-d,
+        non-decreasing, like ``solve_ivp``'s ``t_eval``); default none.
+    steady
+        Run until steady: each trajectory goes on until the certificate of its last
+        ``average_periods`` periods says that their mean speeds are within ``steady_tol`` of
+        their limits, then stops (``converged``), or until ``t_max`` (then ``converged`` is
+        False). Every row carries the certificate either way (``steady_residual``,
+        ``converged``, ``steady_state``, ``decay_rate``, ``drift_per_period``).
+    steady_tol
+        [m/s] the bound on ``|ubar_window - ubar_limit|`` for ``converged`` (default 1e-8).
+    t_max
+        [s] the longest run with ``steady`` (default 20,000).
     threads
         Number of threads (default: all cores, or ``NUMBA_NUM_THREADS``).
     """
     systems = list(systems)
     if not systems:
         raise ValueError("`systems` must hold at least one System")
-    check_run_options(t_end, rtol, atol, method, max_steps)
+    if steady:
+        if t_end is not None:
+            raise ValueError("with `steady` the run length is set by `t_max` (and the "
+                             "certificate), not `t_end`")
+        t_run = t_max
+        name = "t_max"
+    else:
+        t_run = 1000.0 if t_end is None else t_end
+        name = "t_end"
+    check_run_options(t_run, rtol, atol, method, max_steps)
+    if isinstance(steady_tol, bool) or not isinstance(steady_tol, (int, float)) \
+            or not (steady_tol > 0 and math.isfinite(steady_tol)):
+        raise ValueError(f"`steady_tol` must be a number > 0 [m/s], got {steady_tol!r}")
     tab = TABLEAUX[method]
     n_max = max(s.n for s in systems)
     ntraj = len(systems)
-    t_avg = np.array([average_window_start(s, t_end, average_periods) for s in systems])
-    if sample_interval is not None:
-        if not (isinstance(sample_interval, (int, float)) and math.isfinite(sample_interval)
-                and sample_interval > 0):
-            raise ValueError(f"`sample_interval` must be a number > 0, got {sample_interval!r}")
-        nsamp = int(math.floor(t_end / sample_interval + 1e-9)) + 1
-        if nsamp * ntraj * n_state(n_max) > 2e8:  # 1.6 GB of float64 samples
-            raise ValueError(
-                f"`sample_interval` = {sample_interval:g} s gives {nsamp:,} samples per "
-                f"trajectory ({ntraj} trajectories): more than 2e8 values; allowed: a larger "
-                "interval or a shorter run")
-        # clipped: arange(n) * dt can overshoot t_end by an ulp and lose the last sample
-        sample_t = np.minimum(np.arange(nsamp) * float(sample_interval), float(t_end))
-    else:
-        sample_t = np.zeros(0)
+    try:
+        t_avg = np.array([average_window_start(s, t_run, average_periods) for s in systems])
+    except ValueError as exc:
+        raise ValueError(str(exc).replace("`t_end`", f"`{name}`")) from None
+    sample_t = _sample_times(sample_interval, sample_times, float(t_run), ntraj,
+                             n_state(n_max))
     nsd = n_state(n_max)
     traj = np.full((ntraj, len(sample_t), nsd), np.nan)
     summ = np.full((ntraj, N_SF * n_max + N_GF), np.nan)
@@ -242,8 +311,9 @@ def run_ensemble(
             np.stack([initial_state(systems[k]) for k in idx]), t_avg[idx],
             np.full((m, len(sample_t), ns), np.nan), np.full((m, N_SF * n + N_GF), np.nan),
             np.full((m, ns), np.nan), np.zeros(m, dtype=np.int64))))
-    run_batch([g for _, g in parts], float(t_end), float(rtol), float(atol), int(max_steps),
-              tab, sample_t, threads)
+    run_batch([g for _, g in parts], float(t_run), int(average_periods), bool(steady),
+              float(steady_tol), float(rtol), float(atol), int(max_steps), tab, sample_t,
+              threads)
     for idx, g in parts:
         ns = n_state(g.n)
         traj[idx, :, :ns] = g.traj
@@ -251,8 +321,9 @@ def run_ensemble(
         final[idx, :ns] = g.final
         status[idx] = g.status
     return EnsembleResult(systems, summ, status, final, sample_t,
-                          traj if len(sample_t) else None, float(t_end), t_avg, method,
-                          float(rtol), float(atol))
+                          traj if len(sample_t) else None, float(t_run), t_avg, method,
+                          float(rtol), float(atol), int(average_periods), bool(steady),
+                          float(steady_tol))
 
 
 def default_threads() -> int:

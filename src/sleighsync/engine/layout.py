@@ -77,13 +77,19 @@ VW_COS, VW_SIN, VW_TAU, VW_BETA, VW_DTAU, VW_ALPHA, VW_DBETA_DU, VW_DBETA_DW = r
 N_VAR_WORK = 8
 
 # ---------------------------------------------------------------------------- runner slots
-# float slots of a lane
+# float slots of a lane (SL_T_END: where this lane's run ends; SL_STROBE: the anchor of the
+# stroboscopic grid, sample j at SL_STROBE + j T; SL_DRIFT: the last rotation per period;
+# SL_RHO: the last decay rate fitted above the noise floor; SL_CRATIO: the change of the period
+# means per unit distance then)
 (SL_T, SL_H, SL_ERR_PREV, SL_RES_MOM2, SL_RES_POW, SL_RES_CON, SL_PSCALE, SL_EMAX, SL_FLUX,
- SL_AMP2, SL_P0X, SL_P0Y, SL_E0, SL_T_AVG) = range(14)
-N_SL = 14
-# integer slots of a lane
-IL_TRAJ, IL_STATUS, IL_REJECTED, IL_IN_WINDOW, IL_ISAMP, IL_NSTEPS, IL_NREJ, IL_NFEV = range(8)
-N_IL = 8
+ SL_AMP2, SL_P0X, SL_P0Y, SL_E0, SL_T_AVG, SL_T_END, SL_STROBE, SL_DRIFT, SL_RHO,
+ SL_CRATIO) = range(19)
+N_SL = 19
+# integer slots of a lane (IL_NSTROBE: strobe distances recorded; IL_WIN_BLOCKS: blocks of
+# the window completed; IL_WINDOWS: windows opened; IL_STROBE_J: index of the next sample)
+(IL_TRAJ, IL_STATUS, IL_REJECTED, IL_IN_WINDOW, IL_ISAMP, IL_NSTEPS, IL_NREJ, IL_NFEV,
+ IL_NSTROBE, IL_WIN_BLOCKS, IL_WINDOWS, IL_STROBE_J) = range(12)
+N_IL = 12
 
 # ---------------------------------------------------------------------------- status
 ST_OK, ST_NONFINITE, ST_UNDERFLOW, ST_MAX_STEPS = 0, 1, 2, 3
@@ -98,12 +104,15 @@ N_SF = len(SLEIGH_FIELDS)
 SF_UBAR, SF_OMEGABAR, SF_THETABAR, SF_U2BAR, SF_OMEGA2BAR, SF_UMIN, SF_UMAX = range(N_SF)
 GLOBAL_FIELDS = ("platform_amplitude", "res_momentum", "res_power", "res_constraint",
                  "res_momentum_abs", "res_power_abs", "n_steps", "n_rejected", "n_fev",
-                 "t_reached")
-"""Summary fields of the whole run, after the ``N_SF`` fields of every sleigh."""
+                 "t_reached", "average_window_start", "steady_residual", "decay_rate",
+                 "drift_per_period", "steady_class")
+"""Summary fields of the whole run, after the ``N_SF`` fields of every sleigh (the steady-state
+certificate's: :mod:`sleighsync.engine.steady`)."""
 N_GF = len(GLOBAL_FIELDS)
 (GF_AMP, GF_RES_MOM, GF_RES_POW, GF_RES_CON, GF_RES_MOM_ABS, GF_RES_POW_ABS, GF_NSTEPS,
- GF_NREJ, GF_NFEV, GF_T_REACHED) = range(N_GF)
-INT_FIELDS = ("n_steps", "n_rejected", "n_fev")
+ GF_NREJ, GF_NFEV, GF_T_REACHED, GF_T_AVG, GF_STEADY_RES, GF_DECAY_RATE, GF_DRIFT,
+ GF_STEADY_CLASS) = range(N_GF)
+INT_FIELDS = ("n_steps", "n_rejected", "n_fev", "steady_class")
 
 
 def _check() -> None:

@@ -114,6 +114,8 @@ class Tasks:
         for f in schema:
             if pa.types.is_integer(f.type):
                 df[f.name] = df[f.name].astype("int64")
+            elif pa.types.is_boolean(f.type):
+                df[f.name] = df[f.name].astype(bool)
             elif pa.types.is_floating(f.type):
                 df[f.name] = df[f.name].astype("float64")
             else:
@@ -141,7 +143,7 @@ class Tasks:
                    for name in GLOBAL_FIELDS]
         if self.n_max >= 2:
             fields.append(pa.field("heading_difference", pa.float64()))
-        fields.append(pa.field("average_window_start", pa.float64()))
+        fields += [pa.field("steady_state", pa.string()), pa.field("converged", pa.bool_())]
         return pa.schema(fields)
 
     # -- validation ----------------------------------------------------------------------
