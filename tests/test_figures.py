@@ -45,11 +45,18 @@ def test_fig3_colours_and_content(data):
 
 
 def test_fig5_points_are_the_table(data):
-    fig = figures.fig5.draw(data.sweep)
-    x, y = fig.axes[1].get_lines()[0].get_data()
-    ok = data.sweep[data.sweep.status == "ok"]
-    assert len(x) == len(ok)
-    assert y == pytest.approx((ok.ubar_1 - ok.ubar_2).to_numpy())
+    """Every successful row is a point; the rows whose certificate says they had not settled
+    are the red crosses, the others the dots."""
+    sweep = data.sweep.copy()
+    sweep.loc[sweep.index[::3], "converged"] = True  # (the tiny runs are all too short)
+    fig = figures.fig5.draw(sweep)
+    dots, crosses = fig.axes[1].get_lines()
+    assert dots.get_marker() == "." and crosses.get_marker() == "x"
+    ok = sweep[sweep.status == "ok"]
+    for line, part in ((dots, ok[ok.converged]), (crosses, ok[~ok.converged])):
+        x, y = line.get_data()
+        assert len(x) == len(part) > 0
+        assert y == pytest.approx((part.ubar_1 - part.ubar_2).to_numpy())
 
 
 def test_fig6_needs_rows_at_pi(data):

@@ -49,7 +49,7 @@ def test_unequal_speeds_at_pi_flip_the_claim(data):
     assert not after.checks["equal speeds"]
     assert after.verdict == C.PARTLY
     # the Fig. 5b claim reads the same rows: zero at pi must fail too
-    assert not C.claim_fig5b(bad).checks["zero at pi"]
+    assert not C.claim_fig5b(bad).checks["as printed: zero at pi"]
 
 
 def test_heading_difference_at_zero_flips(data):

@@ -50,14 +50,30 @@ class _Group:
     status: np.ndarray
 
 
+def chunk_count(n_rows: int, lanes: int, threads: int) -> int:
+    """Chunks of a group: up to eight per thread, of at least 64 rows where there are enough.
+
+    Fewer, larger chunks waste less: a chunk ends with idle lanes while its last rows finish,
+    which costs most when a run until steady spends twenty times longer on one row than on
+    its neighbours; dealing the rows out (:func:`_dealt`) keeps the chunks alike instead."""
+    return max(1, min(-(-n_rows // lanes), max(threads, min(8 * threads, n_rows // 64))))
+
+
+def _dealt(idx: list[int], n_chunks: int) -> list[int]:
+    """``idx`` dealt out to ``n_chunks`` chunks in turn (row k to chunk k mod n_chunks), as one
+    list in which each chunk is a contiguous slice."""
+    return [idx[j] for c in range(n_chunks) for j in range(c, len(idx), n_chunks)]
+
+
 def run_batch(groups, t_end, n_avg, steady, steady_tol, rtol, atol, max_steps, tab, sample_t,
               threads):
     """``run_lanes`` over contiguous chunks of every group's rows on ``threads`` Python threads
-    (the kernel releases the GIL). A group gets up to eight chunks per thread, of at least 64
-    rows where there are enough; all chunks of all groups are handed out as threads become
-    free, so a slower core, a costlier stretch of rows or many small groups do not leave
-    threads idle. Rows are independent (no shared state), so any chunking gives the same
-    numbers.
+    (the kernel releases the GIL). All chunks of all groups (:func:`chunk_count`) are handed
+    out as threads become free, so a slower core, a costlier stretch of rows or many small
+    groups do not leave threads idle; :func:`run_ensemble` deals each group's rows out to the
+    chunks in turn, so that neighbouring rows (a stretch of a sweep near a stability boundary,
+    slow to settle) spread over all chunks. Rows are independent (no shared state), so any
+    chunking and any order give the same numbers.
 
     Threads rather than a Numba ``prange``: the parallel wrapper made Numba generate the
     runner's machine code a second time, which doubled the cold start.
@@ -66,7 +82,7 @@ def run_batch(groups, t_end, n_avg, steady, steady_tol, rtol, atol, max_steps, t
     for g in groups:
         N = g.Pm.shape[0]
         lanes = LANES if N >= LANES else 1
-        n_chunks = max(1, min(-(-N // lanes), max(threads, min(8 * threads, N // 64))))
+        n_chunks = chunk_count(N, lanes, threads)
         jobs += [(g, RUNNERS[lanes], (N * c) // n_chunks, (N * (c + 1)) // n_chunks)
                  for c in range(n_chunks)]
 
@@ -305,6 +321,9 @@ def run_ensemble(
     parts = []
     for (_, n), idx in groups.items():
         m = len(idx)
+        # the slices run_batch cuts hold every n_chunks-th row: neighbours spread out
+        n_chunks = chunk_count(m, LANES if m >= LANES else 1, threads)
+        idx = _dealt(idx, n_chunks)
         ns = n_state(n)
         parts.append((idx, _Group(
             n, np.stack([pack_params(systems[k]) for k in idx]),

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -37,14 +37,34 @@ SCORE = {HOLDS: 1.0, PARTLY: 0.5, FAILS: 0.0}
 
 @dataclass
 class Measurement:
-    """Measured values (label -> text) and named checks (label -> passed)."""
+    """Measured values (label -> text) and named checks (label -> passed).
+
+    A claim whose meaning depends on a convention the paper does not fix has ``readings``:
+    each reading (a label that says the convention) names the checks that decide it, and the
+    verdict is that of the reading that holds best (:attr:`reading`), never an unlabelled mix.
+    """
 
     values: dict[str, str]
     checks: dict[str, bool]
+    readings: dict[str, tuple[str, ...]] = field(default_factory=dict)
+
+    def reading_verdicts(self) -> dict[str, str]:
+        return {r: verdict_of({k: self.checks[k] for k in keys})
+                for r, keys in self.readings.items()}
+
+    @property
+    def reading(self) -> str | None:
+        """The reading the verdict is that of (None for a claim with one meaning)."""
+        rv = self.reading_verdicts()
+        if not rv:
+            return None
+        names = list(rv)  # the first listed reading wins a tie: the literal one comes first
+        return max(names, key=lambda r: (SCORE[rv[r]], -names.index(r)))
 
     @property
     def verdict(self) -> str:
-        return verdict_of(self.checks)
+        r = self.reading
+        return verdict_of(self.checks) if r is None else self.reading_verdicts()[r]
 
 
 def verdict_of(checks: dict[str, bool]) -> str:
@@ -374,15 +394,58 @@ def claim_fig5a(data) -> Measurement:
     cv, cc = _fig5a_continuation(data)
     vals.update(cv)
     checks.update(cc)
-    return Measurement(vals, checks)
+    lock = tuple(k for k in checks if k.startswith(("sweep:", "continuation:")))
+    readings = {"eps = where the band of dphi in which every initial condition locks ends":
+                lock}
+    sv, sc = _fig5a_stability(data)
+    if sc:
+        vals.update(sv)
+        checks.update(sc)
+        readings["eps = where the locked branch loses stability (Floquet multiplier)"] = \
+            tuple(sc)
+    vals.update(_bistable_values(data))
+    return Measurement(vals, checks, readings if sc else {})
 
 
-def claim_fig5b(data) -> Measurement:
-    st = _stats(data)
-    d = st["dphi"].to_numpy(float)
-    du = st["du_median"].to_numpy(float)
-    z0 = float(np.max(np.abs(_rows(data.sweep, 0.0).eval("ubar_1 - ubar_2"))))
-    zpi = float(np.max(np.abs(_rows(data.sweep, math.pi).eval("ubar_1 - ubar_2"))))
+def _fig5a_stability(data) -> tuple[dict[str, str], dict[str, bool]]:
+    """The other reading of eps: pi/2 minus where the branch stable at 0 loses stability (and
+    that minus 3 pi/2 for the branch stable at 2 pi), whatever else is stable meanwhile."""
+    br, bd = getattr(data, "branches", None), getattr(data, "boundaries", None)
+    if br is None or not len(br):
+        return {}, {}
+    lo, hi = sync_band(br, bd, "low"), sync_band(br, bd, "high")
+    if not (lo.found and hi.found):
+        return {}, {}
+    h = 0.5 * math.pi
+    e1, e2 = h - lo.own.dphi, hi.own.dphi - 3 * h
+    prec = max(lo.own.half_width, hi.own.half_width)
+    vals = {"stability: eps = pi/2 - loss of stability, gain of stability - 3pi/2":
+            f"{e1:.4f}, {e2:.4f} (+- {prec:.2g} rad)"}
+    return vals, {"stability: the locked branch loses stability within 0.045 before pi/2 "
+                  "and regains it within 0.045 after 3pi/2": _eps_check(e1, e2, prec)}
+
+
+def _bistable_values(data) -> dict[str, str]:
+    """Between the two readings: where both heading relations are stable, and the shares of
+    initial headings that end in each state there (basins at the band's middle)."""
+    bi = getattr(data, "bistable", None)
+    if bi is None:
+        return {}
+    if not len(bi):
+        return {"bistable band": "none (a single stable state at every dphi of the ends)"}
+    out = {}
+    for _, r in bi.iterrows():
+        shares = ", ".join(f"{c[6:]} {100 * r[c]:.0f} %" for c in bi.columns
+                           if c.startswith("share_") and r[c] > 0)
+        out[f"bistable band ({r['side']} end)"] = (
+            f"[{r['start']:.4f}, {r['end']:.4f}] rad: {r['own']} and {r['rival']} headings both "
+            f"stable; at dphi = {r['dphi']:.4f}, {int(r['n_initial'])} initial headings end "
+            f"{shares}")
+    return out
+
+
+def _fig5b_checks(d, du, z0, zpi, label: str) -> tuple[dict[str, str], dict[str, bool]]:
+    """The half-cosine shape of ``du`` against ``d`` on [0, pi] (``label`` prefixes names)."""
     first = (d > 0) & (d < 0.5 * math.pi - STEP_WINDOW)
     second = (d > 0.5 * math.pi + STEP_WINDOW) & (d < math.pi)
     f1 = A.monotone_fraction(d[first], du[first], -1)
@@ -394,18 +457,41 @@ def claim_fig5b(data) -> Measurement:
     jump = float(steps[k]) if steps.size else math.nan
     typical = float(np.median(np.abs(steps))) if steps.size else math.nan
     where = float(mid[k]) if steps.size else math.nan
-    vals = {"max |ubar_1 - ubar_2| at 0 / at pi": f"{_fmt(z0)} / {_fmt(zpi)} m/s",
-            "fraction of decreasing steps on (0, pi/2) / (pi/2, pi)":
+    vals = {f"{label}: fraction of decreasing steps on (0, pi/2) / (pi/2, pi)":
             f"{_fmt(f1, 2)} / {_fmt(f2, 2)}",
-            "largest upward jump on [0, pi]": f"{_fmt(jump)} m/s at {_fmt(where, 3)} rad "
-                                             f"(median |step| {_fmt(typical)})",
+            f"{label}: largest upward jump on [0, pi]": f"{_fmt(jump)} m/s at {_fmt(where, 3)} "
+                                                       f"rad (median |step| {_fmt(typical)})"}
+    checks = {f"{label}: zero at 0": z0 <= TOL_SPEED, f"{label}: zero at pi": zpi <= TOL_SPEED,
+              f"{label}: decreasing on (0, pi/2)": f1 >= 0.9,
+              f"{label}: decreasing on (pi/2, pi)": f2 >= 0.9,
+              f"{label}: step increase at pi/2": bool(
+                  steps.size and jump > 5 * typical and jump > 0
+                  and abs(where - 0.5 * math.pi) <= STEP_WINDOW)}
+    return vals, checks
+
+
+FIG5B_READINGS = ("as printed: ubar_1 - ubar_2",
+                  "mirrored: ubar_2 - ubar_1 (the same as dphi -> -dphi)")
+
+
+def claim_fig5b(data) -> Measurement:
+    st = _stats(data)
+    d = st["dphi"].to_numpy(float)
+    du = st["du_median"].to_numpy(float)
+    z0 = float(np.max(np.abs(_rows(data.sweep, 0.0).eval("ubar_1 - ubar_2"))))
+    zpi = float(np.max(np.abs(_rows(data.sweep, math.pi).eval("ubar_1 - ubar_2"))))
+    vals = {"max |ubar_1 - ubar_2| at 0 / at pi": f"{_fmt(z0)} / {_fmt(zpi)} m/s",
             "ubar_1 - ubar_2 range": f"{_fmt(float(np.nanmin(du)))}..{_fmt(float(np.nanmax(du)))}"
                                      " m/s"}
-    checks = {"zero at 0": z0 <= TOL_SPEED, "zero at pi": zpi <= TOL_SPEED,
-              "decreasing on (0, pi/2)": f1 >= 0.9, "decreasing on (pi/2, pi)": f2 >= 0.9,
-              "step increase at pi/2": bool(steps.size and jump > 5 * typical and jump > 0
-                                            and abs(where - 0.5 * math.pi) <= STEP_WINDOW)}
-    return Measurement(vals, checks)
+    checks: dict[str, bool] = {}
+    readings: dict[str, tuple[str, ...]] = {}
+    # which sleigh is "1" is a convention: the paper's shape may be read for either sign
+    for label, sign in zip(FIG5B_READINGS, (1.0, -1.0), strict=True):
+        v, c = _fig5b_checks(d, sign * du, z0, zpi, label.split(":")[0])
+        vals.update(v)
+        checks.update(c)
+        readings[label] = tuple(c)
+    return Measurement(vals, checks, readings)
 
 
 def claim_fig6(data) -> Measurement:

@@ -5,9 +5,12 @@ self-contained HTML.
 from __future__ import annotations
 
 import base64
+import copy
 import html
 import os
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from . import analysis as A
 from .claims import CLAIMS, FAILS, HOLDS, PARTLY, SCORE, Measurement, _fmt
@@ -15,15 +18,37 @@ from .claims import CLAIMS, FAILS, HOLDS, PARTLY, SCORE, Measurement, _fmt
 
 @dataclass
 class Report:
-    """Evaluated claims: ``results[claim key][model] = Measurement``."""
+    """Evaluated claims: ``results[claim key][model] = Measurement`` on the converged data (the
+    sweep run until steady, where it was computed), ``fixed[claim key][model]`` on the paper's
+    fixed-length protocol (only where the steady sweep exists), ``convergence[model]``: how
+    the two sweeps differ."""
 
     models: list[str]
     results: dict[str, dict[str, Measurement]]
     checks: dict[str, dict[str, str]] = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    fixed: dict[str, dict[str, Measurement]] = field(default_factory=dict)
+    convergence: dict[str, dict[str, str]] = field(default_factory=dict)
 
     def verdict(self, key: str, model: str) -> str:
         return self.results[key][model].verdict
+
+    def fixed_verdict(self, key: str, model: str) -> str | None:
+        """The verdict under the fixed protocol when it differs from the converged one."""
+        f = self.fixed.get(key, {}).get(model)
+        v = None if f is None else f.verdict
+        return v if v is not None and v != self.verdict(key, model) else None
+
+    def verdict_text(self, key: str, model: str) -> str:
+        """The verdict, the reading it needs (if any) and the fixed protocol's if different."""
+        ms = self.results[key][model]
+        text = ms.verdict
+        if ms.reading is not None:
+            text += f" (reading: {ms.reading})"
+        fv = self.fixed_verdict(key, model)
+        if fv is not None:
+            text += f"; {self.info.get('t_end', 0):g} s protocol: {fv}"
+        return text
 
     def scores(self) -> dict[str, float]:
         return {m: sum(SCORE[self.verdict(c.key, m)] for c in CLAIMS) for m in self.models}
@@ -37,6 +62,47 @@ class Report:
 def evaluate(data) -> dict[str, Measurement]:
     """Every claim on one set's data."""
     return {c.key: c.evaluate(data) for c in CLAIMS}
+
+
+def converged_view(data):
+    """The set's data with the sweep replaced by the converged rows of its run-until-steady
+    sweep (``None`` when that was not computed)."""
+    st = getattr(data, "sweep_steady", None)
+    if st is None:
+        return None
+    view = copy.copy(data)
+    view.sweep = st[st["converged"].astype(bool)].reset_index(drop=True)
+    return view
+
+
+def convergence_lines(data, t_end: float) -> dict[str, str]:
+    """How far the fixed protocol's rows were from steady: counts and sizes, from data."""
+    f, s = data.sweep, getattr(data, "sweep_steady", None)
+    if s is None or "converged" not in f:
+        return {}
+    moved = np.maximum(np.abs(f["ubar_1"] - s["ubar_1"]), np.abs(f["ubar_2"] - s["ubar_2"]))
+    unconv = ~f["converged"].astype(bool)
+    sc = s["converged"].astype(bool)
+    meta = getattr(data, "meta", {}) or {}
+    out = {f"rows not converged at {t_end:g} s (certificate > tol)":
+           f"{int(unconv.sum())} of {len(f)} ({100 * unconv.mean():.1f} %)",
+           "of those, moved by more than 1e-8 m/s when run until steady":
+           f"{int((moved[unconv] > 1e-8).sum())}",
+           "largest / median |ubar change| of the unconverged rows":
+           (f"{_fmt(float(moved[unconv].max()))} / {_fmt(float(np.median(moved[unconv])))} m/s"
+            if unconv.any() else "n/a"),
+           f"converged rows at {t_end:g} s that moved by more than 1e-8 m/s":
+           f"{int((moved[~unconv & sc] > 1e-8).sum())}",
+           "run until steady: converged / flagged (t_max reached or no decay)":
+           f"{int(sc.sum())} / {int((~sc).sum())}",
+           "run until steady: largest residual among converged rows":
+           f"{_fmt(float(s['steady_residual'][sc].max()))} m/s" if sc.any() else "n/a",
+           "run until steady: median / longest run":
+           f"{_fmt(float(s['t_reached'].median()))} / {_fmt(float(s['t_reached'].max()))} s"}
+    if "sweep_seconds" in meta:
+        out["wall time: fixed sweep / run until steady"] = (
+            f"{meta['sweep_seconds']:.1f} / {meta['steady_sweep_seconds']:.1f} s")
+    return out
 
 
 def _equation_checks(data) -> dict[str, str]:
@@ -53,14 +119,22 @@ def build(datas: dict, *, config=None, wall_time: float | None = None) -> Report
     """Evaluate every claim for every set in ``datas`` ({model: ModelData})."""
     models = list(datas)
     results = {c.key: {} for c in CLAIMS}
+    fixed = {c.key: {} for c in CLAIMS}
     for m, d in datas.items():
-        for k, v in evaluate(d).items():
+        view = converged_view(d)
+        for k, v in evaluate(d if view is None else view).items():
             results[k][m] = v
+        if view is not None:
+            for k, v in evaluate(d).items():
+                fixed[k][m] = v
     info = {"config": getattr(config, "name", None), "wall_time": wall_time}
+    t_end = getattr(config, "t_end", 1000.0)
     if config is not None:
         info.update(n_dphi=config.n_dphi, n_draws=config.n_draws, t_end=config.t_end,
                     betas=list(config.betas), seed=config.seed)
-    return Report(models, results, {m: _equation_checks(d) for m, d in datas.items()}, info)
+    conv = {m: convergence_lines(d, t_end) for m, d in datas.items()}
+    return Report(models, results, {m: _equation_checks(d) for m, d in datas.items()}, info,
+                  fixed, {m: c for m, c in conv.items() if c})
 
 
 def verdict_table(rep: Report) -> dict[str, dict[str, str]]:
@@ -87,6 +161,30 @@ def _md_cell(s: str) -> str:
     return s.replace("|", "\\|").replace("\n", " ")
 
 
+VERDICT_NOTE = ("Verdicts are computed on the converged rows of the sweep run until steady "
+                "(each run's certificate within 1e-8 m/s); where the paper's fixed {t:g} s "
+                "protocol gives another verdict, or a claim needs a convention the paper does "
+                "not fix (a reading), it is listed below the table.")
+CONVERGENCE_NOTE = ("Every row carries a steady-state certificate (how far its window averages "
+                    "still are from their limits, docs/stability.md). The sweep was run twice: "
+                    "with the paper's fixed length, and each run until its certificate is "
+                    "within 1e-8 m/s (or the longest run is reached, then flagged).")
+
+
+def _verdict_notes(rep: Report, key: str, model: str, sep: str = "<br>") -> str:
+    ms = rep.results[key][model]
+    out = ""
+    if ms.reading is not None:
+        out += f"{sep}reading: {ms.reading}"
+        for r, v in ms.reading_verdicts().items():
+            if r != ms.reading:
+                out += f"{sep}other reading ({r}): {v}"
+    fv = rep.fixed_verdict(key, model)
+    if fv is not None:
+        out += f"{sep}{rep.info.get('t_end', 1000.0):g} s protocol: {fv}"
+    return out
+
+
 def to_markdown(rep: Report, images: dict[str, dict[str, str]] | None = None,
                 base: str = ".") -> str:
     """The report as Markdown (figures linked relative to ``base``)."""
@@ -99,11 +197,24 @@ def to_markdown(rep: Report, images: dict[str, dict[str, str]] | None = None,
                    + (f", computed in {i['wall_time']:.0f} s." if i.get("wall_time") else "."))
         out.append("")
     out += ["## Summary", ""] + [f"- {x}" for x in summary_lines(rep)] + [""]
-    out += ["## Verdicts", "", "| claim | " + " | ".join(rep.models) + " |",
-            "|---|" + "---|" * len(rep.models)]
+    out += ["## Verdicts", "", VERDICT_NOTE.format(t=i.get("t_end", 1000.0)), "",
+            "| claim | " + " | ".join(rep.models) + " |", "|---|" + "---|" * len(rep.models)]
     for c in CLAIMS:
         out.append(f"| {_md_cell(c.claim)} | "
                    + " | ".join(rep.verdict(c.key, m) for m in rep.models) + " |")
+    notes = [(c, m) for c in CLAIMS for m in rep.models
+             if rep.results[c.key][m].reading is not None or rep.fixed_verdict(c.key, m)]
+    if notes:
+        out.append("")
+        out += [f"- {c.key}, {m}: {rep.verdict_text(c.key, m)}" for c, m in notes]
+    if rep.convergence:
+        out += ["", "## Convergence: the paper's protocol against run-until-steady", "",
+                CONVERGENCE_NOTE, "", "| | " + " | ".join(rep.convergence) + " |",
+                "|---|" + "---|" * len(rep.convergence)]
+        keys = list(next(iter(rep.convergence.values())))
+        for k in keys:
+            out.append(f"| {_md_cell(k)} | " + " | ".join(
+                _md_cell(rep.convergence[m].get(k, "")) for m in rep.convergence) + " |")
     out += ["", "## Claims in detail", ""]
     for c in CLAIMS:
         out += [f"### {c.key}: {c.claim}", "", f"- Quantity: {c.quantity}",
@@ -114,7 +225,8 @@ def to_markdown(rep: Report, images: dict[str, dict[str, str]] | None = None,
             vals = "<br>".join(f"{_md_cell(k)}: {_md_cell(v)}" for k, v in ms.values.items())
             chk = "<br>".join(f"{'yes' if v else 'no'}: {_md_cell(k)}"
                               for k, v in ms.checks.items())
-            out.append(f"| {m} | {vals} | {chk} | **{ms.verdict}** |")
+            out.append(f"| {m} | {vals} | {chk} | **{ms.verdict}**{_verdict_notes(rep, c.key, m)}"
+                       " |")
         out.append("")
     out += ["## Checks of the equation sets", "", "| equation set | " +
             " | ".join(_md_cell(k) for k in next(iter(rep.checks.values()), {})) + " |",
@@ -153,7 +265,22 @@ def to_html(rep: Report, images: dict[str, dict[str, str]] | None = None,
         h.append(f"<tr><td>{esc(c.claim)}</td>" + "".join(
             f"<td class='{cls(rep.verdict(c.key, m))}'>{rep.verdict(c.key, m)}</td>"
             for m in rep.models) + "</tr>")
-    h.append("</table><h2>Claims in detail</h2>")
+    h.append("</table>")
+    h.append(f"<p>{esc(VERDICT_NOTE.format(t=rep.info.get('t_end', 1000.0)))}</p><ul>")
+    h += [f"<li>{esc(c.key)}, {esc(m)}: {esc(rep.verdict_text(c.key, m))}</li>"
+          for c in CLAIMS for m in rep.models
+          if rep.results[c.key][m].reading is not None or rep.fixed_verdict(c.key, m)]
+    h.append("</ul>")
+    if rep.convergence:
+        h.append("<h2>Convergence: the paper's protocol against run-until-steady</h2>"
+                 f"<p>{esc(CONVERGENCE_NOTE)}</p><table><tr><th></th>"
+                 + "".join(f"<th>{esc(m)}</th>" for m in rep.convergence) + "</tr>")
+        for k in next(iter(rep.convergence.values())):
+            h.append(f"<tr><td>{esc(k)}</td>" + "".join(
+                f"<td>{esc(rep.convergence[m].get(k, ''))}</td>" for m in rep.convergence)
+                + "</tr>")
+        h.append("</table>")
+    h.append("<h2>Claims in detail</h2>")
     for c in CLAIMS:
         h.append(f"<h3>{esc(c.key)}: {esc(c.claim)}</h3><p>Quantity: {esc(c.quantity)}<br>"
                  f"Interpretation and tolerance: {esc(c.interpretation)}</p><table><tr>"
@@ -162,8 +289,9 @@ def to_html(rep: Report, images: dict[str, dict[str, str]] | None = None,
             ms = rep.results[c.key][m]
             vals = "<br>".join(f"{esc(k)}: {esc(v)}" for k, v in ms.values.items())
             chk = "<br>".join(f"{'yes' if v else 'no'}: {esc(k)}" for k, v in ms.checks.items())
+            notes = esc(_verdict_notes(rep, c.key, m, sep="\n")).replace("\n", "<br>")
             h.append(f"<tr><td>{esc(m)}</td><td>{vals}</td><td>{chk}</td>"
-                     f"<td class='{cls(ms.verdict)}'><b>{ms.verdict}</b></td></tr>")
+                     f"<td class='{cls(ms.verdict)}'><b>{ms.verdict}</b>{notes}</td></tr>")
         h.append("</table>")
     h.append("<h2>Checks of the equation sets</h2><table>")
     for j, (m, d) in enumerate(rep.checks.items()):

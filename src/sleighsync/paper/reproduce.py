@@ -51,6 +51,9 @@ class Config:
     clip_size: tuple[int, int] = (480, 270)
     floquet_step: float = 2.0 * math.pi / 64  # largest continuation step in dphi [rad]
     floquet_width: float = 1e-4  # stability boundaries bisected to this bracket [rad]
+    steady_t_max: float = 20_000.0  # the sweep run until steady: longest run [s]
+    steady_tol: float = 1e-8  # ... and its bound on |ubar - limit| [m/s]
+    basins_n_theta: int = 12  # basins in each bistable band: n x n initial headings
     name: str = "full"
 
     def grid(self) -> np.ndarray:
@@ -66,7 +69,7 @@ FULL = Config()
 QUICK = Config(n_dphi=24, n_draws=4, t_end=300.0, betas=(0.8, 2.0), n_beta_draws=2,
                traj_t_end=300.0, samples_per_period=64, average_periods=10, clip_seconds=2.0,
                clip_fps=6.0, clip_size=(320, 200), floquet_step=2.0 * math.pi / 16,
-               name="quick")
+               steady_t_max=3000.0, basins_n_theta=6, name="quick")
 
 
 @dataclass
@@ -78,6 +81,10 @@ class ModelData:
     ``traj``: sampled trajectories with a ``dphi`` dimension (the four quarters), attributes
     ``period``, ``average_periods``, ``t_end``. ``branches`` / ``boundaries``: the Floquet
     continuation in dphi (:func:`compute_stability`), ``None`` when not computed.
+    ``sweep_steady``: the sweep's runs again, each until steady (its certificate within
+    ``steady_tol``) or ``steady_t_max``; ``sweep`` is the paper's fixed protocol. ``bistable``:
+    the bands in dphi where two heading relations are stable and the shares of initial
+    headings that reach each state at the band's middle (:func:`compute_bistable`).
     """
 
     model: str
@@ -87,6 +94,8 @@ class ModelData:
     meta: dict = field(default_factory=dict)
     branches: pd.DataFrame | None = None
     boundaries: pd.DataFrame | None = None
+    sweep_steady: pd.DataFrame | None = None
+    bistable: pd.DataFrame | None = None
 
     @property
     def period(self) -> float:
@@ -100,10 +109,15 @@ def initial_headings(config: Config) -> np.ndarray:
 
 
 def _grid_table(model: str, dphis: Sequence[float], heads: np.ndarray, t_end: float,
-                average_periods: int, beta: float = 1.0) -> pd.DataFrame:
+                average_periods: int, beta: float = 1.0, steady: Config | None = None
+                ) -> pd.DataFrame:
     systems = [build_system(dphi=float(d), theta0=[float(a), float(b)], model=model, beta=beta)
                for d in dphis for a, b in heads]
-    tab = run_ensemble(systems, t_end, average_periods=average_periods).table()
+    if steady is None:
+        tab = run_ensemble(systems, t_end, average_periods=average_periods).table()
+    else:
+        tab = run_ensemble(systems, average_periods=average_periods, steady=True,
+                           t_max=steady.steady_t_max, steady_tol=steady.steady_tol).table()
     tab.insert(0, "dphi", np.repeat(np.asarray(dphis, dtype=float), len(heads)))
     tab.insert(1, "draw", np.tile(np.arange(len(heads)), len(dphis)))
     tab.insert(2, "theta0_1", np.tile(heads[:, 0], len(dphis)))
@@ -112,10 +126,11 @@ def _grid_table(model: str, dphis: Sequence[float], heads: np.ndarray, t_end: fl
     return tab
 
 
-def compute_sweep(model: str, config: Config) -> pd.DataFrame:
-    """Figures 5 and 6: every grid dphi times every initial heading pair."""
+def compute_sweep(model: str, config: Config, *, steady: bool = False) -> pd.DataFrame:
+    """Figures 5 and 6: every grid dphi times every initial heading pair, for ``t_end`` (the
+    paper's protocol) or, with ``steady``, each run until steady or ``steady_t_max``."""
     return _grid_table(model, config.grid(), initial_headings(config), config.t_end,
-                       config.average_periods)
+                       config.average_periods, steady=config if steady else None)
 
 
 def compute_beta(model: str, config: Config) -> pd.DataFrame:
@@ -175,13 +190,53 @@ def compute_stability(model: str, config: Config) -> tuple[pd.DataFrame, pd.Data
     return cont.table, bounds.reset_index(drop=True)
 
 
+def compute_bistable(model: str, config: Config, branches: pd.DataFrame,
+                     boundaries: pd.DataFrame) -> pd.DataFrame:
+    """Where two heading relations are stable at once, and which one initial headings reach.
+
+    From the continuation: at each end of [0, 2 pi] the band between where a branch with another
+    heading relation becomes stable and where the branch stable at the end loses stability
+    (:func:`sleighsync.paper.claims.sync_band`). At the band's middle, basins on a
+    ``basins_n_theta`` x ``basins_n_theta`` grid of initial headings (``t_end`` runs) give the
+    share of initial conditions that end in each state. One row per band (none without one).
+    """
+    from ..stability.basins import CLASSES, basins
+    from .claims import sync_band
+
+    th = initial_headings(config)[0]
+    rows = []
+    for side in ("low", "high"):
+        band = sync_band(branches, boundaries, side) if len(branches) else None
+        if band is None or not band.found or band.rival is None:
+            continue
+        a, b = sorted((band.rival.dphi, band.own.dphi))
+        if b - a <= band.own.half_width + band.rival.half_width:
+            continue  # the rival is born where the branch dies (a pitchfork): no overlap
+        mid = 0.5 * (a + b)
+        system = build_system(dphi=mid, theta0=[float(th[0]), float(th[1])], model=model)
+        ds = basins(system, config.basins_n_theta, t_end=config.t_end,
+                    average_periods=config.average_periods)
+        k = ds["klass"].values.ravel()
+        row = {"side": side, "start": a, "end": b, "dphi": mid, "own": band.relation,
+               "rival": band.rival.relation, "n_initial": int(k.size)}
+        row.update({f"share_{c}": float(np.mean(k == i)) for i, c in enumerate(CLASSES)})
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def compute(model: str, config: Config, progress: Callable[[str], None] | None = None
             ) -> ModelData:
     """All data for one equation set."""
     say = progress or (lambda msg: None)
     t0 = time.perf_counter()
-    say(f"{model}: sweep of {config.n_dphi} dphi x {config.n_draws} initial conditions")
+    say(f"{model}: sweep of {config.n_dphi} dphi x {config.n_draws} initial conditions, "
+        f"{config.t_end:g} s each")
+    t1 = time.perf_counter()
     sweep = compute_sweep(model, config)
+    t2 = time.perf_counter()
+    say(f"{model}: the same sweep, each run until steady (at most {config.steady_t_max:g} s)")
+    sweep_steady = compute_sweep(model, config, steady=True)
+    t3 = time.perf_counter()
     say(f"{model}: beta check at beta = {', '.join(f'{b:g}' for b in config.betas)}")
     beta = compute_beta(model, config)
     say(f"{model}: trajectories at the four quarter dphi")
@@ -189,9 +244,14 @@ def compute(model: str, config: Config, progress: Callable[[str], None] | None =
     say(f"{model}: Floquet continuation in dphi (step {config.floquet_step:.3g} rad, "
         f"boundaries to {config.floquet_width:g} rad)")
     branches, boundaries = compute_stability(model, config)
+    say(f"{model}: basins in the bistable bands")
+    bistable = compute_bistable(model, config, branches, boundaries)
     meta = {"config": config.name, "wall_time": time.perf_counter() - t0,
-            "n_runs": len(sweep) + len(beta) + traj.sizes["dphi"], "n_orbits": len(branches)}
-    return ModelData(model, sweep, beta, traj, meta, branches, boundaries)
+            "n_runs": len(sweep) + len(sweep_steady) + len(beta) + traj.sizes["dphi"],
+            "n_orbits": len(branches), "sweep_seconds": t2 - t1,
+            "steady_sweep_seconds": t3 - t2}
+    return ModelData(model, sweep, beta, traj, meta, branches, boundaries, sweep_steady,
+                     bistable)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -201,9 +261,12 @@ def suffix(model: str) -> str:
     return "" if model == "consistent" else f"-{model}"
 
 
+OPTIONAL_TABLES = ("branches", "boundaries", "sweep_steady", "bistable")
+
+
 def save_data(data: ModelData, out: str) -> list[str]:
     """Write ``out/data/{sweep,beta}{suffix}.parquet``, ``traj{suffix}.nc`` and, when computed,
-    ``{branches,boundaries}{suffix}.parquet``."""
+    ``{branches,boundaries,sweep-steady,bistable}{suffix}.parquet``."""
     d = os.path.join(out, "data")
     os.makedirs(d, exist_ok=True)
     sfx = suffix(data.model)
@@ -212,10 +275,10 @@ def save_data(data: ModelData, out: str) -> list[str]:
     write_atomic(paths[0], lambda p: data.sweep.to_parquet(p, index=False))
     write_atomic(paths[1], lambda p: data.beta.to_parquet(p, index=False))
     write_atomic(paths[2], lambda p: data.traj.to_netcdf(p, engine="h5netcdf"))
-    for name in ("branches", "boundaries"):
+    for name in OPTIONAL_TABLES:
         tab = getattr(data, name)
         if tab is not None:
-            paths.append(os.path.join(d, f"{name}{sfx}.parquet"))
+            paths.append(os.path.join(d, f"{name.replace('_', '-')}{sfx}.parquet"))
             write_atomic(paths[-1], lambda p, t=tab: t.to_parquet(p, index=False))
     return paths
 
@@ -227,8 +290,8 @@ def load_data(out: str, model: str) -> ModelData:
     with xr.open_dataset(os.path.join(d, f"traj{sfx}.nc"), engine="h5netcdf") as ds:
         traj = ds.load()
     extra = {}
-    for name in ("branches", "boundaries"):  # absent in data written before the continuation
-        path = os.path.join(d, f"{name}{sfx}.parquet")
+    for name in OPTIONAL_TABLES:  # absent in data written by older versions
+        path = os.path.join(d, f"{name.replace('_', '-')}{sfx}.parquet")
         extra[name] = pd.read_parquet(path) if os.path.exists(path) else None
     return ModelData(model, pd.read_parquet(os.path.join(d, f"sweep{sfx}.parquet")),
                      pd.read_parquet(os.path.join(d, f"beta{sfx}.parquet")), traj, **extra)
