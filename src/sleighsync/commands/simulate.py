@@ -64,9 +64,9 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--{name.replace('_', '-')} must be > 0, got "
                              f"{getattr(args, name):g}")
     t0 = time.perf_counter()
-    res = simulate(system, None if args.steady else (args.t_end or 1000.0),
-                   average_periods=args.average_periods, rtol=args.rtol, atol=args.atol,
-                   method=args.method,
+    t_end = None if args.steady else (1000.0 if args.t_end is None else args.t_end)
+    res = simulate(system, t_end, average_periods=args.average_periods, rtol=args.rtol,
+                   atol=args.atol, method=args.method,
                    sample_interval=args.sample_interval if args.output else None,
                    sample="stroboscopic" if args.stroboscopic else "interval",
                    steady=args.steady, steady_tol=args.steady_tol, t_max=args.t_max)
