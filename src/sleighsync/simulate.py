@@ -18,6 +18,7 @@ from .engine.ensemble import (
     DEFAULT_STEADY_TOL,
     DEFAULT_T_MAX,
     EnsembleResult,
+    report_flags,
     run_ensemble,
 )
 from .engine.layout import (
@@ -34,6 +35,7 @@ from .engine.layout import (
     Y_Y,
     Y_YD,
 )
+from .errors import check_errors
 from .params import System
 
 DEFAULT_SAMPLE_INTERVAL = 0.05
@@ -49,6 +51,11 @@ class Summary:
     sleigh). ``platform_amplitude``: max |(X, Y)| over the same window. ``residuals``: momentum
     (relative to the momentum scale, ``None`` on fixed ground), power (relative to the energy
     scale) and constraint (largest slip velocity of a contact point, m/s).
+
+    ``quality``: ``ok``, or the balance laws the run violates beyond the documented thresholds
+    (``momentum``, ``power``, ``constraint``: ``engine.ensemble.QUALITY_FACTORS`` times the
+    tolerance), or ``n/a`` (a failed run, or the printed equation sets, which break the
+    balances by design).
 
     The steady-state certificate (:mod:`sleighsync.engine.steady`): ``steady_residual`` bounds
     how far the window's ``ubar`` still is from its limit [m/s] (``None`` if it could not be
@@ -80,6 +87,7 @@ class Summary:
     n_rejected: int
     n_fev: int
     model: str
+    quality: str = "n/a"
     converged: bool = False
     steady_residual: float | None = None
     steady_state: str = "too short"
@@ -109,7 +117,7 @@ class Summary:
             status=row["status"], t_end=t_end,
             average_window=(row["average_window_start"], row["t_reached"]),
             n_steps=row["n_steps"], n_rejected=row["n_rejected"], n_fev=row["n_fev"],
-            model=system.model, converged=bool(row["converged"]),
+            model=system.model, quality=row["quality"], converged=bool(row["converged"]),
             steady_residual=opt(row["steady_residual"]), steady_state=row["steady_state"],
             decay_rate=opt(row["decay_rate"]), drift_per_period=opt(row["drift_per_period"]),
             params=system.to_dict(),
@@ -190,6 +198,7 @@ def simulate(
     steady: bool = False,
     steady_tol: float = DEFAULT_STEADY_TOL,
     t_max: float = DEFAULT_T_MAX,
+    errors: str = "warn",
 ) -> SimulationResult:
     """Integrate one system and summarise it.
 
@@ -217,12 +226,17 @@ def simulate(
         Run until steady: until the certificate says the window's ``ubar`` is within
         ``steady_tol`` [m/s] of its limit, or until ``t_max`` [s] (then ``converged`` is
         False); see :func:`~sleighsync.run_ensemble`.
+    errors
+        ``"warn"`` (default): a :class:`~sleighsync.errors.SleighsyncWarning` when the run
+        stopped early, has a quality flag or had not settled; ``"raise"``: raise
+        :class:`~sleighsync.errors.RunError` instead; ``"ignore"``: neither.
 
     Returns
     -------
     SimulationResult
         ``.summary`` (:class:`Summary`) and ``.trajectory`` (xarray Dataset or ``None``).
     """
+    check_errors(errors)
     if not isinstance(system, System):
         raise ValueError(f"`system` must be a System, got {type(system).__name__}")
     if sample not in ("interval", "stroboscopic"):
@@ -238,7 +252,8 @@ def simulate(
     res = run_ensemble([system], t_end, average_periods=average_periods, rtol=rtol, atol=atol,
                        method=method, max_steps=max_steps, sample_interval=sample_interval,
                        sample_times=sample_times, steady=steady, steady_tol=steady_tol,
-                       t_max=t_max, threads=1)
+                       t_max=t_max, threads=1, errors="ignore")
+    report_flags(res, errors, what="run")
     summary = Summary.from_row(res.row(0), system, float(res.t_end))
     traj = trajectory_dataset(res, 0) if res.traj is not None else None
     return SimulationResult(system, summary, traj)

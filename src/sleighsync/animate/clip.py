@@ -201,7 +201,7 @@ def render_clip(system: System, out_path: str, t0: float | None = None,
     periods = max(1, min(30, int(t_end // system.period)))
     run_to = max(float(t_end), periods * system.period)
     res = simulate(system, run_to, average_periods=periods, rtol=rtol, atol=atol, method=method,
-                   sample_interval=sample_interval_for(fps, speed))
+                   sample_interval=sample_interval_for(fps, speed), errors="ignore")
     seconds_sim = time.perf_counter() - start
     if res.summary.status != "ok" and res.trajectory["time"].values[-1] < t1:
         raise ValueError(f"the simulation stopped before the window ends: {res.summary.status}")

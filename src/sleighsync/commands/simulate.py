@@ -40,6 +40,9 @@ def register(sub) -> None:
                         "t = k T (the stroboscopic map), instead of every --sample-interval")
     p.add_argument("--output", metavar="FILE.nc", help="write the sampled trajectory (netCDF)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--strict", action="store_true",
+                   help="exit 1 when the run has a quality flag (a balance law violated beyond "
+                        "its threshold) or its averages had not settled to --steady-tol")
     p.set_defaults(func=run)
 
 
@@ -69,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
                    atol=args.atol, method=args.method,
                    sample_interval=args.sample_interval if args.output else None,
                    sample="stroboscopic" if args.stroboscopic else "interval",
-                   steady=args.steady, steady_tol=args.steady_tol, t_max=args.t_max)
+                   steady=args.steady, steady_tol=args.steady_tol, t_max=args.t_max,
+                   errors="ignore")  # the command prints its own warning lines
     wall = time.perf_counter() - t0
     s = res.summary
     if args.output:
@@ -83,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         d["atol"] = args.atol
         d["steady_tol"] = args.steady_tol
         print(dump_json(d))
-        return 0 if s.status == "ok" else 1
+        return _exit_code(s, args)
     w0, w1 = s.average_window
     length = (f"run until steady, stopped at t = {w1:g} s (t_max = {s.t_end:g} s)"
               if args.steady else f"t_end = {s.t_end:g} s")
@@ -112,10 +116,26 @@ def run(args: argparse.Namespace) -> int:
     print(f"  steady state: {verdict} (ubar within {_fmt(s.steady_residual)} m/s of its limit; "
           f"--steady-tol {args.steady_tol:g}), {s.steady_state}, decay rate {rate}, drift "
           f"{_fmt(s.drift_per_period)} rad per period")
+    print(f"  quality: {s.quality}" + (" (the printed equations break the balance laws by "
+                                        "design)" if s.model in ("as-printed", "as-printed-signfix")
+                                        else ""))
+    if s.quality not in ("ok", "n/a"):
+        print(f"sleighsync: warning: the run violates its balance laws ({s.quality}) beyond "
+              "the thresholds: do not trust its numbers (a tighter --rtol/--atol, or less "
+              "extreme parameters)", file=sys.stderr)
     if not s.converged:
         hint = ("raise --t-max" if args.steady else "use --steady, or a longer --t-end")
         print(f"sleighsync: warning: the averages have not settled to --steady-tol: {hint}",
               file=sys.stderr)
     if args.output:
         print(f"trajectory written to {args.output}")
+    return _exit_code(s, args)
+
+
+def _exit_code(s, args: argparse.Namespace) -> int:
+    """1 for a failed run; with --strict also for a quality flag or unsettled averages."""
+    if s.status != "ok":
+        return 1
+    if args.strict and (s.quality not in ("ok", "n/a") or not s.converged):
+        return 1
     return 0

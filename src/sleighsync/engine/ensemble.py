@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -21,6 +22,13 @@ import numpy as np
 import pandas as pd
 
 from ..angles import wrap_angle
+from ..errors import (
+    NotSteadyWarning,
+    QualityWarning,
+    RunError,
+    RunFailedWarning,
+    check_errors,
+)
 from ..params import System
 from ._runner import RUNNERS
 from .layout import GLOBAL_FIELDS, INT_FIELDS, N_GF, N_SF, SLEIGH_FIELDS, STATUS
@@ -35,6 +43,15 @@ DEFAULT_MAX_STEPS = 2_000_000
 DEFAULT_AVERAGE_PERIODS = 30
 DEFAULT_STEADY_TOL = 1e-8  # m/s: the window average of u within this of its limit
 DEFAULT_T_MAX = 20_000.0  # s: the longest run when running until steady
+
+# Quality: a balance law violated by more than this times max(rtol, atol) flags the run. The
+# residuals are integration error accumulated over thousands of steps: on the 7,200 runs of
+# the Fig. 5 sweep at the defaults the largest are 38 (momentum, relative), 0.7 (power,
+# relative) and 1e-5 (constraint, m/s) times the tolerance; on random parameter sets up to a
+# few hundred. Far beyond that the model is not solving its equations (m = 1e12: momentum off
+# by 47 %; I = 1e-12: the contact points slip at 1.8e-4 m/s).
+QUALITY_FACTORS = {"momentum": 1e4, "power": 1e4, "constraint": 1e3}
+BALANCED_MODELS = ("consistent", "fixed")  # the printed sets break the balances by design
 
 @dataclass
 class _Group:
@@ -162,10 +179,55 @@ class EnsembleResult:
             d["steady_state"] = STEADY_CLASSES[cls]
         d["converged"] = bool(d["status"] == "ok" and cls == SC_GEOMETRIC
                               and d["steady_residual"] <= self.steady_tol)
+        d["quality"] = quality(d, sysk.model, max(self.rtol, self.atol))
         return d
 
     def table(self) -> pd.DataFrame:
         return pd.DataFrame([self.row(k) for k in range(len(self.systems))])
+
+    def flags(self) -> dict[str, int]:
+        """How many rows failed, have a quality flag, and did not settle."""
+        rows = [self.row(k) for k in range(len(self.systems))]
+        return {"failed": sum(r["status"] != "ok" for r in rows),
+                "quality": sum(r["quality"] not in ("ok", "n/a") for r in rows),
+                "not converged": sum(r["status"] == "ok" and not r["converged"]
+                                     for r in rows)}
+
+
+def quality(row: dict, model: str, tol: float) -> str:
+    """``ok``, the failed balance checks (``momentum``, ``power``, ``constraint``, joined by
+    ``+``), or ``n/a`` (a failed run, or the printed equation sets, which break the balance laws
+    by design: docs/model.md)."""
+    if row["status"] != "ok" or model not in BALANCED_MODELS:
+        return "n/a"
+    bad = [name for name, key in (("momentum", "res_momentum"), ("power", "res_power"),
+                                  ("constraint", "res_constraint"))
+           if row[key] == row[key] and row[key] > QUALITY_FACTORS[name] * tol]  # NaN: no check
+    return "+".join(bad) if bad else "ok"
+
+
+def report_flags(res: EnsembleResult, errors: str, what: str = "runs") -> None:
+    """Warn (or raise, with ``errors="raise"``) about failed, flagged and unsettled rows."""
+    if errors == "ignore":
+        return
+    f = res.flags()
+    n = len(res.systems)
+    messages = []
+    if f["failed"]:
+        messages.append((RunFailedWarning, f"{f['failed']} of {n} {what} stopped early (status "
+                         "not ok): no averages for them"))
+    if f["quality"]:
+        messages.append((QualityWarning, f"{f['quality']} of {n} {what} violate their balance "
+                         "laws beyond the thresholds (column `quality`): do not trust them"))
+    if f["not converged"]:
+        how = "raise t_max" if res.steady else "run until steady (steady=True) or longer"
+        messages.append((NotSteadyWarning, f"{f['not converged']} of {n} {what} had not "
+                         f"settled to steady_tol = {res.steady_tol:g} m/s (column `converged`):"
+                         f" {how}"))
+    for cls, text in messages:
+        if errors == "raise":
+            raise RunError(text)
+        warnings.warn(text, cls, stacklevel=3)
 
 
 def average_window_start(system: System, t_end: float, average_periods: int) -> float:
@@ -248,6 +310,7 @@ def run_ensemble(
     steady_tol: float = DEFAULT_STEADY_TOL,
     t_max: float = DEFAULT_T_MAX,
     threads: int | None = None,
+    errors: str = "warn",
 ) -> EnsembleResult:
     """Integrate every system in ``systems``; one summary row each.
 
@@ -278,7 +341,13 @@ def run_ensemble(
         [s] the longest run with ``steady`` (default 20,000).
     threads
         Number of threads (default: all cores, or ``NUMBA_NUM_THREADS``).
+    errors
+        ``"warn"`` (default): one warning (:mod:`sleighsync.errors`) per kind of problem in the
+        batch: rows that stopped early, rows with a quality flag, rows that had not settled;
+        ``"raise"``: :class:`~sleighsync.errors.RunError` instead; ``"ignore"``: nothing (the
+        columns ``status``, ``quality`` and ``converged`` still say it).
     """
+    check_errors(errors)
     systems = list(systems)
     if not systems:
         raise ValueError("`systems` must hold at least one System")
@@ -339,10 +408,12 @@ def run_ensemble(
         summ[idx, : N_SF * g.n + N_GF] = g.summ
         final[idx, :ns] = g.final
         status[idx] = g.status
-    return EnsembleResult(systems, summ, status, final, sample_t,
-                          traj if len(sample_t) else None, float(t_run), t_avg, method,
-                          float(rtol), float(atol), int(average_periods), bool(steady),
-                          float(steady_tol))
+    res = EnsembleResult(systems, summ, status, final, sample_t,
+                         traj if len(sample_t) else None, float(t_run), t_avg, method,
+                         float(rtol), float(atol), int(average_periods), bool(steady),
+                         float(steady_tol))
+    report_flags(res, errors)
+    return res
 
 
 def default_threads() -> int:

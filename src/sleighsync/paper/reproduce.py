@@ -114,10 +114,12 @@ def _grid_table(model: str, dphis: Sequence[float], heads: np.ndarray, t_end: fl
     systems = [build_system(dphi=float(d), theta0=[float(a), float(b)], model=model, beta=beta)
                for d in dphis for a, b in heads]
     if steady is None:
-        tab = run_ensemble(systems, t_end, average_periods=average_periods).table()
+        tab = run_ensemble(systems, t_end, average_periods=average_periods,
+                           errors="ignore").table()  # the report counts them
     else:
         tab = run_ensemble(systems, average_periods=average_periods, steady=True,
-                           t_max=steady.steady_t_max, steady_tol=steady.steady_tol).table()
+                           t_max=steady.steady_t_max, steady_tol=steady.steady_tol,
+                           errors="ignore").table()
     tab.insert(0, "dphi", np.repeat(np.asarray(dphis, dtype=float), len(heads)))
     tab.insert(1, "draw", np.tile(np.arange(len(heads)), len(dphis)))
     tab.insert(2, "theta0_1", np.tile(heads[:, 0], len(dphis)))
@@ -147,7 +149,7 @@ def compute_trajectories(model: str, config: Config) -> xr.Dataset:
                for d in QUARTERS]
     period = systems[0].period
     res = run_ensemble(systems, config.traj_t_end, average_periods=config.average_periods,
-                       sample_interval=period / config.samples_per_period)
+                       sample_interval=period / config.samples_per_period, errors="ignore")
     parts = []
     for k in range(len(systems)):
         ds = trajectory_dataset(res, k)

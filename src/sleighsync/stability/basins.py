@@ -95,7 +95,7 @@ def basins(system: System, n_theta: int = 32, *, X0: Sequence[float] | None = No
     for k in range(chunks):
         part = systems[edges[k]:edges[k + 1]]
         res = run_ensemble(part, t_end, average_periods=average_periods, rtol=rtol, atol=atol,
-                           threads=threads)
+                           threads=threads, errors="ignore")  # classified: failed / other
         rows += [res.row(j) for j in range(len(part))]
         if progress is not None:
             progress(edges[k + 1], total)

@@ -218,7 +218,7 @@ def guess_from_simulation(system: System, t_end: float = 1000.0, *, rtol: float 
     """Reduced state after a long run, taken at a whole number of forcing periods."""
     k = max(1, math.ceil(t_end / system.period))
     res = run_ensemble([system], k * system.period, average_periods=1, rtol=rtol, atol=atol,
-                       threads=1)
+                       threads=1, errors="ignore")  # a guess: checked below, refined by Newton
     if res.status[0] != 0:
         raise RuntimeError(f"the guess run failed: {res.row(0)['status']}")
     r = reduced_from_full(res.final[0], system.n)

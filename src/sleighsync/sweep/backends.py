@@ -60,7 +60,8 @@ def compute_chunk(spec: SweepSpec, chunk: int, threads: int | None = None) -> Ch
     t0 = time.perf_counter()
     with _ENGINE_LOCK:
         res = run_ensemble(systems, s.t_end, average_periods=s.average_periods, rtol=s.rtol,
-                           atol=s.atol, method=s.method, max_steps=s.max_steps, threads=threads)
+                           atol=s.atol, method=s.method, max_steps=s.max_steps, threads=threads,
+                           errors="ignore")  # the rows say it; the sweep counts them
     frame = tasks.frame(chunk, res.table())
     return ChunkResult(chunk, frame, time.perf_counter() - t0,
                        f"{platform.node()}:{os.getpid()}", __version__)

@@ -143,7 +143,8 @@ class Tasks:
                    for name in GLOBAL_FIELDS]
         if self.n_max >= 2:
             fields.append(pa.field("heading_difference", pa.float64()))
-        fields += [pa.field("steady_state", pa.string()), pa.field("converged", pa.bool_())]
+        fields += [pa.field("steady_state", pa.string()), pa.field("converged", pa.bool_()),
+                   pa.field("quality", pa.string())]
         return pa.schema(fields)
 
     # -- validation ----------------------------------------------------------------------

@@ -1,0 +1,38 @@
+"""The warnings sleighsync gives about results a user should not take at face value.
+
+All derive from :class:`SleighsyncWarning` (a ``UserWarning``), so one filter silences or
+escalates them all: ``warnings.simplefilter("error", sleighsync.SleighsyncWarning)``; the
+``errors="raise"`` option of :func:`~sleighsync.simulate` and :func:`~sleighsync.run_ensemble`
+raises :class:`RunError` instead.
+"""
+
+from __future__ import annotations
+
+
+class SleighsyncWarning(UserWarning):
+    """Base class of sleighsync's warnings."""
+
+
+class RunFailedWarning(SleighsyncWarning):
+    """A run stopped before its end (non-finite state, step size underflow, too many steps)."""
+
+
+class QualityWarning(SleighsyncWarning):
+    """A run's balance laws (momentum, power, constraint) are violated beyond the documented
+    thresholds: its numbers are not to be trusted."""
+
+
+class NotSteadyWarning(SleighsyncWarning):
+    """A run's averages had not settled: its steady-state certificate exceeds the tolerance."""
+
+
+class RunError(RuntimeError):
+    """Raised instead of a warning with ``errors="raise"``."""
+
+
+ERRORS = ("warn", "raise", "ignore")
+
+
+def check_errors(errors: str) -> None:
+    if errors not in ERRORS:
+        raise ValueError(f"`errors` must be one of {', '.join(ERRORS)}; got {errors!r}")
