@@ -35,8 +35,16 @@ def test_json_and_netcdf(tmp_path, capsys):
         assert ds[v].dims == ("time",)
     for v in ("x", "y", "theta", "u", "omega", "tau"):
         assert ds[v].dims == ("time", "sleigh")
-    for name in ("m", "I", "b", "c", "c_r", "B", "phi", "M", "K", "Omega", "beta", "model"):
+    # CF: per-sleigh parameters are variables along `sleigh`, scalars global attributes, and
+    # every variable says its units and what it is
+    for name in ("m", "I", "b", "c", "c_r", "B", "phi", "theta0"):
+        assert ds[name].dims == ("sleigh",) and name not in ds.attrs
+    assert list(ds["theta0"].values) == [0.5, 2.5] and ds["phi"].values[1] == math.pi
+    for name in ("M", "K", "Omega", "beta", "model", "dphi"):
         assert name in ds.attrs
+    assert ds.attrs["Conventions"].startswith("CF-")
+    for name in ds.variables:
+        assert ds[name].attrs.get("units") and ds[name].attrs.get("long_name"), name
     ds.close()
 
 

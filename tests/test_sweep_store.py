@@ -40,7 +40,7 @@ def test_rows_equal_an_independent_ensemble_of_the_same_systems(small_store):
     draws = np.random.default_rng(7).uniform(0.0, 2 * np.pi, size=(4, 2))
     systems = [build_system(n_sleighs=2, dphi=d, theta0=list(th), B=1.0)
                for d in dphi for th in draws]
-    ref = run_ensemble(systems, 100.0, average_periods=10, threads=1).table()
+    ref = run_ensemble(systems, 100.0, average_periods=10, threads=1).table(inputs=False)
     np.testing.assert_array_equal(df["dphi"], np.repeat(dphi, 4))
     np.testing.assert_array_equal(df[["theta0_1", "theta0_2"]], np.tile(draws, (12, 1)))
     np.testing.assert_array_equal(df["theta0_draw"], np.tile(np.arange(4), 12))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import html
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -11,7 +12,6 @@ import xarray as xr
 
 from .engine.ensemble import (
     DEFAULT_ATOL,
-    DEFAULT_AVERAGE_PERIODS,
     DEFAULT_MAX_STEPS,
     DEFAULT_METHOD,
     DEFAULT_RTOL,
@@ -36,6 +36,7 @@ from .engine.layout import (
     Y_YD,
 )
 from .errors import check_errors
+from .metadata import CONVENTIONS, scalar_attrs, sleigh_variables
 from .params import System
 
 DEFAULT_SAMPLE_INTERVAL = 0.05
@@ -46,7 +47,9 @@ class Summary:
     """Per-sleigh period averages and the run's invariant residuals.
 
     ``ubar``, ``omegabar``, ``thetabar``: averages over the last ``average_periods`` whole forcing
-    periods, from quadrature states (``thetabar`` of the continuous, unwrapped heading).
+    periods (the window ``average_window``; ``None`` for a run that stopped early, which has no
+    averages: ``t_reached`` says where it stopped), from quadrature states (``thetabar`` of the
+    continuous, unwrapped heading).
     ``heading_difference``: ``thetabar_2 - thetabar_1`` wrapped to (-pi, pi] (``None`` for one
     sleigh). ``platform_amplitude``: max |(X, Y)| over the same window. ``residuals``: momentum
     (relative to the momentum scale, ``None`` on fixed ground), power (relative to the energy
@@ -82,7 +85,9 @@ class Summary:
     residuals_abs: dict[str, float | None]
     status: str
     t_end: float
-    average_window: tuple[float, float]
+    average_window: tuple[float, float] | None
+    average_periods: int
+    t_reached: float
     n_steps: int
     n_rejected: int
     n_fev: int
@@ -115,13 +120,43 @@ class Summary:
                            "power": opt(row["res_power_abs"]),
                            "constraint": opt(row["res_constraint"])},
             status=row["status"], t_end=t_end,
-            average_window=(row["average_window_start"], row["t_reached"]),
+            average_window=((row["average_window_start"], row["t_reached"])
+                            if row["status"] == "ok" else None),
+            average_periods=int(row["average_periods"]), t_reached=row["t_reached"],
             n_steps=row["n_steps"], n_rejected=row["n_rejected"], n_fev=row["n_fev"],
             model=system.model, quality=row["quality"], converged=bool(row["converged"]),
             steady_residual=opt(row["steady_residual"]), steady_state=row["steady_state"],
             decay_rate=opt(row["decay_rate"]), drift_per_period=opt(row["drift_per_period"]),
             params=system.to_dict(),
         )
+
+    def __repr__(self) -> str:
+        if self.status != "ok":
+            return (f"<Summary: {self.model}, stopped at t = {self.t_reached:g} s "
+                    f"({self.status}): no averages>")
+        ub = ", ".join(f"{u:.6g}" for u in self.ubar)
+        hd = ("" if self.heading_difference is None
+              else f", heading difference {self.heading_difference:.4f} rad")
+        res = "n/a" if self.steady_residual is None else f"{self.steady_residual:.2g} m/s"
+        conv = "converged" if self.converged else "NOT converged"
+        return (f"<Summary: {self.model}, ubar = ({ub}) m/s{hd}, platform amplitude "
+                f"{self.platform_amplitude:.3g} m, quality {self.quality}, {conv} "
+                f"(residual {res})>")
+
+    def _repr_html_(self) -> str:
+        rows = [("status", self.status), ("window", "n/a" if self.average_window is None else
+                                          f"[{self.average_window[0]:.6g}, "
+                                          f"{self.average_window[1]:.6g}] s "
+                                          f"({self.average_periods} periods)")]
+        rows += [(f"ubar_{i + 1}", f"{u:.10g} m/s") for i, u in enumerate(self.ubar)]
+        if self.heading_difference is not None:
+            rows.append(("heading difference", f"{self.heading_difference:.10g} rad"))
+        rows += [("platform amplitude", f"{self.platform_amplitude:.6g} m"),
+                 ("quality", self.quality), ("converged", str(self.converged)),
+                 ("steady residual", f"{self.steady_residual} m/s")]
+        body = "".join(f"<tr><th style='text-align:left'>{html.escape(k)}</th>"
+                       f"<td>{html.escape(str(v))}</td></tr>" for k, v in rows)
+        return f"<table>{body}</table>"
 
     def to_dict(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -155,8 +190,6 @@ def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
     phi = np.array(system.sleigh_values("phi"))
     B = np.array(system.sleigh_values("B"))
     tau = B[None, :] * np.sin(system.Omega * t[:, None] + phi[None, :])
-    units = {"X": "m", "Y": "m", "Xdot": "m/s", "Ydot": "m/s", "x": "m", "y": "m",
-             "theta": "rad", "u": "m/s", "omega": "rad/s", "tau": "N m"}
     ds = xr.Dataset(
         {
             "X": ("time", tr[:, Y_X]), "Y": ("time", tr[:, Y_Y]),
@@ -164,30 +197,50 @@ def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
             "u": (("time", "sleigh"), per(S_U)), "omega": (("time", "sleigh"), per(S_W)),
             "theta": (("time", "sleigh"), per(S_TH)), "x": (("time", "sleigh"), per(S_X)),
             "y": (("time", "sleigh"), per(S_Y)), "tau": (("time", "sleigh"), tau),
+            **sleigh_variables(system),  # the per-sleigh parameters, along `sleigh`
         },
-        coords={"time": ("time", t, {"units": "s"}), "sleigh": sl},
+        coords={"time": ("time", t), "sleigh": sl},
     )
-    for name, u in units.items():
-        ds[name].attrs["units"] = u
-    ds["x"].attrs["long_name"] = "absolute x of the sleigh's centre of mass"
-    ds["u"].attrs["long_name"] = "forward speed relative to the platform"
-    attrs: dict[str, Any] = {}
-    for key, val in system.to_dict().items():
-        attrs[key] = np.asarray(val) if isinstance(val, list) else val
+    for name, (unit, long_name) in TRAJECTORY_META.items():
+        ds[name].attrs.update(units=unit, long_name=long_name)
+    ds["sleigh"].attrs.update(long_name="sleigh number (1-based)", units="1")
     row = res.row(k)
-    attrs.update(method=res.method, rtol=res.rtol, atol=res.atol, t_end=res.t_end,
-                 average_window_start=float(res.t_avg[k]),
-                 status=row["status"],  # "ok", or why the run stopped early at t_reached
-                 t_reached=row["t_reached"], n_steps=row["n_steps"])
-    ds.attrs.update(attrs)
+    ds.attrs.update(
+        Conventions=CONVENTIONS, title=f"sleighsync trajectory ({system.model} equations)",
+        source=f"sleighsync {_version()}", **scalar_attrs(system), method=res.method,
+        rtol=res.rtol, atol=res.atol, t_end=res.t_end,
+        average_window_start=float(row["average_window_start"]),
+        average_periods=int(row["average_periods"]),
+        status=row["status"],  # "ok", or why the run stopped early at t_reached
+        t_reached=row["t_reached"], n_steps=row["n_steps"], quality=row["quality"],
+        converged=int(row["converged"]))
     return ds
+
+
+TRAJECTORY_META = {
+    "time": ("s", "time"),
+    "X": ("m", "platform displacement along x"), "Y": ("m", "platform displacement along y"),
+    "Xdot": ("m s-1", "platform velocity along x"), "Ydot": ("m s-1", "platform velocity along y"),
+    "u": ("m s-1", "forward speed of the knife edge relative to the platform"),
+    "omega": ("rad s-1", "yaw rate"), "theta": ("rad", "heading (continuous, unwrapped)"),
+    "x": ("m", "absolute x of the sleigh's centre of mass"),
+    "y": ("m", "absolute y of the sleigh's centre of mass"),
+    "tau": ("N m", "rotor torque B sin(Omega t + phi)"),
+}
+"""Units (UDUNITS) and long names of the trajectory's variables."""
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
 
 
 def simulate(
     system: System,
     t_end: float | None = None,
     *,
-    average_periods: int = DEFAULT_AVERAGE_PERIODS,
+    average_periods: int | None = None,
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
     method: str = DEFAULT_METHOD,
@@ -209,7 +262,8 @@ def simulate(
     t_end
         Duration [s] (default 1000, the paper's); not used with ``steady``.
     average_periods
-        Averages over the last this-many whole forcing periods (default 30).
+        Averages over the last this-many whole forcing periods (default 30, or as many as fit
+        in the second half of a shorter run; the summary says which).
     rtol, atol, method, max_steps
         Integrator options; the defaults (DOP853, rtol = atol = 1e-8) give ubar to 3e-10 or
         better in the paper's 1000 s runs

@@ -69,9 +69,10 @@ def add_system_options(p: argparse.ArgumentParser, *, t_end: float = 1000.0,
                            help=f"absolute tolerance (default {DEFAULT_ATOL:g})")),
         (r, "--method", dict(choices=METHODS, default=DEFAULT_METHOD,
                              help=f"Runge-Kutta pair (default {DEFAULT_METHOD})")),
-        (r, "--average-periods", dict(type=positive_int, default=DEFAULT_AVERAGE_PERIODS,
+        (r, "--average-periods", dict(type=positive_int, default=None,
                                       help="average over the last this-many whole forcing "
-                                           f"periods (default {DEFAULT_AVERAGE_PERIODS})")),
+                                           f"periods (default {DEFAULT_AVERAGE_PERIODS}, or as "
+                                           "many as fit in the second half of a shorter run)")),
     ]
     for group, flag, kw in options:
         if flag[2:] not in omit and flag[2:].replace("-", "_") not in omit:

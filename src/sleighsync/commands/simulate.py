@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         d["steady_tol"] = args.steady_tol
         print(dump_json(d))
         return _exit_code(s, args)
-    w0, w1 = s.average_window
+    w0, w1 = s.average_window or (float("nan"), s.t_reached)
     length = (f"run until steady, stopped at t = {w1:g} s (t_max = {s.t_end:g} s)"
               if args.steady else f"t_end = {s.t_end:g} s")
     print(f"model {s.model}, {system.n} sleigh(s), Omega = {system.Omega:.6g} rad/s, "
@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         if args.output:
             print(f"trajectory up to the stop written to {args.output}")
         return 1
-    print(f"averages over [{w0:.6g}, {w1:.6g}] s ({args.average_periods} forcing periods)")
+    print(f"averages over [{w0:.6g}, {w1:.6g}] s ({s.average_periods} forcing periods)")
     for i in range(system.n):
         print(f"  sleigh {i + 1}: ubar = {_fmt(s.ubar[i])} m/s, omegabar = "
               f"{_fmt(s.omegabar[i])} rad/s, thetabar = {_fmt(s.thetabar[i])} rad")

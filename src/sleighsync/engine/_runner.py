@@ -32,8 +32,10 @@ from .layout import (
     GF_STEADY_RES,
     GF_T_AVG,
     GF_T_REACHED,
+    IL_BLOCK_M,
     IL_IN_WINDOW,
     IL_ISAMP,
+    IL_NBLOCKS,
     IL_NFEV,
     IL_NREJ,
     IL_NSTEPS,
@@ -219,7 +221,7 @@ def _cubic_extrema(y0, v0, y1, v1, h):
 
 
 @njit(cache=True)
-def _load_lane(l, k, Pm, Y0, n, t_end, t_avg, m, err_order, rtol, atol, sample_t, traj, summ,
+def _load_lane(l, k, Pm, Y0, n, t_end, t_avg, n_avg, err_order, rtol, atol, sample_t, traj, summ,
                P, Y, Kl, yc, fc, ytmp1, f1, work1, sl, il, sr, el, ef):
     """Start trajectory ``k`` in lane ``l``: state, first derivative (``K[0]``), starting
     step, invariants at t = 0, the samples at t = 0, the lane's accumulators and the grid of
@@ -269,7 +271,10 @@ def _load_lane(l, k, Pm, Y0, n, t_end, t_avg, m, err_order, rtol, atol, sample_t
     sl[SL_E0, l] = E0
     sl[SL_T_AVG, l] = t_avg[k]
     sl[SL_T_END, l] = t_end
-    block = m * 2.0 * math.pi / p[P_OMEGA]  # the samples' spacing: m forcing periods
+    m = block_periods(n_avg[k])  # the samples' spacing: m forcing periods
+    il[IL_BLOCK_M, l] = m
+    il[IL_NBLOCKS, l] = n_avg[k] // m
+    block = m * 2.0 * math.pi / p[P_OMEGA]
     sl[SL_STROBE, l] = t_avg[k]
     reset_strobes(l, n, sr, il, sl)
     j = -int(math.floor(t_avg[k] / block))  # the first sample at or after t = 0
@@ -290,7 +295,7 @@ def _load_lane(l, k, Pm, Y0, n, t_end, t_avg, m, err_order, rtol, atol, sample_t
 
 
 @njit(cache=True)
-def _finish_lane(l, n, m, n_blocks, Y, sl, il, summ, final, status, sr, el, ef):
+def _finish_lane(l, n, Y, sl, il, summ, final, status, sr, el, ef):
     """Write the summary (with the steady-state certificate), final state and status of the
     trajectory in lane ``l``."""
     k = il[IL_TRAJ, l]
@@ -322,7 +327,8 @@ def _finish_lane(l, n, m, n_blocks, Y, sl, il, summ, final, status, sr, el, ef):
     summ[k, g + GF_NFEV] = il[IL_NFEV, l]
     summ[k, g + GF_T_REACHED] = t
     summ[k, g + GF_T_AVG] = t_avg
-    res, cls, rho = certificate(l, n, n_blocks, sr, el, ef, il, sl)
+    m = il[IL_BLOCK_M, l]
+    res, cls, rho = certificate(l, n, il[IL_NBLOCKS, l], sr, el, ef, il, sl)
     summ[k, g + GF_STEADY_RES] = res
     summ[k, g + GF_STEADY_CLASS] = cls
     summ[k, g + GF_DECAY_RATE] = rho ** (1.0 / m)  # per forcing period
@@ -401,12 +407,12 @@ STROBE_SLACK = 1e-9  # a sample this fraction of a block past a step's end belon
 
 
 @njit(cache=True)
-def _window_ended(l, k, n, n_blocks, steady, steady_tol, t_max, block, Y, sl, il, summ, sr,
-                  el, ef):
+def _window_ended(l, k, n, steady, steady_tol, t_max, block, Y, sl, il, summ, sr, el, ef):
     """A lane has reached the end of its averaging window. Returns True when its trajectory is
     done: always for a fixed-length run; when running until steady, once the window's
     certificate holds or another window would end past ``t_max``. Otherwise a new window of
-    ``n_blocks`` samples opens here (a sample of the grid) and the run goes on."""
+    ``IL_NBLOCKS`` samples opens here (a sample of the grid) and the run goes on."""
+    n_blocks = il[IL_NBLOCKS, l]
     if not steady or il[IL_STATUS, l] != ST_OK:
         return True
     res, cls, _ = certificate(l, n, n_blocks, sr, el, ef, il, sl)
@@ -426,7 +432,7 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
                max_steps, tab, sample_t, traj, summ, final, status):
     """Integrate trajectories ``lo..hi-1`` (one equation set, ``n`` sleighs), ``LANES`` at a
     time: every lane has its own adaptive step, status and accumulators; a lane whose
-    trajectory ends takes the next one. Averages are over ``[t_avg, t_end]`` (``n_avg``
+    trajectory ends takes the next one. Averages are over ``[t_avg, t_end]`` (``n_avg[k]``
     forcing periods); with ``steady``, ``t_end`` is the longest run and each trajectory stops
     after the first window whose certificate is within ``steady_tol`` (:mod:`.steady`).
 
@@ -439,8 +445,6 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
     s = tab.B.shape[0]
     err_order = tab.error_order
     npar = Pm.shape[1]
-    m = block_periods(n_avg)  # forcing periods between the certificate's samples
-    n_blocks = n_avg // m
     L = _L
     P = np.zeros((npar, L))
     Y = np.zeros((ny, L))
@@ -474,7 +478,7 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
     nxt = lo
     for l in range(L):
         if nxt < hi:
-            _load_lane(l, nxt, Pm, Y0, n, t_end, t_avg, m, err_order, rtol, atol, sample_t,
+            _load_lane(l, nxt, Pm, Y0, n, t_end, t_avg, n_avg, err_order, rtol, atol, sample_t,
                        traj, summ, P, Y, K, yc, fc, ytmp1, f1, work1, sl, il, sr, el, ef)
             nxt += 1
             active[l] = True  # a start that failed is finished at once, below
@@ -488,12 +492,13 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
             while active[l] and (il[IL_STATUS, l] != ST_OK
                                  or not (sl[SL_T, l] < sl[SL_T_END, l])):
                 if il[IL_STATUS, l] == ST_OK and not _window_ended(
-                        l, il[IL_TRAJ, l], n, n_blocks, steady, steady_tol, t_end,
-                        m * 2.0 * math.pi / P[P_OMEGA, l], Y, sl, il, summ, sr, el, ef):
+                        l, il[IL_TRAJ, l], n, steady, steady_tol, t_end,
+                        il[IL_BLOCK_M, l] * 2.0 * math.pi / P[P_OMEGA, l], Y, sl, il, summ, sr,
+                        el, ef):
                     break  # a new window: the lane goes on
-                _finish_lane(l, n, m, n_blocks, Y, sl, il, summ, final, status, sr, el, ef)
+                _finish_lane(l, n, Y, sl, il, summ, final, status, sr, el, ef)
                 if nxt < hi:
-                    _load_lane(l, nxt, Pm, Y0, n, t_end, t_avg, m, err_order, rtol, atol,
+                    _load_lane(l, nxt, Pm, Y0, n, t_end, t_avg, n_avg, err_order, rtol, atol,
                                sample_t, traj, summ, P, Y, K, yc, fc, ytmp1, f1, work1, sl, il,
                                sr, el, ef)
                     nxt += 1
@@ -554,7 +559,7 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
             # (never changes the step sequence). Written out here on purpose: as a function,
             # called or inlined, the samples block made the whole sweep 4-19 % slower
             # (measured: docs/performance.md)
-            block = m * 2.0 * math.pi / p[P_OMEGA]
+            block = il[IL_BLOCK_M, l] * 2.0 * math.pi / p[P_OMEGA]
             isamp = il[IL_ISAMP, l]
             t_strobe = sl[SL_STROBE, l] + il[IL_STROBE_J, l] * block
             if (isamp < nsamp and sample_t[isamp] <= tnew) or (
@@ -580,10 +585,10 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
                     il[IL_STROBE_J, l] += 1
                     t_strobe = sl[SL_STROBE, l] + il[IL_STROBE_J, l] * block
                     if steady and il[IL_WINDOWS, l] == 0 and settled_before_window(
-                            l, n, n_blocks, steady_tol, sr, el, ef, il, sl):
+                            l, n, il[IL_NBLOCKS, l], steady_tol, sr, el, ef, il, sl):
                         # settled before the window: it opens at the next sample, if a whole
                         # window fits before t_end
-                        t_end_new = t_strobe + n_blocks * block
+                        t_end_new = t_strobe + il[IL_NBLOCKS, l] * block
                         if t_strobe > tnew and t_end_new < sl[SL_T_END, l]:
                             sl[SL_T_AVG, l] = t_strobe
                             sl[SL_T_END, l] = t_end_new

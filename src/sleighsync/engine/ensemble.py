@@ -10,6 +10,7 @@ How and why: ``docs/performance.md``.
 
 from __future__ import annotations
 
+import html
 import math
 import os
 import warnings
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 import pandas as pd
+import xarray as xr
 
 from ..angles import wrap_angle
 from ..errors import (
@@ -29,6 +31,7 @@ from ..errors import (
     RunFailedWarning,
     check_errors,
 )
+from ..metadata import input_columns, summary_dataset
 from ..params import System
 from ._runner import RUNNERS
 from .layout import GLOBAL_FIELDS, INT_FIELDS, N_GF, N_SF, SLEIGH_FIELDS, STATUS
@@ -61,6 +64,7 @@ class _Group:
     Pm: np.ndarray
     Y0: np.ndarray
     t_avg: np.ndarray
+    n_avg: np.ndarray
     traj: np.ndarray
     summ: np.ndarray
     final: np.ndarray
@@ -82,8 +86,7 @@ def _dealt(idx: list[int], n_chunks: int) -> list[int]:
     return [idx[j] for c in range(n_chunks) for j in range(c, len(idx), n_chunks)]
 
 
-def run_batch(groups, t_end, n_avg, steady, steady_tol, rtol, atol, max_steps, tab, sample_t,
-              threads):
+def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sample_t, threads):
     """``run_lanes`` over contiguous chunks of every group's rows on ``threads`` Python threads
     (the kernel releases the GIL). All chunks of all groups (:func:`chunk_count`) are handed
     out as threads become free, so a slower core, a costlier stretch of rows or many small
@@ -105,7 +108,7 @@ def run_batch(groups, t_end, n_avg, steady, steady_tol, rtol, atol, max_steps, t
 
     def chunk(job):
         g, run, lo, hi = job
-        run(g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, n_avg, steady, steady_tol, rtol, atol,
+        run(g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, g.n_avg, steady, steady_tol, rtol, atol,
             max_steps, tab, sample_t, g.traj, g.summ, g.final, g.status)
 
     if len(jobs) == 1 or threads == 1:
@@ -144,7 +147,7 @@ class EnsembleResult:
     method: str
     rtol: float
     atol: float
-    average_periods: int = DEFAULT_AVERAGE_PERIODS
+    average_periods: np.ndarray | int = DEFAULT_AVERAGE_PERIODS  # per row
     steady: bool = False
     steady_tol: float = DEFAULT_STEADY_TOL
 
@@ -180,10 +183,39 @@ class EnsembleResult:
         d["converged"] = bool(d["status"] == "ok" and cls == SC_GEOMETRIC
                               and d["steady_residual"] <= self.steady_tol)
         d["quality"] = quality(d, sysk.model, max(self.rtol, self.atol))
+        d["average_periods"] = int(np.broadcast_to(self.average_periods, len(self.systems))[k])
         return d
 
-    def table(self) -> pd.DataFrame:
-        return pd.DataFrame([self.row(k) for k in range(len(self.systems))])
+    def table(self, inputs: bool = True) -> pd.DataFrame:
+        """One row per trajectory: the inputs that vary over the batch (``dphi``, the initial
+        headings ``theta0_i`` and every parameter that differs between the systems,
+        :func:`sleighsync.metadata.input_columns`), then the summary fields."""
+        tab = pd.DataFrame([self.row(k) for k in range(len(self.systems))])
+        if not inputs:
+            return tab
+        cols = input_columns(self.systems)
+        return pd.concat([cols, tab.drop(columns=[c for c in cols if c in tab])], axis=1)
+
+    def to_xarray(self) -> xr.Dataset:
+        """The table as a Dataset whose coordinates are the varied inputs: an N-d grid when the
+        runs form one (``.sel(dphi=...)``), else a ``run`` dimension; per-sleigh fields along
+        ``sleigh``; CF units and names."""
+        cols = input_columns(self.systems)
+        ds = summary_dataset(self.table(), list(cols.columns),
+                             max(s.n for s in self.systems))
+        ds.attrs.update(method=self.method, rtol=self.rtol, atol=self.atol, t_end=self.t_end,
+                        steady=int(self.steady),
+                        steady_tol=self.steady_tol)
+        return ds
+
+    def __repr__(self) -> str:
+        f = self.flags()
+        return (f"<EnsembleResult: {len(self.systems)} runs of {self.t_end:g} s"
+                f"{' (until steady)' if self.steady else ''}; failed {f['failed']}, "
+                f"quality flags {f['quality']}, not converged {f['not converged']}>")
+
+    def _repr_html_(self) -> str:
+        return f"<p>{html.escape(repr(self))}</p>" + self.table().head(10).to_html()
 
     def flags(self) -> dict[str, int]:
         """How many rows failed, have a quality flag, and did not settle."""
@@ -228,6 +260,16 @@ def report_flags(res: EnsembleResult, errors: str, what: str = "runs") -> None:
         if errors == "raise":
             raise RunError(text)
         warnings.warn(text, cls, stacklevel=3)
+
+
+def average_periods_for(system: System, t_end: float, average_periods: int | None) -> int:
+    """The window of a run: ``average_periods`` if given, else as many whole forcing periods
+    as fit in the second half of the run, at most ``DEFAULT_AVERAGE_PERIODS`` (30: the paper's
+    protocol), at least one."""
+    if average_periods is not None:
+        return average_periods
+    fit = int(math.floor(0.5 * t_end / system.period * (1 + 1e-12)))
+    return max(1, min(DEFAULT_AVERAGE_PERIODS, fit))
 
 
 def average_window_start(system: System, t_end: float, average_periods: int) -> float:
@@ -299,7 +341,7 @@ def run_ensemble(
     systems: Sequence[System],
     t_end: float | None = None,
     *,
-    average_periods: int = DEFAULT_AVERAGE_PERIODS,
+    average_periods: int | None = None,
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
     method: str = DEFAULT_METHOD,
@@ -322,7 +364,9 @@ def run_ensemble(
     t_end
         Duration of every run [s] (default 1000, the paper's); not used with ``steady``.
     average_periods
-        Averages are taken over the last this-many whole forcing periods.
+        Averages are taken over the last this-many whole forcing periods; default: 30 (the
+        paper's protocol), or as many as fit in the second half of a shorter run (each row's
+        ``average_window_start`` says where its window began).
     rtol, atol, method, max_steps
         Integrator options (``method`` one of ``dopri5``, ``dop853``).
     sample_interval, sample_times
@@ -368,7 +412,10 @@ def run_ensemble(
     n_max = max(s.n for s in systems)
     ntraj = len(systems)
     try:
-        t_avg = np.array([average_window_start(s, t_run, average_periods) for s in systems])
+        periods = [average_periods_for(s, t_run, average_periods) for s in systems]
+        t_avg = np.array([average_window_start(s, t_run, na)  # (validates it)
+                          for s, na in zip(systems, periods, strict=True)])
+        n_avg = np.array(periods, dtype=np.int64)
     except ValueError as exc:
         raise ValueError(str(exc).replace("`t_end`", f"`{name}`")) from None
     sample_t = _sample_times(sample_interval, sample_times, float(t_run), ntraj,
@@ -396,12 +443,11 @@ def run_ensemble(
         ns = n_state(n)
         parts.append((idx, _Group(
             n, np.stack([pack_params(systems[k]) for k in idx]),
-            np.stack([initial_state(systems[k]) for k in idx]), t_avg[idx],
+            np.stack([initial_state(systems[k]) for k in idx]), t_avg[idx], n_avg[idx],
             np.full((m, len(sample_t), ns), np.nan), np.full((m, N_SF * n + N_GF), np.nan),
             np.full((m, ns), np.nan), np.zeros(m, dtype=np.int64))))
-    run_batch([g for _, g in parts], float(t_run), int(average_periods), bool(steady),
-              float(steady_tol), float(rtol), float(atol), int(max_steps), tab, sample_t,
-              threads)
+    run_batch([g for _, g in parts], float(t_run), bool(steady), float(steady_tol),
+              float(rtol), float(atol), int(max_steps), tab, sample_t, threads)
     for idx, g in parts:
         ns = n_state(g.n)
         traj[idx, :, :ns] = g.traj
@@ -410,8 +456,7 @@ def run_ensemble(
         status[idx] = g.status
     res = EnsembleResult(systems, summ, status, final, sample_t,
                          traj if len(sample_t) else None, float(t_run), t_avg, method,
-                         float(rtol), float(atol), int(average_periods), bool(steady),
-                         float(steady_tol))
+                         float(rtol), float(atol), n_avg, bool(steady), float(steady_tol))
     report_flags(res, errors)
     return res
 

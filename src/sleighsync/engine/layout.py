@@ -86,10 +86,11 @@ N_VAR_WORK = 8
  SL_CRATIO) = range(19)
 N_SL = 19
 # integer slots of a lane (IL_NSTROBE: strobe distances recorded; IL_WIN_BLOCKS: blocks of
-# the window completed; IL_WINDOWS: windows opened; IL_STROBE_J: index of the next sample)
+# the window completed; IL_WINDOWS: windows opened; IL_STROBE_J: index of the next sample;
+# IL_BLOCK_M: forcing periods per sample; IL_NBLOCKS: samples per window)
 (IL_TRAJ, IL_STATUS, IL_REJECTED, IL_IN_WINDOW, IL_ISAMP, IL_NSTEPS, IL_NREJ, IL_NFEV,
- IL_NSTROBE, IL_WIN_BLOCKS, IL_WINDOWS, IL_STROBE_J) = range(12)
-N_IL = 12
+ IL_NSTROBE, IL_WIN_BLOCKS, IL_WINDOWS, IL_STROBE_J, IL_BLOCK_M, IL_NBLOCKS) = range(14)
+N_IL = 14
 
 # ---------------------------------------------------------------------------- status
 ST_OK, ST_NONFINITE, ST_UNDERFLOW, ST_MAX_STEPS = 0, 1, 2, 3

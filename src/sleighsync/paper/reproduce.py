@@ -115,11 +115,11 @@ def _grid_table(model: str, dphis: Sequence[float], heads: np.ndarray, t_end: fl
                for d in dphis for a, b in heads]
     if steady is None:
         tab = run_ensemble(systems, t_end, average_periods=average_periods,
-                           errors="ignore").table()  # the report counts them
+                           errors="ignore").table(inputs=False)  # the report counts them
     else:
         tab = run_ensemble(systems, average_periods=average_periods, steady=True,
                            t_max=steady.steady_t_max, steady_tol=steady.steady_tol,
-                           errors="ignore").table()
+                           errors="ignore").table(inputs=False)
     tab.insert(0, "dphi", np.repeat(np.asarray(dphis, dtype=float), len(heads)))
     tab.insert(1, "draw", np.tile(np.arange(len(heads)), len(dphis)))
     tab.insert(2, "theta0_1", np.tile(heads[:, 0], len(dphis)))

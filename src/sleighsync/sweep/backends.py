@@ -62,7 +62,7 @@ def compute_chunk(spec: SweepSpec, chunk: int, threads: int | None = None) -> Ch
         res = run_ensemble(systems, s.t_end, average_periods=s.average_periods, rtol=s.rtol,
                            atol=s.atol, method=s.method, max_steps=s.max_steps, threads=threads,
                            errors="ignore")  # the rows say it; the sweep counts them
-    frame = tasks.frame(chunk, res.table())
+    frame = tasks.frame(chunk, res.table(inputs=False))  # the tasks know the inputs
     return ChunkResult(chunk, frame, time.perf_counter() - t0,
                        f"{platform.node()}:{os.getpid()}", __version__)
 

@@ -144,7 +144,7 @@ class Tasks:
         if self.n_max >= 2:
             fields.append(pa.field("heading_difference", pa.float64()))
         fields += [pa.field("steady_state", pa.string()), pa.field("converged", pa.bool_()),
-                   pa.field("quality", pa.string())]
+                   pa.field("quality", pa.string()), pa.field("average_periods", pa.int64())]
         return pa.schema(fields)
 
     # -- validation ----------------------------------------------------------------------

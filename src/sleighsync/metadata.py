@@ -1,0 +1,198 @@
+"""What every number sleighsync writes means: units and names (CF conventions), and the inputs a
+result table carries.
+
+The parameter declarations of :mod:`sleighsync.params` give the units and descriptions of the
+inputs; :data:`SUMMARY` gives those of the summary fields. :func:`input_columns` finds the inputs
+that vary over a batch (so a table carries what it was computed from), :func:`summary_dataset`
+turns a summary table into an xarray Dataset whose coordinates are those inputs (an N-d grid
+when they form one), :func:`sleigh_variables` writes the per-sleigh parameters as variables along
+``sleigh`` (netCDF attributes cannot hold per-sleigh arrays in a CF-friendly way).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from .params import FORCING_PARAMS, PLATFORM_PARAMS, SLEIGH_PARAMS, System
+
+CONVENTIONS = "CF-1.10"
+
+# units in the UDUNITS syntax CF asks for, and a long name, for every summary field
+SUMMARY: dict[str, tuple[str, str]] = {
+    "ubar": ("m s-1", "mean forward speed relative to the platform over the averaging window"),
+    "omegabar": ("rad s-1", "mean yaw rate over the averaging window"),
+    "thetabar": ("rad", "mean heading (continuous, unwrapped) over the averaging window"),
+    "u2bar": ("m2 s-2", "mean of u squared over the averaging window"),
+    "omega2bar": ("rad2 s-2", "mean of omega squared over the averaging window"),
+    "umin": ("m s-1", "smallest forward speed in the averaging window"),
+    "umax": ("m s-1", "largest forward speed in the averaging window"),
+    "platform_amplitude": ("m", "largest platform displacement |(X, Y)| in the window"),
+    "res_momentum": ("1", "momentum balance residual relative to the momentum scale"),
+    "res_power": ("1", "power balance residual relative to the energy scale"),
+    "res_constraint": ("m s-1", "largest slip velocity of a knife-edge contact point"),
+    "res_momentum_abs": ("kg m s-1", "momentum balance residual"),
+    "res_power_abs": ("J", "power balance residual"),
+    "n_steps": ("1", "accepted integrator steps"),
+    "n_rejected": ("1", "rejected integrator steps"),
+    "n_fev": ("1", "right-hand-side evaluations"),
+    "t_reached": ("s", "time the run reached (its end, or where it stopped)"),
+    "average_window_start": ("s", "start of the averaging window"),
+    "steady_residual": ("m s-1", "certificate: bound on |window ubar - its limit|"),
+    "decay_rate": ("1", "approach to the steady state per forcing period (slowest multiplier)"),
+    "drift_per_period": ("rad", "rotation of the headings per forcing period"),
+    "steady_class": ("1", "steady-state class of the certificate"),
+    "heading_difference": ("rad", "thetabar_2 - thetabar_1 wrapped to (-pi, pi]"),
+    "converged": ("1", "window averages within steady_tol of their limits"),
+}
+FLAGS = {"steady_class": ((0, 1, 2), "geometric no_decay too_short"),
+         "status_code": ((0, 1, 2, 3),
+                         "ok non_finite_state step_size_underflow too_many_steps")}
+INPUT_NAMES = ("dphi", *SLEIGH_PARAMS, *PLATFORM_PARAMS, "beta", "Omega")
+
+
+def cf_units(unit: str) -> str:
+    """A declaration's unit in UDUNITS syntax (``kg m^2`` -> ``kg m2``; empty -> ``1``)."""
+    return unit.replace("^", "") if unit else "1"
+
+
+def _input_values(system: System) -> dict[str, Any]:
+    d: dict[str, Any] = {"dphi": system.dphi}
+    for name in SLEIGH_PARAMS:
+        d[name] = system.sleigh_values(name)
+    for name in PLATFORM_PARAMS:
+        d[name] = getattr(system.platform, name)
+    d["beta"] = system.forcing.beta if system.forcing.Omega is None else math.nan
+    d["Omega"] = system.Omega
+    return d
+
+
+def input_columns(systems: Sequence[System]) -> pd.DataFrame:
+    """The inputs of ``systems`` that are not the same for all of them, one column each
+    (per-sleigh ones as ``NAME_i``, 1-based, NaN past a system's own sleighs), plus ``dphi``
+    and the initial headings ``theta0_i`` always (they define a run of the paper's kind)."""
+    vals = [_input_values(s) for s in systems]
+    n_max = max(s.n for s in systems)
+    cols: dict[str, list] = {}
+    for name in INPUT_NAMES:
+        seq = [v[name] for v in vals]
+        always = name in ("dphi", "theta0")
+        if not always and all(_same(x, seq[0]) for x in seq):
+            continue
+        if name in SLEIGH_PARAMS:
+            for i in range(n_max):
+                cols[f"{name}_{i + 1}"] = [float(x[i]) if i < len(x) else math.nan
+                                           for x in seq]
+        else:
+            cols[name] = [float(x) for x in seq]
+    return pd.DataFrame(cols)
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, tuple) or isinstance(b, tuple):
+        return tuple(a) == tuple(b) if isinstance(a, tuple) and isinstance(b, tuple) else False
+    return a == b or (isinstance(a, float) and isinstance(b, float) and math.isnan(a)
+                      and math.isnan(b))
+
+
+def _attrs_of(name: str) -> dict[str, Any]:
+    base = name.rsplit("_", 1)[0] if name.rsplit("_", 1)[-1].isdigit() else name
+    if base in SUMMARY:
+        u, ln = SUMMARY[base]
+        return {"units": u, "long_name": ln}
+    for decl in (SLEIGH_PARAMS, PLATFORM_PARAMS, FORCING_PARAMS):
+        if base in decl:
+            return {"units": cf_units(decl[base].unit), "long_name": decl[base].description}
+    if base == "dphi":
+        return {"units": "rad", "long_name": "torque phase difference phi_2 - phi_1"}
+    return {}
+
+
+def summary_dataset(table: pd.DataFrame, inputs: Sequence[str], n_max: int) -> xr.Dataset:
+    """A summary table as a Dataset: per-sleigh fields (``NAME_i``) become variables along
+    ``sleigh``; the ``inputs`` are the coordinates. When the inputs that are scalars per run form
+    a full grid (every combination once) the Dataset is N-d over them (``.sel(dphi=...)``),
+    else it runs over ``run`` with the inputs as coordinates along it. Units, long names and
+    flag meanings follow CF."""
+    df = table.reset_index(drop=True)
+    inputs = [c for c in inputs if c in df]
+    grid = _independent(df, inputs)
+    per = sorted({c.rsplit("_", 1)[0] for c in df.columns
+                  if c.rsplit("_", 1)[-1].isdigit() and c not in inputs
+                  and c.rsplit("_", 1)[0] in SUMMARY})
+    is_grid = bool(grid) and df.set_index(grid).index.is_unique and \
+        math.prod(df[c].nunique() for c in grid) == len(df)
+    dims: tuple[str, ...] = tuple(grid) if is_grid else ("run",)
+    if is_grid:
+        df = df.sort_values(grid).reset_index(drop=True)
+        shape = tuple(df[c].nunique() for c in grid)
+        coords: dict[str, Any] = {c: np.sort(df[c].unique()) for c in grid}
+        for c in inputs:  # inputs fixed by the grid's (phi_2 by dphi, Omega by K): along it
+            if c not in grid:
+                coords[c] = (dims, df[c].to_numpy().reshape(shape))
+    else:
+        shape = (len(df),)
+        coords = {"run": np.arange(len(df))}
+        coords.update({c: ("run", df[c].to_numpy()) for c in inputs})
+    data: dict[str, Any] = {}
+    sleighs = np.arange(1, n_max + 1)
+    for name in per:
+        arr = np.stack([df[f"{name}_{i}"].to_numpy(float) if f"{name}_{i}" in df
+                        else np.full(len(df), np.nan) for i in sleighs], axis=-1)
+        data[name] = ((*dims, "sleigh"), arr.reshape(*shape, n_max))
+    skip = set(inputs) | {f"{p}_{i}" for p in per for i in sleighs}
+    for c in df.columns:
+        if c in skip or c in grid:
+            continue
+        col = df[c].to_numpy()
+        if col.dtype == object:
+            col = col.astype(str)
+        data[c] = (dims, col.reshape(shape))
+    coords["sleigh"] = sleighs
+    ds = xr.Dataset(data, coords=coords)
+    for name in list(ds.variables):
+        ds[name].attrs.update(_attrs_of(str(name)))
+    for name, (values, meanings) in FLAGS.items():
+        if name in ds:
+            ds[name].attrs.update(flag_values=np.array(values, dtype=np.int8),
+                                  flag_meanings=meanings)
+    ds.attrs["Conventions"] = CONVENTIONS
+    return ds
+
+
+def _independent(df: pd.DataFrame, inputs: Sequence[str]) -> list[str]:
+    """The inputs that vary independently, in order: each one that the ones before it do not
+    already fix (``phi_2`` is fixed by ``dphi``, ``Omega`` by ``K`` at a fixed ``beta``)."""
+    chosen: list[str] = []
+    for c in inputs:
+        if df[c].nunique(dropna=False) < 2:
+            continue
+        if chosen and (df.groupby(chosen, dropna=False)[c].nunique(dropna=False) <= 1).all():
+            continue
+        chosen.append(c)
+    return chosen
+
+
+def sleigh_variables(system: System) -> dict[str, Any]:
+    """The per-sleigh parameters of ``system`` as Dataset variables along ``sleigh``."""
+    out = {}
+    for name, decl in SLEIGH_PARAMS.items():
+        out[name] = xr.Variable("sleigh", np.array(system.sleigh_values(name), dtype=float),
+                                {"units": cf_units(decl.unit), "long_name": decl.description})
+    return out
+
+
+def scalar_attrs(system: System) -> dict[str, Any]:
+    """The scalar inputs of ``system`` (platform, forcing, model) as global attributes."""
+    d: dict[str, Any] = {"model": system.model, "n_sleighs": system.n}
+    for name in PLATFORM_PARAMS:
+        d[name] = float(getattr(system.platform, name))
+    d["beta"] = float(system.forcing.beta)
+    d["Omega"] = float(system.Omega)
+    d["dphi"] = float(system.dphi)
+    return d
