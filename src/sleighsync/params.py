@@ -12,11 +12,15 @@ from __future__ import annotations
 
 import ast
 import math
+import numbers
 import operator
 import re
+import reprlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
+
+import numpy as np
 
 MODELS = ("consistent", "as-printed", "as-printed-signfix", "fixed")
 """Equation sets: derived consistently (default), printed (18)-(25), printed with the torque sign
@@ -41,16 +45,19 @@ class Param:
         return f"a finite number {'>' if self.low_open else '>='} {self.low:g}"
 
     def check(self, value: Any, where: str = "") -> float:
-        """Return ``value`` as a float, or raise ``ValueError`` naming the parameter."""
+        """Return ``value`` as a float, or raise ``ValueError`` naming the parameter.
+
+        ``value``: a real number (Python or NumPy scalar, 0-d array) or a ``pi`` expression;
+        bools and complex numbers are refused.
+        """
         label = f"{self.name}{where}"
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            try:
-                value = parse_number(value)
-            except ValueError:
-                raise ValueError(
-                    f"`{label}` must be {self.allowed()}, got {value!r}"
-                ) from None
-        v = float(value)
+        try:
+            v = parse_number(value)
+        except NumberError as exc:
+            why = f" ({exc.reason})" if exc.reason else ""
+            raise ValueError(
+                f"`{label}` must be {self.allowed()}, got {short_repr(value)}{why}"
+            ) from None
         if not math.isfinite(v):
             raise ValueError(f"`{label}` must be {self.allowed()}, got {v}")
         if self.low is not None and (v <= self.low if self.low_open else v < self.low):
@@ -109,19 +116,77 @@ _BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
            ast.Div: operator.truediv, ast.Pow: operator.pow}
 _UNOPS = {ast.UAdd: operator.pos, ast.USub: operator.neg}
 _NAMES = {"pi": math.pi, "tau": 2 * math.pi, "e": math.e}
+MAX_EXPRESSION_LENGTH = 1000
+"""Longest expression :func:`parse_number` reads (characters): a number is never that long."""
+MAX_EXPRESSION_DEPTH = 50
+"""Most nested operations :func:`parse_number` evaluates; the evaluator recurses, and a 1000-deep
+expression would reach Python's recursion limit."""
+
+
+class NumberError(ValueError):
+    """Not a number; ``reason`` says why when that is more than "not a number" (else None)."""
+
+    def __init__(self, text: Any, reason: str | None = None) -> None:
+        super().__init__(f"not a number: {short_repr(text)}" + (f" ({reason})" if reason else ""))
+        self.reason = reason
+
+
+_REPR = reprlib.Repr()  # keyword arguments need Python 3.12
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict = 3, 8, 8, 8
+_REPR.maxother, _REPR.maxlong, _REPR.maxstring = 60, 60, 60
+
+
+def short_repr(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` for messages: a long string is cut to ``limit`` characters (its length
+    said), a container to its first items (never building the whole repr of a huge input)."""
+    if isinstance(value, str):
+        r = repr(value)
+        return r if len(r) <= limit else f"{r[:limit]}... ({len(value):,} characters)"
+    if isinstance(value, np.ndarray) and value.ndim > 0:
+        return f"an array of shape {value.shape}" if value.size > 8 else \
+            f"array({value.tolist()!r})"
+    return " ".join(_REPR.repr(value).split())  # one line, whatever the object's repr
+
+
+def _is_bool(value: Any) -> bool:
+    return isinstance(value, (bool, np.bool_))
+
+
+def _depth(tree: ast.AST) -> int:
+    """Nested operations in an expression (``-(1 + 2)``: 2), counted without recursion (a deep
+    tree must not exhaust the stack)."""
+    deepest, stack = 0, [(tree, 0)]
+    while stack:
+        node, d = stack.pop()
+        deepest = max(deepest, d)
+        stack.extend((child, d + 1) for child in ast.iter_child_nodes(node)
+                     if isinstance(child, ast.expr))
+    return deepest - 1  # the leaves (numbers, names) are no operation
 
 
 def parse_number(text: Any) -> float:
     """Parse a number or a small arithmetic expression in ``pi`` (``"3*pi/2"``, ``"-pi/4"``).
 
-    Raises ``ValueError`` for anything else; never evaluates arbitrary code.
+    Takes a real number (Python or NumPy scalar, 0-d array) or a string of at most
+    :data:`MAX_EXPRESSION_LENGTH` characters and :data:`MAX_EXPRESSION_DEPTH` levels. Raises
+    :class:`NumberError` (a ``ValueError``) for anything else, bools, complex numbers and
+    results, and results too large for a float; never evaluates arbitrary code.
     """
-    if isinstance(text, bool):
-        raise ValueError(f"not a number: {text!r}")
-    if isinstance(text, (int, float)):
-        return float(text)
+    if _is_bool(text):
+        raise NumberError(text, "a bool")
+    if isinstance(text, np.ndarray) and text.ndim == 0:
+        text = text.item()
+    if isinstance(text, numbers.Real) and not _is_bool(text):
+        try:
+            return float(text)
+        except OverflowError:
+            raise NumberError(text, "too large for a float") from None
+    if isinstance(text, numbers.Complex):
+        raise NumberError(text, "complex")
     if not isinstance(text, str) or not text.strip():
-        raise ValueError(f"not a number: {text!r}")
+        raise NumberError(text)
+    if len(text) > MAX_EXPRESSION_LENGTH:
+        raise NumberError(text, f"at most {MAX_EXPRESSION_LENGTH} characters allowed")
 
     def ev(node: ast.AST) -> float:
         if isinstance(node, ast.Expression):
@@ -132,17 +197,33 @@ def parse_number(text: Any) -> float:
         if isinstance(node, ast.Name) and node.id.lower() in _NAMES:
             return _NAMES[node.id.lower()]
         if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
-            return _BINOPS[type(node.op)](ev(node.left), ev(node.right))
-        if isinstance(node, ast.UnaryOp) and type(node.op) in _UNOPS:
-            return _UNOPS[type(node.op)](ev(node.operand))
-        raise ValueError(f"not a number: {text!r}")
+            value = _BINOPS[type(node.op)](ev(node.left), ev(node.right))
+        elif isinstance(node, ast.UnaryOp) and type(node.op) in _UNOPS:
+            value = _UNOPS[type(node.op)](ev(node.operand))
+        else:
+            raise NumberError(text)
+        if isinstance(value, complex):  # (-1) ** 0.5
+            raise NumberError(text, "the result is complex")
+        return value
 
     # implicit multiplication as people write it: "3pi/2" -> "3*pi/2", "2pi" -> "2*pi"
     src = re.sub(r"(\d)\s*(pi|tau)\b", r"\1*\2", text.strip(), flags=re.IGNORECASE)
     try:
-        value = ev(ast.parse(src, mode="eval"))
-    except (SyntaxError, ZeroDivisionError, OverflowError, TypeError):
-        raise ValueError(f"not a number: {text!r}") from None
+        tree = ast.parse(src, mode="eval")
+    except (SyntaxError, ValueError):
+        raise NumberError(text) from None
+    except (RecursionError, MemoryError):  # the parser's own nesting limit
+        raise NumberError(text, f"nested deeper than {MAX_EXPRESSION_DEPTH} levels") from None
+    if _depth(tree) > MAX_EXPRESSION_DEPTH:
+        raise NumberError(text, f"nested deeper than {MAX_EXPRESSION_DEPTH} levels")
+    try:
+        value = ev(tree)
+    except ZeroDivisionError:
+        raise NumberError(text, "division by zero") from None
+    except OverflowError:  # 10**10**10
+        raise NumberError(text, "too large for a float") from None
+    except TypeError:
+        raise NumberError(text) from None
     return float(value)
 
 
@@ -223,7 +304,8 @@ class System:
                 raise ValueError(f"`sleighs` must hold Sleigh objects, got {type(s).__name__}")
         object.__setattr__(self, "sleighs", sleighs)
         if self.model not in MODELS:
-            raise ValueError(f"`model` must be one of {', '.join(MODELS)}; got {self.model!r}")
+            raise ValueError(f"`model` must be one of {', '.join(MODELS)}; "
+                             f"got {short_repr(self.model)}")
         self.forcing.frequency(self.platform)  # raises when K = 0 and Omega is not given
 
     @property
@@ -266,11 +348,28 @@ class System:
         return build_system(n_sleighs=len(theta0), dphi=dphi, theta0=list(theta0), **kw)
 
 
+def _as_list(name: str, value: Any) -> list[Any] | None:
+    """A per-sleigh value as a list (a comma string, a 1-d sequence or array), or None for a
+    scalar."""
+    if isinstance(value, str):
+        return value.split(",") if "," in value else None
+    if isinstance(value, np.ndarray):
+        if value.ndim == 0:
+            return None
+        if value.ndim != 1:
+            raise ValueError(f"`{name}` takes a number or a 1-d sequence (one value per sleigh), "
+                             f"got a {value.ndim}-d array")
+        return list(value)
+    if isinstance(value, Sequence) and not isinstance(value, (bytes, bytearray)):
+        return list(value)
+    return None
+
+
 def _per_sleigh(name: str, value: Any, n: int) -> list[float]:
     p = ALL_PARAMS[name]
-    if isinstance(value, str) and "," in value:
-        value = [v for v in value.split(",")]
-    if isinstance(value, (list, tuple)):
+    listed = _as_list(name, value)
+    if listed is not None:
+        value = listed
         if len(value) != n:
             raise ValueError(
                 f"`{name}` takes one value or one per sleigh ({n}), got {len(value)} values"
@@ -297,24 +396,29 @@ def build_system(
                 f"unknown parameter `{name}`; allowed: {', '.join(ALL_PARAMS)}"
             )
     if n_sleighs is None:
-        lengths = {len(v.split(",")) if isinstance(v, str) and "," in v else len(v)
-                   for k, v in params.items()
-                   if k in SLEIGH_PARAMS and (isinstance(v, (list, tuple))
-                                              or (isinstance(v, str) and "," in v))}
+        lengths = {len(listed) for k, v in params.items() if k in SLEIGH_PARAMS
+                   and (listed := _as_list(k, v)) is not None}
         n_sleighs = lengths.pop() if len(lengths) == 1 else 2
-    if isinstance(n_sleighs, bool) or not isinstance(n_sleighs, (int, float)) \
-            or int(n_sleighs) != n_sleighs or n_sleighs < 1:
-        raise ValueError(f"`n_sleighs` must be an integer >= 1, got {n_sleighs!r}")
+    if isinstance(n_sleighs, np.ndarray) and n_sleighs.ndim == 0:
+        n_sleighs = n_sleighs.item()
+    if _is_bool(n_sleighs) or not isinstance(n_sleighs, numbers.Real) \
+            or not math.isfinite(n_sleighs) or int(n_sleighs) != n_sleighs or n_sleighs < 1:
+        raise ValueError(f"`n_sleighs` must be an integer >= 1, got {short_repr(n_sleighs)}")
     n = int(n_sleighs)
     if model not in MODELS:
-        raise ValueError(f"`model` must be one of {', '.join(MODELS)}; got {model!r}")
+        raise ValueError(f"`model` must be one of {', '.join(MODELS)}; got {short_repr(model)}")
     per = {name: _per_sleigh(name, params[name], n) for name in SLEIGH_PARAMS if name in params}
     if dphi is not None:
         if "phi" in per:
             raise ValueError("give either `dphi` or `phi`, not both")
-        d = ALL_PARAMS["phi"].check(dphi) if not isinstance(dphi, str) else parse_number(dphi)
+        try:
+            d = parse_number(dphi)
+        except NumberError as exc:
+            why = f" ({exc.reason})" if exc.reason else ""
+            raise ValueError(f"`dphi` must be a finite number, got {short_repr(dphi)}{why}") \
+                from None
         if not math.isfinite(d):
-            raise ValueError(f"`dphi` must be a finite number, got {dphi!r}")
+            raise ValueError(f"`dphi` must be a finite number, got {short_repr(dphi)}")
         per["phi"] = [i * d for i in range(n)]
     sleighs = tuple(
         Sleigh(**{name: vals[i] for name, vals in per.items()}) for i in range(n)

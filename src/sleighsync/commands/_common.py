@@ -10,7 +10,15 @@ from typing import Any
 from .._io import write_atomic  # noqa: F401 - re-exported for the commands
 from ..engine.ensemble import DEFAULT_ATOL, DEFAULT_AVERAGE_PERIODS, DEFAULT_METHOD, DEFAULT_RTOL
 from ..engine.tableaux import METHODS
-from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, System, build_system, parse_number
+from ..params import (
+    ALL_PARAMS,
+    MODELS,
+    SLEIGH_PARAMS,
+    System,
+    build_system,
+    parse_number,
+    short_repr,
+)
 
 CLI_PARAMS = tuple(ALL_PARAMS)  # every declared parameter; `sleighsync params` describes them
 
@@ -19,10 +27,10 @@ def number(text: str) -> float:
     """argparse type: a number or a ``pi`` expression."""
     try:
         v = parse_number(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    except ValueError as exc:  # NumberError: "not a number: ... (why)"
+        raise argparse.ArgumentTypeError(str(exc)) from None
     if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be finite, got {short_repr(text)}")
     return v
 
 
@@ -30,7 +38,7 @@ def positive_int(text: str) -> int:
     try:
         v = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+        raise argparse.ArgumentTypeError(f"not an integer: {short_repr(text)}") from None
     if v < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
     return v

@@ -35,7 +35,7 @@ from ..engine.ensemble import (
     DEFAULT_RTOL,
 )
 from ..engine.tableaux import TABLEAUX
-from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, parse_number
+from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, NumberError, parse_number, short_repr
 
 COMBINE = ("product", "zip")
 AXIS_KINDS = ("grid", "random")
@@ -47,6 +47,7 @@ GRID_KEYS = ("kind", "start", "stop", "num", "endpoint", "values")
 RANDOM_KEYS = ("kind", "uniform", "samples", "seed")
 RUN_KEYS = ("combine", "chunk_size")
 DEFAULT_CHUNK_SIZE = 256
+MAX_SPEC_BYTES = 2**20  # a spec file is a few hundred bytes; 1 MiB is a mistake
 
 
 class SpecError(ValueError):
@@ -58,16 +59,18 @@ class SpecError(ValueError):
 def _number(value: Any, key: str) -> float:
     try:
         v = parse_number(value)
-    except ValueError:
-        raise SpecError(f"`{key}` must be a number or a pi expression, got {value!r}") from None
+    except NumberError as exc:
+        why = f" ({exc.reason})" if exc.reason else ""
+        raise SpecError(f"`{key}` must be a number or a pi expression, got "
+                        f"{short_repr(value)}{why}") from None
     if not math.isfinite(v):
-        raise SpecError(f"`{key}` must be finite, got {value!r}")
+        raise SpecError(f"`{key}` must be finite, got {short_repr(value)}")
     return v
 
 
 def _int(value: Any, key: str, low: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
-        raise SpecError(f"`{key}` must be an integer >= {low}, got {value!r}")
+        raise SpecError(f"`{key}` must be an integer >= {low}, got {short_repr(value)}")
     if value < low:
         raise SpecError(f"`{key}` must be an integer >= {low}, got {value}")
     return int(value)
@@ -92,7 +95,7 @@ def _unknown_keys(table: Mapping[str, Any], allowed: Sequence[str], key: str) ->
 
 def _table(value: Any, key: str) -> Mapping[str, Any]:
     if not isinstance(value, Mapping):
-        raise SpecError(f"`{key}` must be a table, got {value!r}")
+        raise SpecError(f"`{key}` must be a table, got {short_repr(value)}")
     return value
 
 
@@ -132,7 +135,8 @@ class SystemSpec:
         k = "system"
         object.__setattr__(self, "n_sleighs", _int(self.n_sleighs, f"{k}.n_sleighs", 1))
         if self.model not in MODELS:
-            raise SpecError(f"`{k}.model` must be one of {', '.join(MODELS)}; got {self.model!r}")
+            raise SpecError(f"`{k}.model` must be one of {', '.join(MODELS)}; "
+                            f"got {short_repr(self.model)}")
         t_end = _number(self.t_end, f"{k}.t_end")
         if t_end <= 0:
             raise SpecError(f"`{k}.t_end` must be > 0, got {t_end:g}")
@@ -147,7 +151,7 @@ class SystemSpec:
             object.__setattr__(self, name, v)
         if self.method not in TABLEAUX:
             raise SpecError(f"`{k}.method` must be one of {', '.join(TABLEAUX)}; "
-                            f"got {self.method!r}")
+                            f"got {short_repr(self.method)}")
         object.__setattr__(self, "max_steps", _int(self.max_steps, f"{k}.max_steps", 1))
         params = dict(_table(self.params, f"{k}.params"))
         out: dict[str, Any] = {}
@@ -201,7 +205,8 @@ class GridAxis:
         if self.values is None and not ranged:
             raise SpecError(f"`{key}`: a grid axis needs values = [...] or start, stop, num")
         if not isinstance(self.endpoint, bool):
-            raise SpecError(f"`{key}.endpoint` must be true or false, got {self.endpoint!r}")
+            raise SpecError(f"`{key}.endpoint` must be true or false, "
+                            f"got {short_repr(self.endpoint)}")
         if ranged:
             if self.name in ("n_sleighs", "model"):
                 raise SpecError(f"`{key}`: {self.name} takes values = [...], not a range")
@@ -221,7 +226,8 @@ class GridAxis:
                          for i, v in enumerate(grid))
         else:
             if not isinstance(self.values, (list, tuple)) or not self.values:
-                raise SpecError(f"`{key}.values` must be a non-empty list, got {self.values!r}")
+                raise SpecError(f"`{key}.values` must be a non-empty list, "
+                                f"got {short_repr(self.values)}")
             vals = tuple(self._value(v, f"{key}.values[{i}]") for i, v in enumerate(self.values))
             object.__setattr__(self, "values", vals)
         object.__setattr__(self, "_resolved", vals)
@@ -231,7 +237,7 @@ class GridAxis:
             return _int(v, key, 1)
         if self.name == "model":
             if v not in MODELS:
-                raise SpecError(f"`{key}` must be one of {', '.join(MODELS)}; got {v!r}")
+                raise SpecError(f"`{key}` must be one of {', '.join(MODELS)}; got {short_repr(v)}")
             return v
         if self.name == "dphi":
             return _number(v, key)
@@ -273,7 +279,7 @@ class RandomAxis:
         if self.uniform is None:
             raise SpecError(f"`{key}.uniform` is missing: give uniform = [low, high]")
         if not isinstance(self.uniform, (list, tuple)) or len(self.uniform) != 2:
-            raise SpecError(f"`{key}.uniform` must be [low, high], got {self.uniform!r}")
+            raise SpecError(f"`{key}.uniform` must be [low, high], got {short_repr(self.uniform)}")
         low = _number(self.uniform[0], f"{key}.uniform[0]")
         high = _number(self.uniform[1], f"{key}.uniform[1]")
         if not low < high:
@@ -324,7 +330,7 @@ def axis_from_dict(name: str, table: Any) -> Axis:
             raise SpecError(f"`{key}`: unknown axis kind; give values = [...] or start, stop, "
                             f"num (grid), or uniform = [low, high], samples, seed (random)")
     if kind not in AXIS_KINDS:
-        raise SpecError(f"`{key}.kind`: unknown axis kind {kind!r}; allowed: "
+        raise SpecError(f"`{key}.kind`: unknown axis kind {short_repr(kind)}; allowed: "
                         f"{', '.join(AXIS_KINDS)}")
     body = {k: v for k, v in table.items() if k != "kind"}
     if kind == "grid":
@@ -352,7 +358,7 @@ class SweepSpec:
         names = [a.name for a in axes]
         for a in axes:
             if not isinstance(a, (GridAxis, RandomAxis)):
-                raise SpecError(f"`axes` must hold GridAxis or RandomAxis, got {a!r}")
+                raise SpecError(f"`axes` must hold GridAxis or RandomAxis, got {short_repr(a)}")
             if names.count(a.name) > 1:
                 raise SpecError(f"`axes.{a.name}` is given twice")
             if a.name in self.system.params:
@@ -364,7 +370,7 @@ class SweepSpec:
         object.__setattr__(self, "axes", axes)
         if self.combine not in COMBINE:
             raise SpecError(f"`run.combine` must be one of {', '.join(COMBINE)}; "
-                            f"got {self.combine!r}")
+                            f"got {short_repr(self.combine)}")
         if self.combine == "zip" and axes:
             lengths = {a.name: len(a) for a in axes}
             if len(set(lengths.values())) > 1:
@@ -408,6 +414,12 @@ class SweepSpec:
             d = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise SpecError(f"{source}: malformed TOML: {exc}") from None
+        except (ValueError, RecursionError) as exc:  # an integer of 5,000 digits; deep nesting
+            raise SpecError(f"{source}: malformed TOML: {type(exc).__name__}: "
+                            f"{str(exc)[:200]}") from None
+        if not d:  # SweepSpec() runs one default task; an empty file is a mistake, not that
+            raise SpecError(f"{source}: empty spec: give at least a [system] or an [axes.NAME] "
+                            "table (see examples/fig5.toml)")
         return cls.from_dict(d, source=source)
 
     @classmethod
@@ -416,13 +428,16 @@ class SweepSpec:
         path = os.fspath(path)
         try:
             with open(path, "rb") as fh:
-                raw = fh.read()
+                raw = fh.read(MAX_SPEC_BYTES + 1)
         except FileNotFoundError:
             raise SpecError(f"spec file not found: {path}") from None
         except IsADirectoryError:
             raise SpecError(f"spec file is a directory: {path}") from None
         except OSError as exc:
             raise SpecError(f"cannot read spec file {path}: {exc.strerror}") from None
+        if len(raw) > MAX_SPEC_BYTES:
+            raise SpecError(f"{path}: larger than {MAX_SPEC_BYTES // 2**20} MiB; a spec is a "
+                            "few lines (ranges and random axes describe large sweeps)")
         try:
             text = raw.decode("utf-8")
         except UnicodeDecodeError:
