@@ -167,6 +167,23 @@ def check_run_options(t_end, rtol, atol, method, max_steps) -> None:
         raise ValueError(f"`max_steps` must be an integer >= 1, got {max_steps!r}")
 
 
+def check_systems(systems: object) -> list[System]:
+    """``systems`` as a list, or a ``TypeError`` naming the first entry that is not a System."""
+    what = "`systems` must be a sequence of System objects"
+    if isinstance(systems, System):
+        raise TypeError(f"{what}, got one System; pass [system]")
+    if isinstance(systems, (str, bytes)):
+        raise TypeError(f"{what}, got {type(systems).__name__}")
+    try:
+        out = list(systems)  # type: ignore[call-overload]
+    except TypeError:
+        raise TypeError(f"{what}, got {type(systems).__name__}") from None
+    for i, s in enumerate(out):
+        if not isinstance(s, System):
+            raise TypeError(f"`systems[{i}]` must be a System, got {type(s).__name__}")
+    return out
+
+
 def run_ensemble(
     systems: Sequence[System],
     t_end: float = 1000.0,
@@ -197,7 +214,7 @@ def run_ensemble(
     threads
         Number of threads (default: all cores, or ``NUMBA_NUM_THREADS``).
     """
-    systems = list(systems)
+    systems = check_systems(systems)
     if not systems:
         raise ValueError("`systems` must hold at least one System")
     check_run_options(t_end, rtol, atol, method, max_steps)
