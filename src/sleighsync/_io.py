@@ -49,7 +49,8 @@ def write_atomic(path: str, write: Callable[[str], None], prefix: str = TMP_PREF
 def check_writable(path: str, option: str) -> None:
     """Raise ``ValueError`` (one line naming ``option``) unless a file can be written at ``path``.
 
-    Called before any computing, so that a bad output path never costs a finished result.
+    The folder must exist: a mistyped folder is refused rather than created. Called before any
+    computing, so that a bad output path never costs a finished result.
     """
     if not path or not str(path).strip():
         raise ValueError(f"{option} must name a file, got an empty path")
@@ -57,27 +58,30 @@ def check_writable(path: str, option: str) -> None:
     if os.path.isdir(full):
         raise ValueError(f"{option} must name a file, but {path!r} is a directory")
     folder = os.path.dirname(full)
-    probe = folder
-    while not os.path.exists(probe):  # the first existing ancestor must be a writable folder
-        probe = os.path.dirname(probe)
-    if not os.path.isdir(probe):
-        raise ValueError(f"{option}: cannot create {folder!r}: {probe!r} is a file")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise ValueError(f"{option}: folder {probe!r} is not writable")
-    if os.path.isdir(folder):
-        try:
-            fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX)
-        except OSError as exc:
-            raise ValueError(f"{option}: cannot write in {folder!r}: {exc.strerror}") from None
-        os.close(fd)
-        os.unlink(tmp)
+    if not os.path.isdir(folder):
+        shown = os.path.dirname(os.path.normpath(str(path))) or folder
+        if os.path.exists(folder):
+            raise ValueError(f"{option}: {shown!r} is not a folder")
+        raise ValueError(f"{option}: folder {shown!r} does not exist; create it first")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"{option}: folder {folder!r} is not writable")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX)
+    except OSError as exc:
+        raise ValueError(f"{option}: cannot write in {folder!r}: {exc.strerror}") from None
+    os.close(fd)
+    os.unlink(tmp)
 
 
 def check_out_dir(path: str, option: str) -> None:
-    """Raise ``ValueError`` unless ``path`` is, or can be made, a writable folder."""
+    """Raise ``ValueError`` unless ``path`` is a writable folder or can be made one in an
+    existing folder (its parent must exist)."""
     if not path or not str(path).strip():
         raise ValueError(f"{option} must name a folder, got an empty path")
     full = os.path.abspath(path)
     if os.path.exists(full) and not os.path.isdir(full):
         raise ValueError(f"{option} must name a folder, but {path!r} is a file")
-    check_writable(os.path.join(full, "probe"), option)
+    if os.path.isdir(full):
+        check_writable(os.path.join(full, "probe"), option)
+    else:
+        check_writable(full, option)  # the folder to be made: its parent must exist

@@ -2,7 +2,8 @@
 
 Subcommands live in :mod:`sleighsync.commands`, one module each, every module exposing
 ``register(subparsers)``; they are discovered here, so adding a command touches no other file.
-Any ``ValueError`` from the API becomes one line on stderr and exit code 2.
+Any ``ValueError`` from the API (and a ``TypeError``, ``OverflowError``, ``RecursionError`` or
+``MemoryError`` that an input provoked) becomes one line on stderr and exit code 2.
 """
 
 from __future__ import annotations
@@ -66,14 +67,29 @@ def option_names(message: str, args: argparse.Namespace | None) -> str:
     return message
 
 
+def _one_line(message: str) -> str:
+    return " ".join(message.split()) if "\n" in message else message
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = None
     try:
         args = parser.parse_args(argv)
         rc = args.func(args)
-    except (UsageError, ValueError) as exc:
-        print(f"sleighsync: error: {option_names(str(exc), args)}", file=sys.stderr)
+    except (UsageError, ValueError, TypeError, OverflowError) as exc:
+        # TypeError / OverflowError: an input of the wrong type or size that reached a check
+        # written for ValueError only; still the user's input, still one line
+        print(f"sleighsync: error: {_one_line(option_names(str(exc), args))}", file=sys.stderr)
+        return 2
+    except RecursionError:
+        print("sleighsync: error: an input is nested too deeply to read (RecursionError)",
+              file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("sleighsync: error: out of memory (MemoryError): an input asks for more than "
+              "this machine has; see the size limits in `sleighsync COMMAND --help`",
+              file=sys.stderr)
         return 2
     except OSError as exc:  # a file could not be read or written
         where = f" {exc.filename!r}" if getattr(exc, "filename", None) else ""

@@ -8,8 +8,16 @@ import sys
 import time
 
 from .._io import check_writable
+from ..engine.ensemble import DEFAULT_MAX_STEPS
 from ..simulate import DEFAULT_SAMPLE_INTERVAL, simulate
-from ._common import add_system_options, dump_json, number, system_from_args, write_atomic
+from ._common import (
+    add_system_options,
+    dump_json,
+    number,
+    positive_int,
+    system_from_args,
+    write_atomic,
+)
 
 
 def register(sub) -> None:
@@ -23,7 +31,10 @@ def register(sub) -> None:
     p.add_argument("--sample-interval", type=number, default=DEFAULT_SAMPLE_INTERVAL,
                    help="trajectory sample interval [s] for --output "
                         f"(default {DEFAULT_SAMPLE_INTERVAL:g})")
-    p.add_argument("--output", metavar="FILE.nc", help="write the sampled trajectory (netCDF)")
+    p.add_argument("--max-steps", type=positive_int, default=DEFAULT_MAX_STEPS, metavar="N",
+                   help=f"give up after N accepted steps (default {DEFAULT_MAX_STEPS:,})")
+    p.add_argument("--output", metavar="FILE.nc", help="write the sampled trajectory (netCDF; "
+                                                       "the folder must exist)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
 
@@ -32,6 +43,16 @@ def _fmt(v) -> str:
     if v is None or v != v:  # None or NaN: not available (fixed ground, or a failed run)
         return "n/a"
     return f"{v:.10g}"
+
+
+def _advice(status: str, args: argparse.Namespace) -> str:
+    """What to try after a run that stopped early, for the reason it stopped."""
+    if status == "too many steps":
+        return (f"the step budget ran out: raise --max-steps (now {args.max_steps:,}) or "
+                "shorten --t-end")
+    # step size underflow, non-finite state: tolerances are not the cause
+    return ("the parameters may make the system stiff or blow up (e.g. a very large B, a tiny "
+            "m, I or M); check them")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--sample-interval must be > 0, got {args.sample_interval:g}")
     t0 = time.perf_counter()
     res = simulate(system, args.t_end, average_periods=args.average_periods, rtol=args.rtol,
-                   atol=args.atol, method=args.method,
+                   atol=args.atol, method=args.method, max_steps=args.max_steps,
                    sample_interval=args.sample_interval if args.output else None)
     wall = time.perf_counter() - t0
     s = res.summary
@@ -64,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     w0, w1 = s.average_window
     if s.status != "ok":
         print(f"sleighsync: error: the run stopped early at t = {w1:.6g} s ({s.status}): no "
-              "averages; try a tighter --rtol/--atol or check the parameters", file=sys.stderr)
+              f"averages; {_advice(s.status, args)}", file=sys.stderr)
         if args.output:
             print(f"trajectory up to the stop written to {args.output}")
         return 1
