@@ -35,6 +35,7 @@ from ..engine.ensemble import (
     DEFAULT_RTOL,
 )
 from ..engine.tableaux import TABLEAUX
+from ..limits import MAX_CHUNKS, MAX_TASKS, check_memory, check_tasks
 from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, NumberError, parse_number, short_repr
 
 COMBINE = ("product", "zip")
@@ -48,6 +49,10 @@ RANDOM_KEYS = ("kind", "uniform", "samples", "seed")
 RUN_KEYS = ("combine", "chunk_size")
 DEFAULT_CHUNK_SIZE = 256
 MAX_SPEC_BYTES = 2**20  # a spec file is a few hundred bytes; 1 MiB is a mistake
+# memory of one task while its chunk is computed (its System, packed arrays, summary row and
+# table row): measured 4.0-4.3 kB with tracemalloc for two sleighs (chunks of 256 and 2048)
+CHUNK_BYTES_PER_TASK = 3000
+CHUNK_BYTES_PER_SLEIGH = 1000
 
 
 class SpecError(ValueError):
@@ -218,19 +223,21 @@ class GridAxis:
             num = _int(self.num, f"{key}.num", 1)
             if num > 1 and start == stop:
                 raise SpecError(f"`{key}`: empty range, start = stop = {start:g} with num = {num}")
+            if not math.isfinite(stop - start):
+                raise SpecError(f"`{key}`: range too wide, stop - start overflows a float")
             object.__setattr__(self, "start", start)
             object.__setattr__(self, "stop", stop)
             object.__setattr__(self, "num", num)
-            grid = np.linspace(start, stop, num, endpoint=self.endpoint)
-            vals = tuple(_check_param(self.name, float(v), f"{key}[{i}]")
-                         for i, v in enumerate(grid))
+            # the values are monotonic in the index (the last one is stop), so the parameter's
+            # bound holds for all of them when it holds at these (never a loop over all num)
+            for i in sorted({0, max(num - 2, 0), num - 1}):
+                _check_param(self.name, self.value(i), f"{key}[{i}]")
         else:
             if not isinstance(self.values, (list, tuple)) or not self.values:
                 raise SpecError(f"`{key}.values` must be a non-empty list, "
                                 f"got {short_repr(self.values)}")
             vals = tuple(self._value(v, f"{key}.values[{i}]") for i, v in enumerate(self.values))
             object.__setattr__(self, "values", vals)
-        object.__setattr__(self, "_resolved", vals)
 
     def _value(self, v: Any, key: str) -> Any:
         if self.name == "n_sleighs":
@@ -243,12 +250,25 @@ class GridAxis:
             return _number(v, key)
         return _param_value(self.name, v, key)
 
+    @property
+    def ranged(self) -> bool:
+        """True for a ``start``/``stop``/``num`` range, False for explicit ``values``."""
+        return self.values is None
+
+    def value(self, i: int) -> Any:
+        """The ``i``-th value, computed on demand (a range is never materialised)."""
+        if self.values is not None:
+            return self.values[i]
+        if not 0 <= i < self.num:
+            raise IndexError(f"axis {self.name} has {self.num} values, no index {i}")
+        return linspace_value(self.start, self.stop, self.num, self.endpoint, i)
+
     def resolved(self) -> tuple[Any, ...]:
-        """The axis values, in order."""
-        return self._resolved  # type: ignore[attr-defined]
+        """All axis values, in order (materialised: for small axes and tests)."""
+        return tuple(self.value(i) for i in range(len(self)))
 
     def __len__(self) -> int:
-        return len(self.resolved())
+        return self.num if self.values is None else len(self.values)
 
     def to_dict(self) -> dict[str, Any]:
         if self.values is not None:
@@ -285,6 +305,8 @@ class RandomAxis:
         if not low < high:
             raise SpecError(f"`{key}.uniform`: bad range, low = {low:g} must be < high = "
                             f"{high:g}")
+        if not math.isfinite(high - low):
+            raise SpecError(f"`{key}.uniform`: range too wide, high - low overflows a float")
         object.__setattr__(self, "uniform", (low, high))
         if self.samples is None:
             raise SpecError(f"`{key}.samples` is missing: give the number of draws")
@@ -297,14 +319,55 @@ class RandomAxis:
     def per_sleigh(self) -> bool:
         return self.name in SLEIGH_PARAMS
 
+    def width(self, n_max: int) -> int:
+        """Values per draw: ``n_max`` for a per-sleigh parameter, else 1."""
+        return n_max if self.per_sleigh else 1
+
+    def draw_rows(self, start: int, stop: int, n_max: int) -> np.ndarray:
+        """Draws ``start`` to ``stop - 1``, equal to the bit to those rows of :meth:`draws`.
+
+        ``default_rng(seed).uniform(low, high, size)`` turns one 64-bit output of the PCG64
+        generator into one value, in row-major order; advancing the generator by the outputs of
+        the rows before ``start`` gives the same rows without drawing (or storing) those.
+        """
+        if not 0 <= start <= stop <= self.samples:
+            raise IndexError(f"axis {self.name} has {self.samples} draws, not [{start}, {stop})")
+        bits = np.random.PCG64(self.seed)  # what default_rng(seed) uses
+        bits.advance(start * self.width(n_max))
+        size = (stop - start, n_max) if self.per_sleigh else (stop - start,)
+        return np.random.Generator(bits).uniform(self.uniform[0], self.uniform[1], size=size)
+
     def draws(self, n_max: int) -> np.ndarray:
-        """The drawn values: ``(samples, n_max)`` for per-sleigh parameters, else ``(samples,)``."""
-        rng = np.random.default_rng(self.seed)
-        size = (self.samples, n_max) if self.per_sleigh else (self.samples,)
-        vals = rng.uniform(self.uniform[0], self.uniform[1], size=size)
-        for i, v in enumerate(vals.ravel()):
-            _check_param(self.name, float(v), f"axes.{self.name} draw {i}")
-        return vals
+        """All drawn values: ``(samples, n_max)`` for per-sleigh parameters, else ``(samples,)``
+        (materialised: for small axes and tests; sweeps draw the rows of each chunk)."""
+        return self.draw_rows(0, self.samples, n_max)
+
+    def check_draws(self, n_max: int) -> None:
+        """Check the parameter's bound for every draw without drawing them all.
+
+        Every draw lies in ``[low, high]`` (bounds are lower bounds), so checking ``low``
+        suffices, except for an open bound (``m > 0``) with ``low`` equal to it, which a draw
+        reaches only when the generator gives exactly 0: then the draws are checked one by one,
+        in blocks, up to 10^7 values.
+        """
+        p = ALL_PARAMS.get(self.name)
+        if p is None or p.low is None:
+            return
+        key = f"axes.{self.name}"
+        low = self.uniform[0]
+        if low != p.low or not p.low_open:
+            _check_param(self.name, low, f"{key}.uniform[0]")
+            return
+        if self.samples * self.width(n_max) > 10**7:
+            raise SpecError(f"`{key}.uniform[0]` = {low:g}: `{self.name}` must be > {p.low:g} "
+                            f"and a draw may equal the low end; start the range above it")
+        block = max(1, 2**20 // self.width(n_max))
+        for first in range(0, self.samples, block):
+            vals = self.draw_rows(first, min(first + block, self.samples), n_max).ravel()
+            bad = np.flatnonzero(vals <= p.low)
+            if bad.size:
+                i = first * self.width(n_max) + int(bad[0])
+                _check_param(self.name, float(vals[bad[0]]), f"axes.{self.name} draw {i}")
 
     def __len__(self) -> int:
         return self.samples
@@ -384,7 +447,7 @@ class SweepSpec:
         object.__setattr__(self, "n_max", max(n_values))
         for a in axes:
             if isinstance(a, RandomAxis):
-                a.draws(self.n_max)  # bounds of every draw
+                a.check_draws(self.n_max)  # bounds of every draw, without drawing them all
 
     # -- construction --------------------------------------------------------------------
     @classmethod
@@ -481,6 +544,54 @@ class SweepSpec:
     @property
     def n_chunks(self) -> int:
         return -(-self.n_tasks // self.chunk_size)
+
+    def check_size(self, max_tasks: int = MAX_TASKS) -> None:
+        """Refuse a sweep above the size limits, from the counts alone (nothing is drawn).
+
+        At most ``max_tasks`` tasks (default :data:`~sleighsync.limits.MAX_TASKS`), at most
+        :data:`~sleighsync.limits.MAX_CHUNKS` chunk files, and a chunk's memory estimate within
+        half of this machine's memory. Raises :class:`SpecError` (one line: how many, how to go
+        on).
+        """
+        src = f"{self.source}: " if self.source else ""
+        if self.combine == "zip" and self.axes:
+            desc = f"zip of {len(self.axes)} axes of {len(self.axes[0]):,}"
+        else:
+            desc = " x ".join(f"{a.name} {len(a):,}" for a in self.axes) or "no axes"
+        try:
+            check_tasks(self.n_tasks, f"{src}{desc}", max_tasks, advice="make the axes shorter")
+        except ValueError as exc:
+            raise SpecError(str(exc)) from None
+        if self.n_chunks > MAX_CHUNKS:
+            raise SpecError(f"{src}{self.n_tasks:,} tasks in chunks of `run.chunk_size` = "
+                            f"{self.chunk_size:,} make {self.n_chunks:,} chunk files, more than "
+                            f"{MAX_CHUNKS:,}; raise run.chunk_size")
+        per_task = CHUNK_BYTES_PER_TASK + CHUNK_BYTES_PER_SLEIGH * self.n_max  # type: ignore
+        try:
+            check_memory(min(self.chunk_size, self.n_tasks) * per_task,
+                         f"{src}a chunk of `run.chunk_size` = {self.chunk_size:,} tasks",
+                         "lower run.chunk_size")
+        except ValueError as exc:
+            raise SpecError(str(exc)) from None
+
+
+def linspace_value(start: float, stop: float, num: int, endpoint: bool, i: int) -> float:
+    """``numpy.linspace(start, stop, num, endpoint=endpoint)[i]`` to the bit, without the array.
+
+    The same operations in the same order as NumPy's implementation: ``i * step + start`` with
+    ``step = (stop - start) / div``, ``(i / div) * delta + start`` when the step underflows to
+    0, and ``stop`` itself as the last value of an endpoint grid.
+    """
+    div = num - 1 if endpoint else num
+    if endpoint and num > 1 and i == num - 1:
+        return stop
+    delta = stop - start
+    if div > 0:
+        step = delta / div
+        if step == 0:
+            return (i / div) * delta + start
+        return i * step + start
+    return i * delta + start
 
 
 def _toml_value(v: Any) -> str:

@@ -20,17 +20,36 @@ from ..engine.layout import GLOBAL_FIELDS, INT_FIELDS, SLEIGH_FIELDS
 from ..params import SLEIGH_PARAMS, System, build_system
 from .spec import GridAxis, RandomAxis, SpecError, SweepSpec
 
+DRAW_BLOCK = 4096  # random draws are made (and kept) this many rows at a time
+REPRESENTATIVE_ALL = 1000  # validation builds every value of an axis this long or shorter
+PERIOD_PARAMS = ("beta", "Omega", "K", "M")  # the forcing period depends on these alone
+
 
 class Tasks:
-    """The tasks of a sweep: systems, input columns and the result schema."""
+    """The tasks of a sweep: systems, input columns and the result schema.
+
+    Nothing is materialised for the whole sweep: a grid value is computed from its index, and
+    random draws are made a block of rows at a time (the block in use is kept), so a task of a
+    large sweep costs the same as one of a small sweep.
+    """
 
     def __init__(self, spec: SweepSpec) -> None:
         self.spec = spec
         self.n_max: int = spec.n_max  # type: ignore[attr-defined]
-        self._values: list[Any] = [
-            a.draws(self.n_max) if isinstance(a, RandomAxis) else a.resolved() for a in spec.axes
-        ]
         self.shape = tuple(len(a) for a in spec.axes)
+        self._blocks: dict[int, tuple[int, np.ndarray]] = {}  # axis position -> (first, rows)
+
+    def _value(self, pos: int, i: int) -> Any:
+        """Value ``i`` of axis ``pos``: a grid value, or a row (per-sleigh) or value of draws."""
+        axis = self.spec.axes[pos]
+        if isinstance(axis, GridAxis):
+            return axis.value(i)
+        first, rows = self._blocks.get(pos, (0, None))
+        if rows is None or not first <= i < first + len(rows):
+            first = i - i % DRAW_BLOCK
+            rows = axis.draw_rows(first, min(first + DRAW_BLOCK, axis.samples), self.n_max)
+            self._blocks[pos] = (first, rows)
+        return rows[i - first]
 
     def __len__(self) -> int:
         return self.spec.n_tasks
@@ -46,37 +65,44 @@ class Tasks:
         return range(chunk * cs, min((chunk + 1) * cs, len(self)))
 
     def axis_indices(self, k: int) -> tuple[int, ...]:
+        """The index on every axis of task ``k`` (``numpy.unravel_index`` order, any size)."""
         if not self.spec.axes:
             return ()
         if self.spec.combine == "zip":
             return (k,) * len(self.spec.axes)
-        return tuple(int(i) for i in np.unravel_index(k, self.shape))
+        out = []
+        for m in reversed(self.shape):
+            k, i = divmod(k, m)
+            out.append(i)
+        return tuple(reversed(out))
 
     # -- one task ------------------------------------------------------------------------
-    def _assignment(self, k: int) -> tuple[int, str, dict[str, Any], dict[str, Any]]:
-        """``(n, model, build_system kwargs, input columns)`` of task ``k``."""
+    def _assignment(self, k: int, override: dict[int, Any] | None = None
+                    ) -> tuple[int, str, dict[str, Any], dict[str, Any]]:
+        """``(n, model, build_system kwargs, input columns)`` of task ``k`` (``override``: axis
+        position -> value to use instead of the task's)."""
         sysspec = self.spec.system
         n, model = sysspec.n_sleighs, sysspec.model
         kwargs: dict[str, Any] = {k_: list(v) if isinstance(v, tuple) else v
                                   for k_, v in sysspec.params.items()}
         picked: list[tuple[Any, Any, int]] = []
-        for axis, vals, i in zip(self.spec.axes, self._values, self.axis_indices(k),
-                                 strict=True):
+        for pos, (axis, i) in enumerate(zip(self.spec.axes, self.axis_indices(k), strict=True)):
+            v = override[pos] if override and pos in override else self._value(pos, i)
             if axis.name == "n_sleighs":
-                n = int(vals[i])
+                n = int(v)
             elif axis.name == "model":
-                model = vals[i]
+                model = v
             else:
-                picked.append((axis, vals, i))
+                picked.append((axis, v, i))
         cols: dict[str, Any] = {}
-        for axis, vals, i in picked:
+        for axis, v, i in picked:
             name = axis.name
             if isinstance(axis, RandomAxis) and axis.per_sleigh:
-                value: Any = [float(x) for x in vals[i, :n]]
+                value: Any = [float(x) for x in v[:n]]
             elif isinstance(axis, RandomAxis):
-                value = float(vals[i])
+                value = float(v)
             else:
-                value = list(vals[i]) if isinstance(vals[i], tuple) else vals[i]
+                value = list(v) if isinstance(v, tuple) else v
             kwargs[name] = value
             if name in SLEIGH_PARAMS:
                 per = value if isinstance(value, list) else [value] * n
@@ -145,17 +171,35 @@ class Tasks:
         return pa.schema(fields)
 
     # -- validation ----------------------------------------------------------------------
+    def _representative_indices(self, pos: int) -> list[int]:
+        """Indices of axis ``pos`` whose systems validation builds: all of a small axis or of
+        explicit values; of a long range its ends (values are monotonic in the index); of many
+        draws the first and last (their bounds are checked analytically by the spec)."""
+        axis = self.spec.axes[pos]
+        m = self.shape[pos]
+        if m <= REPRESENTATIVE_ALL or (isinstance(axis, GridAxis) and not axis.ranged):
+            return list(range(m))
+        return sorted({0, m - 2, m - 1})
+
     def representative(self) -> list[int]:
-        """Tasks that together use every value of every axis (plus the first and last task)."""
+        """Tasks that together use every value of every axis (at most the ends of a long one),
+        plus the first and last task."""
         ks = {0, len(self) - 1}
-        if self.spec.combine == "zip" or len(self.shape) <= 1:
-            return sorted(set(range(len(self))))
+        if not self.shape:
+            return [0]
+        if self.spec.combine == "zip":
+            for pos in range(len(self.shape)):
+                ks.update(self._representative_indices(pos))
+            return sorted(ks)
         base = [0] * len(self.shape)
-        for ax, m in enumerate(self.shape):
-            for i in range(m):
+        for pos in range(len(self.shape)):
+            for i in self._representative_indices(pos):
                 idx = list(base)
-                idx[ax] = i
-                ks.add(int(np.ravel_multi_index(idx, self.shape)))
+                idx[pos] = i
+                k = 0
+                for j, m in zip(idx, self.shape, strict=True):
+                    k = k * m + j
+                ks.add(k)
         return sorted(ks)
 
     def validate(self) -> None:
@@ -165,14 +209,25 @@ class Tasks:
         wrong length for an ``n_sleighs`` value, or an averaging window that does not fit).
         """
         sysspec = self.spec.system
-        for k in self.representative():
+        prefix = f"{self.spec.source}: " if self.spec.source else ""
+        checks: list[tuple[int, dict[int, Any] | None, str | None]] = [
+            (k, None, None) for k in self.representative()]
+        # many draws of a parameter that sets the forcing period: the averaging window must fit
+        # for the extreme periods, which the ends of the range give (the period is monotonic)
+        for pos, axis in enumerate(self.spec.axes):
+            if isinstance(axis, RandomAxis) and axis.samples > REPRESENTATIVE_ALL \
+                    and axis.name in PERIOD_PARAMS:
+                for end, v in zip(("low", "high"), axis.uniform, strict=True):
+                    checks.append((0, {pos: v}, f"axes.{axis.name}.uniform {end} end"))
+        for k, override, label in checks:
             try:
-                s = self.system(k)
+                n, model, kwargs, _ = self._assignment(k, override)
+                dphi = kwargs.pop("dphi", None)
+                s = build_system(n_sleighs=n, model=model, dphi=dphi, **kwargs)
                 average_window_start(s, sysspec.t_end, sysspec.average_periods)
             except ValueError as exc:
-                where = ", ".join(f"{a.name}[{i}]" for a, i in
-                                  zip(self.spec.axes, self.axis_indices(k), strict=True))
-                prefix = f"{self.spec.source}: " if self.spec.source else ""
+                where = label or ", ".join(f"{a.name}[{i}]" for a, i in
+                                           zip(self.spec.axes, self.axis_indices(k), strict=True))
                 raise SpecError(f"{prefix}task {k}" + (f" ({where})" if where else "")
                                 + f": {exc}") from None
 
