@@ -8,8 +8,9 @@ import sys
 import time
 
 from .._io import check_writable
+from ..limits import MAX_TASKS
 from ..progress import Progress
-from ..stability.basins import basins, class_counts, plot_basins
+from ..stability.basins import basins, check_size, class_counts, plot_basins
 from ._common import (
     add_system_options,
     dump_json,
@@ -39,8 +40,13 @@ def register(sub) -> None:
                         "aligned (opposed) (default 1e-3 rad)")
     p.add_argument("--drift-tol", type=number, default=1e-6,
                    help="|omegabar| above this is a drift (default 1e-6 rad/s)")
-    p.add_argument("--image", metavar="FILE.png", help="write the class image (png/pdf/svg)")
-    p.add_argument("--output", metavar="FILE.nc", help="write the data (netCDF)")
+    p.add_argument("--image", metavar="FILE.png", help="write the class image (png/pdf/svg; "
+                                                       "the folder must exist)")
+    p.add_argument("--output", metavar="FILE.nc", help="write the data (netCDF; the folder "
+                                                       "must exist)")
+    p.add_argument("--max-tasks", type=positive_int, default=MAX_TASKS, metavar="N",
+                   help=f"refuse a grid of more than N runs (default {MAX_TASKS:,}); a grid "
+                        "whose memory estimate exceeds half of this machine's is refused too")
     p.add_argument("--json", action="store_true", help="print the class counts as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress")
     p.set_defaults(func=run)
@@ -67,14 +73,14 @@ def run(args: argparse.Namespace) -> int:
         if not getattr(args, name) > 0:
             raise ValueError(f"--{name.replace('_', '-')} must be > 0")
     n_x0 = len(args.X0) if args.X0 else 1
-    total = args.n_theta ** 2 * n_x0
+    total = check_size(args.n_theta, n_x0, args.max_tasks)  # before anything is allocated
     prog = Progress("basins", total, unit="runs", quiet=args.quiet or args.json)
     t0 = time.perf_counter()
     try:
         ds = basins(system, args.n_theta, X0=args.X0, t_end=args.t_end,
                     average_periods=args.average_periods, rtol=args.rtol, atol=args.atol,
                     heading_tol=args.heading_tol, drift_tol=args.drift_tol,
-                    chunks=max(1, min(50, total // 64)),
+                    chunks=max(1, min(50, total // 64)), max_tasks=args.max_tasks,
                     progress=lambda done, tot: prog.update(done))
     finally:
         prog.close()

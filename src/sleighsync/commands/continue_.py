@@ -9,9 +9,17 @@ import sys
 import time
 
 from .._io import check_writable
+from ..limits import MAX_TASKS
 from ..progress import Progress
-from ..stability.continuation import DEFAULT_STARTS, continue_dphi
-from ._common import add_system_options, dump_json, number, system_from_args, write_atomic
+from ..stability.continuation import DEFAULT_STARTS, check_size, continue_dphi
+from ._common import (
+    add_system_options,
+    dump_json,
+    number,
+    positive_int,
+    system_from_args,
+    write_atomic,
+)
 
 
 def register(sub) -> None:
@@ -34,9 +42,14 @@ def register(sub) -> None:
                    help="largest dphi step (default 2pi/64)")
     g.add_argument("--width", type=number, default=1e-4,
                    help="bisect boundaries to this bracket width [rad] (default 1e-4)")
-    p.add_argument("--output", metavar="FILE.csv", help="write the branch table (csv or parquet)")
+    p.add_argument("--output", metavar="FILE.csv", help="write the branch table (csv or "
+                                                        "parquet; the folder must exist)")
     p.add_argument("--plot", metavar="FILE.png", help="plot max |multiplier| and heading "
-                                                      "difference against dphi")
+                                                      "difference against dphi (the folder "
+                                                      "must exist)")
+    p.add_argument("--max-tasks", type=positive_int, default=MAX_TASKS, metavar="N",
+                   help=f"refuse a continuation of more than N orbits (at least one per --step "
+                        f"across --span per branch; default {MAX_TASKS:,})")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (boundaries and the table) on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress")
@@ -90,12 +103,12 @@ def run(args: argparse.Namespace) -> int:
     for opt, path in (("--output", args.output), ("--plot", args.plot)):
         if path:
             check_writable(path, opt)
-    total = len(args.starts) * (int((hi - lo) / args.step) + 2)
+    total = check_size(len(args.starts), (lo, hi), args.step, args.max_tasks)
     prog = Progress("continuation", total, unit="orbits (estimate)", quiet=args.quiet or args.json)
     t0 = time.perf_counter()
     try:
         cont = continue_dphi(system, args.starts, span=(lo, hi), step=args.step,
-                             width=args.width, guess_time=args.t_end,
+                             width=args.width, guess_time=args.t_end, max_tasks=args.max_tasks,
                              progress=lambda b, d, o: prog.advance(1, f"branch {b} dphi {d:.4f}"))
     finally:
         prog.close()

@@ -8,6 +8,7 @@ import os
 import sys
 
 from .._io import check_out_dir
+from ..limits import MAX_TASKS
 from ..progress import Progress
 from ..sweep import SweepStore, load_sweep, run_sweep
 from ._common import number, positive_int
@@ -41,6 +42,10 @@ def register(sub) -> None:
     p.add_argument("--force", action="store_true",
                    help="discard DIR's results if they belong to another spec (or to this "
                         "one) and start afresh")
+    p.add_argument("--max-tasks", type=positive_int, default=MAX_TASKS, metavar="N",
+                   help=f"refuse a spec of more than N tasks (default {MAX_TASKS:,}; checked "
+                        "before anything is computed, like the other size limits in "
+                        "docs/sweeps.md)")
     p.add_argument("--quiet", action="store_true", help="no progress and no summary line")
     p.set_defaults(func=run)
 
@@ -79,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         res = run_sweep(args.spec, args.out, backend=backend, workers=args.workers,
                         scheduler=args.scheduler, dask_local=args.dask_local,
                         resume=args.resume, force=args.force, progress=progress,
-                        connect_timeout=args.connect_timeout)
+                        connect_timeout=args.connect_timeout, max_tasks=args.max_tasks)
     except RuntimeError as exc:  # a chunk failed on the cluster; finished chunks are kept
         print(f"sleighsync: error: {exc}", file=sys.stderr)
         return 1

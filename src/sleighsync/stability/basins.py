@@ -21,10 +21,14 @@ import numpy as np
 import xarray as xr
 
 from ..engine.ensemble import run_ensemble
+from ..limits import MAX_TASKS, check_memory, check_tasks
 from ..params import System
 
 CLASSES = ("aligned", "opposed", "drift+", "drift-", "other", "failed")
 CLASS_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#98df8a", "#7f7f7f", "#000000")
+# memory per grid point (its System, summary row and dataset share): measured ~2.9 kB with
+# tracemalloc on a 48 x 48 grid; the systems and rows of the whole grid are held at once
+BYTES_PER_POINT = 4000
 
 
 def classify_row(row: dict, heading_tol: float = 1e-3, drift_tol: float = 1e-6) -> int:
@@ -46,11 +50,23 @@ def classify_row(row: dict, heading_tol: float = 1e-3, drift_tol: float = 1e-6) 
     return CLASSES.index("other")
 
 
+def check_size(n_theta: int, n_x0: int = 1, max_tasks: int = MAX_TASKS) -> int:
+    """The number of runs of a basins grid, or ``ValueError`` above the size limits (at most
+    ``max_tasks`` runs, a memory estimate within half of this machine's); nothing allocated."""
+    total = n_theta ** 2 * n_x0
+    grid = f"the basins grid of `n_theta` = {n_theta:,} squared" + (
+        f" x {n_x0} X0 values" if n_x0 > 1 else "")
+    check_tasks(total, grid, max_tasks, advice="lower `n_theta`", unit="runs")
+    check_memory(total * BYTES_PER_POINT, f"{grid} ({total:,} runs)", "lower `n_theta`")
+    return total
+
+
 def basins(system: System, n_theta: int = 32, *, X0: Sequence[float] | None = None,
            t_end: float = 1000.0, average_periods: int = 30, rtol: float = 1e-10,
            atol: float = 1e-12, heading_tol: float = 1e-3, drift_tol: float = 1e-6,
            chunks: int = 8, threads: int | None = None,
-           progress: Callable[[int, int], None] | None = None) -> xr.Dataset:
+           progress: Callable[[int, int], None] | None = None,
+           max_tasks: int = MAX_TASKS) -> xr.Dataset:
     """Classify the final state on an ``n_theta x n_theta`` grid of initial headings.
 
     Parameters
@@ -63,6 +79,9 @@ def basins(system: System, n_theta: int = 32, *, X0: Sequence[float] | None = No
         Optional initial platform displacements (a third grid axis); default: the system's.
     chunks
         The grid runs in this many ensemble batches, with ``progress(done, total)`` after each.
+    max_tasks
+        Refuse a grid of more points (default :data:`~sleighsync.limits.MAX_TASKS`), and one
+        whose memory estimate exceeds half of this machine's, before anything is allocated.
 
     Returns
     -------
@@ -76,10 +95,11 @@ def basins(system: System, n_theta: int = 32, *, X0: Sequence[float] | None = No
         raise ValueError("`system` must be a System with two sleighs")
     if isinstance(n_theta, bool) or int(n_theta) != n_theta or n_theta < 1:
         raise ValueError(f"`n_theta` must be an integer >= 1, got {n_theta!r}")
-    th = np.arange(int(n_theta)) * (2 * math.pi / n_theta)
     x0s = np.array([system.platform.X0] if X0 is None else list(X0), dtype=float)
-    if x0s.size == 0 or not np.all(np.isfinite(x0s)):
+    if x0s.ndim != 1 or x0s.size == 0 or not np.all(np.isfinite(x0s)):
         raise ValueError("`X0` must hold finite displacements")
+    check_size(int(n_theta), x0s.size, max_tasks)
+    th = np.arange(int(n_theta)) * (2 * math.pi / n_theta)
     systems = []
     for x0 in x0s:
         pl = replace(system.platform, X0=float(x0))

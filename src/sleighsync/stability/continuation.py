@@ -19,6 +19,7 @@ import pandas as pd
 from ..angles import wrap_angle
 from ..engine.model import pack_params
 from ..engine.variational import n_reduced
+from ..limits import MAX_TASKS, check_tasks
 from ..params import System, build_system
 from .floquet import (
     DEFAULT_ATOL,
@@ -235,12 +236,24 @@ def _follow(system: System, branch: int, d0: float, o0: Orbit, direction: int, s
 DEFAULT_STARTS = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)
 
 
+def check_size(n_starts: int, span: tuple[float, float], step: float,
+               max_tasks: int = MAX_TASKS) -> int:
+    """Orbits a continuation computes at least (every branch steps across ``span``), or
+    ``ValueError`` above ``max_tasks`` (a tiny ``step`` would run for ever); nothing computed."""
+    n = n_starts * (math.floor((span[1] - span[0]) / step) + 2)
+    check_tasks(n, f"a continuation of {n_starts} branch{'es' if n_starts != 1 else ''} across "
+                   f"{span[1] - span[0]:g} rad in steps of `step` = {step:g}", max_tasks,
+                advice="raise `step`", unit="orbits at least")
+    return n
+
+
 def continue_dphi(system: System | None = None, starts: Sequence[float] = DEFAULT_STARTS, *,
                   span: tuple[float, float] = (0.0, 2 * math.pi), step: float = 2 * math.pi / 64,
                   width: float = 1e-4, min_step: float | None = None, tol: float = 1e-10,
                   max_iter: int = 12, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
                   guess_time: float = 1000.0, n_samples: int = 64,
-                  progress: Callable[[int, float, Orbit], None] | None = None) -> Continuation:
+                  progress: Callable[[int, float, Orbit], None] | None = None,
+                  max_tasks: int = MAX_TASKS) -> Continuation:
     """Follow branches of orbits in ``dphi`` across ``span`` and locate stability boundaries.
 
     Each entry of ``starts`` seeds one branch: the orbit reached after ``guess_time`` seconds
@@ -248,7 +261,8 @@ def continue_dphi(system: System | None = None, starts: Sequence[float] = DEFAUL
     with a tangent predictor and step halving down to ``min_step`` (default ``width``): a branch
     ends where no orbit continuous with it (same heading relation) is found one ``min_step``
     further. Between consecutive orbits whose stability differs, the crossing is bisected until
-    the bracket is ``<= width`` rad.
+    the bracket is ``<= width`` rad. More than ``max_tasks`` orbits (at least one per ``step``
+    across ``span`` per branch) are refused before anything runs.
 
     Returns
     -------
@@ -266,6 +280,7 @@ def continue_dphi(system: System | None = None, starts: Sequence[float] = DEFAUL
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise ValueError(f"`{name}` must be a number > 0, got {v!r}")
     min_step = width if min_step is None else min_step
+    check_size(len(starts), span, step, max_tasks)
     kw = {"tol": tol, "max_iter": max_iter, "rtol": rtol, "atol": atol, "n_samples": n_samples}
     rows: list[dict] = []
     bounds: list[Boundary] = []

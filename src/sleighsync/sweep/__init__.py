@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from ..limits import MAX_TASKS
 from .backends import BACKENDS, ChunkResult, DaskBackend, LocalBackend, compute_chunk, make_backend
 from .spec import GridAxis, RandomAxis, SpecError, SweepSpec, SystemSpec
 from .store import StoreError, SweepStore, load_sweep, now, package_version
@@ -48,7 +49,7 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
               backend: str = "local", workers: int | None = None, scheduler: str | None = None,
               dask_local: int | None = None, resume: bool = False, force: bool = False,
               progress: Progress | None = None, manifest_interval: float = 2.0,
-              connect_timeout: float = 30.0) -> SweepRun:
+              connect_timeout: float = 30.0, max_tasks: int = MAX_TASKS) -> SweepRun:
     """Run (or resume) a sweep into the store ``out``, computing only the missing chunks.
 
     Parameters
@@ -69,6 +70,9 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
     manifest_interval
         Rewrite the manifest at most this often [s] while running (the chunk files are the
         record of what is done; the manifest is always rewritten at the end).
+    max_tasks
+        Refuse a sweep of more tasks (default :data:`~sleighsync.limits.MAX_TASKS`); the other
+        size limits are in :meth:`SweepSpec.check_size`.
     """
     if resume and force:
         raise ValueError("give either --resume or --force, not both")
@@ -81,6 +85,7 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
         spec = SweepStore.open(out).spec
     elif not isinstance(spec, SweepSpec):
         spec = SweepSpec.load(spec)
+    spec.check_size(max_tasks)  # before anything is drawn, built or allocated
     tasks = Tasks(spec)
     tasks.validate()
     schema = tasks.schema()
