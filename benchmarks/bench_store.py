@@ -45,8 +45,20 @@ def main() -> None:
     t_raw = best(lambda: pd.read_parquet(results), args.repeat)
     print(f"store {args.store}: {len(df)} rows, {n_files} chunk files")
     print(f"load_sweep (open + verify + read): {t_load * 1e3:.1f} ms  (best of {args.repeat})")
+    try:
+        from sleighsync.sweep.chunks import table_rows
+        from sleighsync.sweep.store import SweepStore
+    except ImportError:  # a sleighsync from before chunks were verified
+        pass
+    else:
+        def full() -> None:  # as after a crash: no manifest records, every checksum recomputed
+            scan = SweepStore.open(args.store).scan(records={}, keep=True)
+            table_rows(scan.tables[c] for c in sorted(scan.tables)).to_pandas()
+
+        t_full = best(full, args.repeat)
+        print(f"  every content checksum recomputed: {t_full * 1e3:.1f} ms")
     print(f"pandas.read_parquet(results):      {t_raw * 1e3:.1f} ms  (best of {args.repeat})")
-    print(f"ratio: {t_load / t_raw:.2f}")
+    print(f"ratio load_sweep / read_parquet: {t_load / t_raw:.2f}")
 
 
 if __name__ == "__main__":

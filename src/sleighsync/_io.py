@@ -7,6 +7,7 @@ import tempfile
 from collections.abc import Callable
 
 TMP_PREFIX = ".tmp-"
+PROBE_PREFIX = ".probe-"  # check_writable's probe: not a writer's temporary file
 
 
 def _fsync_dir(path: str) -> None:
@@ -66,7 +67,7 @@ def check_writable(path: str, option: str) -> None:
     if not os.access(folder, os.W_OK | os.X_OK):
         raise ValueError(f"{option}: folder {folder!r} is not writable")
     try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX)
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=PROBE_PREFIX)
     except OSError as exc:
         raise ValueError(f"{option}: cannot write in {folder!r}: {exc.strerror}") from None
     os.close(fd)

@@ -1,4 +1,5 @@
-"""``sleighsync sweep`` (run or resume a TOML sweep into a store) and ``sweep-info``."""
+"""``sleighsync sweep`` (run or resume a TOML sweep into a store) and ``sweep-info`` (verify and
+show one); ``sweep-repair`` is in :mod:`.sweep_repair`."""
 
 from __future__ import annotations
 
@@ -51,12 +52,17 @@ def register(sub) -> None:
 
     q = sub.add_parser(
         "sweep-info", help="show a sweep store: spec, progress, statuses, first rows",
-        description="Print the spec of a sweep store, how many chunks and trajectories are "
-                    "done, the counts by status and the first rows.",
+        description="Verify every chunk of a sweep store and print its spec, how many chunks "
+                    "and trajectories are done, the counts by status and the first rows. A "
+                    "chunk file that fails verification (another chunk's or another sweep's "
+                    "file, a changed byte) is an error naming it, unless --verified-only.",
     )
     q.add_argument("dir", metavar="DIR", help="result store directory")
     q.add_argument("--rows", type=int, default=5, metavar="N",
                    help="how many first rows to show (default 5)")
+    q.add_argument("--verified-only", action="store_true",
+                   help="show the verified chunks and list the files that fail, instead of "
+                        "stopping at the first")
     q.set_defaults(func=run_info)
 
 
@@ -103,8 +109,8 @@ def run_info(args: argparse.Namespace) -> int:
     store = SweepStore.open(args.dir)
     m = store.manifest
     spec = store.spec
-    df = load_sweep(args.dir)
-    done = len(store.done_chunks())
+    df = store.read_table(verified_only=args.verified_only)
+    done = df.attrs["n_chunks_verified"]
     print(f"# sweep store {os.path.abspath(args.dir)}")
     print(f"# sleighsync {m.get('package_version')}, git {m.get('git_revision') or 'n/a'}, "
           f"created {m.get('created')}, updated {m.get('updated')}")
@@ -112,7 +118,11 @@ def run_info(args: argparse.Namespace) -> int:
     print(spec.to_toml())
     pct = 100.0 * len(df) / m["n_tasks"] if m["n_tasks"] else 100.0
     print(f"progress: {done}/{m['n_chunks']} chunks, {len(df)}/{m['n_tasks']} trajectories "
-          f"({pct:.1f}%){', complete' if done == m['n_chunks'] else ''}")
+          f"({pct:.1f}%){', complete' if df.attrs['complete'] else ''}")
+    print(f"verified: {done} chunk file(s) (sweep {m['spec_digest'][:12]}..., task ranges, "
+          f"checksums); {len(df.attrs['problems'])} problem(s)")
+    for line in df.attrs["problems"]:
+        print(f"problem: {line}")
     runs = m.get("runs", [])
     if runs:
         wall = sum(r.get("wall_seconds", 0.0) for r in runs)

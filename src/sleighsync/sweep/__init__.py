@@ -5,7 +5,9 @@
 >>> df = load_sweep("fig5-out")                           # doctest: +SKIP
 
 Rooms: :mod:`.spec` (what to run, validated), :mod:`.tasks` (spec -> systems and input
-columns), :mod:`.backends` (where chunks run), :mod:`.store` (atomic chunk files, manifest).
+columns), :mod:`.backends` (where chunks run), :mod:`.chunks` (chunk files that prove what they
+are), :mod:`.store` (verified reading, resume, the manifest), :mod:`.repair` (rebuilding a
+manifest from the chunks).
 """
 
 from __future__ import annotations
@@ -78,11 +80,11 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
         raise ValueError("give either --resume or --force, not both")
     out = os.fspath(out)
     if resume and not SweepStore.exists(out):
-        raise StoreError(f"--resume: no sweep store in {out} (no manifest.json)")
+        raise StoreError(f"--resume: no sweep store in {out} (no manifest.json, no chunk files)")
     if spec is None:
         if not resume:
             raise ValueError("give a spec (or resume=True to continue the sweep stored in out)")
-        spec = SweepStore.open(out).spec
+        spec = SweepStore.stored_spec(out)
     elif not isinstance(spec, SweepSpec):
         spec = SweepSpec.load(spec)
     spec.check_size(max_tasks)  # before anything is drawn, built or allocated
@@ -91,7 +93,7 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
     schema = tasks.schema()
     runner = make_backend(backend, workers=workers, scheduler=scheduler, dask_local=dask_local,
                           connect_timeout=connect_timeout)
-    store, resumed = SweepStore.prepare(out, spec, tasks.n_chunks, schema.names, force=force)
+    store, resumed = SweepStore.prepare(out, spec, force=force)
     t0 = time.perf_counter()
     with store:
         done = store.done_chunks()
@@ -103,16 +105,21 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
             progress.start(len(tasks), sum(len(tasks.chunk_range(c)) for c in done))
         last_sync = time.monotonic()
 
+        interval = manifest_interval
+
         def on_result(r: ChunkResult) -> None:
-            nonlocal last_sync
+            nonlocal last_sync, interval
             store.write_chunk(r.chunk, r.frame, schema)
             store.manifest["chunk_seconds"][str(r.chunk)] = round(r.seconds, 6)
             entry["chunks_computed"] += 1
             if progress is not None:
                 progress.advance(len(r.frame))
-            if time.monotonic() - last_sync > manifest_interval:
+            if time.monotonic() - last_sync > interval:
                 entry["wall_seconds"] = round(time.perf_counter() - t0, 3)
+                t_sync = time.monotonic()
                 store.sync_manifest()
+                # a manifest of many chunk records takes a while to write: keep it rare
+                interval = max(manifest_interval, 20 * (time.monotonic() - t_sync))
                 last_sync = time.monotonic()
 
         info: dict[str, Any] = {"backend": runner.name}
