@@ -26,6 +26,7 @@ from sleighsync import load_sweep
 from sleighsync.cli import main
 from sleighsync.sweep import StoreError, SweepSpec, run_sweep
 from sleighsync.sweep.chunks import META_KEY, SPEC_KEY, ChunkError, read_journal, verify_chunk
+from sleighsync.sweep.repair import repair_store
 from sleighsync.sweep.store import SweepStore
 
 SPEC = """
@@ -253,6 +254,60 @@ def edit_manifest(store, fn) -> None:
         json.dump(m, fh)
 
 
+def test_manifest_spec_edited_is_caught_by_its_digest_and_repaired(store, reference, capsys):
+    edit_manifest(store, lambda m: m["spec"]["system"].update(t_end=25.0))
+    with pytest.raises(StoreError, match=r"manifest.json is damaged: its `spec_digest` does not "
+                                         r"match its spec.*sweep-repair"):
+        load_sweep(store)
+    one_line_exit_2(["sweep-info", store], capsys)
+    assert main(["sweep-repair", store]) == 0
+    out = capsys.readouterr().out
+    assert "spec from the chunks; manifest was damaged" in out and "verified 6 of 6" in out
+    assert os.path.exists(os.path.join(store, ".damaged-manifest.json"))
+    assert_equals_reference(store, reference)
+
+
+def test_manifest_spec_and_digest_edited_together_disagree_with_every_chunk(store, reference,
+                                                                            capsys):
+    def edit(m):
+        m["spec"]["system"]["t_end"] = 25.0
+        m["spec_digest"] = SweepSpec.from_dict(m["spec"]).digest
+
+    edit_manifest(store, edit)
+    with pytest.raises(StoreError, match="its chunk files belong to .*the manifest was edited or "
+                                         "replaced; `sleighsync sweep-repair"):
+        load_sweep(store)
+    err = one_line_exit_2(["sweep", "--resume", "--out", store, "--quiet"], capsys)
+    assert "edited or replaced" in err  # refused, not 6 chunks thrown away
+    assert len(os.listdir(os.path.join(store, "results"))) == 6
+    assert main(["sweep-repair", store]) == 0
+    assert "spec from the chunks" in capsys.readouterr().out
+    assert_equals_reference(store, reference)
+
+
+@pytest.mark.parametrize("damage", ["removed", "truncated", "emptied", "no spec", "spec a list"])
+def test_lost_or_damaged_manifest_is_refused_then_repaired(store, reference, damage, capsys):
+    path = os.path.join(store, "manifest.json")
+    if damage == "removed":
+        os.unlink(path)
+    elif damage == "truncated":
+        with open(path, "r+b") as fh:
+            fh.truncate(os.path.getsize(path) // 2)
+    elif damage == "emptied":
+        open(path, "w").close()
+    elif damage == "no spec":
+        edit_manifest(store, lambda m: m.pop("spec"))
+    else:
+        edit_manifest(store, lambda m: m.update(spec=[1, 2]))
+    with pytest.raises(StoreError, match="sweep-repair") as info:
+        load_sweep(store)
+    assert "\n" not in str(info.value)
+    one_line_exit_2(["sweep-info", store], capsys)
+    report = repair_store(store)
+    assert report.spec_from == "the chunks" and report.verified == 6
+    assert_equals_reference(store, reference)
+
+
 @pytest.mark.parametrize("how", ["rerun", "resume", "force"])
 def test_lost_manifest_rerun_resume_and_force_all_work(store, reference, spec_path, how, capsys):
     with open(os.path.join(store, "manifest.json"), "r+b") as fh:
@@ -267,6 +322,32 @@ def test_lost_manifest_rerun_resume_and_force_all_work(store, reference, spec_pa
     else:
         assert "was damaged" in err and "rebuilt from the spec and 6 verified" in err
         assert computed == 0  # nothing recomputed: the chunks proved what they are
+    assert_equals_reference(store, reference)
+
+
+def test_rerun_with_the_spec_keeps_chunks_of_another_sweep_untouched(store, tmp_path, capsys):
+    os.unlink(os.path.join(store, "manifest.json"))
+    other = tmp_path / "other.toml"
+    other.write_text(SPEC.replace("seed = 7", "seed = 8"))
+    err = one_line_exit_2(["sweep", str(other), "--out", store, "--quiet"], capsys)
+    assert "holds chunks of another sweep" in err and "--force" in err
+    assert sorted(os.listdir(os.path.join(store, "results")))[0] == "chunk-000000.parquet"
+    with pytest.raises(StoreError, match="none of its chunk files belongs to"):
+        repair_store(store, SweepSpec.load(other))
+
+
+def test_older_store_without_checksums_is_refused_then_upgraded(store, reference, capsys):
+    for c in range(6):  # what sleighsync-sweep/1 wrote: the table and pandas metadata only
+        t = pq.read_table(chunk(store, c))
+        keep = {k: v for k, v in t.schema.metadata.items() if k == b"pandas"}
+        pq.write_table(t.replace_schema_metadata(keep), chunk(store, c))
+    edit_manifest(store, lambda m: (m.update(format="sleighsync-sweep/1"), m.pop("chunks")))
+    with pytest.raises(StoreError, match="older sleighsync.*sweep-repair"):
+        load_sweep(store)
+    one_line_exit_2(["sweep", "--resume", "--out", store], capsys)
+    assert main(["sweep-repair", store]) == 0
+    out = capsys.readouterr().out
+    assert "upgraded 6 chunk file(s)" in out and "verified 6 of 6" in out
     assert_equals_reference(store, reference)
 
 
@@ -321,6 +402,8 @@ def test_sigkill_before_the_first_manifest_then_rerun(spec_path, reference, tmp_
         load_sweep(out)  # (and the reader removed the dead writer's file)
     assert not os.path.exists(tmp)
     one_line_exit_2(["sweep", "--resume", "--out", str(out)], capsys)
+    err = one_line_exit_2(["sweep-repair", str(out)], capsys)  # nothing says which sweep
+    assert "no spec to rebuild from" in err and "give SPEC.toml" in err
     assert main(["sweep", spec_path, "--out", str(out), "--quiet"]) == 0  # plain rerun
     assert_equals_reference(str(out), reference)
     assert not [f for f in os.listdir(out) if f.startswith(".tmp-")]
@@ -334,6 +417,8 @@ def test_temporary_files_of_a_live_writer_are_kept_of_a_dead_one_removed(spec_pa
     proc, tmp = start_paused(spec_path, out, "chunk-000002.parquet", tmp_path)
     try:
         assert main(["sweep", spec_path, "--out", str(out), "--quiet"]) == 2
+        assert "another sweep is writing" in capsys.readouterr().err
+        assert main(["sweep-repair", str(out)]) == 2
         assert "another sweep is writing" in capsys.readouterr().err
         part = load_sweep(out)  # a reader while the writer lives: its file stays
         assert os.path.exists(tmp) and list(part["task"]) == list(range(16))

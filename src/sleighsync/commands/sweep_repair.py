@@ -1,0 +1,37 @@
+"""``sleighsync sweep-repair``: rebuild a sweep store's manifest from its spec and chunks."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..sweep import SweepSpec
+from ..sweep.repair import repair_store
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "sweep-repair", help="rebuild a sweep store's manifest from its spec and chunks",
+        description="Rebuild DIR/manifest.json (missing, truncated, emptied, edited, or of the "
+                    "older format) from the spec and the chunk files that verify against it. "
+                    "The spec is SPEC.toml if given, else the manifest's when it is intact and "
+                    "its chunks agree, else the one the chunk files carry (every chunk stores "
+                    "its sweep's spec). Chunk files that fail verification (damaged, another "
+                    "chunk's or another sweep's) and files no task range explains are set aside "
+                    "under hidden .damaged- / .unexplained- names in DIR/results (nothing is "
+                    "deleted); temporary files of dead writers are removed. Afterwards "
+                    "`sleighsync sweep --resume --out DIR` computes the missing chunks. Refused "
+                    "while a sweep writes to DIR. Example: sleighsync sweep-repair fig5",
+    )
+    p.add_argument("dir", metavar="DIR", help="result store directory")
+    p.add_argument("spec", nargs="?", metavar="SPEC.toml",
+                   help="the sweep's spec (needed only when neither the manifest nor the chunks "
+                        "give one, or to choose among chunks of several sweeps)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    spec = SweepSpec.load(args.spec) if args.spec is not None else None
+    report = repair_store(args.dir, spec)
+    for line in report.lines():
+        print(line)
+    return 0
