@@ -281,7 +281,10 @@ def test_manifest_spec_and_digest_edited_together_disagree_with_every_chunk(stor
     assert "edited or replaced" in err  # refused, not 6 chunks thrown away
     assert len(os.listdir(os.path.join(store, "results"))) == 6
     assert main(["sweep-repair", store]) == 0
-    assert "spec from the chunks" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "spec from the chunks; manifest was intact but of another sweep than the chunks " \
+           "(edited or replaced)" in out and "verified 6 of 6" in out
+    assert os.path.exists(os.path.join(store, ".damaged-manifest.json"))
     assert_equals_reference(store, reference)
 
 

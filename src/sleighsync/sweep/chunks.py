@@ -278,10 +278,10 @@ def verify_chunk(path: str, chunk: int, expect: Expect, record: Mapping[str, Any
     if tuple((f.name, str(f.type)) for f in table.schema) != expect.columns:
         raise ChunkError("its columns differ from the sweep's")
     written = record.get("sha256") if record else None
-    if not (written == sha and record.get("content_sha256") == ident["content_sha256"]):
+    if written != sha or record.get("content_sha256") != ident["content_sha256"]:  # type: ignore
         if content_digest(table, ident) != ident["content_sha256"]:
             raise ChunkError("content checksum mismatch: its data changed after it was written")
-        if written is not None:  # values intact, but bytes changed (statistics, metadata ...)
+        if written is not None and written != sha:  # values intact, other bytes changed
             raise ChunkError(f"its bytes changed after it was written (SHA-256 {sha[:12]}..., "
                              f"recorded {str(written)[:12]}...)")
     task = table.column("task").to_numpy()

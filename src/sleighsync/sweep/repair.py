@@ -23,6 +23,7 @@ from .chunks import (
     UNEXPLAINED,
     ChunkError,
     Expect,
+    read_journal,
     set_aside,
     spec_from_chunks,
     write_chunk_file,
@@ -109,11 +110,20 @@ def _repair(store: SweepStore, given: SweepSpec | None) -> RepairReport:
     store._spec = spec
     schema = Tasks(spec).schema()
     store._expect = expect = Expect.of(spec.digest, spec.n_tasks, spec.chunk_size, schema)
-    report = RepairReport(store.path, spec_from, _was(problem), spec.n_chunks,
-                          temps_removed=len(temps))
+    was = _was(problem)
+    if problem is None and mspec is not None and mspec.digest != spec.digest:
+        was = f"intact but of another sweep than {spec_from} (edited or replaced)"
+    report = RepairReport(store.path, spec_from, was, spec.n_chunks, temps_removed=len(temps))
     if legacy:
         report.upgraded = _upgrade_legacy(store, spec, expect)
-    scan = store.scan(records={})  # every checksum recomputed: the manifest is not trusted
+    # every content checksum recomputed; the records of the files' bytes (journal, manifest)
+    # are still used where they can be read: they can only make a chunk fail, never pass
+    old_records = manifest.get("chunks") if isinstance(manifest, dict) else None
+    records = {k: v for k, v in (old_records if isinstance(old_records, dict) else {}).items()
+               if isinstance(v, dict)}
+    records = {k: {**v, "content_sha256": None} for k, v in
+               {**records, **read_journal(store.results)}.items()}
+    scan = store.scan(records=records)
     if not scan.verified and scan.foreign and given is not None:
         raise StoreError(f"{store.path}: none of its chunk files belongs to {spec_from} (they "
                          f"name sweep {sorted(scan.foreign)[0][:12]}...); run sweep-repair "
