@@ -1,4 +1,5 @@
-"""What reading a sweep store costs: ``load_sweep(DIR)`` (open, verify, read), best of N.
+"""What reading a sweep store costs: ``load_sweep(DIR)`` (open, verify, read), best of N; and
+what writing a verified chunk costs.
 
 ``python benchmarks/bench_store.py DIR [--repeat 5]`` times ``sleighsync.load_sweep(DIR)`` in
 this process (after one warm-up call, so the file cache is warm and imports are done), and
@@ -57,8 +58,37 @@ def main() -> None:
 
         t_full = best(full, args.repeat)
         print(f"  every content checksum recomputed: {t_full * 1e3:.1f} ms")
+        write_cost(args.store, args.repeat)
     print(f"pandas.read_parquet(results):      {t_raw * 1e3:.1f} ms  (best of {args.repeat})")
     print(f"ratio load_sweep / read_parquet: {t_load / t_raw:.2f}")
+
+
+def write_cost(store_path: str, repeat: int) -> None:
+    """Writing one chunk: the plain atomic Parquet write against the verified one (identity,
+    checksum, read-back, file SHA-256, journal), into a scratch folder."""
+    import tempfile
+
+    import pyarrow.parquet as pq
+
+    from sleighsync._io import write_atomic
+    from sleighsync.sweep.chunks import write_chunk_file
+    from sleighsync.sweep.store import SweepStore
+
+    store = SweepStore.open(store_path)
+    path = store.chunk_path(0)
+    table = pq.ParquetFile(path).read()
+    meta = {k: v for k, v in table.schema.metadata.items() if k == b"pandas"}
+    table = table.replace_schema_metadata(meta)
+    spec = store.spec
+    with tempfile.TemporaryDirectory() as scratch:
+        out = os.path.join(scratch, "chunk.parquet")
+        t_plain = best(lambda: write_atomic(out, lambda tmp: pq.write_table(table, tmp)),
+                       repeat)
+        t_verified = best(lambda: write_chunk_file(
+            out, table, spec_digest=spec.digest, spec_json="{}", chunk=0,
+            tasks=store.expect.tasks(0), package_version="bench", journal=scratch), repeat)
+    print(f"write one chunk of {table.num_rows} rows: plain atomic {t_plain * 1e3:.1f} ms, "
+          f"verified {t_verified * 1e3:.1f} ms")
 
 
 if __name__ == "__main__":

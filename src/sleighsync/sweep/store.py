@@ -117,7 +117,7 @@ def read_manifest(path: str) -> tuple[dict[str, Any] | None, SweepSpec | None, s
     try:
         m = json.loads(raw)
     except (ValueError, RecursionError) as exc:  # UnicodeDecodeError is a ValueError
-        return None, None, f"not valid JSON, truncated or damaged ({str(exc)[:80]})"
+        return None, None, f"not valid JSON ({str(exc)[:80]})"
     if not isinstance(m, dict):
         return None, None, f"not a JSON object (a {type(m).__name__})"
     if m.get("format") == LEGACY_FORMAT:
