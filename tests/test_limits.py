@@ -169,6 +169,7 @@ def test_huge_sweeps_refused_at_once_in_process(tmp_path, capsys, text, msg):
 
 @pytest.mark.parametrize("args,msg", [
     (["sweep", "{spec}", "--out", "{out}"], "10,000,000,000 tasks, more than the limit"),
+    (["sweep", "{spec1e9}", "--out", "{out}"], "1,000,000,000 tasks, more than the limit"),
     (["basins", "--n-theta", "100000"], "the basins grid of --n-theta = 100,000 squared: "
                                         "10,000,000,000 runs, more than the limit of 10,000,000;"
                                         " lower --n-theta, or give --max-tasks 10000000000"),
@@ -181,9 +182,11 @@ def test_refusals_in_a_real_process_stay_small(tmp_path, args, msg):
     from sleighsync.stability.basins import BYTES_PER_POINT
 
     n_mem = math.isqrt(physical_memory() // BYTES_PER_POINT) + 1  # a grid of all the memory
-    args = [a.replace("{spec}", spec_file(tmp_path, PRODUCT_1E10))
-            .replace("{out}", str(tmp_path / "out")).replace("{n_mem}", str(n_mem))
-            .replace("{n_mem_sq}", str(n_mem ** 2)) for a in args]
+    values = {"{spec}": lambda: spec_file(tmp_path, PRODUCT_1E10),
+              "{spec1e9}": lambda: spec_file(tmp_path, AXIS_1E9),
+              "{out}": lambda: str(tmp_path / "out"), "{n_mem}": lambda: str(n_mem),
+              "{n_mem_sq}": lambda: str(n_mem ** 2)}
+    args = [values[a]() if a in values else a for a in args]
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     r = subprocess.run([*EXE, *args], capture_output=True, text=True, timeout=120)
     peak_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss

@@ -382,6 +382,8 @@ class SweepStore:
                 gone.append(p)
             except FileNotFoundError:  # its writer finished after all
                 pass
+            except OSError:  # a read-only store: leave it, reading does not need it gone
+                pass
         return gone
 
     def remove_dead_temps(self) -> list[str]:
