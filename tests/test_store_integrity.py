@@ -284,7 +284,7 @@ def test_manifest_spec_and_digest_edited_together_disagree_with_every_chunk(stor
     out = capsys.readouterr().out
     assert "spec from the chunks; manifest was intact but of another sweep than the chunks " \
            "(edited or replaced)" in out and "verified 6 of 6" in out
-    assert os.path.exists(os.path.join(store, ".damaged-manifest.json"))
+    assert os.path.exists(os.path.join(store, ".replaced-manifest.json"))
     assert_equals_reference(store, reference)
 
 
@@ -351,6 +351,7 @@ def test_older_store_without_checksums_is_refused_then_upgraded(store, reference
     assert main(["sweep-repair", store]) == 0
     out = capsys.readouterr().out
     assert "upgraded 6 chunk file(s)" in out and "verified 6 of 6" in out
+    assert os.path.exists(os.path.join(store, ".replaced-manifest.json"))
     assert_equals_reference(store, reference)
 
 

@@ -3,9 +3,11 @@
 The chunks are the record of what was computed, and each carries its sweep's spec: a missing,
 truncated, emptied or edited manifest is rebuilt from them; files that fail verification or
 that no task range explains are set aside under hidden names (nothing is deleted but the
-temporary files of dead writers). A store of the older format (chunks without checksums) is
-upgraded: each chunk is checked as far as it can be (readable, the sweep's columns, its task
-range in order) and written again with its identity and checksum.
+temporary files of dead writers; a damaged manifest is kept as ``.damaged-manifest.json``, an
+intact one that is replaced as ``.replaced-manifest.json``). A store of the older format
+(chunks without checksums) is upgraded: each chunk is checked as far as it can be (readable,
+the sweep's columns, its task range in order) and written again with its identity and
+checksum.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from .store import (
     LEGACY,
     MANIFEST,
     MISSING,
+    REPLACED,
     StoreError,
     SweepStore,
     now,
@@ -136,8 +139,8 @@ def _repair(store: SweepStore, given: SweepSpec | None) -> RepairReport:
     report.verified = len(scan.verified)
     old = manifest if isinstance(manifest, dict) else {}
     same = problem in (None, LEGACY) and not spec_difference(old.get("spec"), spec.to_dict())
-    if problem != MISSING and not (problem is None and same):
-        set_aside(store.path, MANIFEST, DAMAGED)  # keep what was there, out of the way
+    if problem != MISSING and not (problem is None and same):  # keep it, out of the way
+        set_aside(store.path, MANIFEST, REPLACED if problem in (None, LEGACY) else DAMAGED)
     store.manifest = store._new_manifest(spec, schema)
     if same:  # the history of this sweep's runs carries over
         for key, kind in (("created", str), ("runs", list), ("chunk_seconds", dict),

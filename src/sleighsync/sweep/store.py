@@ -55,6 +55,7 @@ RESULTS = "results"
 LOCK = ".lock"
 MISSING = "missing"
 LEGACY = "legacy"
+REPLACED = ".replaced-"  # prefix of an intact manifest that repair replaced (older, contradicted)
 
 __all__ = ["CHUNK_RE", "FORMAT", "MANIFEST", "RESULTS", "StoreError", "SweepStore", "load_sweep",
            "read_manifest"]
@@ -326,12 +327,13 @@ class SweepStore:
         """Entries of the folder that no sweep wrote (when there is no manifest)."""
         ours = (LOCK, RESULTS, MANIFEST)
         return sorted(f for f in os.listdir(self.path) if f not in ours
-                      and not f.startswith((TMP_PREFIX, PROBE_PREFIX, DAMAGED + MANIFEST)))
+                      and not f.startswith((TMP_PREFIX, PROBE_PREFIX, DAMAGED + MANIFEST,
+                                            REPLACED + MANIFEST)))
 
     def _wipe(self) -> None:
         """--force: delete the manifest (intact or not), its set-aside copies and results/."""
         for f in os.listdir(self.path):
-            if f == MANIFEST or f.startswith(DAMAGED + MANIFEST):
+            if f == MANIFEST or f.startswith((DAMAGED + MANIFEST, REPLACED + MANIFEST)):
                 os.unlink(os.path.join(self.path, f))
         shutil.rmtree(self.results, ignore_errors=True)
 
