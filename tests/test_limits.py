@@ -229,3 +229,10 @@ def test_chunk_count_and_chunk_memory_are_limited(tmp_path, capsys):
     err = capsys.readouterr().err
     assert f"a chunk of `run.chunk_size` = {n:,} tasks would need about" in err
     assert "lower run.chunk_size" in err
+
+
+def test_a_subnormal_continuation_step_is_refused_not_overflowed(capsys):
+    assert main(["continue", "--step", "5e-324"]) == 2
+    err = capsys.readouterr().err
+    assert "--step = 4.94066e-324 is too small for a span of 6.28319 rad; raise --step" in err
+    assert err.count("\n") == 1

@@ -337,6 +337,11 @@ def test_rerun_with_the_spec_keeps_chunks_of_another_sweep_untouched(store, tmp_
     assert sorted(os.listdir(os.path.join(store, "results")))[0] == "chunk-000000.parquet"
     with pytest.raises(StoreError, match="none of its chunk files belongs to"):
         repair_store(store, SweepSpec.load(other))
+    (tmp_path / "plain").mkdir()
+    (tmp_path / "plain" / "notes.txt").write_text("not a store")
+    with pytest.raises(StoreError, match="is not a sweep store .* nothing to repair"):
+        repair_store(tmp_path / "plain", SweepSpec.load(other))
+    assert os.listdir(tmp_path / "plain") == ["notes.txt"]  # nothing made in a stranger folder
 
 
 def test_older_store_without_checksums_is_refused_then_upgraded(store, reference, capsys):

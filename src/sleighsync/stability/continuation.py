@@ -240,7 +240,11 @@ def check_size(n_starts: int, span: tuple[float, float], step: float,
                max_tasks: int = MAX_TASKS) -> int:
     """Orbits a continuation computes at least (every branch steps across ``span``), or
     ``ValueError`` above ``max_tasks`` (a tiny ``step`` would run for ever); nothing computed."""
-    n = n_starts * (math.floor((span[1] - span[0]) / step) + 2)
+    steps = (span[1] - span[0]) / step
+    if not math.isfinite(steps):  # a subnormal step
+        raise ValueError(f"`step` = {step:g} is too small for a span of {span[1] - span[0]:g} "
+                         "rad; raise `step`")
+    n = n_starts * (math.floor(steps) + 2)
     check_tasks(n, f"a continuation of {n_starts} branch{'es' if n_starts != 1 else ''} across "
                    f"{span[1] - span[0]:g} rad in steps of `step` = {step:g}", max_tasks,
                 advice="raise `step`", unit="orbits at least")

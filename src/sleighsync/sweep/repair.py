@@ -87,6 +87,10 @@ def repair_store(path: str | os.PathLike, spec: SweepSpec | None = None) -> Repa
     store = SweepStore(path)
     if not os.path.isdir(store.path):
         raise StoreError(f"sweep store not found: {store.path}")
+    if not any(os.path.exists(os.path.join(store.path, f)) for f in (MANIFEST, "results",
+                                                                      ".lock")):
+        raise StoreError(f"{store.path} is not a sweep store (no {MANIFEST}, no results/): "
+                         "nothing to repair")
     store._lock()
     try:
         return _repair(store, spec)
