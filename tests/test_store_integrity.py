@@ -3,8 +3,8 @@ through (issue #13) is refused with a clear error, or set aside and recomputed, 
 the store afterwards equals an uninterrupted run on every column, to the bit.
 
 Faults are made with real files (copies, byte flips, truncation) and real processes killed with
-SIGKILL at a chosen point (the writer is paused there by wrapping the package's own atomic
-writer, then killed).
+SIGKILL at a chosen point (a sweep in a fresh process, paused there by wrapping the package's
+own atomic writer, then killed).
 """
 
 from __future__ import annotations
@@ -377,13 +377,15 @@ def paused(path, write, prefix=io.TMP_PREFIX):
     return real(path, w, prefix)
 
 store.write_atomic = chunks.write_atomic = paused
-from sleighsync.cli import main
-sys.exit(main(["sweep", sys.argv[1], "--out", sys.argv[2], "--quiet", "--workers", "1"]))
+from sleighsync.sweep import run_sweep
+# the manifest only when the store is made: later chunks have their records in the journal alone
+run_sweep(sys.argv[1], sys.argv[2], workers=1, manifest_interval=1e9)
 """
 
 
 def start_paused(spec_path, out, target, tmp_path):
-    """A real ``sleighsync sweep`` that stops just before renaming ``target`` into place."""
+    """A real sweep (``run_sweep`` in a fresh process) that stops just before renaming
+    ``target`` into place."""
     marker = tmp_path / "paused"
     proc = subprocess.Popen([sys.executable, "-c", PAUSE, spec_path, str(out), target,
                              str(marker)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -434,8 +436,10 @@ def test_temporary_files_of_a_live_writer_are_kept_of_a_dead_one_removed(spec_pa
         assert not part.attrs["complete"]
     finally:
         kill(proc)
-    # chunks 0 and 1 were written after the last manifest: their records are in the journal,
+    # chunks 0 and 1 were written after the only manifest: their records are in the journal,
     # fsynced before each file was renamed into place
+    with open(out / "manifest.json") as fh:
+        assert json.load(fh)["chunks"] == {}
     journal = read_journal(str(out / "results"))
     for c in (0, 1):
         with open(chunk(out, c), "rb") as fh:
