@@ -8,9 +8,16 @@ import sys
 import time
 
 from .._io import check_writable
-from ..engine.ensemble import DEFAULT_STEADY_TOL, DEFAULT_T_MAX
+from ..engine.ensemble import DEFAULT_MAX_STEPS, DEFAULT_STEADY_TOL, DEFAULT_T_MAX
 from ..simulate import DEFAULT_SAMPLE_INTERVAL, simulate
-from ._common import add_system_options, dump_json, number, system_from_args, write_atomic
+from ._common import (
+    add_system_options,
+    dump_json,
+    number,
+    positive_int,
+    system_from_args,
+    write_atomic,
+)
 
 
 def register(sub) -> None:
@@ -38,7 +45,10 @@ def register(sub) -> None:
     p.add_argument("--stroboscopic", action="store_true",
                    help="sample the trajectory for --output once per forcing period, at "
                         "t = k T (the stroboscopic map), instead of every --sample-interval")
-    p.add_argument("--output", metavar="FILE.nc", help="write the sampled trajectory (netCDF)")
+    p.add_argument("--max-steps", type=positive_int, default=DEFAULT_MAX_STEPS, metavar="N",
+                   help=f"give up after N accepted steps (default {DEFAULT_MAX_STEPS:,})")
+    p.add_argument("--output", metavar="FILE.nc", help="write the sampled trajectory (netCDF; "
+                                                       "the folder must exist)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--strict", action="store_true",
                    help="exit 1 when the run has a quality flag (a balance law violated beyond "
@@ -50,6 +60,16 @@ def _fmt(v) -> str:
     if v is None or v != v:  # None or NaN: not available (fixed ground, or a failed run)
         return "n/a"
     return f"{v:.10g}"
+
+
+def _advice(status: str, args: argparse.Namespace) -> str:
+    """What to try after a run that stopped early, for the reason it stopped."""
+    if status == "too many steps":
+        return (f"the step budget ran out: raise --max-steps (now {args.max_steps:,}) or "
+                "shorten --t-end")
+    # step size underflow, non-finite state: tolerances are not the cause
+    return ("the parameters may make the system stiff or blow up (e.g. a very large B, a tiny "
+            "m, I or M); check them")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -69,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     t_end = None if args.steady else (1000.0 if args.t_end is None else args.t_end)
     res = simulate(system, t_end, average_periods=args.average_periods, rtol=args.rtol,
-                   atol=args.atol, method=args.method,
+                   atol=args.atol, method=args.method, max_steps=args.max_steps,
                    sample_interval=args.sample_interval if args.output else None,
                    sample="stroboscopic" if args.stroboscopic else "interval",
                    steady=args.steady, steady_tol=args.steady_tol, t_max=args.t_max,
@@ -95,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
           f"{length}, status {s.status}, {s.n_steps} steps, {wall:.2f} s wall")
     if s.status != "ok":
         print(f"sleighsync: error: the run stopped early at t = {w1:.6g} s ({s.status}): no "
-              "averages; try a tighter --rtol/--atol or check the parameters", file=sys.stderr)
+              f"averages; {_advice(s.status, args)}", file=sys.stderr)
         if args.output:
             print(f"trajectory up to the stop written to {args.output}")
         return 1

@@ -337,6 +337,23 @@ def _sample_times(sample_interval, sample_times, t_run: float, ntraj: int, nsd: 
     return np.minimum(np.arange(nsamp) * float(sample_interval), float(t_run))
 
 
+def check_systems(systems: object) -> list[System]:
+    """``systems`` as a list, or a ``TypeError`` naming the first entry that is not a System."""
+    what = "`systems` must be a sequence of System objects"
+    if isinstance(systems, System):
+        raise TypeError(f"{what}, got one System; pass [system]")
+    if isinstance(systems, (str, bytes)):
+        raise TypeError(f"{what}, got {type(systems).__name__}")
+    try:
+        out = list(systems)  # type: ignore[call-overload]
+    except TypeError:
+        raise TypeError(f"{what}, got {type(systems).__name__}") from None
+    for i, s in enumerate(out):
+        if not isinstance(s, System):
+            raise TypeError(f"`systems[{i}]` must be a System, got {type(s).__name__}")
+    return out
+
+
 def run_ensemble(
     systems: Sequence[System],
     t_end: float | None = None,
@@ -392,7 +409,7 @@ def run_ensemble(
         columns ``status``, ``quality`` and ``converged`` still say it).
     """
     check_errors(errors)
-    systems = list(systems)
+    systems = check_systems(systems)
     if not systems:
         raise ValueError("`systems` must hold at least one System")
     if steady:

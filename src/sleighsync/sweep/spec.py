@@ -35,7 +35,8 @@ from ..engine.ensemble import (
     DEFAULT_RTOL,
 )
 from ..engine.tableaux import TABLEAUX
-from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, parse_number
+from ..limits import MAX_CHUNKS, MAX_TASKS, check_memory, check_tasks
+from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, NumberError, parse_number, short_repr
 
 COMBINE = ("product", "zip")
 AXIS_KINDS = ("grid", "random")
@@ -47,6 +48,11 @@ GRID_KEYS = ("kind", "start", "stop", "num", "endpoint", "values")
 RANDOM_KEYS = ("kind", "uniform", "samples", "seed")
 RUN_KEYS = ("combine", "chunk_size")
 DEFAULT_CHUNK_SIZE = 256
+MAX_SPEC_BYTES = 2**20  # a spec file is a few hundred bytes; 1 MiB is a mistake
+# memory of one task while its chunk is computed (its System, packed arrays, summary row and
+# table row): measured 4.0-4.3 kB with tracemalloc for two sleighs (chunks of 256 and 2048)
+CHUNK_BYTES_PER_TASK = 3000
+CHUNK_BYTES_PER_SLEIGH = 1000
 
 
 class SpecError(ValueError):
@@ -58,16 +64,18 @@ class SpecError(ValueError):
 def _number(value: Any, key: str) -> float:
     try:
         v = parse_number(value)
-    except ValueError:
-        raise SpecError(f"`{key}` must be a number or a pi expression, got {value!r}") from None
+    except NumberError as exc:
+        why = f" ({exc.reason})" if exc.reason else ""
+        raise SpecError(f"`{key}` must be a number or a pi expression, got "
+                        f"{short_repr(value)}{why}") from None
     if not math.isfinite(v):
-        raise SpecError(f"`{key}` must be finite, got {value!r}")
+        raise SpecError(f"`{key}` must be finite, got {short_repr(value)}")
     return v
 
 
 def _int(value: Any, key: str, low: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
-        raise SpecError(f"`{key}` must be an integer >= {low}, got {value!r}")
+        raise SpecError(f"`{key}` must be an integer >= {low}, got {short_repr(value)}")
     if value < low:
         raise SpecError(f"`{key}` must be an integer >= {low}, got {value}")
     return int(value)
@@ -92,7 +100,7 @@ def _unknown_keys(table: Mapping[str, Any], allowed: Sequence[str], key: str) ->
 
 def _table(value: Any, key: str) -> Mapping[str, Any]:
     if not isinstance(value, Mapping):
-        raise SpecError(f"`{key}` must be a table, got {value!r}")
+        raise SpecError(f"`{key}` must be a table, got {short_repr(value)}")
     return value
 
 
@@ -132,7 +140,8 @@ class SystemSpec:
         k = "system"
         object.__setattr__(self, "n_sleighs", _int(self.n_sleighs, f"{k}.n_sleighs", 1))
         if self.model not in MODELS:
-            raise SpecError(f"`{k}.model` must be one of {', '.join(MODELS)}; got {self.model!r}")
+            raise SpecError(f"`{k}.model` must be one of {', '.join(MODELS)}; "
+                            f"got {short_repr(self.model)}")
         t_end = _number(self.t_end, f"{k}.t_end")
         if t_end <= 0:
             raise SpecError(f"`{k}.t_end` must be > 0, got {t_end:g}")
@@ -147,7 +156,7 @@ class SystemSpec:
             object.__setattr__(self, name, v)
         if self.method not in TABLEAUX:
             raise SpecError(f"`{k}.method` must be one of {', '.join(TABLEAUX)}; "
-                            f"got {self.method!r}")
+                            f"got {short_repr(self.method)}")
         object.__setattr__(self, "max_steps", _int(self.max_steps, f"{k}.max_steps", 1))
         params = dict(_table(self.params, f"{k}.params"))
         out: dict[str, Any] = {}
@@ -201,7 +210,8 @@ class GridAxis:
         if self.values is None and not ranged:
             raise SpecError(f"`{key}`: a grid axis needs values = [...] or start, stop, num")
         if not isinstance(self.endpoint, bool):
-            raise SpecError(f"`{key}.endpoint` must be true or false, got {self.endpoint!r}")
+            raise SpecError(f"`{key}.endpoint` must be true or false, "
+                            f"got {short_repr(self.endpoint)}")
         if ranged:
             if self.name in ("n_sleighs", "model"):
                 raise SpecError(f"`{key}`: {self.name} takes values = [...], not a range")
@@ -213,36 +223,52 @@ class GridAxis:
             num = _int(self.num, f"{key}.num", 1)
             if num > 1 and start == stop:
                 raise SpecError(f"`{key}`: empty range, start = stop = {start:g} with num = {num}")
+            if not math.isfinite(stop - start):
+                raise SpecError(f"`{key}`: range too wide, stop - start overflows a float")
             object.__setattr__(self, "start", start)
             object.__setattr__(self, "stop", stop)
             object.__setattr__(self, "num", num)
-            grid = np.linspace(start, stop, num, endpoint=self.endpoint)
-            vals = tuple(_check_param(self.name, float(v), f"{key}[{i}]")
-                         for i, v in enumerate(grid))
+            # the values are monotonic in the index (the last one is stop), so the parameter's
+            # bound holds for all of them when it holds at these (never a loop over all num)
+            for i in sorted({0, max(num - 2, 0), num - 1}):
+                _check_param(self.name, self.value(i), f"{key}[{i}]")
         else:
             if not isinstance(self.values, (list, tuple)) or not self.values:
-                raise SpecError(f"`{key}.values` must be a non-empty list, got {self.values!r}")
+                raise SpecError(f"`{key}.values` must be a non-empty list, "
+                                f"got {short_repr(self.values)}")
             vals = tuple(self._value(v, f"{key}.values[{i}]") for i, v in enumerate(self.values))
             object.__setattr__(self, "values", vals)
-        object.__setattr__(self, "_resolved", vals)
 
     def _value(self, v: Any, key: str) -> Any:
         if self.name == "n_sleighs":
             return _int(v, key, 1)
         if self.name == "model":
             if v not in MODELS:
-                raise SpecError(f"`{key}` must be one of {', '.join(MODELS)}; got {v!r}")
+                raise SpecError(f"`{key}` must be one of {', '.join(MODELS)}; got {short_repr(v)}")
             return v
         if self.name == "dphi":
             return _number(v, key)
         return _param_value(self.name, v, key)
 
+    @property
+    def ranged(self) -> bool:
+        """True for a ``start``/``stop``/``num`` range, False for explicit ``values``."""
+        return self.values is None
+
+    def value(self, i: int) -> Any:
+        """The ``i``-th value, computed on demand (a range is never materialised)."""
+        if self.values is not None:
+            return self.values[i]
+        if not 0 <= i < self.num:
+            raise IndexError(f"axis {self.name} has {self.num} values, no index {i}")
+        return linspace_value(self.start, self.stop, self.num, self.endpoint, i)
+
     def resolved(self) -> tuple[Any, ...]:
-        """The axis values, in order."""
-        return self._resolved  # type: ignore[attr-defined]
+        """All axis values, in order (materialised: for small axes and tests)."""
+        return tuple(self.value(i) for i in range(len(self)))
 
     def __len__(self) -> int:
-        return len(self.resolved())
+        return self.num if self.values is None else len(self.values)
 
     def to_dict(self) -> dict[str, Any]:
         if self.values is not None:
@@ -273,12 +299,14 @@ class RandomAxis:
         if self.uniform is None:
             raise SpecError(f"`{key}.uniform` is missing: give uniform = [low, high]")
         if not isinstance(self.uniform, (list, tuple)) or len(self.uniform) != 2:
-            raise SpecError(f"`{key}.uniform` must be [low, high], got {self.uniform!r}")
+            raise SpecError(f"`{key}.uniform` must be [low, high], got {short_repr(self.uniform)}")
         low = _number(self.uniform[0], f"{key}.uniform[0]")
         high = _number(self.uniform[1], f"{key}.uniform[1]")
         if not low < high:
             raise SpecError(f"`{key}.uniform`: bad range, low = {low:g} must be < high = "
                             f"{high:g}")
+        if not math.isfinite(high - low):
+            raise SpecError(f"`{key}.uniform`: range too wide, high - low overflows a float")
         object.__setattr__(self, "uniform", (low, high))
         if self.samples is None:
             raise SpecError(f"`{key}.samples` is missing: give the number of draws")
@@ -291,14 +319,55 @@ class RandomAxis:
     def per_sleigh(self) -> bool:
         return self.name in SLEIGH_PARAMS
 
+    def width(self, n_max: int) -> int:
+        """Values per draw: ``n_max`` for a per-sleigh parameter, else 1."""
+        return n_max if self.per_sleigh else 1
+
+    def draw_rows(self, start: int, stop: int, n_max: int) -> np.ndarray:
+        """Draws ``start`` to ``stop - 1``, equal to the bit to those rows of :meth:`draws`.
+
+        ``default_rng(seed).uniform(low, high, size)`` turns one 64-bit output of the PCG64
+        generator into one value, in row-major order; advancing the generator by the outputs of
+        the rows before ``start`` gives the same rows without drawing (or storing) those.
+        """
+        if not 0 <= start <= stop <= self.samples:
+            raise IndexError(f"axis {self.name} has {self.samples} draws, not [{start}, {stop})")
+        bits = np.random.PCG64(self.seed)  # what default_rng(seed) uses
+        bits.advance(start * self.width(n_max))
+        size = (stop - start, n_max) if self.per_sleigh else (stop - start,)
+        return np.random.Generator(bits).uniform(self.uniform[0], self.uniform[1], size=size)
+
     def draws(self, n_max: int) -> np.ndarray:
-        """The drawn values: ``(samples, n_max)`` for per-sleigh parameters, else ``(samples,)``."""
-        rng = np.random.default_rng(self.seed)
-        size = (self.samples, n_max) if self.per_sleigh else (self.samples,)
-        vals = rng.uniform(self.uniform[0], self.uniform[1], size=size)
-        for i, v in enumerate(vals.ravel()):
-            _check_param(self.name, float(v), f"axes.{self.name} draw {i}")
-        return vals
+        """All drawn values: ``(samples, n_max)`` for per-sleigh parameters, else ``(samples,)``
+        (materialised: for small axes and tests; sweeps draw the rows of each chunk)."""
+        return self.draw_rows(0, self.samples, n_max)
+
+    def check_draws(self, n_max: int) -> None:
+        """Check the parameter's bound for every draw without drawing them all.
+
+        Every draw lies in ``[low, high]`` (bounds are lower bounds), so checking ``low``
+        suffices, except for an open bound (``m > 0``) with ``low`` equal to it, which a draw
+        reaches only when the generator gives exactly 0: then the draws are checked one by one,
+        in blocks, up to 10^7 values.
+        """
+        p = ALL_PARAMS.get(self.name)
+        if p is None or p.low is None:
+            return
+        key = f"axes.{self.name}"
+        low = self.uniform[0]
+        if low != p.low or not p.low_open:
+            _check_param(self.name, low, f"{key}.uniform[0]")
+            return
+        if self.samples * self.width(n_max) > 10**7:
+            raise SpecError(f"`{key}.uniform[0]` = {low:g}: `{self.name}` must be > {p.low:g} "
+                            f"and a draw may equal the low end; start the range above it")
+        block = max(1, 2**20 // self.width(n_max))
+        for first in range(0, self.samples, block):
+            vals = self.draw_rows(first, min(first + block, self.samples), n_max).ravel()
+            bad = np.flatnonzero(vals <= p.low)
+            if bad.size:
+                i = first * self.width(n_max) + int(bad[0])
+                _check_param(self.name, float(vals[bad[0]]), f"axes.{self.name} draw {i}")
 
     def __len__(self) -> int:
         return self.samples
@@ -324,7 +393,7 @@ def axis_from_dict(name: str, table: Any) -> Axis:
             raise SpecError(f"`{key}`: unknown axis kind; give values = [...] or start, stop, "
                             f"num (grid), or uniform = [low, high], samples, seed (random)")
     if kind not in AXIS_KINDS:
-        raise SpecError(f"`{key}.kind`: unknown axis kind {kind!r}; allowed: "
+        raise SpecError(f"`{key}.kind`: unknown axis kind {short_repr(kind)}; allowed: "
                         f"{', '.join(AXIS_KINDS)}")
     body = {k: v for k, v in table.items() if k != "kind"}
     if kind == "grid":
@@ -352,7 +421,7 @@ class SweepSpec:
         names = [a.name for a in axes]
         for a in axes:
             if not isinstance(a, (GridAxis, RandomAxis)):
-                raise SpecError(f"`axes` must hold GridAxis or RandomAxis, got {a!r}")
+                raise SpecError(f"`axes` must hold GridAxis or RandomAxis, got {short_repr(a)}")
             if names.count(a.name) > 1:
                 raise SpecError(f"`axes.{a.name}` is given twice")
             if a.name in self.system.params:
@@ -364,7 +433,7 @@ class SweepSpec:
         object.__setattr__(self, "axes", axes)
         if self.combine not in COMBINE:
             raise SpecError(f"`run.combine` must be one of {', '.join(COMBINE)}; "
-                            f"got {self.combine!r}")
+                            f"got {short_repr(self.combine)}")
         if self.combine == "zip" and axes:
             lengths = {a.name: len(a) for a in axes}
             if len(set(lengths.values())) > 1:
@@ -378,7 +447,7 @@ class SweepSpec:
         object.__setattr__(self, "n_max", max(n_values))
         for a in axes:
             if isinstance(a, RandomAxis):
-                a.draws(self.n_max)  # bounds of every draw
+                a.check_draws(self.n_max)  # bounds of every draw, without drawing them all
 
     # -- construction --------------------------------------------------------------------
     @classmethod
@@ -408,6 +477,12 @@ class SweepSpec:
             d = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise SpecError(f"{source}: malformed TOML: {exc}") from None
+        except (ValueError, RecursionError) as exc:  # an integer of 5,000 digits; deep nesting
+            raise SpecError(f"{source}: malformed TOML: {type(exc).__name__}: "
+                            f"{str(exc)[:200]}") from None
+        if not d:  # SweepSpec() runs one default task; an empty file is a mistake, not that
+            raise SpecError(f"{source}: empty spec: give at least a [system] or an [axes.NAME] "
+                            "table (see examples/fig5.toml)")
         return cls.from_dict(d, source=source)
 
     @classmethod
@@ -416,13 +491,16 @@ class SweepSpec:
         path = os.fspath(path)
         try:
             with open(path, "rb") as fh:
-                raw = fh.read()
+                raw = fh.read(MAX_SPEC_BYTES + 1)
         except FileNotFoundError:
             raise SpecError(f"spec file not found: {path}") from None
         except IsADirectoryError:
             raise SpecError(f"spec file is a directory: {path}") from None
         except OSError as exc:
             raise SpecError(f"cannot read spec file {path}: {exc.strerror}") from None
+        if len(raw) > MAX_SPEC_BYTES:
+            raise SpecError(f"{path}: larger than {MAX_SPEC_BYTES // 2**20} MiB; a spec is a "
+                            "few lines (ranges and random axes describe large sweeps)")
         try:
             text = raw.decode("utf-8")
         except UnicodeDecodeError:
@@ -466,6 +544,54 @@ class SweepSpec:
     @property
     def n_chunks(self) -> int:
         return -(-self.n_tasks // self.chunk_size)
+
+    def check_size(self, max_tasks: int = MAX_TASKS) -> None:
+        """Refuse a sweep above the size limits, from the counts alone (nothing is drawn).
+
+        At most ``max_tasks`` tasks (default :data:`~sleighsync.limits.MAX_TASKS`), at most
+        :data:`~sleighsync.limits.MAX_CHUNKS` chunk files, and a chunk's memory estimate within
+        half of this machine's memory. Raises :class:`SpecError` (one line: how many, how to go
+        on).
+        """
+        src = f"{self.source}: " if self.source else ""
+        if self.combine == "zip" and self.axes:
+            desc = f"zip of {len(self.axes)} axes of {len(self.axes[0]):,}"
+        else:
+            desc = " x ".join(f"{a.name} {len(a):,}" for a in self.axes) or "no axes"
+        try:
+            check_tasks(self.n_tasks, f"{src}{desc}", max_tasks, advice="make the axes shorter")
+        except ValueError as exc:
+            raise SpecError(str(exc)) from None
+        if self.n_chunks > MAX_CHUNKS:
+            raise SpecError(f"{src}{self.n_tasks:,} tasks in chunks of `run.chunk_size` = "
+                            f"{self.chunk_size:,} make {self.n_chunks:,} chunk files, more than "
+                            f"{MAX_CHUNKS:,}; raise run.chunk_size")
+        per_task = CHUNK_BYTES_PER_TASK + CHUNK_BYTES_PER_SLEIGH * self.n_max  # type: ignore
+        try:
+            check_memory(min(self.chunk_size, self.n_tasks) * per_task,
+                         f"{src}a chunk of `run.chunk_size` = {self.chunk_size:,} tasks",
+                         "lower run.chunk_size")
+        except ValueError as exc:
+            raise SpecError(str(exc)) from None
+
+
+def linspace_value(start: float, stop: float, num: int, endpoint: bool, i: int) -> float:
+    """``numpy.linspace(start, stop, num, endpoint=endpoint)[i]`` to the bit, without the array.
+
+    The same operations in the same order as NumPy's implementation: ``i * step + start`` with
+    ``step = (stop - start) / div``, ``(i / div) * delta + start`` when the step underflows to
+    0, and ``stop`` itself as the last value of an endpoint grid.
+    """
+    div = num - 1 if endpoint else num
+    if endpoint and num > 1 and i == num - 1:
+        return stop
+    delta = stop - start
+    if div > 0:
+        step = delta / div
+        if step == 0:
+            return (i / div) * delta + start
+        return i * step + start
+    return i * delta + start
 
 
 def _toml_value(v: Any) -> str:
