@@ -135,3 +135,33 @@ def test_cli_json_has_the_certificate_and_steady_refuses_t_end(capsys):
     assert d["converged"] is True and d["steady_residual"] <= 1e-8
     assert main(["simulate", "--steady", "--t-end", "100"]) == 2
     assert "--t-max" in capsys.readouterr().err
+
+
+def test_a_sweep_spec_runs_until_steady(tmp_path):
+    from sleighsync import load_sweep
+    from sleighsync.sweep import SpecError, SweepSpec, run_sweep
+
+    text = """
+[system]
+steady = true
+t_max = 4000.0
+[system.params]
+theta0 = [3.216, 5.972]
+[axes.dphi]
+values = [0.0, "pi", 0.87]
+[run]
+chunk_size = 2
+"""
+    spec = SweepSpec.from_toml(text)
+    assert spec.to_dict()["system"]["steady"] is True
+    assert SweepSpec.from_toml(spec.to_toml()) == spec
+    run_sweep(spec, tmp_path / "store")
+    df = load_sweep(tmp_path / "store")
+    ref = run_ensemble(_systems([0.0, math.pi, 0.87]), steady=True, t_max=4000.0).table()
+    for col in ("ubar_1", "ubar_2", "t_reached", "steady_residual", "converged"):
+        assert list(df[col]) == list(ref[col]), col
+    assert df.converged.all() and df.t_reached.max() < 4000.0
+    with pytest.raises(SpecError, match="give t_max, not t_end"):
+        SweepSpec.from_toml("[system]\nsteady = true\nt_end = 100.0\n")
+    # a fixed-length spec's canonical form (and digest) is what it was before
+    assert "steady" not in SweepSpec.from_toml("[system]\nt_end = 100.0\n").to_dict()["system"]

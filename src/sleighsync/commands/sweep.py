@@ -100,7 +100,25 @@ def run(args: argparse.Namespace) -> int:
         print(f"sweep done: {len(df)}/{res.n_tasks} trajectories in {res.n_chunks} chunks "
               f"({note}{res.computed_chunks} computed now) in {res.wall_seconds:.1f} s on "
               f"{res.backend.get('backend')}; status: {_statuses(df)} -> {res.path}")
+        for line in _flags(df):
+            print(f"sleighsync: warning: {line}", file=sys.stderr)
     return 0
+
+
+def _flags(df) -> list[str]:
+    """One line per kind of row not to take at face value (quality flags, unsettled)."""
+    out = []
+    if "quality" in df:
+        bad = int((~df["quality"].isin(["ok", "n/a"])).sum())
+        if bad:
+            out.append(f"{bad} rows violate their balance laws (column `quality`)")
+    if "converged" in df:
+        ok = df["status"] == "ok"
+        unset = int((ok & ~df["converged"].astype(bool)).sum())
+        if unset:
+            out.append(f"{unset} rows had not settled (column `converged`; steady = true in "
+                       "[system] runs each task until steady)")
+    return out
 
 
 def run_info(args: argparse.Namespace) -> int:

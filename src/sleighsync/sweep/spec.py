@@ -33,6 +33,8 @@ from ..engine.ensemble import (
     DEFAULT_MAX_STEPS,
     DEFAULT_METHOD,
     DEFAULT_RTOL,
+    DEFAULT_STEADY_TOL,
+    DEFAULT_T_MAX,
 )
 from ..engine.tableaux import TABLEAUX
 from ..limits import MAX_CHUNKS, MAX_TASKS, check_memory, check_tasks
@@ -43,7 +45,7 @@ AXIS_KINDS = ("grid", "random")
 SPECIAL_AXES = ("dphi", "n_sleighs", "model")
 AXIS_NAMES = (*ALL_PARAMS, *SPECIAL_AXES)
 SYSTEM_KEYS = ("n_sleighs", "model", "t_end", "average_periods", "rtol", "atol", "method",
-               "max_steps", "params")
+               "max_steps", "steady", "steady_tol", "t_max", "params")
 GRID_KEYS = ("kind", "start", "stop", "num", "endpoint", "values")
 RANDOM_KEYS = ("kind", "uniform", "samples", "seed")
 RUN_KEYS = ("combine", "chunk_size")
@@ -123,7 +125,9 @@ class SystemSpec:
     """The base system every task starts from, and the integration options.
 
     ``params`` maps parameter names (those of :func:`sleighsync.build_system`, plus ``dphi``) to
-    a number or, for per-sleigh parameters, a list with one value per sleigh.
+    a number or, for per-sleigh parameters, a list with one value per sleigh. ``steady = true``
+    runs every task until steady (its certificate within ``steady_tol`` m/s) or ``t_max``
+    seconds instead of ``t_end``.
     """
 
     n_sleighs: int = 2
@@ -135,9 +139,24 @@ class SystemSpec:
     method: str = DEFAULT_METHOD
     max_steps: int = DEFAULT_MAX_STEPS
     params: Mapping[str, Any] = field(default_factory=dict)
+    steady: bool = False
+    steady_tol: float = DEFAULT_STEADY_TOL
+    t_max: float = DEFAULT_T_MAX
+
+    @property
+    def run_length(self) -> float:
+        """The longest run of a task: ``t_max`` with ``steady``, else ``t_end``."""
+        return self.t_max if self.steady else self.t_end
 
     def __post_init__(self) -> None:
         k = "system"
+        if not isinstance(self.steady, bool):
+            raise SpecError(f"`{k}.steady` must be true or false, got {short_repr(self.steady)}")
+        for name in ("steady_tol", "t_max"):
+            v = _number(getattr(self, name), f"{k}.{name}")
+            if v <= 0:
+                raise SpecError(f"`{k}.{name}` must be > 0, got {v:g}")
+            object.__setattr__(self, name, v)
         object.__setattr__(self, "n_sleighs", _int(self.n_sleighs, f"{k}.n_sleighs", 1))
         if self.model not in MODELS:
             raise SpecError(f"`{k}.model` must be one of {', '.join(MODELS)}; "
@@ -174,11 +193,15 @@ class SystemSpec:
         object.__setattr__(self, "params", out)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"n_sleighs": self.n_sleighs, "model": self.model, "t_end": self.t_end,
-                "average_periods": self.average_periods, "rtol": self.rtol, "atol": self.atol,
-                "method": self.method, "max_steps": self.max_steps,
-                "params": {k: list(v) if isinstance(v, tuple) else v
-                           for k, v in sorted(self.params.items())}}
+        d = {"n_sleighs": self.n_sleighs, "model": self.model, "t_end": self.t_end,
+             "average_periods": self.average_periods, "rtol": self.rtol, "atol": self.atol,
+             "method": self.method, "max_steps": self.max_steps}
+        if self.steady:  # (absent otherwise: the specs of fixed-length sweeps keep their digests)
+            del d["t_end"]  # (unused: a steady task runs until steady or t_max)
+            d.update(steady=True, steady_tol=self.steady_tol, t_max=self.t_max)
+        d["params"] = {k: list(v) if isinstance(v, tuple) else v
+                       for k, v in sorted(self.params.items())}
+        return d
 
 
 def _axis_kind(name: str) -> str:
@@ -458,6 +481,9 @@ class SweepSpec:
             _unknown_keys(d, ("system", "axes", "run"), "")
             sysd = dict(_table(d.get("system", {}), "system"))
             _unknown_keys(sysd, SYSTEM_KEYS, "system")
+            if sysd.get("steady") is True and "t_end" in sysd:
+                raise SpecError("`system.t_end`: a sweep with steady = true runs each task "
+                                "until steady or t_max; give t_max, not t_end")
             system = SystemSpec(**sysd)
             axes_d = _table(d.get("axes", {}), "axes")
             axes = tuple(axis_from_dict(name, t) for name, t in axes_d.items())

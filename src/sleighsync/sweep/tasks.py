@@ -227,7 +227,7 @@ class Tasks:
                 n, model, kwargs, _ = self._assignment(k, override)
                 dphi = kwargs.pop("dphi", None)
                 s = build_system(n_sleighs=n, model=model, dphi=dphi, **kwargs)
-                average_window_start(s, sysspec.t_end, sysspec.average_periods)
+                average_window_start(s, sysspec.run_length, sysspec.average_periods)
             except ValueError as exc:
                 where = label or ", ".join(f"{a.name}[{i}]" for a, i in
                                            zip(self.spec.axes, self.axis_indices(k), strict=True))
