@@ -17,7 +17,7 @@ from sleighsync.params import MAX_EXPRESSION_DEPTH, MAX_EXPRESSION_LENGTH, Numbe
 
 EXE = [sys.executable, "-m", "sleighsync"]
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SMALL = os.path.join(ROOT, "examples", "sweep-small.toml")
+SMALL = os.path.join(ROOT, "src", "sleighsync", "examples", "sweep-small.toml")
 
 DEEP_MINUS = "-" * 1000 + "1"
 LONG_SUM = "+".join(["1"] * 20000)

@@ -19,7 +19,7 @@ from sleighsync.cli import main
 from sleighsync.sweep import SweepSpec, run_sweep
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SMALL = os.path.join(ROOT, "examples", "sweep-small.toml")
+SMALL = os.path.join(ROOT, "src", "sleighsync", "examples", "sweep-small.toml")
 
 pytestmark = [pytest.mark.timeout(180), pytest.mark.slow]  # real clusters: seconds each
 

@@ -13,7 +13,7 @@ from sleighsync.cli import main
 from sleighsync.sweep import GridAxis, RandomAxis, SpecError, SweepSpec, SystemSpec, Tasks
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-FIG5 = os.path.join(ROOT, "examples", "fig5.toml")
+FIG5 = os.path.join(ROOT, "src", "sleighsync", "examples", "fig5.toml")
 
 BASE = """
 [system]

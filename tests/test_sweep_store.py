@@ -19,7 +19,7 @@ from sleighsync.cli import main
 from sleighsync.sweep import SweepSpec, run_sweep
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SMALL = os.path.join(ROOT, "examples", "sweep-small.toml")
+SMALL = os.path.join(ROOT, "src", "sleighsync", "examples", "sweep-small.toml")
 SLEIGHSYNC = os.path.join(os.path.dirname(sys.executable), "sleighsync")
 
 
@@ -170,7 +170,7 @@ def test_sigkill_mid_sweep_then_resume_equals_uninterrupted_run(tmp_path):
 
 def test_damaged_chunk_is_set_aside_and_recomputed(tmp_path):
     """A chunk file damaged from outside (not by our atomic writer) is detected on resume."""
-    spec = os.path.join(os.path.dirname(__file__), "..", "examples", "sweep-small.toml")
+    spec = SMALL
     out = str(tmp_path / "store")
     assert main(["sweep", spec, "--out", out, "--quiet"]) == 0
     whole = load_sweep(out)
