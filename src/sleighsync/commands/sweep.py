@@ -18,10 +18,11 @@ from ._common import number, positive_int
 def register(sub) -> None:
     p = sub.add_parser(
         "sweep", help="run a TOML parameter sweep into a resumable Parquet store",
-        description="Run every task of a sweep spec (see examples/fig5.toml and docs/sweeps.md) "
-                    "and store one row per trajectory in DIR/results (Parquet, one file per "
-                    "chunk). Rerunning into the same DIR computes only the missing chunks. "
-                    "Example: sleighsync sweep examples/fig5.toml --out fig5 --dask-local 2",
+        description="Run every task of a sweep spec (`sleighsync example fig5` prints one; "
+                    "docs/sweeps.md) and store one row per trajectory in DIR/results (Parquet, one "
+                    "file per chunk). Rerunning into the same DIR computes only the missing "
+                    "chunks. Example: sleighsync example fig5 > fig5.toml && "
+                    "sleighsync sweep fig5.toml --out fig5 --dask-local 2",
     )
     p.add_argument("spec", nargs="?", metavar="SPEC.toml",
                    help="the sweep spec (optional with --resume: the stored spec is used)")

@@ -1,6 +1,7 @@
 """Parameter sweeps: spec -> tasks -> backend (local | dask) -> result store (Parquet + manifest).
 
->>> spec = SweepSpec.load("examples/fig5.toml")          # doctest: +SKIP
+>>> from sleighsync import examples
+>>> spec = examples.load("fig5")        # or SweepSpec.load("my-spec.toml")
 >>> run_sweep(spec, "fig5-out")                           # doctest: +SKIP
 >>> df = load_sweep("fig5-out")                           # doctest: +SKIP
 

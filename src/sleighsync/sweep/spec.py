@@ -1,6 +1,6 @@
 """Sweep specifications: a base system, axes to vary it along, and how to combine them.
 
-A spec is written in TOML (see ``examples/fig5.toml``) or built in Python::
+A spec is written in TOML (``sleighsync example fig5`` prints one) or built in Python::
 
     SweepSpec(system=SystemSpec(n_sleighs=2, t_end=1000.0, params={"B": 1.0}),
               axes=(GridAxis("dphi", start=0.0, stop="2*pi", num=360, endpoint=False),
@@ -508,7 +508,7 @@ class SweepSpec:
                             f"{str(exc)[:200]}") from None
         if not d:  # SweepSpec() runs one default task; an empty file is a mistake, not that
             raise SpecError(f"{source}: empty spec: give at least a [system] or an [axes.NAME] "
-                            "table (see examples/fig5.toml)")
+                            "table (`sleighsync example fig5` prints one)")
         return cls.from_dict(d, source=source)
 
     @classmethod
