@@ -1,0 +1,140 @@
+"""The package as a user gets it: ``python -m build`` makes an sdist and a wheel that carry the
+license, the example specs and ``py.typed``, and the wheel installs into a fresh virtual
+environment where the command runs.
+
+Nothing is downloaded. The build runs without isolation (``--no-isolation``), from the
+setuptools, wheel and build of the dev extra. The fresh environment is made without
+``--system-site-packages``; the wheel goes in with ``--no-deps``, and the dependencies are those
+of the environment running the tests, made visible by one ``.pth`` line naming its
+site-packages. Such a line only appends that folder to ``sys.path`` (the ``.pth`` files inside
+it are not run, so the editable install of the source tree stays out), which is why
+``sleighsync`` is imported from the wheel; ``pip check`` then says whether the wheel's declared
+dependencies are all met.
+"""
+
+from __future__ import annotations
+
+import email
+import json
+import os
+import subprocess
+import sys
+import sysconfig
+import tarfile
+import tomllib
+import venv
+import zipfile
+from pathlib import Path
+
+import pytest
+
+import sleighsync
+from sleighsync import examples
+from sleighsync.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+VERSION = sleighsync.__version__
+
+pytestmark = pytest.mark.slow  # a build, a fresh environment and a cold Numba compilation
+
+
+def _run(cmd, **kw):
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, **kw)
+    assert r.returncode == 0, (f"{cmd} exited {r.returncode}:\n{r.stdout[-2000:]}\n"
+                               f"{r.stderr[-4000:]}")
+    return r
+
+
+@pytest.fixture(scope="module")
+def dist(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dist")
+    # sdist first, then the wheel built from the unpacked sdist: a file missing from the sdist
+    # is missing from the wheel too
+    _run([sys.executable, "-m", "build", "--no-isolation", "--outdir", str(out), str(ROOT)])
+    (sdist,) = out.glob("sleighsync-*.tar.gz")
+    (wheel,) = out.glob("sleighsync-*.whl")
+    return sdist, wheel
+
+
+@pytest.fixture(scope="module")
+def fresh(dist, tmp_path_factory):
+    """A fresh virtual environment with the wheel installed; returns its bin folder."""
+    env_dir = tmp_path_factory.mktemp("fresh-venv")
+    venv.EnvBuilder(system_site_packages=False, with_pip=False).create(env_dir)
+    py = env_dir / "bin" / "python"
+    _run([sys.executable, "-m", "pip", "--python", str(py), "install", "--quiet",
+          "--no-deps", "--no-index", str(dist[1])])
+    purelib = _run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"]
+                   ).stdout.strip()
+    ours = sysconfig.get_paths()["purelib"]
+    Path(purelib, "_test_dependencies.pth").write_text(ours + "\n", encoding="utf-8")
+    return env_dir / "bin"
+
+
+def _clean_env():
+    """This environment without what would point the fresh interpreter elsewhere."""
+    return {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV"))}
+
+
+def test_sdist_carries_license_examples_types_and_docs(dist):
+    sdist, _ = dist
+    with tarfile.open(sdist) as tar:
+        names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
+    top = f"sleighsync-{VERSION}"
+    assert sdist.name == f"{top}.tar.gz"
+    for example in examples.names():
+        assert f"src/sleighsync/examples/{example}.toml" in names
+    for name in ("LICENSE", "README.md", "CHANGELOG.md", "CITATION.cff", "mkdocs.yml",
+                 "src/sleighsync/py.typed", "src/sleighsync/examples/__init__.py",
+                 "docs/index.md", "tests/test_package.py"):
+        assert name in names, name
+    notebooks = {n for n in names if n.startswith("docs/tutorials/") and n.endswith(".ipynb")}
+    assert len(notebooks) == 3
+    assert not any("__pycache__" in n or n.endswith(".pyc") for n in names)
+
+
+def test_wheel_metadata_declares_the_spdx_license_and_dependencies(dist):
+    _, wheel = dist
+    with zipfile.ZipFile(wheel) as zf:
+        files = set(zf.namelist())
+        meta = email.message_from_bytes(zf.read(f"sleighsync-{VERSION}.dist-info/METADATA"))
+        license_text = zf.read(f"sleighsync-{VERSION}.dist-info/licenses/LICENSE").decode()
+    assert meta["License-Expression"] == "MIT" and meta["License-File"] == "LICENSE"
+    assert license_text == (ROOT / "LICENSE").read_text(encoding="utf-8")
+    assert "Copyright (c) 2026 the sleighsync authors" in license_text
+    assert not any(c.startswith("License ::") for c in meta.get_all("Classifier"))
+    assert "Typing :: Typed" in meta.get_all("Classifier")
+    pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    assert sorted(r for r in meta.get_all("Requires-Dist") if "extra ==" not in r) == sorted(
+        pyproject["project"]["dependencies"])
+    assert {"sleighsync/py.typed", "sleighsync/examples/fig5.toml",
+            "sleighsync/examples/sweep-small.toml"} <= files
+
+
+def test_the_installed_command_runs_in_a_fresh_environment(fresh, tmp_path, capsys):
+    env = _clean_env()
+    where = _run([str(fresh / "python"), "-c", "import sleighsync; print(sleighsync.__file__)"],
+                 cwd=tmp_path, env=env).stdout.strip()
+    assert Path(where).is_relative_to(fresh.parent), where  # the wheel, not the source tree
+    check = _run([sys.executable, "-m", "pip", "--python", str(fresh / "python"), "check"],
+                 cwd=tmp_path, env=env)
+    assert "No broken requirements" in check.stdout
+
+    exe = str(fresh / "sleighsync")
+    usage = _run([exe, "--help"], cwd=tmp_path, env=env).stdout
+    for command in ("simulate", "sweep", "example", "orbit", "reproduce"):
+        assert command in usage
+    assert _run([exe, "example", "fig5"], cwd=tmp_path, env=env).stdout == \
+        (ROOT / "src" / "sleighsync" / "examples" / "fig5.toml").read_text(encoding="utf-8")
+    listing = _run([exe, "example"], cwd=tmp_path, env=env).stdout.splitlines()
+    assert [line.split()[0] for line in listing] == list(examples.names())
+
+    # the same run, in the fresh environment and in this one: the same numbers
+    got = json.loads(_run([exe, "simulate", "--json", "--t-end", "200"], cwd=tmp_path,
+                          env=env).stdout)
+    assert main(["simulate", "--json", "--t-end", "200"]) == 0
+    ref = json.loads(capsys.readouterr().out)
+    assert got["status"] == "ok" and got["t_reached"] == 200.0
+    assert got["residuals"]["momentum"] < 1e-6 and got["residuals"]["power"] < 1e-6
+    for key in ("ubar", "thetabar", "platform_amplitude", "n_steps", "average_window"):
+        assert got[key] == ref[key], key
