@@ -62,7 +62,7 @@ def test_make_tableau_refuses_a_broken_method(break_it, message):
 def _exact_problem():
     """Consistent model, one sleigh at theta = 0, no damping along u, no torque:
     the platform oscillates as X0 cos(w t), w = sqrt(2K/M), and u = X0 w sin(w t)."""
-    sys = build_system(n_sleighs=1, c=0.0, B=0.0, M=1.5, K=1.2, X0=0.3)
+    sys = build_system(n_sleighs=1, c=0.0, B=0.0, M=1.5, K=1.2, X0=0.3, theta0=0.0)
     w = math.sqrt(2 * 1.2 / 1.5)
     return sys, w
 

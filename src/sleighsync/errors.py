@@ -26,6 +26,13 @@ class NotSteadyWarning(SleighsyncWarning):
     """A run's averages had not settled: its steady-state certificate exceeds the tolerance."""
 
 
+class SymmetricStartWarning(SleighsyncWarning):
+    """A run starts on a degenerate invariant set (e.g. two identical sleighs in identical
+    states, which move as one forever): it shows only that state
+    (:func:`sleighsync.params.symmetric_start`). Not turned into an error by
+    ``errors="raise"``: it can be what one wants."""
+
+
 class RunError(RuntimeError):
     """Raised instead of a warning with ``errors="raise"``."""
 

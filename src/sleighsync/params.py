@@ -6,6 +6,9 @@ drives validation (``ValueError`` naming the parameter and the allowed range), t
 ``--param NAME=VALUE`` flags, and the metadata written next to results.
 
 Defaults are those of the paper: every physical constant 1, two sleighs, ``phi = (0, dphi)``.
+The default initial headings are generic, :func:`default_theta0` (``(0.5, 2.5)`` for two
+sleighs), never one of the symmetric invariant sets a run would stay on forever
+(:func:`symmetric_start` finds those).
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ class Param:
     low: float | None = None  # lower bound
     low_open: bool = False  # True: value must be > low; False: >= low
     angle: bool = False  # accepts ``pi`` expressions; informative only
+    rule: str = ""  # a default that is a rule rather than a number (``default`` is then NaN)
 
     def allowed(self) -> str:
         if self.low is None:
@@ -75,7 +79,9 @@ SLEIGH_PARAMS: dict[str, Param] = {
         Param("c_r", 1.0, "viscous damping of the yaw rate omega", "N m s/rad", 0.0),
         Param("B", 1.0, "amplitude of the rotor torque tau = B sin(Omega t + phi)", "N m"),
         Param("phi", 0.0, "phase of the rotor torque", "rad", angle=True),
-        Param("theta0", 0.0, "initial heading", "rad", angle=True),
+        Param("theta0", math.nan, "initial heading (the default, (0.5, 2.5) for two sleighs, "
+              "never starts on a symmetric invariant set)", "rad", angle=True,
+              rule="0.5+2(i-1) mod 2pi"),
         Param("u0", 0.0, "initial forward speed relative to the platform", "m/s"),
         Param("omega0", 0.0, "initial yaw rate", "rad/s"),
         Param("x0", 0.0, "initial x of the centre of mass relative to the platform centre "
@@ -100,10 +106,11 @@ PLATFORM_PARAMS: dict[str, Param] = {
 FORCING_PARAMS: dict[str, Param] = {
     p.name: p
     for p in (
-        Param("beta", 1.0, "forcing frequency over platform natural frequency sqrt(K/M)", "",
+        Param("beta", 1.0, "the paper's frequency ratio Omega/sqrt(K/M) (held when K or M "
+              "change unless Omega is given; the natural frequency is sqrt(2K/M))", "",
               0.0, True),
-        Param("Omega", math.nan, "forcing frequency (overrides beta when given)", "rad/s",
-              0.0, True),
+        Param("Omega", math.nan, "forcing frequency (overrides beta when given; then held "
+              "when K or M change)", "rad/s", 0.0, True, rule="beta*sqrt(K/M)"),
     )
 }
 
@@ -228,6 +235,23 @@ def parse_number(text: Any) -> float:
 
 
 # --------------------------------------------------------------------------------------------
+DEFAULT_THETA0_RULE = "theta0_i = 0.5 + 2 (i - 1) rad, wrapped to [0, 2 pi)"
+"""How the default initial headings are chosen (recorded in sweep specs that rely on it)."""
+
+
+def default_theta0(n: int) -> list[float]:
+    """The default initial headings of ``n`` sleighs: ``0.5 + 2 (i - 1)`` rad wrapped to
+    ``[0, 2 pi)``, i.e. ``(0.5, 2.5)`` for two sleighs, ``(0.5, 2.5, 4.5)`` for three.
+
+    Generic on purpose: no two headings are equal or opposite (for up to 100 sleighs), so the
+    default never starts on a symmetric invariant set (see :func:`symmetric_start`). For two
+    sleighs at the paper's constants, Δφ = 0 settles in the opposed-heading state and Δφ = π in
+    the paper's anti-phase synchronization, both with ū ≈ 0.097 m/s.
+    """
+    return [math.fmod(0.5 + 2.0 * i, 2.0 * math.pi) for i in range(n)]
+
+
+# --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Sleigh:
     """One Chaplygin sleigh with its rotor torque ``tau = B sin(Omega t + phi)``."""
@@ -239,7 +263,7 @@ class Sleigh:
     c_r: float = 1.0
     B: float = 1.0
     phi: float = 0.0
-    theta0: float = 0.0
+    theta0: float = 0.5
     u0: float = 0.0
     omega0: float = 0.0
     x0: float = 0.0
@@ -290,7 +314,8 @@ class Forcing:
 class System:
     """Sleighs on one platform, the forcing and the equation set. Immutable and validated."""
 
-    sleighs: tuple[Sleigh, ...] = field(default_factory=lambda: (Sleigh(), Sleigh()))
+    sleighs: tuple[Sleigh, ...] = field(
+        default_factory=lambda: tuple(Sleigh(theta0=t) for t in default_theta0(2)))
     platform: Platform = field(default_factory=Platform)
     forcing: Forcing = field(default_factory=Forcing)
     model: str = "consistent"
@@ -342,10 +367,35 @@ class System:
         d["Omega"] = self.Omega
         return d
 
+    @property
+    def natural_frequency(self) -> float:
+        """The platform's natural frequency ``sqrt(2 K / M)`` [rad/s] (four springs, the
+        restoring force ``-2 K X`` along each axis). The paper's ``beta`` is *not* measured
+        against it: ``beta = Omega / sqrt(K / M)``, so ``beta = 1`` forces the platform at
+        ``1/sqrt(2)`` of its natural frequency."""
+        return math.sqrt(2.0 * self.platform.K / self.platform.M)
+
+    @property
+    def beta(self) -> float:
+        """The paper's frequency ratio ``Omega / sqrt(K / M)`` (whichever of ``beta`` and
+        ``Omega`` was given); ``nan`` when ``K = 0``."""
+        if self.platform.K == 0.0:
+            return math.nan
+        return self.Omega / math.sqrt(self.platform.K / self.platform.M)
+
+    @property
+    def holds(self) -> str:
+        """Which forcing quantity was given and is held when ``K`` or ``M`` change:
+        ``"Omega"`` or ``"beta"`` (then ``Omega = beta sqrt(K / M)`` moves with them)."""
+        return "Omega" if self.forcing.Omega is not None else "beta"
+
     @classmethod
-    def paper(cls, dphi: float = 0.0, theta0: Sequence[float] = (0.0, 0.0), **kw: Any) -> System:
-        """The paper's setup (all constants 1) with ``phi = (0, dphi)`` and given headings."""
-        return build_system(n_sleighs=len(theta0), dphi=dphi, theta0=list(theta0), **kw)
+    def paper(cls, dphi: float = 0.0, theta0: Sequence[float] | None = None,
+              **kw: Any) -> System:
+        """The paper's setup (all constants 1) with ``phi = (0, dphi)``; ``theta0`` defaults to
+        :func:`default_theta0` of two sleighs."""
+        theta0 = default_theta0(2) if theta0 is None else list(theta0)
+        return build_system(n_sleighs=len(theta0), dphi=dphi, theta0=theta0, **kw)
 
 
 def _as_list(name: str, value: Any) -> list[Any] | None:
@@ -408,6 +458,7 @@ def build_system(
     if model not in MODELS:
         raise ValueError(f"`model` must be one of {', '.join(MODELS)}; got {short_repr(model)}")
     per = {name: _per_sleigh(name, params[name], n) for name in SLEIGH_PARAMS if name in params}
+    per.setdefault("theta0", default_theta0(n))
     if dphi is not None:
         if "phi" in per:
             raise ValueError("give either `dphi` or `phi`, not both")
@@ -478,5 +529,62 @@ def vary(base: System, **values: Any) -> list[System]:
             for name in SLEIGH_PARAMS:
                 if isinstance(kw[name], list) and name not in values:
                     kw[name] = kw[name][0]
+            if "theta0" not in values:  # (one heading for all would start on the diagonal)
+                del kw["theta0"]
         out.append(build_system(n_sleighs=n, model=model, dphi=dphi, **kw))
     return out
+
+
+# --------------------------------------------------------------------------------------------
+_PHYSICAL = ("m", "I", "b", "c", "c_r", "B")
+_SYM_TOL = 1e-12
+
+
+def _same_angle(a: float, b: float) -> bool:
+    d = math.remainder(a - b, 2.0 * math.pi)
+    return abs(d) <= _SYM_TOL * max(1.0, abs(a), abs(b))
+
+
+def _close(a: float, b: float) -> bool:
+    return abs(a - b) <= _SYM_TOL * max(1.0, abs(a), abs(b))
+
+
+def symmetric_start(system: System) -> str | None:
+    """Whether ``system`` starts on a degenerate invariant set, and which: ``None``, or a
+    sentence naming the pair of sleighs and the set.
+
+    Two sleighs with equal physical constants (``m, I, b, c, c_r, B``), equal torque phases and
+    equal initial speeds and yaw rates stay on an invariant set for all time when
+
+    * their headings are equal: they move as one (the invariant diagonal; at the paper's
+      constants an unstable orbit on which the pair spins with ū ≈ -0.14 m/s);
+    * their headings are opposite and the platform starts at rest in the centre: their forces
+      on the platform cancel, it never moves and each sleigh runs as on fixed ground.
+
+    A run started there shows only that state. Not reported, because it is the paper's own
+    setting: with phases ``pi`` apart, equal speeds, opposite yaw rates and the platform at rest,
+    *every* pair of headings starts as mirror images about the bisector of the headings, and
+    stays so (the sum of the headings is constant: the "mean heading is the mean of the initial
+    headings" of the paper is exact). Positions of the sleighs do not enter the dynamics.
+    ``fixed`` sleighs are uncoupled: ``None``.
+    """
+    if system.model == "fixed":
+        return None
+    p = system.platform
+    for i in range(system.n):
+        for j in range(i + 1, system.n):
+            a, b = system.sleighs[i], system.sleighs[j]
+            if not all(_close(getattr(a, k), getattr(b, k)) for k in _PHYSICAL) \
+                    or not _close(a.u0, b.u0):
+                continue
+            if not (_same_angle(a.phi, b.phi) and _close(a.omega0, b.omega0)):
+                continue
+            pair = f"sleighs {i + 1} and {j + 1}"
+            if _same_angle(a.theta0, b.theta0):
+                return (f"{pair} are identical (equal constants, phases and initial states): "
+                        "they move as one forever (the invariant diagonal)")
+            if _same_angle(a.theta0 + math.pi, b.theta0) \
+                    and all(v == 0.0 for v in (p.X0, p.Y0, p.Xdot0, p.Ydot0)):
+                return (f"{pair} start with opposite headings and equal phases, the platform "
+                        "at rest: their forces on it cancel and it never moves")
+    return None

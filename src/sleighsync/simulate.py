@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import html
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,9 +36,9 @@ from .engine.layout import (
     Y_Y,
     Y_YD,
 )
-from .errors import check_errors
+from .errors import SymmetricStartWarning, check_errors
 from .metadata import CONVENTIONS, scalar_attrs, sleigh_variables
-from .params import System
+from .params import System, symmetric_start
 
 DEFAULT_SAMPLE_INTERVAL = 0.05
 
@@ -98,6 +99,7 @@ class Summary:
     steady_state: str = "too short"
     decay_rate: float | None = None
     drift_per_period: float | None = None
+    symmetric_start: str | None = None
     params: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -127,7 +129,7 @@ class Summary:
             model=system.model, quality=row["quality"], converged=bool(row["converged"]),
             steady_residual=opt(row["steady_residual"]), steady_state=row["steady_state"],
             decay_rate=opt(row["decay_rate"]), drift_per_period=opt(row["drift_per_period"]),
-            params=system.to_dict(),
+            symmetric_start=symmetric_start(system), params=system.to_dict(),
         )
 
     def __repr__(self) -> str:
@@ -292,7 +294,7 @@ def simulate(
     """
     check_errors(errors)
     if not isinstance(system, System):
-        raise ValueError(f"`system` must be a System, got {type(system).__name__}")
+        raise TypeError(f"`system` must be a System, got {type(system).__name__}")
     if sample not in ("interval", "stroboscopic"):
         raise ValueError(f"`sample` must be 'interval' or 'stroboscopic', got {sample!r}")
     t_run = (t_max if steady else (1000.0 if t_end is None else t_end))
@@ -309,5 +311,9 @@ def simulate(
                        t_max=t_max, threads=1, errors="ignore")
     report_flags(res, errors, what="run")
     summary = Summary.from_row(res.row(0), system, float(res.t_end))
+    if summary.symmetric_start and errors != "ignore":
+        warnings.warn(f"the run starts on an invariant set: {summary.symmetric_start}; give "
+                      "other theta0 to see the generic motion", SymmetricStartWarning,
+                      stacklevel=2)
     traj = trajectory_dataset(res, 0) if res.traj is not None else None
     return SimulationResult(system, summary, traj)

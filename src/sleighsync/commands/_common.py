@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from typing import Any
 
 from .._io import write_atomic  # noqa: F401 - re-exported for the commands
@@ -18,6 +19,7 @@ from ..params import (
     build_system,
     parse_number,
     short_repr,
+    symmetric_start,
 )
 
 CLI_PARAMS = tuple(ALL_PARAMS)  # every declared parameter; `sleighsync params` describes them
@@ -56,7 +58,9 @@ def add_system_options(p: argparse.ArgumentParser, *, t_end: float = 1000.0,
                                      "1 with --model fixed)")),
         (g, "--theta0", dict(type=number, nargs="+", metavar="TH",
                              help="initial headings [rad], one per sleigh (pi expressions "
-                                  "allowed); default 0 for every sleigh")),
+                                  "allowed); default 0.5 + 2 (i - 1) wrapped to [0, 2 pi), "
+                                  "(0.5, 2.5) for two sleighs: generic, never a symmetric "
+                                  "invariant set")),
         (g, "--dphi", dict(type=number, default=None,
                            help="torque phase difference [rad]: phi = (0, dphi, 2 dphi, ...); "
                                 "default 0")),
@@ -65,7 +69,8 @@ def add_system_options(p: argparse.ArgumentParser, *, t_end: float = 1000.0,
                                  f"{' '.join(CLI_PARAMS)}. A comma list gives one value per "
                                  "sleigh, e.g. --param B=1,0.8. Defaults are the paper's "
                                  "(physical constants 1, phases and initial values 0); "
-                                 "`sleighsync params` lists units and bounds.")),
+                                 "Omega = beta sqrt(K/M) follows K and M unless Omega is "
+                                 "given; `sleighsync params` lists units and bounds.")),
         (g, "--model", dict(choices=MODELS, default="consistent",
                             help="equation set (default: consistent; fixed = each sleigh on "
                                  "immovable ground, eqs. (2)-(3))")),
@@ -122,7 +127,26 @@ def system_from_args(args: argparse.Namespace) -> System:
     if "phi" in params and dphi is not None:
         raise ValueError("give either --dphi or --param phi=..., not both")
     dphi = dphi if dphi is not None else (None if "phi" in params else 0.0)
-    return build_system(n_sleighs=n, model=args.model, dphi=dphi, **params)
+    system = build_system(n_sleighs=n, model=args.model, dphi=dphi, **params)
+    for line in system_notes(system, params):
+        print(f"sleighsync: note: {line}", file=sys.stderr)
+    return system
+
+
+def system_notes(system: System, given: dict[str, Any]) -> list[str]:
+    """What a user may not expect of the system built from options ``given`` (one line each):
+    a forcing frequency that moved with K or M, a start on a degenerate invariant set."""
+    out = []
+    if system.model != "fixed" and ("K" in given or "M" in given) and "Omega" not in given:
+        out.append(f"Omega = beta sqrt(K/M) = {system.Omega:.6g} rad/s moved with K and M "
+                   f"(beta = {system.forcing.beta:g} held; the platform's natural frequency "
+                   f"sqrt(2K/M) is {system.natural_frequency:.6g} rad/s); give --param "
+                   "Omega=... to hold the forcing frequency instead")
+    why = symmetric_start(system)
+    if why:
+        out.append(f"the run starts on an invariant set: {why}; give other --theta0 to see the "
+                   "generic motion")
+    return out
 
 
 def dump_json(obj: Any) -> str:

@@ -17,12 +17,8 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-# a default that is a rule rather than a number (NaN in the declaration)
-_DEFAULT_RULE = "beta*sqrt(K/M)"
-
-
 def _default(p):
-    return _DEFAULT_RULE if math.isnan(p.default) else p.default
+    return p.rule if math.isnan(p.default) else p.default
 
 
 def run(args: argparse.Namespace) -> int:
@@ -38,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     for title, ps in groups:
         print(f"{title}:")
         for p in ps.values():
-            default = _DEFAULT_RULE if math.isnan(p.default) else f"{p.default:g}"
+            default = p.rule if math.isnan(p.default) else f"{p.default:g}"
             unit = f" [{p.unit}]" if p.unit else ""
-            print(f"  {p.name:7s} default {default:15s} {p.allowed():24s} {p.description}{unit}")
+            print(f"  {p.name:7s} default {default:19s} {p.allowed():24s} {p.description}{unit}")
     return 0

@@ -106,6 +106,9 @@ def run(args: argparse.Namespace) -> int:
         d["rtol"] = args.rtol
         d["atol"] = args.atol
         d["steady_tol"] = args.steady_tol
+        d["theta0"] = list(system.sleigh_values("theta0"))
+        d["theta0_default"] = args.theta0 is None and not any(
+            p.split("=", 1)[0].strip() == "theta0" for p in args.param)
         print(dump_json(d))
         return _exit_code(s, args)
     w0, w1 = s.average_window or (float("nan"), s.t_reached)
@@ -119,6 +122,10 @@ def run(args: argparse.Namespace) -> int:
         if args.output:
             print(f"trajectory up to the stop written to {args.output}")
         return 1
+    heads = ", ".join(f"{t:.6g}" for t in system.sleigh_values("theta0"))
+    default = args.theta0 is None and not any(p.split("=", 1)[0].strip() == "theta0"
+                                              for p in args.param)
+    print(f"initial headings theta0 = ({heads}) rad{' (the default)' if default else ''}")
     print(f"averages over [{w0:.6g}, {w1:.6g}] s ({s.average_periods} forcing periods)")
     for i in range(system.n):
         print(f"  sleigh {i + 1}: ubar = {_fmt(s.ubar[i])} m/s, omegabar = "
