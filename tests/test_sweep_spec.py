@@ -147,3 +147,15 @@ def test_api_errors_are_value_errors():
         RandomAxis("theta0", uniform=(0, 1), samples=3)
     with pytest.raises(ValueError, match="`axes.B` is also set in"):
         SweepSpec(system=SystemSpec(params={"B": 1.0}), axes=(GridAxis("B", values=[1.0]),))
+
+
+def test_a_spec_that_relies_on_the_default_headings_records_the_rule():
+    from sleighsync.params import DEFAULT_THETA0_RULE
+
+    plain = SweepSpec.from_toml("[system]\nt_end = 100.0\n[axes.dphi]\nvalues = [0.0, 1.0]\n")
+    assert plain.to_dict()["system"]["default_theta0"] == DEFAULT_THETA0_RULE
+    assert SweepSpec.from_toml(plain.to_toml()) == plain
+    given = SweepSpec.from_toml("[system.params]\ntheta0 = [0.5, 2.5]\n")
+    assert "default_theta0" not in given.to_dict()["system"]
+    with pytest.raises(SpecError, match="relies on the default initial headings 'zeros'"):
+        SweepSpec.from_toml("[system]\ndefault_theta0 = \"zeros\"\n")

@@ -38,14 +38,22 @@ from ..engine.ensemble import (
 )
 from ..engine.tableaux import TABLEAUX
 from ..limits import MAX_CHUNKS, MAX_TASKS, check_memory, check_tasks
-from ..params import ALL_PARAMS, MODELS, SLEIGH_PARAMS, NumberError, parse_number, short_repr
+from ..params import (
+    ALL_PARAMS,
+    DEFAULT_THETA0_RULE,
+    MODELS,
+    SLEIGH_PARAMS,
+    NumberError,
+    parse_number,
+    short_repr,
+)
 
 COMBINE = ("product", "zip")
 AXIS_KINDS = ("grid", "random")
 SPECIAL_AXES = ("dphi", "n_sleighs", "model")
 AXIS_NAMES = (*ALL_PARAMS, *SPECIAL_AXES)
 SYSTEM_KEYS = ("n_sleighs", "model", "t_end", "average_periods", "rtol", "atol", "method",
-               "max_steps", "steady", "steady_tol", "t_max", "params")
+               "max_steps", "steady", "steady_tol", "t_max", "default_theta0", "params")
 GRID_KEYS = ("kind", "start", "stop", "num", "endpoint", "values")
 RANDOM_KEYS = ("kind", "uniform", "samples", "seed")
 RUN_KEYS = ("combine", "chunk_size")
@@ -481,6 +489,12 @@ class SweepSpec:
             _unknown_keys(d, ("system", "axes", "run"), "")
             sysd = dict(_table(d.get("system", {}), "system"))
             _unknown_keys(sysd, SYSTEM_KEYS, "system")
+            rule = sysd.pop("default_theta0", DEFAULT_THETA0_RULE)
+            if rule != DEFAULT_THETA0_RULE:
+                raise SpecError(f"`system.default_theta0`: this spec relies on the default "
+                                f"initial headings {short_repr(rule)}, but this sleighsync's "
+                                f"are {DEFAULT_THETA0_RULE!r}; give theta0 in [system.params] "
+                                "or as an axis")
             if sysd.get("steady") is True and "t_end" in sysd:
                 raise SpecError("`system.t_end`: a sweep with steady = true runs each task "
                                 "until steady or t_max; give t_max, not t_end")
@@ -535,8 +549,17 @@ class SweepSpec:
 
     # -- canonical form ------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        """Canonical plain form (JSON-safe); equal dicts mean the same sweep."""
-        return {"system": self.system.to_dict(),
+        """Canonical plain form (JSON-safe); equal dicts mean the same sweep.
+
+        A sweep that leaves the initial headings to the default records the rule
+        (``system.default_theta0``), so that a store made under another default is not resumed
+        with this one."""
+        system = self.system.to_dict()
+        if "theta0" not in self.system.params and all(a.name != "theta0" for a in self.axes):
+            params = system.pop("params")
+            system["default_theta0"] = DEFAULT_THETA0_RULE
+            system["params"] = params
+        return {"system": system,
                 "axes": {a.name: a.to_dict() for a in self.axes},
                 "run": {"combine": self.combine, "chunk_size": self.chunk_size}}
 
