@@ -209,3 +209,51 @@ def test_advice_after_a_failed_run_matches_its_cause(capsys, args, advice, not_a
     rc = main(["simulate", "--t-end", "50", "--average-periods", "2", *args])
     err = capsys.readouterr().err
     assert rc == 1 and advice in err and not_advice not in err, err
+
+
+def test_numpy_scalars_are_numbers_for_the_run_options():
+    import numpy as np
+
+    from sleighsync import build_system, simulate
+
+    s = build_system()
+    a = simulate(s, np.float32(150.0), rtol=np.float64(1e-8), atol=np.array(1e-8),
+                 max_steps=np.int64(10**6), sample_interval=None).summary
+    b = simulate(s, 150.0, sample_interval=None).summary
+    assert a.ubar == b.ubar and a.t_end == 150.0  # the same run, bit for bit
+    with pytest.raises(ValueError, match="`t_end` must be a finite number > 0"):
+        simulate(s, np.bool_(True))
+    with pytest.raises(TypeError, match="`system` must be a System, got NoneType"):
+        simulate(None)
+
+
+def test_cli_warnings_are_one_line(capsys):
+    import warnings
+
+    from sleighsync.cli import main
+    from sleighsync.errors import NotSteadyWarning
+
+    def noisy(args):
+        warnings.warn("averages have\\n not settled", NotSteadyWarning, stacklevel=1)
+        warnings.warn("overflow in exp", RuntimeWarning, stacklevel=1)
+        return 0
+
+    import argparse
+
+    from sleighsync import cli
+
+    real = cli.build_parser
+
+    def parser():
+        p = real()
+        p.parse_args = lambda argv: argparse.Namespace(func=noisy)
+        return p
+
+    cli.build_parser = parser
+    try:
+        assert main(["simulate"]) == 0
+    finally:
+        cli.build_parser = real
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["sleighsync: warning: balance laws violated",
+                   "sleighsync: warning: RuntimeWarning: overflow in exp"]

@@ -14,6 +14,7 @@ import os
 import pkgutil
 import re
 import sys
+import warnings
 
 from . import __version__, commands
 
@@ -71,7 +72,21 @@ def _one_line(message: str) -> str:
     return " ".join(message.split()) if "\n" in message else message
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings as one line on stderr, like the errors (no source file, no code line)."""
+    from .errors import SleighsyncWarning
+
+    kind = "" if issubclass(category, SleighsyncWarning) else f"{category.__name__}: "
+    print(f"sleighsync: warning: {kind}{_one_line(str(message))}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     args = None
     try:

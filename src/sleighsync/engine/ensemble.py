@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import html
 import math
+import numbers
 import os
 import warnings
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -32,7 +34,7 @@ from ..errors import (
     check_errors,
 )
 from ..metadata import input_columns, summary_dataset
-from ..params import System
+from ..params import System, short_repr
 from ._runner import RUNNERS
 from .layout import GLOBAL_FIELDS, INT_FIELDS, N_GF, N_SF, SLEIGH_FIELDS, STATUS
 from .model import LANES, initial_state, n_state, pack_params
@@ -290,10 +292,21 @@ def average_window_start(system: System, t_end: float, average_periods: int) -> 
     return max(t_avg, 0.0)
 
 
-def check_run_options(t_end, rtol, atol, method, max_steps) -> None:
-    for name, v in (("t_end", t_end), ("rtol", rtol), ("atol", atol)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ValueError(f"`{name}` must be a finite number > 0, got {v!r}")
+def _real(name: str, v: Any) -> float:
+    """``v`` as a float: any real number (Python or NumPy scalar, 0-d array), not a bool."""
+    if isinstance(v, np.ndarray) and v.ndim == 0:
+        v = v.item()
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) \
+            or not math.isfinite(v):
+        raise ValueError(f"`{name}` must be a finite number > 0, got {short_repr(v)}")
+    return float(v)
+
+
+def check_run_options(t_end, rtol, atol, method, max_steps) -> tuple[float, float, float, int]:
+    """Validate the run options; returns ``(t_end, rtol, atol, max_steps)`` as Python numbers
+    (NumPy scalars are accepted)."""
+    t_end, rtol, atol = (_real(k, v) for k, v in (("t_end", t_end), ("rtol", rtol),
+                                                   ("atol", atol)))
     if t_end <= 0:
         raise ValueError(f"`t_end` must be > 0, got {t_end:g}")
     if rtol <= 0 or rtol >= 1:
@@ -302,8 +315,10 @@ def check_run_options(t_end, rtol, atol, method, max_steps) -> None:
         raise ValueError(f"`atol` must be > 0, got {atol:g}")
     if method not in TABLEAUX:
         raise ValueError(f"`method` must be one of {', '.join(TABLEAUX)}; got {method!r}")
-    if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1:
-        raise ValueError(f"`max_steps` must be an integer >= 1, got {max_steps!r}")
+    if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, numbers.Real) \
+            or not math.isfinite(max_steps) or int(max_steps) != max_steps or max_steps < 1:
+        raise ValueError(f"`max_steps` must be an integer >= 1, got {short_repr(max_steps)}")
+    return t_end, rtol, atol, int(max_steps)
 
 
 def _sample_times(sample_interval, sample_times, t_run: float, ntraj: int, nsd: int):
@@ -421,10 +436,18 @@ def run_ensemble(
     else:
         t_run = 1000.0 if t_end is None else t_end
         name = "t_end"
-    check_run_options(t_run, rtol, atol, method, max_steps)
-    if isinstance(steady_tol, bool) or not isinstance(steady_tol, (int, float)) \
+    t_run, rtol, atol, max_steps = check_run_options(t_run, rtol, atol, method, max_steps)
+    if steady:
+        t_max = t_run
+    elif t_end is not None:
+        t_end = t_run
+    if isinstance(steady_tol, np.ndarray) and steady_tol.ndim == 0:
+        steady_tol = steady_tol.item()
+    if isinstance(steady_tol, (bool, np.bool_)) or not isinstance(steady_tol, numbers.Real) \
             or not (steady_tol > 0 and math.isfinite(steady_tol)):
-        raise ValueError(f"`steady_tol` must be a number > 0 [m/s], got {steady_tol!r}")
+        raise ValueError(f"`steady_tol` must be a number > 0 [m/s], got "
+                         f"{short_repr(steady_tol)}")
+    steady_tol = float(steady_tol)
     tab = TABLEAUX[method]
     n_max = max(s.n for s in systems)
     ntraj = len(systems)
