@@ -227,20 +227,17 @@ def test_numpy_scalars_are_numbers_for_the_run_options():
         simulate(None)
 
 
-def test_cli_warnings_are_one_line(capsys):
+def test_cli_warnings_are_one_line(capsys, monkeypatch):
+    import argparse
     import warnings
 
-    from sleighsync.cli import main
-    from sleighsync.errors import NotSteadyWarning
+    from sleighsync import cli
+    from sleighsync.errors import QualityWarning
 
     def noisy(args):
-        warnings.warn("averages have\\n not settled", NotSteadyWarning, stacklevel=1)
+        warnings.warn("balance laws\n violated", QualityWarning, stacklevel=1)
         warnings.warn("overflow in exp", RuntimeWarning, stacklevel=1)
         return 0
-
-    import argparse
-
-    from sleighsync import cli
 
     real = cli.build_parser
 
@@ -249,11 +246,8 @@ def test_cli_warnings_are_one_line(capsys):
         p.parse_args = lambda argv: argparse.Namespace(func=noisy)
         return p
 
-    cli.build_parser = parser
-    try:
-        assert main(["simulate"]) == 0
-    finally:
-        cli.build_parser = real
+    monkeypatch.setattr(cli, "build_parser", parser)
+    assert cli.main(["simulate"]) == 0
     err = capsys.readouterr().err.splitlines()
     assert err == ["sleighsync: warning: balance laws violated",
                    "sleighsync: warning: RuntimeWarning: overflow in exp"]
