@@ -67,3 +67,53 @@ def test_fig6_needs_rows_at_pi(data):
 def test_unknown_figure(data):
     with pytest.raises(ValueError, match="fig3"):
         figures.draw("fig9", data)
+
+
+@pytest.mark.parametrize("name", sorted(figures.PANELS))
+def test_figures_draw_on_the_callers_axes_and_leave_the_backend(data, name):
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    backend = matplotlib.get_backend()
+    n = figures.PANELS[name]
+    rows = {"fig3": 4, "fig4": 4, "fig7": 4}.get(name, 1)
+    fig, axes = plt.subplots(rows, n // rows)
+    try:
+        fig.suptitle("mine")
+        got = figures.draw(name, data, axes=axes)
+        assert got is fig and fig.get_suptitle() == "mine"  # their figure, their title
+        assert all(a.has_data() or a.patches for a in axes.flat)
+        with pytest.raises(ValueError, match=f"must hold .* = {n} axes"):
+            figures.draw(name, data, axes=axes.flat[:1])
+        sub = plt.figure().subfigures(1, 1)  # a SubFigure is a place to draw too
+        figures.draw(name, data, fig=sub)
+        assert len(sub.axes) == n
+    finally:
+        plt.close("all")
+    assert matplotlib.get_backend() == backend
+
+
+def test_stability_plots_draw_on_given_axes(tmp_path):
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    from sleighsync import build_system
+    from sleighsync.stability.basins import basins, plot_basins
+    from sleighsync.stability.continuation import continue_dphi
+    from sleighsync.stability.plots import plot_branches
+
+    backend = matplotlib.get_backend()
+    ds = basins(build_system(dphi=math.pi / 2), 3, t_end=150.0, chunks=1)
+    cont = continue_dphi(build_system(), starts=(0.0,), span=(0.0, 0.6), step=0.3,
+                         guess_time=300.0)
+    fig, ax = plt.subplots(1, 3)
+    try:
+        assert plot_basins(ds, ax=ax[0]) is fig and ax[0].images
+        assert plot_branches(cont, ax=ax[1:]) is fig and ax[1].lines and ax[2].lines
+        with pytest.raises(ValueError, match="two axes"):
+            plot_branches(cont, ax=ax[:1])
+    finally:
+        plt.close("all")
+    own = plot_basins(ds, tmp_path / "b.png")  # a figure of its own, written
+    assert (tmp_path / "b.png").stat().st_size > 1000 and own.axes
+    assert plot_branches(cont).axes and matplotlib.get_backend() == backend

@@ -12,6 +12,7 @@ from .._io import check_writable
 from ..limits import MAX_TASKS
 from ..progress import Progress
 from ..stability.continuation import DEFAULT_STARTS, check_size, continue_dphi
+from ..stability.plots import plot_branches
 from ._common import (
     add_system_options,
     dump_json,
@@ -56,33 +57,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _plot(cont, path: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t = cont.table
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
-    for b, part in t.groupby("branch"):
-        part = part.sort_values("dphi")
-        rel = part["heading_relation"].iloc[0]
-        a1.plot(part["dphi"], part["max_modulus"], ".-", ms=3, label=f"branch {b} ({rel})")
-        a2.plot(part["dphi"], part["heading_difference"], ".", ms=3)
-    a1.axhline(1.0, color="k", lw=0.8)
-    for bd in cont.boundaries:
-        for ax in (a1, a2):
-            ax.axvline(bd.dphi, color="0.6", lw=0.6, ls="--")
-    a1.set_ylabel("largest non-symmetry |multiplier|")
-    a1.set_yscale("log")
-    a1.legend(fontsize=8)
-    a2.set_ylabel(r"$\bar\theta_2 - \bar\theta_1$ [rad]")
-    a2.set_xlabel(r"$\Delta\phi$ [rad]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def run(args: argparse.Namespace) -> int:
     system = system_from_args(args)
     if system.n < 2:
@@ -119,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         else:
             write_atomic(args.output, lambda p: cont.table.to_parquet(p, index=False))
     if args.plot:
-        write_atomic(args.plot, lambda p: _plot(cont, p))
+        write_atomic(args.plot, lambda p: plot_branches(cont, p))
     rc = 0 if len(cont.table) else 1  # no orbit found at any start
     if args.json:
         print(dump_json({"boundaries": [b.to_dict() for b in cont.boundaries],

@@ -300,11 +300,8 @@ def load_data(out: str, model: str) -> ModelData:
 
 
 def save_figures(data: ModelData, out: str) -> dict[str, str]:
-    """Draw fig3-fig7 for one set as PNG and PDF; returns {figure name: PNG path}."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """Draw fig3-fig7 for one set as PNG and PDF; returns {figure name: PNG path}. (The
+    figures are not pyplot's: no backend is chosen, nothing to close.)"""
     from . import figures
 
     pngs = {}
@@ -316,7 +313,6 @@ def save_figures(data: ModelData, out: str) -> dict[str, str]:
             write_atomic(path, lambda p, e=ext, f=fig: f.savefig(p, format=e, dpi=110))
             if ext == "png":
                 pngs[name] = path
-        plt.close(fig)
     return pngs
 
 

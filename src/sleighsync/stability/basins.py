@@ -62,7 +62,7 @@ def check_size(n_theta: int, n_x0: int = 1, max_tasks: int = MAX_TASKS) -> int:
 
 
 def basins(system: System, n_theta: int = 32, *, X0: Sequence[float] | None = None,
-           t_end: float = 1000.0, average_periods: int = 30, rtol: float = 1e-10,
+           t_end: float = 1000.0, average_periods: int | None = None, rtol: float = 1e-10,
            atol: float = 1e-12, heading_tol: float = 1e-3, drift_tol: float = 1e-6,
            chunks: int = 8, threads: int | None = None,
            progress: Callable[[int, int], None] | None = None,
@@ -148,17 +148,27 @@ def class_counts(ds: xr.Dataset) -> dict[str, int]:
     return {c: int(np.sum(k == i)) for i, c in enumerate(CLASSES) if np.any(k == i)}
 
 
-def plot_basins(ds: xr.Dataset, path: str) -> None:
-    """Draw the class map (one panel per ``X0``) as an image file (png, pdf, svg)."""
-    import matplotlib
+def plot_basins(ds: xr.Dataset, path: str | None = None, *, ax=None):
+    """Draw the class map of :func:`basins`, one panel per ``X0``: on ``ax`` (one axes, or a
+    sequence of one per ``X0``) if given, else in a new figure (not pyplot's: nothing to close,
+    the backend untouched); written to ``path`` (png, pdf, svg) if given.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Returns the figure.
+    """
     from matplotlib.colors import ListedColormap
+    from matplotlib.figure import Figure
     from matplotlib.patches import Patch
 
     nx0 = ds.sizes["X0"]
-    fig, axes = plt.subplots(1, nx0, figsize=(4.2 * nx0 + 1.6, 4.2), squeeze=False)
+    own = ax is None
+    if own:
+        fig = Figure(figsize=(4.2 * nx0 + 1.6, 4.2))
+        axes = np.asarray(fig.subplots(1, nx0, squeeze=False))
+    else:
+        axes = np.asarray(ax, dtype=object).reshape(1, -1)
+        if axes.size != nx0:
+            raise ValueError(f"`ax` must be {nx0} axes (one per X0), got {axes.size}")
+        fig = axes[0, 0].figure
     cmap = ListedColormap(CLASS_COLORS)
     th = ds["theta1"].values
     step = th[1] - th[0] if len(th) > 1 else 2 * math.pi
@@ -172,10 +182,15 @@ def plot_basins(ds: xr.Dataset, path: str) -> None:
         ax.set_ylabel(r"$\theta_2(0)$ [rad]")
         ax.set_title(f"X0 = {float(ds['X0'][j]):g} m")
     present = sorted(set(np.unique(ds["klass"].values).tolist()))
-    fig.legend(handles=[Patch(color=CLASS_COLORS[i], label=CLASSES[i]) for i in present],
-               loc="center right")
-    fig.suptitle(f"final state, dphi = {float(ds.attrs.get('dphi', 0.0)):.4f} rad, "
-                 f"t_end = {float(ds.attrs.get('t_end', 0.0)):g} s")
-    fig.tight_layout(rect=(0, 0, 1 - 1.4 / (4.2 * nx0 + 1.6), 1))
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    handles = [Patch(color=CLASS_COLORS[i], label=CLASSES[i]) for i in present]
+    what = (f"final state, dphi = {float(ds.attrs.get('dphi', 0.0)):.4f} rad, "
+            f"t_end = {float(ds.attrs.get('t_end', 0.0)):g} s")
+    if own:
+        fig.legend(handles=handles, loc="center right")
+        fig.suptitle(what)
+        fig.tight_layout(rect=(0, 0, 1 - 1.4 / (4.2 * nx0 + 1.6), 1))
+    else:
+        axes[0, -1].legend(handles=handles, fontsize=7, loc="upper right")
+    if path is not None:
+        fig.savefig(path, dpi=120)
+    return fig

@@ -22,18 +22,20 @@ from . import fig3, fig4, fig5, fig6, fig7
 PANELS = {"fig3": 20, "fig4": 8, "fig5": 2, "fig6": 2, "fig7": 4}
 
 
-def draw(name: str, data) -> Figure:
+def draw(name: str, data, *, fig=None, axes=None) -> Figure:
     """Draw figure ``name`` from one equation set's
-    :class:`~sleighsync.paper.reproduce.ModelData`."""
+    :class:`~sleighsync.paper.reproduce.ModelData`, in ``fig`` or on ``axes`` if given (as
+    every ``figN.draw``); returns the figure. Nothing touches the matplotlib backend."""
     title = f" ({data.model} equations)"
+    kw = {"title": title, "fig": fig, "axes": axes}
     if name == "fig3":
-        return fig3.draw(data.traj, data.period, title=title)
+        return fig3.draw(data.traj, data.period, **kw)
     if name == "fig4":
-        return fig4.draw(data.traj, data.period, title=title)
+        return fig4.draw(data.traj, data.period, **kw)
     if name == "fig5":
-        return fig5.draw(data.sweep, title=title)
+        return fig5.draw(data.sweep, **kw)
     if name == "fig6":
-        return fig6.draw(data.sweep, title=title)
+        return fig6.draw(data.sweep, **kw)
     if name == "fig7":
-        return fig7.draw(data.traj, title=title)
+        return fig7.draw(data.traj, **kw)
     raise ValueError(f"`figure` must be one of {', '.join(PANELS)}; got {name!r}")

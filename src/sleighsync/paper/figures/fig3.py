@@ -8,16 +8,16 @@ import xarray as xr
 from matplotlib.figure import Figure
 
 from .. import analysis as A
-from ._style import STEADY_SECONDS, dphi_label, new_figure, sleigh_color, steady_window
+from ._style import STEADY_SECONDS, dphi_label, panels, sleigh_color, steady_window
 
 
 def draw(traj: xr.Dataset, period: float, *, title: str = "",
-         seconds: float = STEADY_SECONDS) -> Figure:
+         seconds: float = STEADY_SECONDS, fig=None, axes=None) -> Figure:
     """``traj``: trajectories with dims (dphi, time, sleigh), sampled a whole number of times
     per forcing ``period``. Returns a figure with len(dphi) x 5 panels."""
     dphis = traj["dphi"].values
-    fig = new_figure(17, 2.9 * len(dphis))
-    axes = fig.subplots(len(dphis), 5, squeeze=False)
+    own = axes is None  # (a caller's axes: their figure keeps its title)
+    fig, axes = panels(len(dphis), 5, (17, 2.9 * len(dphis)), fig=fig, axes=axes)
     n_avg = int(traj.attrs.get("average_periods", 1))
     circle = np.linspace(0, 2 * np.pi, 200)
     for r, d in enumerate(dphis):
@@ -59,5 +59,6 @@ def draw(traj: xr.Dataset, period: float, *, title: str = "",
                       f"paths, last {seconds:g} s")
             for a, lab in zip(ax, titles, strict=True):
                 a.set_title(lab, fontsize=10)
-    fig.suptitle("Fig. 3: long-time behaviour for four Δφ" + title)
+    if own:
+        fig.suptitle("Fig. 3: long-time behaviour for four Δφ" + title)
     return fig

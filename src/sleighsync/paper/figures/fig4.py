@@ -9,7 +9,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
 from .. import analysis as A
-from ._style import dphi_label, new_figure, sleigh_color
+from ._style import dphi_label, panels, sleigh_color
 
 
 def outline(x: float, y: float, theta: float, b: float) -> np.ndarray:
@@ -25,13 +25,14 @@ def outline(x: float, y: float, theta: float, b: float) -> np.ndarray:
 
 
 def draw(traj: xr.Dataset, period: float, *, title: str = "", b: float = 1.0,
-         n_instants: int = 4) -> Figure:
+         n_instants: int = 4, fig=None, axes=None) -> Figure:
     """Rows: dphi of ``traj``. Left: the paths with the sleighs drawn at ``n_instants`` instants
     spaced (1 + 1/n_instants) periods apart, so that they are displaced along the path and fall
     at distinct phases of the cycle; right: the limit cycles with those phase points."""
     dphis = traj["dphi"].values
-    fig = new_figure(12, 3.4 * len(dphis))
-    axes = fig.subplots(len(dphis), 2, squeeze=False, width_ratios=[2, 1])
+    own = axes is None  # (a caller's axes: their figure keeps its title)
+    fig, axes = panels(len(dphis), 2, (12, 3.4 * len(dphis)), fig=fig, axes=axes,
+                       **({} if axes is not None else {"width_ratios": [2, 1]}))
     step = (1.0 + 1.0 / n_instants) * period
     span = step * (n_instants - 1)
     for r, d in enumerate(dphis):
@@ -70,5 +71,6 @@ def draw(traj: xr.Dataset, period: float, *, title: str = "", b: float = 1.0,
             ax.set_title(f"sleighs at {n_instants} instants over the last {span:.3g} s "
                          "(● C, ▲ P; darker = later)", fontsize=10)
             axc.set_title("phase points on the limit cycles", fontsize=10)
-    fig.suptitle("Fig. 4" + title)
+    if own:
+        fig.suptitle("Fig. 4" + title)
     return fig

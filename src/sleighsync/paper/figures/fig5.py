@@ -11,17 +11,19 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from .. import analysis as A
-from ._style import new_figure
+from ._style import panels
 
 UNSETTLED_COLOR = "#d62728"
 
 
-def draw(sweep: pd.DataFrame, *, title: str = "") -> Figure:
+def draw(sweep: pd.DataFrame, *, title: str = "", fig=None, axes=None) -> Figure:
     """``sweep``: one row per (dphi, draw) with heading_difference, ubar_1, ubar_2 (and
-    ``converged``, when the rows carry the certificate)."""
+    ``converged``, when the rows carry the certificate). Draws on ``axes`` (two) or in ``fig``
+    if given (:func:`~sleighsync.paper.figures._style.panels`); returns the figure."""
     ok = sweep[sweep["status"] == "ok"]
-    fig = new_figure(11, 4.2)
-    ax = fig.subplots(1, 2)
+    own = axes is None  # (a caller's axes: their figure keeps its title)
+    fig, ax = panels(1, 2, (11, 4.2), fig=fig, axes=axes)
+    ax = ax[0]
     settled = ok["converged"].astype(bool).to_numpy() if "converged" in ok else \
         np.ones(len(ok), dtype=bool)
     d = ok["dphi"].to_numpy(float)
@@ -46,5 +48,6 @@ def draw(sweep: pd.DataFrame, *, title: str = "") -> Figure:
     ax[0].set_yticks([-np.pi, -np.pi / 2, 0, np.pi / 2, np.pi], ["-π", "-π/2", "0", "π/2", "π"])
     ax[0].set_title(f"(a) mean heading difference, {n} initial conditions", fontsize=10)
     ax[1].set_title("(b) mean speed difference", fontsize=10)
-    fig.suptitle("Fig. 5" + title)
+    if own:
+        fig.suptitle("Fig. 5" + title)
     return fig

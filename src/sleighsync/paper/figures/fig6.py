@@ -10,18 +10,20 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from .. import analysis as A
-from ._style import new_figure, sleigh_color
+from ._style import panels, sleigh_color
 
 
-def draw(sweep: pd.DataFrame, *, dphi: float = math.pi, title: str = "") -> Figure:
+def draw(sweep: pd.DataFrame, *, dphi: float = math.pi, title: str = "", fig=None,
+         axes=None) -> Figure:
     """``sweep`` rows at ``dphi`` (columns thetabar_i, theta0_i) give the points."""
     r = sweep[np.isclose(sweep["dphi"], dphi, atol=1e-12, rtol=0)]
     r = r[r["status"] == "ok"]
     if r.empty:
         raise ValueError(f"the sweep has no successful rows at dphi = {dphi:g}")
     m0 = 0.5 * (r["theta0_1"] + r["theta0_2"]).to_numpy(float)
-    fig = new_figure(11, 4.2)
-    ax = fig.subplots(1, 2)
+    own = axes is None  # (a caller's axes: their figure keeps its title)
+    fig, ax = panels(1, 2, (11, 4.2), fig=fig, axes=axes)
+    ax = ax[0]
     for s in (1, 2):
         # the nearest representative modulo 2 pi, so a whole turn does not hide agreement
         th = m0 + A.wrap_angle(r[f"thetabar_{s}"].to_numpy(float) - m0)
@@ -40,5 +42,6 @@ def draw(sweep: pd.DataFrame, *, dphi: float = math.pi, title: str = "") -> Figu
     ax[1].set_ylabel(r"$\frac{1}{2}(\bar\theta_1 + \bar\theta_2) - "
                      r"\frac{1}{2}(\theta_1(0) + \theta_2(0))$ [rad]")
     ax[1].set_title("(b) mean heading minus mean initial heading (mod π)", fontsize=10)
-    fig.suptitle("Fig. 6" + title)
+    if own:
+        fig.suptitle("Fig. 6" + title)
     return fig

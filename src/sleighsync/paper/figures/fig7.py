@@ -5,14 +5,16 @@ from __future__ import annotations
 import xarray as xr
 from matplotlib.figure import Figure
 
-from ._style import STEADY_SECONDS, dphi_label, new_figure, steady_window
+from ._style import STEADY_SECONDS, dphi_label, panels, steady_window
 
 
-def draw(traj: xr.Dataset, *, title: str = "", seconds: float = STEADY_SECONDS) -> Figure:
+def draw(traj: xr.Dataset, *, title: str = "", seconds: float = STEADY_SECONDS, fig=None,
+         axes=None) -> Figure:
     """One panel per dphi of ``traj`` (dims dphi, time), the same vertical scale in all."""
     dphis = traj["dphi"].values
-    fig = new_figure(11, 2.2 * len(dphis))
-    axes = fig.subplots(len(dphis), 1, squeeze=False, sharey=True)[:, 0]
+    own = axes is None  # (a caller's axes: their figure keeps its title)
+    fig, axes = panels(len(dphis), 1, (11, 2.2 * len(dphis)), fig=fig, axes=axes, sharey=True)
+    axes = axes[:, 0]
     for ax, d in zip(axes, dphis, strict=True):
         w = steady_window(traj.sel(dphi=d), seconds)
         t = w["time"].values
@@ -22,5 +24,6 @@ def draw(traj: xr.Dataset, *, title: str = "", seconds: float = STEADY_SECONDS) 
         ax.set_xlabel("t [s]")
         ax.set_title(f"Δφ = {dphi_label(float(d))}", fontsize=10, loc="left")
     axes[0].legend(fontsize=8, loc="upper right", ncol=2)
-    fig.suptitle(f"Fig. 7: platform motion over the last {seconds:g} s" + title)
+    if own:
+        fig.suptitle(f"Fig. 7: platform motion over the last {seconds:g} s" + title)
     return fig
