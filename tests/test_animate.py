@@ -85,6 +85,23 @@ def test_html_holds_every_frame_and_a_player(run, tmp_path):
         assert np.abs(np.asarray(im.convert("RGB"), dtype=float) - ref[k]).mean() < 3.0
 
 
+def test_a_clip_shows_inline_in_a_notebook(run, tmp_path):
+    """_repr_html_ embeds the file itself: the gif decoded from the data URL is the file."""
+    import html
+
+    system, ds = run
+    gif = render_trajectory(system, ds, str(tmp_path / "c.gif"), *WINDOW, FPS, size=SIZE)
+    m = re.fullmatch(r'<img src="data:image/gif;base64,([A-Za-z0-9+/=]+)" width="480">',
+                     gif._repr_html_())
+    assert m and base64.b64decode(m.group(1)) == (tmp_path / "c.gif").read_bytes()
+    page = render_trajectory(system, ds, str(tmp_path / "c.html"), *WINDOW, FPS, size=SIZE)
+    m = re.fullmatch(r'<iframe srcdoc="(.*)" width="\d+" height="\d+" style="border: none">'
+                     r'</iframe>', page.to_html(), flags=re.DOTALL)
+    assert m and html.unescape(m.group(1)) == (tmp_path / "c.html").read_text()
+    assert "too large to embed" in gif.to_html(max_bytes=10)
+    assert "6 frames 480x270" in repr(gif)
+
+
 @pytest.mark.skipif(not HAVE_FFMPEG, reason="ffmpeg/ffprobe not installed (apt-get install "
                                             "ffmpeg); .mp4 needs it")
 def test_mp4_has_the_frames_and_the_size(run, tmp_path):

@@ -1,15 +1,30 @@
-"""Progress of long work, on stderr: the one implementation every command uses.
+"""Progress of long work: the one implementation every command and ``progress=True`` use.
 
-A rich bar (count, rate, elapsed, ETA) when stderr is a terminal; plain lines otherwise (at
-most one every ``interval`` seconds, and always the last one), for logs and pipes; nothing when
-``quiet``.
+In a Jupyter notebook, a ``tqdm.auto`` bar (a widget where ipywidgets is installed, text
+otherwise); a rich bar (count, rate, elapsed, ETA) on stderr when stderr is a terminal; plain
+lines on stderr otherwise (at most one every ``interval`` seconds, and always the last one),
+for logs and pipes; nothing when ``quiet``.
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
+
+
+def in_notebook() -> bool:
+    """Whether this runs in a Jupyter kernel (IPython's ZMQ shell), where a terminal bar
+    would not redraw."""
+    ipython = sys.modules.get("IPython")
+    if ipython is None:
+        return False
+    try:
+        shell = ipython.get_ipython()
+    except Exception:  # noqa: BLE001 - any failure means: not a notebook
+        return False
+    return shell is not None and type(shell).__name__ == "ZMQInteractiveShell"
 
 
 class Progress:
@@ -31,6 +46,8 @@ class Progress:
         self.t0 = self.last = time.monotonic()
         self._bar = None
         self._task = None
+        self._tqdm = None
+        self._notebook: bool | None = None
         self._closed = False
         if total is not None:
             self.start(total, 0)
@@ -42,7 +59,16 @@ class Progress:
         self.t0 = self.last = time.monotonic()
         if self.quiet:
             return
-        if self.stream.isatty():
+        if self._notebook is None:
+            self._notebook = in_notebook()
+        if self._notebook:
+            from tqdm.auto import tqdm
+
+            if self._tqdm is not None:
+                self._tqdm.close()
+            self._tqdm = tqdm(total=self.total, initial=self.done, desc=self.label,
+                              unit=f" {self.unit}" if self.unit else "it")
+        elif self.stream.isatty():
             if self._bar is None:
                 from rich.console import Console
                 from rich.progress import (
@@ -70,7 +96,9 @@ class Progress:
         self._closed = True
         if self.quiet:
             return
-        if self._bar is not None:
+        if self._tqdm is not None:
+            self._tqdm.close()
+        elif self._bar is not None:
             self._bar.stop()
         elif self.total is not None:
             self._print(self.line())
@@ -92,7 +120,12 @@ class Progress:
         if self.quiet or self.total is None:
             return
         shown = min(self.done, self.total)
-        if self._bar is not None:
+        if self._tqdm is not None:
+            self._tqdm.n = shown
+            if text is not None:
+                self._tqdm.set_postfix_str(text, refresh=False)
+            self._tqdm.refresh()
+        elif self._bar is not None:
             desc = self.label if text is None else f"{self.label} {text}"
             self._bar.update(self._task, completed=shown, description=desc)
         elif time.monotonic() - self.last >= self.interval and self.done < self.total:
@@ -110,7 +143,9 @@ class Progress:
         """A message line (kept above a bar)."""
         if self.quiet:
             return
-        if self._bar is not None:
+        if self._tqdm is not None:
+            self._tqdm.write(text)
+        elif self._bar is not None:
             self._bar.console.print(text, style="dim")
         else:
             self._print(f"[{time.monotonic() - self.t0:6.1f} s] {text}")
@@ -128,3 +163,44 @@ class Progress:
 
     def _print(self, text: str) -> None:
         print(text, file=self.stream, flush=True)
+
+
+class _Callback:
+    """A ``progress(done, total)`` callable seen as a :class:`Progress`."""
+
+    def __init__(self, fn: Callable[[int, int], Any]) -> None:
+        self.fn, self.total, self.done = fn, 0, 0
+
+    def start(self, total: int, done: int = 0) -> None:
+        self.total, self.done = int(total), int(done)
+        self.fn(self.done, self.total)
+
+    def advance(self, n: int = 1, text: str | None = None) -> None:
+        self.done += int(n)
+        self.fn(self.done, self.total)
+
+    def note(self, text: str) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def as_progress(progress: Any, label: str, unit: str = "") -> Any:
+    """The ``progress=`` argument of the library functions as something to report to, or None.
+
+    ``False``/``None``: no progress; ``True``: a :class:`Progress` bar (a notebook bar in
+    Jupyter, on stderr elsewhere); a :class:`Progress`: itself; a callable: called as
+    ``progress(done, total)``. Anything else is a ``TypeError``.
+    """
+    if progress is None or progress is False:
+        return None
+    if progress is True:
+        return Progress(label, unit=unit, interval=5.0)
+    if isinstance(progress, Progress) or all(hasattr(progress, k) for k in
+                                             ("start", "advance", "close")):
+        return progress
+    if callable(progress):
+        return _Callback(progress)
+    raise TypeError(f"`progress` must be True, False, a sleighsync.progress.Progress or a "
+                    f"callable(done, total), got {type(progress).__name__}")

@@ -254,6 +254,7 @@ def simulate(
     steady_tol: float = DEFAULT_STEADY_TOL,
     t_max: float = DEFAULT_T_MAX,
     errors: str = "warn",
+    progress: Any = False,
 ) -> SimulationResult:
     """Integrate one system and summarise it.
 
@@ -286,6 +287,10 @@ def simulate(
         ``"warn"`` (default): a :class:`~sleighsync.errors.SleighsyncWarning` when the run
         stopped early, has a quality flag or had not settled; ``"raise"``: raise
         :class:`~sleighsync.errors.RunError` instead; ``"ignore"``: neither.
+    progress
+        ``True``: say when the run waits for the engine to load or compile (the first run of a
+        process), and show the run as a one-step bar (in a notebook, a ``tqdm.auto`` bar); see
+        :func:`~sleighsync.run_ensemble`.
 
     Returns
     -------
@@ -308,7 +313,7 @@ def simulate(
     res = run_ensemble([system], t_end, average_periods=average_periods, rtol=rtol, atol=atol,
                        method=method, max_steps=max_steps, sample_interval=sample_interval,
                        sample_times=sample_times, steady=steady, steady_tol=steady_tol,
-                       t_max=t_max, threads=1, errors="ignore")
+                       t_max=t_max, threads=1, errors="ignore", progress=progress)
     report_flags(res, errors, what="run")
     summary = Summary.from_row(res.row(0), system, float(res.t_end))
     if summary.symmetric_start and errors != "ignore":

@@ -9,6 +9,7 @@ Front doors: :func:`render_clip` (simulate + render, for ``reproduce`` and scrip
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -63,6 +64,10 @@ def frame_times(t0: float, t1: float, fps: float, speed: float = 1.0) -> np.ndar
 
 
 # ---------------------------------------------------------------------------------- front doors
+INLINE_MAX_BYTES = 50 * 2**20
+"""Largest clip :meth:`ClipInfo.to_html` embeds (a notebook holds its outputs in memory)."""
+
+
 @dataclass(frozen=True)
 class ClipInfo:
     """What :func:`render_clip` / :func:`render_trajectory` wrote."""
@@ -77,6 +82,37 @@ class ClipInfo:
     t1: float
     seconds_simulate: float
     seconds_render: float
+
+    def __repr__(self) -> str:
+        return (f"<ClipInfo {self.path}: {self.format}, {self.n_frames} frames "
+                f"{self.width}x{self.height} at {self.fps:g} fps, t = {self.t0:g} to "
+                f"{self.t1:g} s>")
+
+    def to_html(self, max_bytes: int = INLINE_MAX_BYTES) -> str:
+        """The clip as HTML that plays inline (a notebook shows it as the cell's output): the
+        file embedded as a data URL (``<img>`` for gif, ``<video>`` for mp4, the player in an
+        ``<iframe>`` for html). A file over ``max_bytes`` is linked instead of embedded."""
+        import base64
+        import html as _html
+
+        size = os.path.getsize(self.path)
+        if size > max_bytes:
+            return (f"<p>{_html.escape(self.path)}: {size / 2**20:.1f} MiB, too large to "
+                    f"embed (max {max_bytes / 2**20:.0f} MiB); open the file.</p>")
+        with open(self.path, "rb") as fh:
+            data = fh.read()
+        if self.format == "html":
+            doc = _html.escape(data.decode("ascii"), quote=True)
+            return (f'<iframe srcdoc="{doc}" width="{self.width + 40}" '
+                    f'height="{self.height + 110}" style="border: none"></iframe>')
+        b64 = base64.b64encode(data).decode("ascii")
+        if self.format == "gif":
+            return f'<img src="data:image/gif;base64,{b64}" width="{self.width}">'
+        return (f'<video controls loop autoplay muted width="{self.width}" '
+                f'src="data:video/mp4;base64,{b64}"></video>')
+
+    def _repr_html_(self) -> str:
+        return self.to_html()
 
 
 def render_trajectory(system: System, trajectory: xr.Dataset, out_path: str, t0: float,

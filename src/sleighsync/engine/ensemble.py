@@ -16,7 +16,7 @@ import numbers
 import os
 import warnings
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +35,7 @@ from ..errors import (
 )
 from ..metadata import input_columns, summary_dataset
 from ..params import System, short_repr
+from ..progress import as_progress
 from ._runner import RUNNERS
 from .layout import GLOBAL_FIELDS, INT_FIELDS, N_GF, N_SF, SLEIGH_FIELDS, STATUS
 from .model import LANES, initial_state, n_state, pack_params
@@ -88,7 +89,8 @@ def _dealt(idx: list[int], n_chunks: int) -> list[int]:
     return [idx[j] for c in range(n_chunks) for j in range(c, len(idx), n_chunks)]
 
 
-def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sample_t, threads):
+def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sample_t, threads,
+              advance=None):
     """``run_lanes`` over contiguous chunks of every group's rows on ``threads`` Python threads
     (the kernel releases the GIL). All chunks of all groups (:func:`chunk_count`) are handed
     out as threads become free, so a slower core, a costlier stretch of rows or many small
@@ -98,7 +100,8 @@ def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sam
     chunking and any order give the same numbers.
 
     Threads rather than a Numba ``prange``: the parallel wrapper made Numba generate the
-    runner's machine code a second time, which doubled the cold start.
+    runner's machine code a second time, which doubled the cold start. ``advance(rows)`` is
+    called from this (the calling) thread as each chunk finishes.
     """
     jobs = []
     for g in groups:
@@ -116,11 +119,17 @@ def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sam
     if len(jobs) == 1 or threads == 1:
         for job in jobs:
             chunk(job)
+            if advance is not None:
+                advance(job[3] - job[2])
         return
     pool = ThreadPoolExecutor(max_workers=min(threads, len(jobs)))
     try:
-        for f in [pool.submit(chunk, job) for job in jobs]:
+        futures = {pool.submit(chunk, job): job for job in jobs}
+        for f in as_completed(futures):
             f.result()
+            if advance is not None:
+                job = futures[f]
+                advance(job[3] - job[2])
     except BaseException:
         # Ctrl-C or a failure: drop the chunks not started (the running ones cannot be
         # interrupted inside the kernel and finish in the background) instead of running them
@@ -385,6 +394,7 @@ def run_ensemble(
     t_max: float = DEFAULT_T_MAX,
     threads: int | None = None,
     errors: str = "warn",
+    progress: Any = False,
 ) -> EnsembleResult:
     """Integrate every system in ``systems``; one summary row each.
 
@@ -486,8 +496,19 @@ def run_ensemble(
             np.stack([initial_state(systems[k]) for k in idx]), t_avg[idx], n_avg[idx],
             np.full((m, len(sample_t), ns), np.nan), np.full((m, N_SF * n + N_GF), np.nan),
             np.full((m, ns), np.nan), np.zeros(m, dtype=np.int64))))
-    run_batch([g for _, g in parts], float(t_run), bool(steady), float(steady_tol),
-              float(rtol), float(atol), int(max_steps), tab, sample_t, threads)
+    prog = as_progress(progress, "trajectories", "runs")
+    if prog is not None:
+        prog.start(ntraj)
+        if not all(RUNNERS[LANES if len(idx) >= LANES else 1].signatures for idx, _ in parts):
+            prog.note("first run in this process: loading the compiled engine from its cache "
+                      "(about a second), or compiling it once (tens of seconds)")
+    try:
+        run_batch([g for _, g in parts], float(t_run), bool(steady), float(steady_tol),
+                  float(rtol), float(atol), int(max_steps), tab, sample_t, threads,
+                  advance=None if prog is None else prog.advance)
+    finally:
+        if prog is not None and progress is True:  # (a caller's Progress is theirs to close)
+            prog.close()
     for idx, g in parts:
         ns = n_state(g.n)
         traj[idx, :, :ns] = g.traj

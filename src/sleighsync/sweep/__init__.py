@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from ..limits import MAX_TASKS
+from ..progress import as_progress
 from .backends import BACKENDS, ChunkResult, DaskBackend, LocalBackend, compute_chunk, make_backend
 from .spec import GridAxis, RandomAxis, SpecError, SweepSpec, SystemSpec
 from .store import StoreError, SweepStore, load_sweep, now, package_version
@@ -50,7 +51,7 @@ class SweepRun:
 def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike, *,
               backend: str = "local", workers: int | None = None, scheduler: str | None = None,
               dask_local: int | None = None, resume: bool = False, force: bool = False,
-              progress: Progress | None = None, manifest_interval: float = 2.0,
+              progress: Progress | bool | None = None, manifest_interval: float = 2.0,
               connect_timeout: float = 30.0, max_tasks: int = MAX_TASKS) -> SweepRun:
     """Run (or resume) a sweep into the store ``out``, computing only the missing chunks.
 
@@ -68,7 +69,10 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
     resume
         Require an existing store in ``out``.
     progress
-        Receives ``start(total, done)``, ``advance(n_rows)`` and ``close()``.
+        ``True``: a progress bar of the trajectories (in a notebook a ``tqdm.auto`` bar, on
+        stderr elsewhere); or an object that receives ``start(total, done)``,
+        ``advance(n_rows)`` and ``close()`` (:class:`sleighsync.progress.Progress`); or a
+        ``callable(done, total)``.
     manifest_interval
         Rewrite the manifest at most this often [s] while running (the chunk files are the
         record of what is done; the manifest is always rewritten at the end).
@@ -78,6 +82,7 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
     """
     if resume and force:
         raise ValueError("give either --resume or --force, not both")
+    progress = as_progress(progress, "sweep", "trajectories")
     out = os.fspath(out)
     if resume and not SweepStore.exists(out):
         raise StoreError(f"--resume: no sweep store in {out} (no manifest.json, no chunk files)")
