@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import html
 import math
+import numbers
 import os
 import warnings
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -32,7 +34,8 @@ from ..errors import (
     check_errors,
 )
 from ..metadata import input_columns, summary_dataset
-from ..params import System
+from ..params import System, short_repr
+from ..progress import as_progress
 from ._runner import RUNNERS
 from .layout import GLOBAL_FIELDS, INT_FIELDS, N_GF, N_SF, SLEIGH_FIELDS, STATUS
 from .model import LANES, initial_state, n_state, pack_params
@@ -86,7 +89,8 @@ def _dealt(idx: list[int], n_chunks: int) -> list[int]:
     return [idx[j] for c in range(n_chunks) for j in range(c, len(idx), n_chunks)]
 
 
-def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sample_t, threads):
+def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sample_t, threads,
+              advance=None):
     """``run_lanes`` over contiguous chunks of every group's rows on ``threads`` Python threads
     (the kernel releases the GIL). All chunks of all groups (:func:`chunk_count`) are handed
     out as threads become free, so a slower core, a costlier stretch of rows or many small
@@ -96,7 +100,8 @@ def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sam
     chunking and any order give the same numbers.
 
     Threads rather than a Numba ``prange``: the parallel wrapper made Numba generate the
-    runner's machine code a second time, which doubled the cold start.
+    runner's machine code a second time, which doubled the cold start. ``advance(rows)`` is
+    called from this (the calling) thread as each chunk finishes.
     """
     jobs = []
     for g in groups:
@@ -114,11 +119,17 @@ def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sam
     if len(jobs) == 1 or threads == 1:
         for job in jobs:
             chunk(job)
+            if advance is not None:
+                advance(job[3] - job[2])
         return
     pool = ThreadPoolExecutor(max_workers=min(threads, len(jobs)))
     try:
-        for f in [pool.submit(chunk, job) for job in jobs]:
+        futures = {pool.submit(chunk, job): job for job in jobs}
+        for f in as_completed(futures):
             f.result()
+            if advance is not None:
+                job = futures[f]
+                advance(job[3] - job[2])
     except BaseException:
         # Ctrl-C or a failure: drop the chunks not started (the running ones cannot be
         # interrupted inside the kernel and finish in the background) instead of running them
@@ -290,10 +301,21 @@ def average_window_start(system: System, t_end: float, average_periods: int) -> 
     return max(t_avg, 0.0)
 
 
-def check_run_options(t_end, rtol, atol, method, max_steps) -> None:
-    for name, v in (("t_end", t_end), ("rtol", rtol), ("atol", atol)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ValueError(f"`{name}` must be a finite number > 0, got {v!r}")
+def _real(name: str, v: Any) -> float:
+    """``v`` as a float: any real number (Python or NumPy scalar, 0-d array), not a bool."""
+    if isinstance(v, np.ndarray) and v.ndim == 0:
+        v = v.item()
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) \
+            or not math.isfinite(v):
+        raise ValueError(f"`{name}` must be a finite number > 0, got {short_repr(v)}")
+    return float(v)
+
+
+def check_run_options(t_end, rtol, atol, method, max_steps) -> tuple[float, float, float, int]:
+    """Validate the run options; returns ``(t_end, rtol, atol, max_steps)`` as Python numbers
+    (NumPy scalars are accepted)."""
+    t_end, rtol, atol = (_real(k, v) for k, v in (("t_end", t_end), ("rtol", rtol),
+                                                   ("atol", atol)))
     if t_end <= 0:
         raise ValueError(f"`t_end` must be > 0, got {t_end:g}")
     if rtol <= 0 or rtol >= 1:
@@ -302,8 +324,10 @@ def check_run_options(t_end, rtol, atol, method, max_steps) -> None:
         raise ValueError(f"`atol` must be > 0, got {atol:g}")
     if method not in TABLEAUX:
         raise ValueError(f"`method` must be one of {', '.join(TABLEAUX)}; got {method!r}")
-    if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1:
-        raise ValueError(f"`max_steps` must be an integer >= 1, got {max_steps!r}")
+    if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, numbers.Real) \
+            or not math.isfinite(max_steps) or int(max_steps) != max_steps or max_steps < 1:
+        raise ValueError(f"`max_steps` must be an integer >= 1, got {short_repr(max_steps)}")
+    return t_end, rtol, atol, int(max_steps)
 
 
 def _sample_times(sample_interval, sample_times, t_run: float, ntraj: int, nsd: int):
@@ -370,6 +394,7 @@ def run_ensemble(
     t_max: float = DEFAULT_T_MAX,
     threads: int | None = None,
     errors: str = "warn",
+    progress: Any = False,
 ) -> EnsembleResult:
     """Integrate every system in ``systems``; one summary row each.
 
@@ -421,10 +446,18 @@ def run_ensemble(
     else:
         t_run = 1000.0 if t_end is None else t_end
         name = "t_end"
-    check_run_options(t_run, rtol, atol, method, max_steps)
-    if isinstance(steady_tol, bool) or not isinstance(steady_tol, (int, float)) \
+    t_run, rtol, atol, max_steps = check_run_options(t_run, rtol, atol, method, max_steps)
+    if steady:
+        t_max = t_run
+    elif t_end is not None:
+        t_end = t_run
+    if isinstance(steady_tol, np.ndarray) and steady_tol.ndim == 0:
+        steady_tol = steady_tol.item()
+    if isinstance(steady_tol, (bool, np.bool_)) or not isinstance(steady_tol, numbers.Real) \
             or not (steady_tol > 0 and math.isfinite(steady_tol)):
-        raise ValueError(f"`steady_tol` must be a number > 0 [m/s], got {steady_tol!r}")
+        raise ValueError(f"`steady_tol` must be a number > 0 [m/s], got "
+                         f"{short_repr(steady_tol)}")
+    steady_tol = float(steady_tol)
     tab = TABLEAUX[method]
     n_max = max(s.n for s in systems)
     ntraj = len(systems)
@@ -463,8 +496,19 @@ def run_ensemble(
             np.stack([initial_state(systems[k]) for k in idx]), t_avg[idx], n_avg[idx],
             np.full((m, len(sample_t), ns), np.nan), np.full((m, N_SF * n + N_GF), np.nan),
             np.full((m, ns), np.nan), np.zeros(m, dtype=np.int64))))
-    run_batch([g for _, g in parts], float(t_run), bool(steady), float(steady_tol),
-              float(rtol), float(atol), int(max_steps), tab, sample_t, threads)
+    prog = as_progress(progress, "trajectories", "runs")
+    if prog is not None:
+        prog.start(ntraj)
+        if not all(RUNNERS[LANES if len(idx) >= LANES else 1].signatures for idx, _ in parts):
+            prog.note("first run in this process: loading the compiled engine from its cache "
+                      "(about a second), or compiling it once (tens of seconds)")
+    try:
+        run_batch([g for _, g in parts], float(t_run), bool(steady), float(steady_tol),
+                  float(rtol), float(atol), int(max_steps), tab, sample_t, threads,
+                  advance=None if prog is None else prog.advance)
+    finally:
+        if prog is not None and progress is True:  # (a caller's Progress is theirs to close)
+            prog.close()
     for idx, g in parts:
         ns = n_state(g.n)
         traj[idx, :, :ns] = g.traj
