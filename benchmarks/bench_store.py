@@ -7,8 +7,8 @@ this process (after one warm-up call, so the file cache is warm and imports are 
 what opening the store and checking it adds. Build the store first, e.g. the Fig. 5 sweep
 shortened to 20 s (same 7,200 rows in 29 chunks, a few seconds to compute)::
 
-    sed -e 's/t_end = 1000.0/t_end = 20.0/' -e 's/average_periods = 30/average_periods = 2/' \\
-        examples/fig5.toml > /tmp/fig5short.toml
+    sleighsync example fig5 | sed -e 's/t_end = 1000.0/t_end = 20.0/' \\
+        -e 's/average_periods = 30/average_periods = 2/' > /tmp/fig5short.toml
     sleighsync sweep /tmp/fig5short.toml --out /tmp/fig5short --quiet
     python benchmarks/bench_store.py /tmp/fig5short
 """

@@ -84,6 +84,20 @@ def test_nav_lists_every_page_and_the_tutorials():
     assert {f"tutorials/{p.name}" for p in NOTEBOOKS} <= listed and len(NOTEBOOKS) == 3
 
 
+def test_the_docs_use_commands_that_work_from_any_folder():
+    """No repository paths in the pages: no `.venv/bin/` (except in the README's set-up
+    section, which is about the source folder), no `examples/*.toml`, no `../shared/`."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    setup = re.search(r"^## Set-up.*?(?=^## )", readme, re.M | re.S).group(0)
+    texts = {"README.md": readme.replace(setup, "")}
+    texts |= {p.relative_to(ROOT).as_posix(): p.read_text(encoding="utf-8")
+              for p in [*DOCS.glob("*.md"), *DOCS.glob("api/*.md"), *NOTEBOOKS]}
+    for name, text in texts.items():
+        for bad in (".venv/bin/", "examples/fig5.toml", "examples/sweep-small.toml",
+                    "../shared", "shared/paper"):
+            assert bad not in text, f"{name}: {bad}"
+
+
 def test_citation_and_changelog_follow_the_version():
     cff = yaml.safe_load((ROOT / "CITATION.cff").read_text(encoding="utf-8"))
     pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
