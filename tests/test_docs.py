@@ -62,6 +62,7 @@ def test_sphinx_roles_become_references_or_code():
                     "`sleighsync.engine._runner`")
     table = roles._rewrite("a\n===  ===\nx    y\n===  ===\n1    2\n===  ===\nb", stab, pkg)
     assert table.splitlines()[1] == "```text" and table.splitlines()[-2] == "```"
+    assert roles._rewrite("or in Python::\n\n    x = 1", stab, pkg) == "or in Python:\n\n    x = 1"
 
 
 def test_nav_lists_every_page_and_the_tutorials():
@@ -135,7 +136,7 @@ def test_the_site_builds_strictly(tmp_path):
         assert f'id="{module}"' in html, module
     for name, path in api.exports():
         assert f'id="{path}"' in html, name
-    assert ":func:`" not in html and ":mod:`" not in html
+    assert ":func:`" not in html and ":mod:`" not in html and "::</p>" not in html
     cli = (site / "cli" / "index.html").read_text(encoding="utf-8")
     assert "sleighsync example" in cli and "usage: sleighsync sweep" in cli
     assert "Keep a Changelog" in (site / "changelog" / "index.html").read_text(encoding="utf-8")

@@ -7,7 +7,8 @@ cross-reference ``[text][full.path]`` when its target is an object that the refe
 (every object on a public path), and into inline code otherwise, so that a strict build has no
 dangling reference. Relative targets (``.floquet``) are resolved against the docstring's package,
 bare names against the docstring's scope (its members and imports), as Sphinx would. RST simple
-tables (``===  ===`` rules) become code blocks, which keeps their columns.
+tables (``===  ===`` rules) become code blocks, which keeps their columns, and RST's ``::``
+literal-block markers read as a colon.
 """
 
 from __future__ import annotations
@@ -84,6 +85,10 @@ def _rewrite(text: str, obj: griffe.Object, root: griffe.Module) -> str:
     text = ROLE.sub(role, text)
     lines, out, inside = text.splitlines(), [], 0
     for line in lines:  # an RST simple table has three rules: top, under the header, bottom
+        if line.rstrip().endswith("::") and not line.strip().startswith(">>>"):
+            # RST's literal-block marker: "text::" reads "text:", a lone "::" nothing (the
+            # indented block after it is a code block in Markdown too)
+            line = line.rstrip()[:-1] if line.strip() != "::" else ""
         if RULE.match(line):
             if inside == 0:
                 out.append("```text")
