@@ -1,6 +1,7 @@
 """Animations of the sleighs on the platform (``.mp4``, ``.gif``, ``.html``).
 
-Rooms: :mod:`.frames` (drawing a frame), :mod:`.writers` (encoding frames into a file),
+Rooms: :mod:`.geometry` (where everything in the scene is), :mod:`.frames` (drawing a frame),
+:mod:`.writers` (encoding frames into a file),
 :mod:`.clip` (the front doors: simulate and render a window of a run).
 """
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
@@ -36,11 +35,12 @@ from PIL import Image
 
 from ..params import System
 from ..style import PLATFORM_COLOR, SPRING_COLOR, WALL_COLOR, sleigh_color
+from .geometry import ARROW_LENGTH, DEFAULT_TRAIL, SceneGeometry
+
+__all__ = ["ARROW_LENGTH", "DEFAULT_SIZE", "DEFAULT_TRAIL", "FrameRenderer", "check_size",
+           "dphi_label"]
 
 DEFAULT_SIZE = (960, 540)
-DEFAULT_TRAIL = 5.0
-ARROW_LENGTH = 1.55
-"""Heading arrow from C to its tip, in units of the sleigh's size ``b`` (0.5 m when b = 0)."""
 
 
 def check_size(size: Sequence[int], fmt: str | None = None) -> tuple[int, int]:
@@ -68,39 +68,7 @@ def dphi_label(dphi: float) -> str:
     return f"{dphi:.4g} rad"
 
 
-def _nice(x: float) -> float:
-    """The 1-2-5 number at or above ``x``."""
-    if x <= 0:
-        return 1.0
-    e = math.floor(math.log10(x))
-    for m in (1.0, 2.0, 5.0, 10.0):
-        if m * 10 ** e >= x * (1 - 1e-12):
-            return m * 10 ** e
-    return 10.0 ** (e + 1)
-
-
-@dataclass(frozen=True)
-class _Track:
-    """The trajectory as drawn: samples (for trails, cycles, view) and values at frame times."""
-
-    t: np.ndarray  # sample times
-    px: np.ndarray  # (nsamp, n) drawn centre positions (platform motion scaled by the gain)
-    py: np.ndarray
-    gX: np.ndarray  # (nsamp,) drawn platform centre
-    gY: np.ndarray
-    u: np.ndarray
-    omega: np.ndarray
-    theta: np.ndarray
-    R: np.ndarray  # (nsamp,) true platform displacement |(X, Y)|
-
-
-def _interp(t_new: np.ndarray, t: np.ndarray, a: np.ndarray) -> np.ndarray:
-    if a.ndim == 1:
-        return np.interp(t_new, t, a)
-    return np.stack([np.interp(t_new, t, a[:, j]) for j in range(a.shape[1])], axis=1)
-
-
-class FrameRenderer:
+class FrameRenderer(SceneGeometry):
     """Draws the frames of one clip as RGB arrays, reusing one figure.
 
     Parameters
@@ -133,108 +101,10 @@ class FrameRenderer:
                  trail: float = DEFAULT_TRAIL, fixed_view: bool = False,
                  view_size: float | None = None, platform_gain: float = 1.0,
                  size: Sequence[int] = DEFAULT_SIZE) -> None:
-        if not isinstance(system, System):
-            raise ValueError(  # noqa: TRY004 - the project's API raises ValueError for bad input
-                f"`system` must be a System, got {type(system).__name__}")
-        for name, v, low in (("trail", trail, 0.0), ("platform_gain", platform_gain, None)):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or (v < 0 if low is not None else v <= 0):
-                allowed = ">= 0" if low is not None else "> 0"
-                raise ValueError(f"`{name}` must be a finite number {allowed}, got {v!r}")
-        if view_size is not None and not (math.isfinite(view_size) and view_size > 0):
-            raise ValueError(f"`view_size` must be a finite number > 0, got {view_size!r}")
-        self.system = system
+        super().__init__(system, trajectory, times, trail=trail, fixed_view=fixed_view,
+                         view_size=view_size, platform_gain=platform_gain)
         self.width, self.height = check_size(size)
-        self.times = np.asarray(times, dtype=float)
-        if self.times.ndim != 1 or self.times.size < 1:
-            raise ValueError("`times` must be a non-empty 1-d array of frame times")
-        self.trail = float(trail)
-        self.fixed_view = bool(fixed_view)
-        self.gain = float(platform_gain)
-        self._track = self._make_track(trajectory)
-        tr = self._track
-        if self.times[0] < tr.t[0] - 1e-9 or self.times[-1] > tr.t[-1] + 1e-9:
-            raise ValueError(f"the frames span [{self.times[0]:g}, {self.times[-1]:g}] s but the "
-                             f"trajectory covers [{tr.t[0]:g}, {tr.t[-1]:g}] s")
-        n = system.n
-        self.n = n
-        b = np.array(system.sleigh_values("b"))
-        # outline scale: b itself (P is part of the drawing), 0.5 m when the knife edge is at C
-        self._ell = np.where(b > 0, b, 0.5)
-        self._b = b
-        self._frame = {k: _interp(self.times, tr.t, getattr(tr, k))
-                       for k in ("px", "py", "gX", "gY", "u", "omega", "theta", "R")}
-        self._layout(view_size)
         self._build_figure()
-
-    # -------------------------------------------------------------------- geometry
-    def _make_track(self, ds: xr.Dataset) -> _Track:
-        missing = [v for v in ("X", "Y", "x", "y", "theta", "u", "omega") if v not in ds]
-        if missing:
-            raise ValueError(f"`trajectory` lacks variable(s) {', '.join(missing)}")
-        if ds.sizes.get("sleigh") != self.system.n:
-            raise ValueError(f"`trajectory` has {ds.sizes.get('sleigh')} sleighs, the system "
-                             f"{self.system.n}")
-        t = np.asarray(ds["time"].values, dtype=float)
-        if t.size < 2 or np.any(np.diff(t) <= 0):
-            raise ValueError("`trajectory` needs at least two samples at increasing times")
-
-        def sv(name: str) -> np.ndarray:
-            return np.asarray(ds[name].transpose("time", "sleigh").values, dtype=float)
-
-        X = np.asarray(ds["X"].values, dtype=float)
-        Y = np.asarray(ds["Y"].values, dtype=float)
-        g1 = self.gain - 1.0
-        return _Track(t=t, px=sv("x") + g1 * X[:, None], py=sv("y") + g1 * Y[:, None],
-                      gX=self.gain * X, gY=self.gain * Y, u=sv("u"), omega=sv("omega"),
-                      theta=sv("theta"), R=np.hypot(X, Y))
-
-    def _layout(self, view_size: float | None) -> None:
-        tr, f = self._track, self._frame
-        ell = float(self._ell.max())
-        # farthest drawn point from C: the arrow tip or the tail behind P
-        reach = float(np.maximum(ARROW_LENGTH * self._ell, self._b + 0.25 * self._ell).max())
-        # platform: holds every sleigh (outline included) over the window, relative to it
-        rel = np.maximum(np.abs(f["px"] - f["gX"][:, None]), np.abs(f["py"] - f["gY"][:, None]))
-        half = float(rel.max()) + reach + 0.5 * ell
-        # following view: centroid averaged over one forcing period (cumulative sums: O(n))
-        period = self.system.period
-        cx = tr.px.mean(axis=1)
-        cy = tr.py.mean(axis=1)
-        seg = np.diff(tr.t)
-        ix = np.concatenate([[0.0], np.cumsum(0.5 * (cx[1:] + cx[:-1]) * seg)])
-        iy = np.concatenate([[0.0], np.cumsum(0.5 * (cy[1:] + cy[:-1]) * seg)])
-        lo = np.clip(self.times - period / 2, tr.t[0], tr.t[-1])
-        hi = np.clip(self.times + period / 2, tr.t[0], tr.t[-1])
-        span = hi - lo
-        ok = span > 1e-12
-        centre_x = np.where(ok, (np.interp(hi, tr.t, ix) - np.interp(lo, tr.t, ix))
-                            / np.where(ok, span, 1.0), np.interp(self.times, tr.t, cx))
-        centre_y = np.where(ok, (np.interp(hi, tr.t, iy) - np.interp(lo, tr.t, iy))
-                            / np.where(ok, span, 1.0), np.interp(self.times, tr.t, cy))
-        if self.fixed_view:
-            self._centre = np.zeros((len(self.times), 2))
-        else:
-            if view_size is None:
-                d = np.maximum(np.abs(f["px"] - centre_x[:, None]),
-                               np.abs(f["py"] - centre_y[:, None]))
-                view_size = max(float(d.max()) + reach + 0.3 * ell, 2.5 * ell)
-            self.view_half = float(view_size)
-            self._centre = np.stack([centre_x, centre_y], axis=1)
-        # grid lines: about three per half view, so the platform's motion shows when the view
-        # follows the sleighs (at most ~100 lines across the platform)
-        shown = max(half, 2 * ell) if self.fixed_view else self.view_half
-        self.grid_step = max(_nice(shown / 3), _nice(half / 50))
-        self.platform_half = math.ceil(half / self.grid_step) * self.grid_step
-        # springs longer than the drawn platform excursion, so it never reaches a wall
-        self.spring_length = max(0.3 * self.platform_half,
-                                 2.0 * float(np.hypot(f["gX"], f["gY"]).max()))
-        self.wall = self.platform_half + self.spring_length
-        if self.fixed_view:
-            self.view_half = self.wall * 1.06
-        self.scale_bar = _nice(self.view_half / 4)
-        if self.scale_bar > self.view_half / 2:
-            self.scale_bar /= 2
 
     # -------------------------------------------------------------------- figure
     def _build_figure(self) -> None:
@@ -405,46 +275,6 @@ class FrameRenderer:
             lo, hi = float(np.nanmin(a)), float(np.nanmax(a))
             pad = 0.08 * (hi - lo) if hi > lo else max(0.05 * abs(hi), 0.05)
             setter(lo - pad, hi + pad)
-
-    def _walls(self) -> tuple[np.ndarray, np.ndarray]:
-        """Four short walls with hatching, where the springs are anchored."""
-        Wl, L = self.wall, self.platform_half
-        h = 0.25 * L
-        t = 0.06 * L
-        xs: list[float] = []
-        ys: list[float] = []
-        for sgn in (-1.0, 1.0):
-            for vertical in (True, False):
-                a = np.linspace(-h, h, 9)
-                if vertical:  # wall x = sgn*Wl, hatching outward
-                    xs += [sgn * Wl, sgn * Wl, np.nan]
-                    ys += [-h, h, np.nan]
-                    for v in a[:-1]:
-                        xs += [sgn * Wl, sgn * (Wl + t), np.nan]
-                        ys += [v, v + t, np.nan]
-                else:
-                    xs += [-h, h, np.nan]
-                    ys += [sgn * Wl, sgn * Wl, np.nan]
-                    for v in a[:-1]:
-                        xs += [v, v + t, np.nan]
-                        ys += [sgn * Wl, sgn * (Wl + t), np.nan]
-        return np.array(xs), np.array(ys)
-
-    @staticmethod
-    def _zigzag(p0: np.ndarray, p1: np.ndarray, width: float, coils: int = 7
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """A spring from ``p0`` to ``p1``: straight leads, then ``coils`` zigzags of fixed width
-        (so it visibly stretches and compresses with the platform)."""
-        d = p1 - p0
-        length = math.hypot(*d)
-        e = d / length if length > 0 else np.array([1.0, 0.0])
-        nrm = np.array([-e[1], e[0]])
-        k = 2 * coils
-        s = np.concatenate([[0.0, 0.15], 0.15 + 0.7 * (np.arange(k) + 0.5) / k, [0.85, 1.0]])
-        off = np.zeros_like(s)
-        off[2:-2] = width * np.where(np.arange(k) % 2 == 0, 1.0, -1.0)
-        pts = p0[None, :] + s[:, None] * d[None, :] + off[:, None] * nrm[None, :]
-        return pts[:, 0], pts[:, 1]
 
     def _set_view(self, k: int) -> None:
         if self.fixed_view:
