@@ -162,19 +162,13 @@ class FrameRenderer(SceneGeometry):
                                                      facecolor=PLATFORM_COLOR,
                                                      edgecolor="#8a8474", lw=1.5)), 1)
         # grid on the platform (one polyline with NaN breaks), shifted with it per frame
-        g = np.arange(-L, L + 1e-9 * L, self.grid_step)
-        gx: list[float] = []
-        gy: list[float] = []
-        for v in g[1:-1]:
-            gx += [v, v, np.nan, -L, L, np.nan]
-            gy += [-L, L, np.nan, v, v, np.nan]
-        self._grid_xy = (np.array(gx), np.array(gy))
+        self._grid_xy = self.grid_lines()
         (self._grid,) = ax.plot(*self._grid_xy, color="#cfc8b6", lw=0.8)
         anim(self._grid, 1.1)
         # the four springs are one polyline with NaN breaks: one artist to draw per frame
         (self._springs,) = ax.plot([], [], color=SPRING_COLOR, lw=1.3, solid_joinstyle="miter")
         anim(self._springs, 1.2)
-        wx, wy = self._walls()
+        wx, wy = self.walls()
         (walls,) = ax.plot(wx, wy, color=WALL_COLOR, lw=1.2, solid_capstyle="butt")
         anim(walls, 1.3)
 
@@ -203,8 +197,6 @@ class FrameRenderer(SceneGeometry):
             self._heads.append(anim(ax.add_patch(Polygon(
                 np.zeros((3, 2)), closed=True, facecolor=col, edgecolor=col, lw=0.5)), 4))
         self._trail_rgb = [np.array(to_rgb(sleigh_color(i + 1))) for i in range(self.n)]
-        dt = float(np.median(np.diff(self._track.t)))
-        self._trail_samples = int(self.trail / dt) + 1
 
     def _draw_readouts(self) -> None:
         """The scale bar (the scene has no ticks) and the platform read-out, drawn last."""
@@ -277,77 +269,34 @@ class FrameRenderer(SceneGeometry):
             setter(lo - pad, hi + pad)
 
     def _set_view(self, k: int) -> None:
-        if self.fixed_view:
-            c = (0.0, 0.0)
-        else:
-            c = self._centre[k]
+        c = self.view_centre(k)
         h = self.view_half
         self.scene_ax.set_xlim(c[0] - h, c[0] + h)
         self.scene_ax.set_ylim(c[1] - h, c[1] + h)
 
     # -------------------------------------------------------------------- drawing
     def _update(self, k: int) -> None:
-        f = self._frame
-        t = float(self.times[k])
+        sh = self.shapes(k)
         self._set_view(k)
-        gx, gy = float(f["gX"][k]), float(f["gY"][k])
+        gx, gy = sh.platform_centre
         L = self.platform_half
         self._platform.set_xy((gx - L, gy - L))
         self._grid.set_data(self._grid_xy[0] + gx, self._grid_xy[1] + gy)
-        Wl = self.wall
-        width = 0.035 * L
-        anchors = (((-Wl, 0.0), (gx - L, gy)), ((Wl, 0.0), (gx + L, gy)),
-                   ((0.0, -Wl), (gx, gy - L)), ((0.0, Wl), (gx, gy + L)))
-        sx: list[np.ndarray] = []
-        sy: list[np.ndarray] = []
-        for a, b in anchors:
-            zx, zy = self._zigzag(np.array(a), np.array(b), width)
-            sx += [zx, [np.nan]]
-            sy += [zy, [np.nan]]
-        self._springs.set_data(np.concatenate(sx), np.concatenate(sy))
-
-        tr = self._track
-        j1 = int(np.searchsorted(tr.t, t, side="right"))
-        j0 = int(np.searchsorted(tr.t, t - self.trail, side="left")) if self.trail > 0 else j1
-        # at most 40 trail segments per sleigh, on samples fixed in time (no flicker)
-        step = max(1, -(-self._trail_samples // 40))
-        j0 = -(-j0 // step) * step
-        for i in range(self.n):
-            cx, cy = float(f["px"][k, i]), float(f["py"][k, i])
-            th = float(f["theta"][k, i])
-            e1 = np.array([math.cos(th), math.sin(th)])
-            e2 = np.array([-e1[1], e1[0]])
-            c = np.array([cx, cy])
-            b, ell = float(self._b[i]), float(self._ell[i])
-            p = c - b * e1
-            # outline in body coordinates (forward, left) around C
-            rear = -b - 0.25 * ell
-            body = np.array([(0.75 * ell, 0.0), (0.42 * ell, 0.30 * ell), (0.0, 0.36 * ell),
-                             (-0.5 * b, 0.33 * ell), (rear, 0.22 * ell), (rear, -0.22 * ell),
-                             (-0.5 * b, -0.33 * ell), (0.0, -0.36 * ell),
-                             (0.42 * ell, -0.30 * ell)])
-            self._outlines[i].set_xy(c + body[:, :1] * e1 + body[:, 1:] * e2)
-            blade = np.stack([p - 0.22 * ell * e1, p, p + 0.22 * ell * e1])
-            self._blades[i].set_data(blade[:, 0], blade[:, 1])
-            tip = c + ARROW_LENGTH * ell * e1
-            base = tip - 0.32 * ell * e1
-            self._shafts[i].set_data([cx, base[0]], [cy, base[1]])
-            self._heads[i].set_xy(np.stack([tip, base + 0.13 * ell * e2, base - 0.13 * ell * e2]))
+        self._springs.set_data(*sh.springs)
+        for i, sl in enumerate(sh.sleighs):
+            self._outlines[i].set_xy(sl.outline)
+            self._blades[i].set_data(sl.blade[:, 0], sl.blade[:, 1])
+            self._shafts[i].set_data(sl.shaft[:, 0], sl.shaft[:, 1])
+            self._heads[i].set_xy(sl.head)
             if self.trail > 0:
-                xs = np.append(tr.px[j0:j1:step, i], cx)
-                ys = np.append(tr.py[j0:j1:step, i], cy)
-                pts = np.stack([xs, ys], axis=1)
-                segs = np.stack([pts[:-1], pts[1:]], axis=1)
-                ts = np.append(tr.t[j0:j1:step], t)
-                age = np.clip((t - 0.5 * (ts[:-1] + ts[1:])) / self.trail, 0.0, 1.0)
-                rgba = np.empty((len(segs), 4))
+                rgba = np.empty((len(sl.trail), 4))
                 rgba[:, :3] = self._trail_rgb[i]
-                rgba[:, 3] = 0.7 * (1.0 - age)  # fades from the sleigh back to nothing
-                self._trails[i].set_segments(segs)
+                rgba[:, 3] = sl.trail_alpha
+                self._trails[i].set_segments(sl.trail)
                 self._trails[i].set_color(rgba)
-            self._cycle_marks[i].set_data([f["u"][k, i]], [f["omega"][k, i]])
-        self._title.set_text(f"t = {t:.2f} s")
-        self._readout.set_text(f"{1e3 * f['R'][k]:.3g} mm")
+            self._cycle_marks[i].set_data([sh.u[i]], [sh.omega[i]])
+        self._title.set_text(f"t = {sh.t:.2f} s")
+        self._readout.set_text(f"{1e3 * sh.displacement:.3g} mm")
 
     def render_rgba(self, k: int) -> bytes:
         """Frame ``k`` as raw RGBA bytes, row by row from the top (a copy: a plain memcpy)."""

@@ -47,6 +47,32 @@ class _Track:
     R: np.ndarray  # (nsamp,) true platform displacement |(X, Y)|
 
 
+@dataclass(frozen=True)
+class SleighShape:
+    """One sleigh in one frame, in scene metres (polylines as ``(k, 2)`` arrays)."""
+
+    outline: np.ndarray  # (9, 2) closed polygon around C
+    blade: np.ndarray  # (3, 2) the knife edge along e1, P in the middle
+    shaft: np.ndarray  # (2, 2) from C to the base of the arrow head
+    head: np.ndarray  # (3, 2) the arrow head's triangle, tip first
+    trail: np.ndarray  # (k, 2, 2) segments of the trail of C, oldest first
+    trail_alpha: np.ndarray  # (k,) opacity of each segment: fades back to nothing
+
+
+@dataclass(frozen=True)
+class FrameShapes:
+    """Everything that moves in one frame: view, platform, springs, sleighs, markers."""
+
+    t: float
+    view_centre: tuple[float, float]
+    platform_centre: tuple[float, float]  # drawn (the displacement times the gain)
+    springs: tuple[np.ndarray, np.ndarray]  # one polyline, NaN between the four springs
+    sleighs: tuple[SleighShape, ...]
+    u: np.ndarray  # (n,) the cycle markers
+    omega: np.ndarray
+    displacement: float  # true |(X, Y)| [m]
+
+
 def _interp(t_new: np.ndarray, t: np.ndarray, a: np.ndarray) -> np.ndarray:
     if a.ndim == 1:
         return np.interp(t_new, t, a)
@@ -114,6 +140,8 @@ class SceneGeometry:
         self._frame = {k: _interp(self.times, tr.t, getattr(tr, k))
                        for k in ("px", "py", "gX", "gY", "u", "omega", "theta", "R")}
         self._layout(view_size)
+        dt = float(np.median(np.diff(tr.t)))
+        self._trail_samples = int(self.trail / dt) + 1
 
     # -------------------------------------------------------------------- geometry
     def _make_track(self, ds: xr.Dataset) -> _Track:
@@ -223,3 +251,87 @@ class SceneGeometry:
         off[2:-2] = width * np.where(np.arange(k) % 2 == 0, 1.0, -1.0)
         pts = p0[None, :] + s[:, None] * d[None, :] + off[:, None] * nrm[None, :]
         return pts[:, 0], pts[:, 1]
+
+    # -------------------------------------------------------------------- shapes per frame
+    def grid_lines(self) -> tuple[np.ndarray, np.ndarray]:
+        """The grid on the platform centred at the origin: one polyline with NaN breaks."""
+        L = self.platform_half
+        g = np.arange(-L, L + 1e-9 * L, self.grid_step)
+        gx: list[float] = []
+        gy: list[float] = []
+        for v in g[1:-1]:
+            gx += [v, v, np.nan, -L, L, np.nan]
+            gy += [-L, L, np.nan, v, v, np.nan]
+        return np.array(gx), np.array(gy)
+
+    def walls(self) -> tuple[np.ndarray, np.ndarray]:
+        """The four walls with their hatching: one polyline with NaN breaks (fixed)."""
+        return self._walls()
+
+    def view_centre(self, k: int) -> tuple[float, float]:
+        """Centre of the view in frame ``k`` (the origin for the fixed view)."""
+        if self.fixed_view:
+            return (0.0, 0.0)
+        c = self._centre[k]
+        return (c[0], c[1])
+
+    def shapes(self, k: int) -> FrameShapes:
+        """Everything that moves in frame ``k``."""
+        f = self._frame
+        t = float(self.times[k])
+        gx, gy = float(f["gX"][k]), float(f["gY"][k])
+        L = self.platform_half
+        Wl = self.wall
+        width = 0.035 * L
+        anchors = (((-Wl, 0.0), (gx - L, gy)), ((Wl, 0.0), (gx + L, gy)),
+                   ((0.0, -Wl), (gx, gy - L)), ((0.0, Wl), (gx, gy + L)))
+        sx: list[np.ndarray] = []
+        sy: list[np.ndarray] = []
+        for a, b in anchors:
+            zx, zy = self._zigzag(np.array(a), np.array(b), width)
+            sx += [zx, [np.nan]]
+            sy += [zy, [np.nan]]
+        tr = self._track
+        j1 = int(np.searchsorted(tr.t, t, side="right"))
+        j0 = int(np.searchsorted(tr.t, t - self.trail, side="left")) if self.trail > 0 else j1
+        # at most 40 trail segments per sleigh, on samples fixed in time (no flicker)
+        step = max(1, -(-self._trail_samples // 40))
+        j0 = -(-j0 // step) * step
+        sleighs = []
+        for i in range(self.n):
+            cx, cy = float(f["px"][k, i]), float(f["py"][k, i])
+            th = float(f["theta"][k, i])
+            e1 = np.array([math.cos(th), math.sin(th)])
+            e2 = np.array([-e1[1], e1[0]])
+            c = np.array([cx, cy])
+            b, ell = float(self._b[i]), float(self._ell[i])
+            p = c - b * e1
+            # outline in body coordinates (forward, left) around C
+            rear = -b - 0.25 * ell
+            body = np.array([(0.75 * ell, 0.0), (0.42 * ell, 0.30 * ell), (0.0, 0.36 * ell),
+                             (-0.5 * b, 0.33 * ell), (rear, 0.22 * ell), (rear, -0.22 * ell),
+                             (-0.5 * b, -0.33 * ell), (0.0, -0.36 * ell),
+                             (0.42 * ell, -0.30 * ell)])
+            tip = c + ARROW_LENGTH * ell * e1
+            base = tip - 0.32 * ell * e1
+            if self.trail > 0:
+                xs = np.append(tr.px[j0:j1:step, i], cx)
+                ys = np.append(tr.py[j0:j1:step, i], cy)
+                pts = np.stack([xs, ys], axis=1)
+                segs = np.stack([pts[:-1], pts[1:]], axis=1)
+                ts = np.append(tr.t[j0:j1:step], t)
+                age = np.clip((t - 0.5 * (ts[:-1] + ts[1:])) / self.trail, 0.0, 1.0)
+                alpha = 0.7 * (1.0 - age)
+            else:
+                segs, alpha = np.zeros((0, 2, 2)), np.zeros(0)
+            sleighs.append(SleighShape(
+                outline=c + body[:, :1] * e1 + body[:, 1:] * e2,
+                blade=np.stack([p - 0.22 * ell * e1, p, p + 0.22 * ell * e1]),
+                shaft=np.array([[cx, cy], [base[0], base[1]]]),
+                head=np.stack([tip, base + 0.13 * ell * e2, base - 0.13 * ell * e2]),
+                trail=segs, trail_alpha=alpha))
+        return FrameShapes(t=t, view_centre=self.view_centre(k), platform_centre=(gx, gy),
+                           springs=(np.concatenate(sx), np.concatenate(sy)),
+                           sleighs=tuple(sleighs), u=np.asarray(f["u"][k], dtype=float),
+                           omega=np.asarray(f["omega"][k], dtype=float),
+                           displacement=float(f["R"][k]))
