@@ -1,0 +1,1 @@
+"""The live explorer: ``sleighsync explore`` in the browser, :func:`explorer` in Jupyter."""
