@@ -14,6 +14,11 @@ $(STAMP): pyproject.toml | $(PY)
 	@command -v ffmpeg >/dev/null 2>&1 || { command -v apt-get >/dev/null 2>&1 && \
 	  (apt-get update -qq && apt-get install -y -qq ffmpeg >/dev/null) || \
 	  echo "warning: ffmpeg not installed; .mp4 animations unavailable (gif/html work)"; }
+	@# chromium + chromium-driver (Debian) run the explorer's browser test; without them it skips
+	@{ command -v chromium >/dev/null 2>&1 && command -v chromedriver >/dev/null 2>&1; } || \
+	  { command -v apt-get >/dev/null 2>&1 && \
+	  (apt-get update -qq && apt-get install -y -qq chromium chromium-driver >/dev/null) || \
+	  echo "warning: chromium not installed; the explorer's browser test will be skipped"; }
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e ".[dev]"
 	touch $(STAMP)

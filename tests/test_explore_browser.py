@@ -1,0 +1,279 @@
+"""`sleighsync explore` in a real browser: headless Chromium driven by Selenium.
+
+The server runs as the command a user types (a subprocess on a free port of 127.0.0.1); the
+test opens the page, types π into the Δφ entry where 0 was, and checks that the readout goes
+from opposed to aligned headings and that the scene is drawn anew (a screenshot of the paused
+scene differs). It logs the latency from the key press to the new readout, and saves a
+screenshot (``SLEIGHSYNC_ARTIFACTS``, default ``test-artifacts/``; the README's is one).
+
+Skipped only where no browser can be had: Chromium and chromedriver are Debian packages that
+``make install`` / ``make test`` install with apt-get when they are missing.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+log = logging.getLogger(__name__)
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
+START_TIMEOUT = 120.0  # s: a cold Numba cache compiles the engine first (~20 s on 2 cores)
+UPDATE_TIMEOUT = 30.0
+
+# Panel draws every component in its own shadow root: find elements across them
+DEEP_QUERY = """
+const sel = arguments[0], attr = arguments[1];
+function deep(root, out) {
+  root.querySelectorAll(sel).forEach(e => out.push(e));
+  root.querySelectorAll('*').forEach(e => { if (e.shadowRoot) deep(e.shadowRoot, out); });
+  return out;
+}
+const found = deep(document, []);
+return attr ? found.map(e => e.getAttribute(attr)) : found;
+"""
+
+
+def _browser_or_skip():
+    pytest.importorskip("selenium", reason="selenium is in the `explore` extra (make install)")
+    pytest.importorskip("panel", reason="panel is in the `explore` extra (make install)")
+    missing = [p for p in (CHROMIUM, CHROMEDRIVER) if not os.access(p, os.X_OK)]
+    if missing:
+        pytest.skip(f"no browser: {', '.join(missing)} missing (Debian chromium and "
+                    "chromium-driver; `make install` installs them where apt-get works)")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def server():
+    """`sleighsync explore --no-browser` on a free port of 127.0.0.1; stopped with SIGINT."""
+    _browser_or_skip()
+    port = _free_port()
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sleighsync", "explore", "--port", str(port), "--no-browser",
+         "--verbose", "--dphi", "0", "--theta0", "0.5", "2.5"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + START_TIMEOUT
+    line = ""
+    while time.monotonic() < deadline and "serving" not in line:
+        line = proc.stdout.readline()
+        if not line and proc.poll() is not None:
+            pytest.fail(f"the server exited: {proc.stderr.read()}")
+    assert "serving" in line, "the server did not start"
+    yield f"http://127.0.0.1:{port}/", proc
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.fixture
+def driver(tmp_path):
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM
+    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                 "--disable-quic", "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--window-size=1300,1800",
+                 f"--user-data-dir={tmp_path / 'chromium-profile'}"):
+        options.add_argument(flag)
+    d = webdriver.Chrome(service=Service(executable_path=CHROMEDRIVER), options=options)
+    d.set_page_load_timeout(60)
+    yield d
+    d.quit()
+
+
+def _deep(driver, selector: str, attr: str | None = None) -> list:
+    """Elements matching ``selector`` in the page and every shadow root (or, with ``attr``,
+    their values of that attribute, read in the same script: the page redraws meanwhile)."""
+    return driver.execute_script(DEEP_QUERY, selector, attr)
+
+
+def _inside(driver, host: str, selector: str):
+    """The element ``selector`` in the shadow root of the widget with class ``host``."""
+    def find():
+        for h in _deep(driver, host):
+            e = driver.execute_script(
+                "const r = arguments[0].shadowRoot; return r && r.querySelector(arguments[1]);",
+                h, selector)
+            if e is not None:
+                return e
+        return None
+    return _wait_for(find, 10.0, f"{selector} in {host}")
+
+
+def _wait_for(predicate, timeout: float, what: str, poll: float = 0.02):
+    """Poll ``predicate`` (bounded in time) until it returns something truthy."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(poll)
+    pytest.fail(f"timed out after {timeout:g} s waiting for {what}")
+
+
+def _relation(driver) -> str | None:
+    found = _deep(driver, ".ss-relation", "data-relation")
+    return found[0] if found else None
+
+
+def _scene_png(driver):
+    from PIL import Image
+
+    scene = _deep(driver, ".ss-scene")[0]
+    r = driver.execute_script("const b = arguments[0].getBoundingClientRect(); "
+                              "return [b.left, b.top, b.right, b.bottom, "
+                              "window.devicePixelRatio];", scene)
+    shot = Image.open(io.BytesIO(driver.get_screenshot_as_png())).convert("RGB")
+    k = r[4]
+    return shot.crop(tuple(int(v * k) for v in r[:4]))
+
+
+def _artifacts() -> Path:
+    d = Path(os.environ.get("SLEIGHSYNC_ARTIFACTS", ROOT / "test-artifacts"))
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def _type(driver, host: str, text: str) -> tuple[float, float]:
+    """Type ``text`` into the entry of widget ``host`` and press Enter, as a user does; the
+    ``perf_counter`` and the wall clock of the Enter key."""
+    from selenium.webdriver.common.keys import Keys
+
+    entry = _inside(driver, host, "input")
+    entry.clear()
+    entry.send_keys(text)
+    pressed, wall = time.perf_counter(), time.time()
+    entry.send_keys(Keys.ENTER)
+    return pressed, wall
+
+
+def _shown(driver, selector: str) -> int:
+    """How many results the page says it has shown (its ``data-shown`` counter)."""
+    found = _deep(driver, selector, "data-shown")
+    return int(found[0]) if found else 0
+
+
+CHANGES: list[tuple[str, float, float]] = []  # (what, wall clock of Enter, of the result)
+
+
+def _change(driver, host: str, text: str, selector: str = ".ss-updated") -> float:
+    """Type a new value and wait for the page to show the result; the latency [s] from the
+    Enter key to the new result in the page (the browser's whole round trip)."""
+    before = _shown(driver, selector)
+    pressed, wall = _type(driver, host, text)
+    _wait_for(lambda: _shown(driver, selector) > before, UPDATE_TIMEOUT,
+              f"the page to show {host} = {text}")
+    latency = time.perf_counter() - pressed
+    CHANGES.append((f"{host[4:]} = {text}", wall, wall + latency))
+    return latency
+
+
+def _legs(err: str) -> None:
+    """Split each change's latency into browser -> server, server, server -> browser, from
+    the server's log lines (``--verbose``: when a result was applied, how long after the
+    change reached the server); the clocks are this machine's one clock."""
+    import datetime as dt
+    import re
+
+    applied = []
+    for m in re.finditer(r"^(\S+ \S+) sleighsync.explore: (\w+) #\d+ ok: (\d+) ms", err, re.M):
+        t = dt.datetime.strptime(m.group(1), "%Y-%m-%d %H:%M:%S,%f").timestamp()
+        applied.append((m.group(2), t - int(m.group(3)) / 1e3, t))
+    for what, enter, seen in CHANGES:
+        kind = "fig5" if what.startswith("B") else "run"
+        cands = [(r, a) for k, r, a in applied if k == kind and r >= enter - 0.01]
+        if cands:
+            r, a = min(cands)
+            log.info("%s: browser -> server %.0f ms, server %.0f ms, server -> page %.0f ms",
+                     what, 1e3 * (r - enter), 1e3 * (a - r), 1e3 * (seen - a))
+
+
+def _scene_changed(driver, before):
+    import numpy as np
+
+    def changed():
+        after = np.asarray(_scene_png(driver), dtype=int)
+        if after.shape != before.shape:
+            return None
+        diff = np.abs(after - before).sum(axis=2) > 30
+        return diff.mean() > 0.002 and float(diff.mean())  # 0.2 % of the pixels at least
+    return _wait_for(changed, 10.0, "the scene to be drawn anew", poll=0.2)
+
+
+@pytest.mark.slow
+def test_dphi_from_zero_to_pi_in_the_browser(server, driver):
+    import numpy as np
+
+    url, proc = server
+    t0 = time.perf_counter()
+    driver.get(url)
+    assert _wait_for(lambda: _relation(driver), START_TIMEOUT, "the first readout") == "opposed"
+    log.info("page with its first readout after %.2f s", time.perf_counter() - t0)
+    _wait_for(lambda: _shown(driver, ".ss-fig5-done"), START_TIMEOUT, "the first Fig. 5")
+    console = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+    assert not console, f"errors in the browser console: {console}"
+
+    # dphi 0 -> pi while the scene animates: the headings go from opposed to aligned
+    latency = _change(driver, ".ss-dphi", "pi")
+    assert _relation(driver) == "aligned"
+    assert float(_deep(driver, ".ss-updated", "data-dphi")[0]) == pytest.approx(np.pi, abs=1e-9)
+    log.info("dphi 0 -> pi, animating: %.0f ms from the Enter key to the new readout",
+             1e3 * latency)
+
+    # a parameter other than dphi refreshes the Fig. 5 panel too (in the background)
+    for value in ("0.8", "1"):
+        latency = _change(driver, ".ss-B", value, ".ss-fig5-done")
+        log.info("B = %s: %.2f s from the Enter key to the new Fig. 5 panel", value, latency)
+
+    # paused, only a new run can change the scene: it must be drawn anew for each change
+    _inside(driver, ".ss-play", "button").click()
+    _wait_for(lambda: "play" in _inside(driver, ".ss-play", "button").text, 5.0,
+              "the animation to pause")  # the button is drawn anew with its new label
+    time.sleep(0.5)  # a frame already on its way
+    for text, relation in (("0", "opposed"), ("pi", "aligned")):
+        before = np.asarray(_scene_png(driver), dtype=int)
+        latency = _change(driver, ".ss-dphi", text)
+        assert _relation(driver) == relation
+        frac = _scene_changed(driver, before)
+        log.info("dphi -> %s, paused: %.0f ms from the Enter key to the new readout; %.1f %% "
+                 "of the scene's pixels changed", text, 1e3 * latency, 100 * frac)
+
+    _inside(driver, ".ss-play", "button").click()  # animate again for the picture
+    time.sleep(1.0)
+    path = _artifacts() / "explore.png"
+    driver.save_screenshot(str(path))
+    log.info("screenshot: %s", path)
+
+    proc.send_signal(signal.SIGINT)  # Ctrl-C stops the server cleanly
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert "stopped" in out and "Traceback" not in err
+    for line in err.splitlines():
+        if " ms from the change to the page" in line:
+            log.info("server: %s", line.split(": ", 1)[1])
+    _legs(err)
