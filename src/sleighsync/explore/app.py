@@ -23,6 +23,7 @@ import panel as pn
 from panel.io.state import set_curdoc
 
 from ..params import MODELS
+from ..style import sleigh_color
 from .plots import CyclePlot, Fig5Plot, TimePlots
 from .scene import Scene
 from .state import (
@@ -149,9 +150,9 @@ class Explorer(pn.viewable.Viewer):
         self.fig5_refine.on_click(lambda e: self._submit_fig5(FIG5_FINE, time.perf_counter()))
         self.fig5_busy = pn.indicators.LoadingSpinner(value=False, size=24, width=30)
         self.command = w.TextAreaInput(label="the same run on the command line", height=70,
-                                       width=880, css_classes=["ss-command"])
+                                       width=860, css_classes=["ss-command"])
         self.toml = w.TextAreaInput(label="the Fig. 5 panel as a sweep spec (sleighsync sweep "
-                                         "SPEC.toml --out DIR)", height=160, width=880)
+                                         "SPEC.toml --out DIR)", height=160, width=860)
         self.copy_command = w.Button(label="copy command", width=140)
         self.copy_toml = w.Button(label="copy sweep spec", width=140)
         # the clipboard is the browser's: one line of JS, nothing the library offers
@@ -191,8 +192,7 @@ class Explorer(pn.viewable.Viewer):
             pn.Row(B(self.cycles.fig), B(self.curves.platform)),
             pn.Row(self.fig5_refine, self.fig5_busy, self.fig5_status),
             pn.Row(B(self.fig5.theta), B(self.fig5.u)),
-            pn.Row(self.command, pn.Column(self.copy_command)),
-            pn.Row(self.toml, pn.Column(self.copy_toml)))
+            pn.Row(self.copy_command, self.copy_toml), self.command, self.toml)
         return pn.Row(controls, main)
 
     def __panel__(self) -> pn.viewable.Viewable:
@@ -435,7 +435,9 @@ def readout_html(view: RunView) -> str:
     r, s = view.row, view.system
     rows = [("equation set", s.model), ("status", f"{r['status']}, {r['n_steps']} steps")]
     for i in range(s.n):
-        rows.append((f"ū{i + 1}, ω̄{i + 1}", f"{_fmt(r[f'ubar_{i + 1}'], '.8f')} m/s, "
+        name = (f'<span style="color:{sleigh_color(i + 1)};font-weight:bold">sleigh {i + 1}'
+                "</span> ū, ω̄")
+        rows.append((name, f"{_fmt(r[f'ubar_{i + 1}'], '.8f')} m/s, "
                      f"{_fmt(r[f'omegabar_{i + 1}'], '.3g')} rad/s"))
     if s.n > 1:
         hd = r["heading_difference"]

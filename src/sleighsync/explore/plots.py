@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from bokeh.models import BoxAnnotation, ColumnDataSource, Span, TapTool
+from bokeh.models import ColumnDataSource, Span, TapTool
 from bokeh.plotting import figure
 
 from ..style import sleigh_color
@@ -28,22 +28,15 @@ def _figure(title: str, x: str, y: str, width: int, height: int, **kw):
 
 
 def _lines(fig, n: int, width: float = 1.4) -> list[ColumnDataSource]:
+    """``n`` lines in the sleighs' colours (no legend: the cycle plot has the one legend)."""
     sources = []
     for i in range(n):
         src = ColumnDataSource({"x": [], "y": []})
-        fig.line("x", "y", source=src, color=sleigh_color(i + 1), line_width=width,
-                 legend_label=f"sleigh {i + 1}")
+        fig.line("x", "y", source=src, color=sleigh_color(i + 1), line_width=width)
         sources.append(src)
-    fig.legend.location = "top_left"
-    fig.legend.label_text_font_size = "10px"
-    fig.legend.click_policy = "hide"
     return sources
 
 
-def _legend(fig, n: int) -> None:
-    """Legend entries for the run's ``n`` sleighs only."""
-    for i, item in enumerate(fig.legend.items):
-        item.visible = i < n
 
 
 class TimePlots:
@@ -62,10 +55,11 @@ class TimePlots:
         self.platform.line("t", "X", source=self.xy_src, color="#555555", legend_label="X")
         self.platform.line("t", "Y", source=self.xy_src, color="#bbbbbb", legend_label="Y")
         self.platform.legend.location = "top_left"
-        self.boxes = [BoxAnnotation(fill_color="#ffd54f", fill_alpha=0.15)
-                      for _ in range(3)]
-        for fig, box in zip((self.u, self.theta, self.platform), self.boxes, strict=True):
-            fig.add_layout(box)
+        # the averaging window, shaded when the whole run is shown (a glyph: its data updates)
+        self.window = ColumnDataSource({"x0": [], "x1": []})
+        for fig in (self.u, self.theta, self.platform):
+            fig.vstrip("x0", "x1", source=self.window, fill_color="#ffd54f", fill_alpha=0.25,
+                       line_alpha=0.0, level="underlay")
 
     @property
     def figures(self) -> list:
@@ -75,15 +69,13 @@ class TimePlots:
         keep = view.in_window() if span == "window" else np.ones(len(view.t), dtype=bool)
         t = view.t[keep]
         n = view.system.n
-        for figsrc, arr, fig in ((self.u_src, view.u, self.u),
-                                 (self.theta_src, view.theta, self.theta)):
+        for figsrc, arr in ((self.u_src, view.u), (self.theta_src, view.theta)):
             for i, src in enumerate(figsrc):  # sleighs the run does not have: no data
                 src.data = {"x": t, "y": arr[keep, i]} if i < n else {"x": [], "y": []}
-            _legend(fig, n)
         self.xy_src.data = {"t": t, "X": 1e3 * view.X[keep], "Y": 1e3 * view.Y[keep]}
         w0, w1 = view.window
-        for box in self.boxes:
-            box.update(left=w0, right=w1, visible=span != "window")
+        self.window.data = {"x0": [w0], "x1": [w1]} if span != "window" else {"x0": [],
+                                                                               "x1": []}
 
 
 class CyclePlot:
@@ -93,14 +85,14 @@ class CyclePlot:
     def __init__(self, width: int = 430, height: int = 300) -> None:
         self.fig = _figure("limit cycles (u, ω) over the averaging window", "u [m/s]",
                            "ω [rad/s]", width, height)
-        # earlier sleighs wider: identical cycles (Δφ = 0) still show every sleigh
+        # earlier sleighs wider: identical cycles (Δφ = 0) still show every sleigh; the
+        # readout names the colours
         self.src = []
         for i in range(MAX_SLEIGHS):
             src = ColumnDataSource({"x": [], "y": []})
             self.fig.line("x", "y", source=src, color=sleigh_color(i + 1),
-                          line_width=3.0 - 0.4 * i, alpha=0.8, legend_label=f"sleigh {i + 1}")
+                          line_width=3.0 - 0.4 * i, alpha=0.8)
             self.src.append(src)
-        self.fig.legend.label_text_font_size = "10px"
         self.marks = ColumnDataSource({"u": [], "omega": [], "color": []})
         self.fig.scatter("u", "omega", source=self.marks, size=10, fill_color="color",
                          line_color="black")
@@ -111,7 +103,6 @@ class CyclePlot:
         for i, src in enumerate(self.src):
             src.data = ({"x": view.u[w, i], "y": view.omega[w, i]} if i < n
                         else {"x": [], "y": []})
-        _legend(self.fig, n)
 
     def markers(self, u: np.ndarray, omega: np.ndarray) -> None:
         self.marks.data = {"u": list(u), "omega": list(omega),
