@@ -83,6 +83,20 @@ def test_app_controls_refuse_bad_values_and_keep_the_last_result():
     assert isinstance(pn.panel(app).get_root(), object)  # renders to a Bokeh model
 
 
+def test_app_accepts_a_refused_field_once_it_fits():
+    pytest.importorskip("panel")
+    from sleighsync.explore.app import Explorer
+
+    app = Explorer(S.with_field(S.Inputs(), "t_end", "100"))
+    assert app.wait(120)
+    app.fields["B"].value = "1, 0.8, 1.2"  # three values for two sleighs
+    assert app.wait(60) and "`B` takes one value or one per sleigh (2)" in app.error.object
+    app.n_sleighs.value = 3  # now they fit: accepted without retyping
+    assert app.wait(60) and not app.errors and app.error.object == ""
+    assert app.view.system.sleigh_values("B") == (1.0, 0.8, 1.2)
+    app.close()
+
+
 def test_app_orbit_on_demand_and_fig5_tap():
     pytest.importorskip("panel")
     from sleighsync.explore.app import Explorer

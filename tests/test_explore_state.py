@@ -63,7 +63,8 @@ def test_fields_accept_pi_expressions_and_lists():
 
 def test_limits_of_the_fig5_panel():
     S.check_fig5(S.Inputs(), *S.FIG5_FINE)  # the defaults fit
-    with pytest.raises(ValueError, match="more than 1e\\+06; allowed: t_end <= 1042 s"):
+    S.check_fig5(S.with_field(S.Inputs(), "t_end", "1041"), *S.FIG5_FINE)  # the bound itself
+    with pytest.raises(ValueError, match="more than 1e\\+06; allowed: t_end <= 1041 s"):
         S.check_fig5(S.with_field(S.Inputs(), "t_end", "5000"), *S.FIG5_FINE)
     with pytest.raises(ValueError, match="more than 1000; allowed: fewer"):
         S.check_fig5(S.Inputs(), 360, 20)

@@ -410,8 +410,8 @@ def check_fig5(inputs: Inputs, n_dphi: int, n_draws: int) -> None:
     if work > MAX_FIG5_WORK:
         raise ValueError(f"a Fig. 5 panel of {rows} runs x {inputs.t_end:g} s is "
                          f"{work:.3g} s of trajectory, more than {MAX_FIG5_WORK:.0e}; allowed: "
-                         f"t_end <= {MAX_FIG5_WORK / rows:.0f} s for this grid, or the coarse "
-                         "grid (`sleighsync sweep` has no such bound)")
+                         f"t_end <= {math.floor(MAX_FIG5_WORK / rows)} s for this grid, or the "
+                         "coarse grid (`sleighsync sweep` has no such bound)")
 
 
 def compute_fig5(inputs: Inputs, n_dphi: int, n_draws: int, seed: int = FIG5_SEED,
