@@ -192,6 +192,14 @@ def test_explore_host_warns(monkeypatch, capsys):
     assert calls[1][0][1:] == ("127.0.0.1", 5999)
 
 
+def test_websocket_origins():
+    from sleighsync.commands.explore import origins
+
+    assert origins("127.0.0.1", 5006) == ["127.0.0.1:5006", "localhost:5006"]
+    remote = origins("0.0.0.0", 5006)
+    assert "*.*.*.*:5006" in remote and f"{socket.gethostname()}:5006" in remote
+
+
 @pytest.mark.slow
 def test_explore_serves_and_stops_on_ctrl_c():
     pytest.importorskip("panel")

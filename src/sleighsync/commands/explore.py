@@ -11,6 +11,7 @@ import sys
 from ._common import add_system_options, system_from_args
 
 DEFAULT_PORT = 5006  # Bokeh's and Panel's
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
 def _port(text: str) -> int:
@@ -66,13 +67,22 @@ def _check_port(host: str, port: int) -> int:
         return int(s.getsockname()[1])
 
 
+def origins(host: str, port: int) -> list[str]:
+    """The pages whose websocket the server accepts: this machine's loopback names, and for
+    another --host also the names and addresses visitors from elsewhere reach it by."""
+    hosts = {host, "localhost", "127.0.0.1"}
+    if host not in LOOPBACK:
+        hosts |= {socket.gethostname(), socket.getfqdn(), "*.*.*.*"}
+    return sorted(f"{h}:{port}" for h in hosts)
+
+
 def serve(make_page, host: str, port: int, show: bool) -> int:
     """Serve ``make_page()`` (one page per browser session) until Ctrl-C; the port used."""
     import panel as pn
 
-    origin = sorted(f"{h}:{port}" for h in {host, "localhost", "127.0.0.1"})
     server = pn.serve({"/": make_page}, port=port, address=host, show=False, start=False,
-                      title="sleighsync explore", websocket_origin=origin, verbose=False)
+                      title="sleighsync explore", websocket_origin=origins(host, port),
+                      verbose=False)
     url = f"http://{'localhost' if host in ('127.0.0.1', '::1') else host}:{server.port}/"
     print(f"sleighsync explore: serving {url} (Ctrl-C stops)", flush=True)
     if show:
@@ -93,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
 
     system = system_from_args(args)
     inputs = inputs_from_system(system, args.t_end)
-    if args.host not in ("127.0.0.1", "localhost", "::1"):
+    if args.host not in LOOPBACK:
         print(f"sleighsync: warning: --host {args.host} lets other machines reach the explorer "
               "(no authentication, and every visitor can make this machine compute)",
               file=sys.stderr, flush=True)
