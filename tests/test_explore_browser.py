@@ -112,17 +112,39 @@ def _deep(driver, selector: str, attr: str | None = None) -> list:
     return driver.execute_script(DEEP_QUERY, selector, attr)
 
 
-def _inside(driver, host: str, selector: str):
-    """The element ``selector`` in the shadow root of the widget with class ``host``."""
+INNER = """
+const r = arguments[0].shadowRoot, e = r && r.querySelector(arguments[1]);
+return e && (arguments[2] ? e[arguments[2]] : e);
+"""
+
+
+def _retry(action, tries: int = 20):
+    """``action()``, again when the page had just drawn its element anew (a stale element:
+    Panel replaces a widget's DOM when one of its properties changes)."""
+    from selenium.common.exceptions import StaleElementReferenceException
+
+    for _ in range(tries - 1):
+        try:
+            return action()
+        except StaleElementReferenceException:
+            time.sleep(0.05)
+    return action()
+
+
+def _inside(driver, host: str, selector: str, prop: str | None = None):
+    """The element ``selector`` in the shadow root of the widget with class ``host`` (or its
+    property ``prop``, read in the same script)."""
     def find():
         for h in _deep(driver, host):
-            e = driver.execute_script(
-                "const r = arguments[0].shadowRoot; return r && r.querySelector(arguments[1]);",
-                h, selector)
+            e = _retry(lambda h=h: driver.execute_script(INNER, h, selector, prop))
             if e is not None:
                 return e
         return None
     return _wait_for(find, 10.0, f"{selector} in {host}")
+
+
+def _click(driver, host: str) -> None:
+    _retry(lambda: _inside(driver, host, "button").click())
 
 
 def _wait_for(predicate, timeout: float, what: str, poll: float = 0.02):
@@ -164,9 +186,13 @@ def _type(driver, host: str, text: str) -> tuple[float, float]:
     ``perf_counter`` and the wall clock of the Enter key."""
     from selenium.webdriver.common.keys import Keys
 
-    entry = _inside(driver, host, "input")
-    entry.clear()
-    entry.send_keys(text)
+    def fill():
+        entry = _inside(driver, host, "input")
+        entry.clear()
+        entry.send_keys(text)
+        return entry
+
+    entry = _retry(fill)
     pressed, wall = time.perf_counter(), time.time()
     entry.send_keys(Keys.ENTER)
     return pressed, wall
@@ -251,8 +277,8 @@ def test_dphi_from_zero_to_pi_in_the_browser(server, driver):
         log.info("B = %s: %.2f s from the Enter key to the new Fig. 5 panel", value, latency)
 
     # paused, only a new run can change the scene: it must be drawn anew for each change
-    _inside(driver, ".ss-play", "button").click()
-    _wait_for(lambda: "play" in _inside(driver, ".ss-play", "button").text, 5.0,
+    _click(driver, ".ss-play")
+    _wait_for(lambda: "play" in _inside(driver, ".ss-play", "button", "textContent"), 5.0,
               "the animation to pause")  # the button is drawn anew with its new label
     time.sleep(0.5)  # a frame already on its way
     for text, relation in (("0", "opposed"), ("pi", "aligned")):
@@ -263,7 +289,7 @@ def test_dphi_from_zero_to_pi_in_the_browser(server, driver):
         log.info("dphi -> %s, paused: %.0f ms from the Enter key to the new readout; %.1f %% "
                  "of the scene's pixels changed", text, 1e3 * latency, 100 * frac)
 
-    _inside(driver, ".ss-play", "button").click()  # animate again for the picture
+    _click(driver, ".ss-play")  # animate again for the picture
     time.sleep(1.0)
     path = _artifacts() / "explore.png"
     driver.save_screenshot(str(path))
