@@ -284,7 +284,9 @@ class Explorer(pn.viewable.Viewer):
         self._syncing = True
         try:
             if name == "dphi":
-                self.dphi_slider.value = float(np.remainder(i.dphi, 2 * math.pi))
+                shown = float(np.remainder(i.dphi, 2 * math.pi))
+                if abs(self.dphi_slider.value - shown) > 1e-9:  # not under a dragging hand
+                    self.dphi_slider.value = shown
                 self.fields["dphi"].value = i.text("dphi")
                 # a raw Bokeh model: changed on the event loop, where the document is locked
                 self._dispatch(partial(self.fig5.mark, i.dphi))

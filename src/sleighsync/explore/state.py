@@ -34,9 +34,9 @@ from ..stability.basins import CLASSES, classify_row
 # ---------------------------------------------------------------------------------------------
 # limits: what one request may cost (docs/explore.md lists them)
 MAX_SLEIGHS = 6
-MAX_T_END = 5000.0  # s: a 5000 s run of six sleighs takes well under a second
+MAX_T_END = 5000.0  # s: a 5000 s run of six sleighs took 0.16-0.20 s (2 shared cores)
 MAX_FIG5_ROWS = 1000  # trajectories in one Fig. 5 panel
-MAX_FIG5_WORK = 1.0e6  # s of trajectory (rows x t_end) in one Fig. 5 panel: ~3 s on 2 cores
+MAX_FIG5_WORK = 1.0e6  # s of trajectory (rows x t_end) in one panel: 3-7 s on 2 cores
 FIG5_COARSE = (36, 4)  # (dphi values, initial-heading draws): computed on every change
 FIG5_FINE = (120, 8)  # on request
 FIG5_SEED = 1  # the draws of examples/fig5.toml
