@@ -1,18 +1,48 @@
 """sleighsync: Chaplygin sleighs on a spring-mounted platform, their dynamics and synchronization.
 
 Front doors: :func:`simulate` (one run: summary + trajectory), :func:`run_ensemble` (many runs,
-one summary row each), :func:`build_system` / :class:`System` (validated parameters).
+one summary row each), :func:`build_system` / :class:`System` (validated parameters),
+:func:`load_sweep` (a sweep's verified table).
+
+Importing the package is light (NumPy only): the compiled engine, pandas, xarray and the sweep
+store load on first use of what needs them (``run_ensemble``, ``load_sweep``; ``simulate``
+loads the engine when it runs).
 """
 
-from .engine.ensemble import EnsembleResult, run_ensemble  # noqa: E402
-from .params import MODELS, Forcing, Platform, Sleigh, System, build_system, parse_number, vary  # noqa: E402
-from .simulate import SimulationResult, Summary, simulate  # noqa: E402
-from .sweep import load_sweep  # noqa: E402
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from .params import MODELS, Forcing, Platform, Sleigh, System, build_system, parse_number, vary
+from .simulate import SimulationResult, Summary, simulate
 
 __version__ = "0.1.0"
+
+_LAZY = {  # name -> module that defines it, imported on first access
+    "EnsembleResult": ".engine.ensemble",
+    "run_ensemble": ".engine.ensemble",
+    "load_sweep": ".sweep",
+}
+
+if TYPE_CHECKING:  # (for type checkers and documentation tools, which do not run __getattr__)
+    from .engine.ensemble import EnsembleResult, run_ensemble
+    from .sweep import load_sweep
 
 __all__ = [
     "MODELS", "EnsembleResult", "Forcing", "Platform", "SimulationResult", "Sleigh", "Summary",
     "System", "build_system", "load_sweep", "parse_number", "run_ensemble", "simulate", "vary",
     "__version__",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
+        globals()[name] = value  # once: later lookups do not come here
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

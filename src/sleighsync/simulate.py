@@ -1,4 +1,8 @@
-"""The front door: ``simulate(system)`` -> summary + sampled trajectory (xarray)."""
+"""The front door: ``simulate(system)`` -> summary + sampled trajectory (xarray).
+
+Light to import (``import sleighsync`` imports it): the engine, pandas and xarray are imported
+when a run is made, not before.
+"""
 
 from __future__ import annotations
 
@@ -6,21 +10,18 @@ import html
 import math
 import warnings
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
 
-from .engine.ensemble import (
+from .defaults import (
     DEFAULT_ATOL,
     DEFAULT_MAX_STEPS,
     DEFAULT_METHOD,
     DEFAULT_RTOL,
+    DEFAULT_SAMPLE_INTERVAL,
     DEFAULT_STEADY_TOL,
     DEFAULT_T_MAX,
-    EnsembleResult,
-    report_flags,
-    run_ensemble,
 )
 from .engine.layout import (
     N_SLEIGH_Y,
@@ -37,10 +38,12 @@ from .engine.layout import (
     Y_YD,
 )
 from .errors import SymmetricStartWarning, check_errors
-from .metadata import CONVENTIONS, scalar_attrs, sleigh_variables
 from .params import System, symmetric_start
 
-DEFAULT_SAMPLE_INTERVAL = 0.05
+if TYPE_CHECKING:
+    import xarray as xr
+
+    from .engine.ensemble import EnsembleResult
 
 
 @dataclass(frozen=True)
@@ -178,6 +181,10 @@ class SimulationResult:
 def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
     """The sampled trajectory ``k`` of an ensemble as an xarray Dataset."""
     system = res.systems[k]
+    import xarray as xr
+
+    from .metadata import CONVENTIONS, scalar_attrs, sleigh_variables
+
     n = system.n
     tr = res.traj[k]
     t = res.sample_t
@@ -297,6 +304,8 @@ def simulate(
     SimulationResult
         ``.summary`` (:class:`Summary`) and ``.trajectory`` (xarray Dataset or ``None``).
     """
+    from .engine.ensemble import report_flags, run_ensemble
+
     check_errors(errors)
     if not isinstance(system, System):
         raise TypeError(f"`system` must be a System, got {type(system).__name__}")

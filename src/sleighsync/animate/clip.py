@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
+from ..defaults import DEFAULT_FPS, DEFAULT_T_END, DEFAULT_WINDOW  # noqa: F401
 from ..engine.ensemble import DEFAULT_ATOL, DEFAULT_METHOD, DEFAULT_RTOL
 from ..params import System
 from .frames import DEFAULT_SIZE, DEFAULT_TRAIL, FrameRenderer, check_size, dphi_label
@@ -30,9 +31,6 @@ from .writers import (
     output_format,
 )
 
-DEFAULT_FPS = 30.0
-DEFAULT_T_END = 100.0
-DEFAULT_WINDOW = 20.0
 MAX_FRAMES = 200_000
 
 Progress = Callable[[int, int], None]

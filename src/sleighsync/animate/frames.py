@@ -34,11 +34,10 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon, Rectangle
 from PIL import Image
 
+from ..defaults import DEFAULT_SIZE, DEFAULT_TRAIL  # noqa: F401
 from ..params import System
 from ..style import PLATFORM_COLOR, SPRING_COLOR, WALL_COLOR, sleigh_color
 
-DEFAULT_SIZE = (960, 540)
-DEFAULT_TRAIL = 5.0
 ARROW_LENGTH = 1.55
 """Heading arrow from C to its tip, in units of the sleigh's size ``b`` (0.5 m when b = 0)."""
 

@@ -22,10 +22,10 @@ from fractions import Fraction
 import numpy as np
 from PIL import GifImagePlugin, Image
 
+from ..defaults import MAX_GIF_FPS  # noqa: F401
 from .frames import _rgb_image
 
 FORMATS = {".mp4": "mp4", ".gif": "gif", ".html": "html"}
-MAX_GIF_FPS = 50.0
 
 
 def output_format(path: str) -> str:

@@ -9,7 +9,7 @@ import sys
 from typing import Any
 
 from .._io import write_atomic  # noqa: F401 - re-exported for the commands
-from ..engine.ensemble import DEFAULT_ATOL, DEFAULT_AVERAGE_PERIODS, DEFAULT_METHOD, DEFAULT_RTOL
+from ..defaults import DEFAULT_ATOL, DEFAULT_AVERAGE_PERIODS, DEFAULT_METHOD, DEFAULT_RTOL
 from ..engine.tableaux import METHODS
 from ..params import (
     ALL_PARAMS,

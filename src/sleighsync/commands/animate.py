@@ -6,15 +6,7 @@ import argparse
 import time
 
 from .._io import check_writable
-from ..animate import (
-    DEFAULT_FPS,
-    DEFAULT_SIZE,
-    DEFAULT_T_END,
-    DEFAULT_TRAIL,
-    DEFAULT_WINDOW,
-    check_window,
-    render_clip,
-)
+from ..defaults import DEFAULT_FPS, DEFAULT_SIZE, DEFAULT_T_END, DEFAULT_TRAIL, DEFAULT_WINDOW
 from ..progress import Progress
 from ._common import add_system_options, number, system_from_args
 
@@ -68,6 +60,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..animate import check_window, render_clip
+
     system = system_from_args(args)
     check_writable(args.out, "--out")
     if args.t_end <= 0:

@@ -10,7 +10,6 @@ import time
 from .._io import check_writable
 from ..limits import MAX_TASKS
 from ..progress import Progress
-from ..stability.basins import basins, check_size, class_counts, plot_basins
 from ._common import (
     add_system_options,
     dump_json,
@@ -53,6 +52,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..stability.basins import basins, check_size, class_counts, plot_basins
+
     gridded = {"theta0": "--n-theta"} | ({"X0": "--X0"} if args.X0 else {})
     for item in args.param:
         name = item.split("=", 1)[0].strip()

@@ -9,10 +9,9 @@ import sys
 import time
 
 from .._io import check_writable
+from ..defaults import DEFAULT_STARTS
 from ..limits import MAX_TASKS
 from ..progress import Progress
-from ..stability.continuation import DEFAULT_STARTS, check_size, continue_dphi
-from ..stability.plots import plot_branches
 from ._common import (
     add_system_options,
     dump_json,
@@ -58,6 +57,9 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..stability.continuation import check_size, continue_dphi
+    from ..stability.plots import plot_branches
+
     system = system_from_args(args)
     if system.n < 2:
         raise ValueError("--n-sleighs must be >= 2 for a continuation in dphi")

@@ -7,7 +7,8 @@ import argparse
 import sys
 import time
 
-from ..stability.floquet import DEFAULT_ATOL, DEFAULT_RTOL, convergence_orders, find_orbit
+from ..defaults import DEFAULT_ORBIT_ATOL as DEFAULT_ATOL
+from ..defaults import DEFAULT_ORBIT_RTOL as DEFAULT_RTOL
 from ._common import add_system_options, dump_json, number, positive_int, system_from_args
 
 
@@ -43,6 +44,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..stability.floquet import convergence_orders, find_orbit
+
     system = system_from_args(args)
     for name in ("tol", "shoot_rtol", "shoot_atol"):
         v = getattr(args, name)

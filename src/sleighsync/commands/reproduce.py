@@ -7,7 +7,7 @@ import argparse
 import os
 
 from .._io import check_out_dir
-from ..paper.reproduce import FULL, PAPER_MODELS, QUICK, reproduce
+from ..defaults import PAPER_MODELS
 
 
 def register(sub) -> None:
@@ -28,6 +28,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..paper.reproduce import FULL, QUICK, reproduce
+
     models = PAPER_MODELS if args.model == "all" else (args.model,)
     check_out_dir(args.out, "--out")
     if os.path.isdir(args.out) and os.listdir(args.out) and not any(

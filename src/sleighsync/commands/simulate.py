@@ -8,8 +8,7 @@ import sys
 import time
 
 from .._io import check_writable
-from ..engine.ensemble import DEFAULT_MAX_STEPS, DEFAULT_STEADY_TOL, DEFAULT_T_MAX
-from ..simulate import DEFAULT_SAMPLE_INTERVAL, simulate
+from ..defaults import DEFAULT_MAX_STEPS, DEFAULT_SAMPLE_INTERVAL, DEFAULT_STEADY_TOL, DEFAULT_T_MAX
 from ._common import (
     add_system_options,
     dump_json,
@@ -73,6 +72,8 @@ def _advice(status: str, args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..simulate import simulate
+
     system = system_from_args(args)
     if args.output is not None and not args.output.endswith(".nc"):
         raise ValueError(f"--output must name a .nc file, got {args.output!r}")

@@ -11,7 +11,6 @@ import sys
 from .._io import check_out_dir
 from ..limits import MAX_TASKS
 from ..progress import Progress
-from ..sweep import SweepStore, load_sweep, run_sweep
 from ._common import number, positive_int
 
 
@@ -74,6 +73,8 @@ def _statuses(df) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..sweep import load_sweep, run_sweep
+
     backend = args.backend
     if backend is None:
         backend = "dask" if (args.scheduler or args.dask_local) else "local"
@@ -122,6 +123,8 @@ def _flags(df) -> list[str]:
 
 
 def run_info(args: argparse.Namespace) -> int:
+    from ..sweep import SweepStore
+
     if args.rows < 0:
         raise ValueError(f"--rows must be >= 0, got {args.rows}")
     store = SweepStore.open(args.dir)

@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from ..sweep import SweepSpec
-from ..sweep.repair import repair_store
-
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -30,6 +27,9 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..sweep import SweepSpec
+    from ..sweep.repair import repair_store
+
     spec = SweepSpec.load(args.spec) if args.spec is not None else None
     report = repair_store(args.dir, spec)
     for line in report.lines():

@@ -26,6 +26,15 @@ import pandas as pd
 import xarray as xr
 
 from ..angles import wrap_angle
+from ..defaults import (  # noqa: F401 - the run defaults, re-exported
+    DEFAULT_ATOL,
+    DEFAULT_AVERAGE_PERIODS,
+    DEFAULT_MAX_STEPS,
+    DEFAULT_METHOD,
+    DEFAULT_RTOL,
+    DEFAULT_STEADY_TOL,
+    DEFAULT_T_MAX,
+)
 from ..errors import (
     NotSteadyWarning,
     QualityWarning,
@@ -41,14 +50,6 @@ from .layout import GLOBAL_FIELDS, INT_FIELDS, N_GF, N_SF, SLEIGH_FIELDS, STATUS
 from .model import LANES, initial_state, n_state, pack_params
 from .steady import SC_GEOMETRIC, STEADY_CLASSES
 from .tableaux import TABLEAUX
-
-DEFAULT_METHOD = "dop853"
-DEFAULT_RTOL = 1e-8
-DEFAULT_ATOL = 1e-8
-DEFAULT_MAX_STEPS = 2_000_000
-DEFAULT_AVERAGE_PERIODS = 30
-DEFAULT_STEADY_TOL = 1e-8  # m/s: the window average of u within this of its limit
-DEFAULT_T_MAX = 20_000.0  # s: the longest run when running until steady
 
 # Quality: a balance law violated by more than this times max(rtol, atol) flags the run. The
 # residuals are integration error accumulated over thousands of steps: on the 7,200 runs of

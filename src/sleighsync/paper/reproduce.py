@@ -23,12 +23,12 @@ import pandas as pd
 import xarray as xr
 
 from .._io import write_atomic
+from ..defaults import PAPER_MODELS  # noqa: F401 - (declared with every default)
 from ..engine.ensemble import run_ensemble
 from ..params import build_system
 from ..progress import Progress
 from ..simulate import trajectory_dataset
 
-PAPER_MODELS = ("consistent", "as-printed", "as-printed-signfix")
 QUARTERS = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)
 FIGURES = ("fig3", "fig4", "fig5", "fig6", "fig7")
 

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from ..angles import wrap_angle
+from ..defaults import DEFAULT_STARTS  # noqa: F401 - (declared with every default)
 from ..engine.model import pack_params
 from ..engine.variational import n_reduced
 from ..limits import MAX_TASKS, check_tasks
@@ -233,7 +234,6 @@ def _follow(system: System, branch: int, d0: float, o0: Orbit, direction: int, s
     return rows, bounds, orbits
 
 
-DEFAULT_STARTS = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)
 
 
 def check_size(n_starts: int, span: tuple[float, float], step: float,

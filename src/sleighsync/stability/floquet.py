@@ -26,14 +26,14 @@ from typing import Any
 import numpy as np
 
 from ..angles import wrap_angle
+from ..defaults import DEFAULT_ORBIT_ATOL as DEFAULT_ATOL
+from ..defaults import DEFAULT_ORBIT_RTOL as DEFAULT_RTOL
 from ..engine.ensemble import run_ensemble
 from ..engine.layout import N_SLEIGH_R, R_SLEIGH, S_TH, S_U, S_W, Y_X, Y_XD, Y_Y, Y_YD
 from ..engine.model import n_state, pack_params
 from ..engine.variational import flow, n_reduced, reduced_from_full
 from ..params import System
 
-DEFAULT_RTOL = 1e-12
-DEFAULT_ATOL = 1e-14
 SYNC_TOL = 1e-6  # relative tolerance of the in-phase / anti-phase and heading tests
 
 

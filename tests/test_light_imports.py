@@ -1,0 +1,44 @@
+"""`import sleighsync` and `sleighsync --help` load no heavy library (the speed of both is
+measured in benchmarks/bench_ensemble.py; here the structural property that gives it)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+HEAVY = ("numba", "llvmlite", "pandas", "xarray", "matplotlib", "dask", "pyarrow", "scipy",
+         "sympy", "h5py", "PIL", "rich", "tqdm", "panel", "bokeh")
+
+PROBE = r"""
+import json, sys
+{code}
+print(json.dumps(sorted(m for m in {heavy!r} if m in sys.modules)))
+"""
+
+
+def _loaded(code: str) -> list[str]:
+    out = subprocess.run([sys.executable, "-c", PROBE.format(code=code, heavy=HEAVY)],
+                         capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_import_sleighsync_is_light():
+    assert _loaded("import sleighsync; sleighsync.build_system(); sleighsync.System.paper()") \
+        == []
+
+
+def test_the_command_line_parser_is_light():
+    assert _loaded("from sleighsync.cli import build_parser; build_parser()") == []
+
+
+def test_the_lazy_names_resolve():
+    import sleighsync
+
+    for name in sleighsync.__all__:
+        assert getattr(sleighsync, name) is not None, name
+    assert set(sleighsync.__all__) <= set(dir(sleighsync))
+    from sleighsync.engine.ensemble import run_ensemble
+
+    assert sleighsync.run_ensemble is run_ensemble
+    assert callable(sleighsync.simulate)  # the function, not the module of that name
