@@ -2,7 +2,8 @@
 
 Subcommands live in :mod:`sleighsync.commands`, one module each, every module exposing
 ``register(subparsers)``; they are discovered here, so adding a command touches no other file.
-Any ``ValueError`` from the API becomes one line on stderr and exit code 2.
+Any ``ValueError`` from the API (and a ``TypeError``, ``OverflowError``, ``RecursionError`` or
+``MemoryError`` that an input provoked) becomes one line on stderr and exit code 2.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import os
 import pkgutil
 import re
 import sys
+import warnings
 
 from . import __version__, commands
 
@@ -53,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
 # them as `t_end` and the like, the user typed --t-end. (Parameters are not here: they are
 # given as --param NAME=VALUE and the messages name them as NAME, which is what was typed.)
 _RUN_OPTIONS = ("t_end", "rtol", "atol", "method", "average_periods", "sample_interval",
-                "max_steps")
+                "max_steps", "max_tasks", "n_theta", "step", "verified_only")
 
 
 def option_names(message: str, args: argparse.Namespace | None) -> str:
@@ -66,14 +68,43 @@ def option_names(message: str, args: argparse.Namespace | None) -> str:
     return message
 
 
+def _one_line(message: str) -> str:
+    return " ".join(message.split()) if "\n" in message else message
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings as one line on stderr, like the errors (no source file, no code line)."""
+    from .errors import SleighsyncWarning
+
+    kind = "" if issubclass(category, SleighsyncWarning) else f"{category.__name__}: "
+    print(f"sleighsync: warning: {kind}{_one_line(str(message))}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     args = None
     try:
         args = parser.parse_args(argv)
         rc = args.func(args)
-    except (UsageError, ValueError) as exc:
-        print(f"sleighsync: error: {option_names(str(exc), args)}", file=sys.stderr)
+    except (UsageError, ValueError, TypeError, OverflowError) as exc:
+        # TypeError / OverflowError: an input of the wrong type or size that reached a check
+        # written for ValueError only; still the user's input, still one line
+        print(f"sleighsync: error: {_one_line(option_names(str(exc), args))}", file=sys.stderr)
+        return 2
+    except RecursionError:
+        print("sleighsync: error: an input is nested too deeply to read (RecursionError)",
+              file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("sleighsync: error: out of memory (MemoryError): an input asks for more than "
+              "this machine has; see the size limits in `sleighsync COMMAND --help`",
+              file=sys.stderr)
         return 2
     except OSError as exc:  # a file could not be read or written
         where = f" {exc.filename!r}" if getattr(exc, "filename", None) else ""

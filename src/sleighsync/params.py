@@ -6,17 +6,24 @@ drives validation (``ValueError`` naming the parameter and the allowed range), t
 ``--param NAME=VALUE`` flags, and the metadata written next to results.
 
 Defaults are those of the paper: every physical constant 1, two sleighs, ``phi = (0, dphi)``.
+The default initial headings are generic, :func:`default_theta0` (``(0.5, 2.5)`` for two
+sleighs), never one of the symmetric invariant sets a run would stay on forever
+(:func:`symmetric_start` finds those).
 """
 
 from __future__ import annotations
 
 import ast
 import math
+import numbers
 import operator
 import re
+import reprlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
+
+import numpy as np
 
 MODELS = ("consistent", "as-printed", "as-printed-signfix", "fixed")
 """Equation sets: derived consistently (default), printed (18)-(25), printed with the torque sign
@@ -34,6 +41,7 @@ class Param:
     low: float | None = None  # lower bound
     low_open: bool = False  # True: value must be > low; False: >= low
     angle: bool = False  # accepts ``pi`` expressions; informative only
+    rule: str = ""  # a default that is a rule rather than a number (``default`` is then NaN)
 
     def allowed(self) -> str:
         if self.low is None:
@@ -41,16 +49,19 @@ class Param:
         return f"a finite number {'>' if self.low_open else '>='} {self.low:g}"
 
     def check(self, value: Any, where: str = "") -> float:
-        """Return ``value`` as a float, or raise ``ValueError`` naming the parameter."""
+        """Return ``value`` as a float, or raise ``ValueError`` naming the parameter.
+
+        ``value``: a real number (Python or NumPy scalar, 0-d array) or a ``pi`` expression;
+        bools and complex numbers are refused.
+        """
         label = f"{self.name}{where}"
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            try:
-                value = parse_number(value)
-            except ValueError:
-                raise ValueError(
-                    f"`{label}` must be {self.allowed()}, got {value!r}"
-                ) from None
-        v = float(value)
+        try:
+            v = parse_number(value)
+        except NumberError as exc:
+            why = f" ({exc.reason})" if exc.reason else ""
+            raise ValueError(
+                f"`{label}` must be {self.allowed()}, got {short_repr(value)}{why}"
+            ) from None
         if not math.isfinite(v):
             raise ValueError(f"`{label}` must be {self.allowed()}, got {v}")
         if self.low is not None and (v <= self.low if self.low_open else v < self.low):
@@ -68,7 +79,9 @@ SLEIGH_PARAMS: dict[str, Param] = {
         Param("c_r", 1.0, "viscous damping of the yaw rate omega", "N m s/rad", 0.0),
         Param("B", 1.0, "amplitude of the rotor torque tau = B sin(Omega t + phi)", "N m"),
         Param("phi", 0.0, "phase of the rotor torque", "rad", angle=True),
-        Param("theta0", 0.0, "initial heading", "rad", angle=True),
+        Param("theta0", math.nan, "initial heading (the default, (0.5, 2.5) for two sleighs, "
+              "never starts on a symmetric invariant set)", "rad", angle=True,
+              rule="0.5+2(i-1) mod 2pi"),
         Param("u0", 0.0, "initial forward speed relative to the platform", "m/s"),
         Param("omega0", 0.0, "initial yaw rate", "rad/s"),
         Param("x0", 0.0, "initial x of the centre of mass relative to the platform centre "
@@ -93,10 +106,11 @@ PLATFORM_PARAMS: dict[str, Param] = {
 FORCING_PARAMS: dict[str, Param] = {
     p.name: p
     for p in (
-        Param("beta", 1.0, "forcing frequency over platform natural frequency sqrt(K/M)", "",
+        Param("beta", 1.0, "the paper's frequency ratio Omega/sqrt(K/M) (held when K or M "
+              "change unless Omega is given; the natural frequency is sqrt(2K/M))", "",
               0.0, True),
-        Param("Omega", math.nan, "forcing frequency (overrides beta when given)", "rad/s",
-              0.0, True),
+        Param("Omega", math.nan, "forcing frequency (overrides beta when given; then held "
+              "when K or M change)", "rad/s", 0.0, True, rule="beta*sqrt(K/M)"),
     )
 }
 
@@ -109,19 +123,77 @@ _BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
            ast.Div: operator.truediv, ast.Pow: operator.pow}
 _UNOPS = {ast.UAdd: operator.pos, ast.USub: operator.neg}
 _NAMES = {"pi": math.pi, "tau": 2 * math.pi, "e": math.e}
+MAX_EXPRESSION_LENGTH = 1000
+"""Longest expression :func:`parse_number` reads (characters): a number is never that long."""
+MAX_EXPRESSION_DEPTH = 50
+"""Most nested operations :func:`parse_number` evaluates; the evaluator recurses, and a 1000-deep
+expression would reach Python's recursion limit."""
+
+
+class NumberError(ValueError):
+    """Not a number; ``reason`` says why when that is more than "not a number" (else None)."""
+
+    def __init__(self, text: Any, reason: str | None = None) -> None:
+        super().__init__(f"not a number: {short_repr(text)}" + (f" ({reason})" if reason else ""))
+        self.reason = reason
+
+
+_REPR = reprlib.Repr()  # keyword arguments need Python 3.12
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict = 3, 8, 8, 8
+_REPR.maxother, _REPR.maxlong, _REPR.maxstring = 60, 60, 60
+
+
+def short_repr(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` for messages: a long string is cut to ``limit`` characters (its length
+    said), a container to its first items (never building the whole repr of a huge input)."""
+    if isinstance(value, str):
+        r = repr(value)
+        return r if len(r) <= limit else f"{r[:limit]}... ({len(value):,} characters)"
+    if isinstance(value, np.ndarray) and value.ndim > 0:
+        return f"an array of shape {value.shape}" if value.size > 8 else \
+            f"array({value.tolist()!r})"
+    return " ".join(_REPR.repr(value).split())  # one line, whatever the object's repr
+
+
+def _is_bool(value: Any) -> bool:
+    return isinstance(value, (bool, np.bool_))
+
+
+def _depth(tree: ast.AST) -> int:
+    """Nested operations in an expression (``-(1 + 2)``: 2), counted without recursion (a deep
+    tree must not exhaust the stack)."""
+    deepest, stack = 0, [(tree, 0)]
+    while stack:
+        node, d = stack.pop()
+        deepest = max(deepest, d)
+        stack.extend((child, d + 1) for child in ast.iter_child_nodes(node)
+                     if isinstance(child, ast.expr))
+    return deepest - 1  # the leaves (numbers, names) are no operation
 
 
 def parse_number(text: Any) -> float:
     """Parse a number or a small arithmetic expression in ``pi`` (``"3*pi/2"``, ``"-pi/4"``).
 
-    Raises ``ValueError`` for anything else; never evaluates arbitrary code.
+    Takes a real number (Python or NumPy scalar, 0-d array) or a string of at most
+    :data:`MAX_EXPRESSION_LENGTH` characters and :data:`MAX_EXPRESSION_DEPTH` levels. Raises
+    :class:`NumberError` (a ``ValueError``) for anything else, bools, complex numbers and
+    results, and results too large for a float; never evaluates arbitrary code.
     """
-    if isinstance(text, bool):
-        raise ValueError(f"not a number: {text!r}")
-    if isinstance(text, (int, float)):
-        return float(text)
+    if _is_bool(text):
+        raise NumberError(text, "a bool")
+    if isinstance(text, np.ndarray) and text.ndim == 0:
+        text = text.item()
+    if isinstance(text, numbers.Real) and not _is_bool(text):
+        try:
+            return float(text)
+        except OverflowError:
+            raise NumberError(text, "too large for a float") from None
+    if isinstance(text, numbers.Complex):
+        raise NumberError(text, "complex")
     if not isinstance(text, str) or not text.strip():
-        raise ValueError(f"not a number: {text!r}")
+        raise NumberError(text)
+    if len(text) > MAX_EXPRESSION_LENGTH:
+        raise NumberError(text, f"at most {MAX_EXPRESSION_LENGTH} characters allowed")
 
     def ev(node: ast.AST) -> float:
         if isinstance(node, ast.Expression):
@@ -132,18 +204,51 @@ def parse_number(text: Any) -> float:
         if isinstance(node, ast.Name) and node.id.lower() in _NAMES:
             return _NAMES[node.id.lower()]
         if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
-            return _BINOPS[type(node.op)](ev(node.left), ev(node.right))
-        if isinstance(node, ast.UnaryOp) and type(node.op) in _UNOPS:
-            return _UNOPS[type(node.op)](ev(node.operand))
-        raise ValueError(f"not a number: {text!r}")
+            value = _BINOPS[type(node.op)](ev(node.left), ev(node.right))
+        elif isinstance(node, ast.UnaryOp) and type(node.op) in _UNOPS:
+            value = _UNOPS[type(node.op)](ev(node.operand))
+        else:
+            raise NumberError(text)
+        if isinstance(value, complex):  # (-1) ** 0.5
+            raise NumberError(text, "the result is complex")
+        return value
 
     # implicit multiplication as people write it: "3pi/2" -> "3*pi/2", "2pi" -> "2*pi"
     src = re.sub(r"(\d)\s*(pi|tau)\b", r"\1*\2", text.strip(), flags=re.IGNORECASE)
     try:
-        value = ev(ast.parse(src, mode="eval"))
-    except (SyntaxError, ZeroDivisionError, OverflowError, TypeError):
-        raise ValueError(f"not a number: {text!r}") from None
+        tree = ast.parse(src, mode="eval")
+    except (SyntaxError, ValueError):
+        raise NumberError(text) from None
+    except (RecursionError, MemoryError):  # the parser's own nesting limit
+        raise NumberError(text, f"nested deeper than {MAX_EXPRESSION_DEPTH} levels") from None
+    if _depth(tree) > MAX_EXPRESSION_DEPTH:
+        raise NumberError(text, f"nested deeper than {MAX_EXPRESSION_DEPTH} levels")
+    try:
+        value = ev(tree)
+    except ZeroDivisionError:
+        raise NumberError(text, "division by zero") from None
+    except OverflowError:  # 10**10**10
+        raise NumberError(text, "too large for a float") from None
+    except TypeError:
+        raise NumberError(text) from None
     return float(value)
+
+
+# --------------------------------------------------------------------------------------------
+DEFAULT_THETA0_RULE = "theta0_i = 0.5 + 2 (i - 1) rad, wrapped to [0, 2 pi)"
+"""How the default initial headings are chosen (recorded in sweep specs that rely on it)."""
+
+
+def default_theta0(n: int) -> list[float]:
+    """The default initial headings of ``n`` sleighs: ``0.5 + 2 (i - 1)`` rad wrapped to
+    ``[0, 2 pi)``, i.e. ``(0.5, 2.5)`` for two sleighs, ``(0.5, 2.5, 4.5)`` for three.
+
+    Generic on purpose: no two headings are equal or opposite (for up to 100 sleighs), so the
+    default never starts on a symmetric invariant set (see :func:`symmetric_start`). For two
+    sleighs at the paper's constants, Δφ = 0 settles in the opposed-heading state and Δφ = π in
+    the paper's anti-phase synchronization, both with ū ≈ 0.097 m/s.
+    """
+    return [math.fmod(0.5 + 2.0 * i, 2.0 * math.pi) for i in range(n)]
 
 
 # --------------------------------------------------------------------------------------------
@@ -158,7 +263,7 @@ class Sleigh:
     c_r: float = 1.0
     B: float = 1.0
     phi: float = 0.0
-    theta0: float = 0.0
+    theta0: float = 0.5
     u0: float = 0.0
     omega0: float = 0.0
     x0: float = 0.0
@@ -209,7 +314,8 @@ class Forcing:
 class System:
     """Sleighs on one platform, the forcing and the equation set. Immutable and validated."""
 
-    sleighs: tuple[Sleigh, ...] = field(default_factory=lambda: (Sleigh(), Sleigh()))
+    sleighs: tuple[Sleigh, ...] = field(
+        default_factory=lambda: tuple(Sleigh(theta0=t) for t in default_theta0(2)))
     platform: Platform = field(default_factory=Platform)
     forcing: Forcing = field(default_factory=Forcing)
     model: str = "consistent"
@@ -223,7 +329,8 @@ class System:
                 raise ValueError(f"`sleighs` must hold Sleigh objects, got {type(s).__name__}")
         object.__setattr__(self, "sleighs", sleighs)
         if self.model not in MODELS:
-            raise ValueError(f"`model` must be one of {', '.join(MODELS)}; got {self.model!r}")
+            raise ValueError(f"`model` must be one of {', '.join(MODELS)}; "
+                             f"got {short_repr(self.model)}")
         self.forcing.frequency(self.platform)  # raises when K = 0 and Omega is not given
 
     @property
@@ -260,17 +367,59 @@ class System:
         d["Omega"] = self.Omega
         return d
 
+    @property
+    def natural_frequency(self) -> float:
+        """The platform's natural frequency ``sqrt(2 K / M)`` [rad/s] (four springs, the
+        restoring force ``-2 K X`` along each axis). The paper's ``beta`` is *not* measured
+        against it: ``beta = Omega / sqrt(K / M)``, so ``beta = 1`` forces the platform at
+        ``1/sqrt(2)`` of its natural frequency."""
+        return math.sqrt(2.0 * self.platform.K / self.platform.M)
+
+    @property
+    def beta(self) -> float:
+        """The paper's frequency ratio ``Omega / sqrt(K / M)`` (whichever of ``beta`` and
+        ``Omega`` was given); ``nan`` when ``K = 0``."""
+        if self.platform.K == 0.0:
+            return math.nan
+        return self.Omega / math.sqrt(self.platform.K / self.platform.M)
+
+    @property
+    def holds(self) -> str:
+        """Which forcing quantity was given and is held when ``K`` or ``M`` change:
+        ``"Omega"`` or ``"beta"`` (then ``Omega = beta sqrt(K / M)`` moves with them)."""
+        return "Omega" if self.forcing.Omega is not None else "beta"
+
     @classmethod
-    def paper(cls, dphi: float = 0.0, theta0: Sequence[float] = (0.0, 0.0), **kw: Any) -> System:
-        """The paper's setup (all constants 1) with ``phi = (0, dphi)`` and given headings."""
-        return build_system(n_sleighs=len(theta0), dphi=dphi, theta0=list(theta0), **kw)
+    def paper(cls, dphi: float = 0.0, theta0: Sequence[float] | None = None,
+              **kw: Any) -> System:
+        """The paper's setup (all constants 1) with ``phi = (0, dphi)``; ``theta0`` defaults to
+        :func:`default_theta0` of two sleighs."""
+        theta0 = default_theta0(2) if theta0 is None else list(theta0)
+        return build_system(n_sleighs=len(theta0), dphi=dphi, theta0=theta0, **kw)
+
+
+def _as_list(name: str, value: Any) -> list[Any] | None:
+    """A per-sleigh value as a list (a comma string, a 1-d sequence or array), or None for a
+    scalar."""
+    if isinstance(value, str):
+        return value.split(",") if "," in value else None
+    if isinstance(value, np.ndarray):
+        if value.ndim == 0:
+            return None
+        if value.ndim != 1:
+            raise ValueError(f"`{name}` takes a number or a 1-d sequence (one value per sleigh), "
+                             f"got a {value.ndim}-d array")
+        return list(value)
+    if isinstance(value, Sequence) and not isinstance(value, (bytes, bytearray)):
+        return list(value)
+    return None
 
 
 def _per_sleigh(name: str, value: Any, n: int) -> list[float]:
     p = ALL_PARAMS[name]
-    if isinstance(value, str) and "," in value:
-        value = [v for v in value.split(",")]
-    if isinstance(value, (list, tuple)):
+    listed = _as_list(name, value)
+    if listed is not None:
+        value = listed
         if len(value) != n:
             raise ValueError(
                 f"`{name}` takes one value or one per sleigh ({n}), got {len(value)} values"
@@ -297,24 +446,30 @@ def build_system(
                 f"unknown parameter `{name}`; allowed: {', '.join(ALL_PARAMS)}"
             )
     if n_sleighs is None:
-        lengths = {len(v.split(",")) if isinstance(v, str) and "," in v else len(v)
-                   for k, v in params.items()
-                   if k in SLEIGH_PARAMS and (isinstance(v, (list, tuple))
-                                              or (isinstance(v, str) and "," in v))}
+        lengths = {len(listed) for k, v in params.items() if k in SLEIGH_PARAMS
+                   and (listed := _as_list(k, v)) is not None}
         n_sleighs = lengths.pop() if len(lengths) == 1 else 2
-    if isinstance(n_sleighs, bool) or not isinstance(n_sleighs, (int, float)) \
-            or int(n_sleighs) != n_sleighs or n_sleighs < 1:
-        raise ValueError(f"`n_sleighs` must be an integer >= 1, got {n_sleighs!r}")
+    if isinstance(n_sleighs, np.ndarray) and n_sleighs.ndim == 0:
+        n_sleighs = n_sleighs.item()
+    if _is_bool(n_sleighs) or not isinstance(n_sleighs, numbers.Real) \
+            or not math.isfinite(n_sleighs) or int(n_sleighs) != n_sleighs or n_sleighs < 1:
+        raise ValueError(f"`n_sleighs` must be an integer >= 1, got {short_repr(n_sleighs)}")
     n = int(n_sleighs)
     if model not in MODELS:
-        raise ValueError(f"`model` must be one of {', '.join(MODELS)}; got {model!r}")
+        raise ValueError(f"`model` must be one of {', '.join(MODELS)}; got {short_repr(model)}")
     per = {name: _per_sleigh(name, params[name], n) for name in SLEIGH_PARAMS if name in params}
+    per.setdefault("theta0", default_theta0(n))
     if dphi is not None:
         if "phi" in per:
             raise ValueError("give either `dphi` or `phi`, not both")
-        d = ALL_PARAMS["phi"].check(dphi) if not isinstance(dphi, str) else parse_number(dphi)
+        try:
+            d = parse_number(dphi)
+        except NumberError as exc:
+            why = f" ({exc.reason})" if exc.reason else ""
+            raise ValueError(f"`dphi` must be a finite number, got {short_repr(dphi)}{why}") \
+                from None
         if not math.isfinite(d):
-            raise ValueError(f"`dphi` must be a finite number, got {dphi!r}")
+            raise ValueError(f"`dphi` must be a finite number, got {short_repr(dphi)}")
         per["phi"] = [i * d for i in range(n)]
     sleighs = tuple(
         Sleigh(**{name: vals[i] for name, vals in per.items()}) for i in range(n)
@@ -374,5 +529,62 @@ def vary(base: System, **values: Any) -> list[System]:
             for name in SLEIGH_PARAMS:
                 if isinstance(kw[name], list) and name not in values:
                     kw[name] = kw[name][0]
+            if "theta0" not in values:  # (one heading for all would start on the diagonal)
+                del kw["theta0"]
         out.append(build_system(n_sleighs=n, model=model, dphi=dphi, **kw))
     return out
+
+
+# --------------------------------------------------------------------------------------------
+_PHYSICAL = ("m", "I", "b", "c", "c_r", "B")
+_SYM_TOL = 1e-12
+
+
+def _same_angle(a: float, b: float) -> bool:
+    d = math.remainder(a - b, 2.0 * math.pi)
+    return abs(d) <= _SYM_TOL * max(1.0, abs(a), abs(b))
+
+
+def _close(a: float, b: float) -> bool:
+    return abs(a - b) <= _SYM_TOL * max(1.0, abs(a), abs(b))
+
+
+def symmetric_start(system: System) -> str | None:
+    """Whether ``system`` starts on a degenerate invariant set, and which: ``None``, or a
+    sentence naming the pair of sleighs and the set.
+
+    Two sleighs with equal physical constants (``m, I, b, c, c_r, B``), equal torque phases and
+    equal initial speeds and yaw rates stay on an invariant set for all time when
+
+    * their headings are equal: they move as one (the invariant diagonal; at the paper's
+      constants an unstable orbit on which the pair spins with ū ≈ -0.14 m/s);
+    * their headings are opposite and the platform starts at rest in the centre: their forces
+      on the platform cancel, it never moves and each sleigh runs as on fixed ground.
+
+    A run started there shows only that state. Not reported, because it is the paper's own
+    setting: with phases ``pi`` apart, equal speeds, opposite yaw rates and the platform at rest,
+    *every* pair of headings starts as mirror images about the bisector of the headings, and
+    stays so (the sum of the headings is constant: the "mean heading is the mean of the initial
+    headings" of the paper is exact). Positions of the sleighs do not enter the dynamics.
+    ``fixed`` sleighs are uncoupled: ``None``.
+    """
+    if system.model == "fixed":
+        return None
+    p = system.platform
+    for i in range(system.n):
+        for j in range(i + 1, system.n):
+            a, b = system.sleighs[i], system.sleighs[j]
+            if not all(_close(getattr(a, k), getattr(b, k)) for k in _PHYSICAL) \
+                    or not _close(a.u0, b.u0):
+                continue
+            if not (_same_angle(a.phi, b.phi) and _close(a.omega0, b.omega0)):
+                continue
+            pair = f"sleighs {i + 1} and {j + 1}"
+            if _same_angle(a.theta0, b.theta0):
+                return (f"{pair} are identical (equal constants, phases and initial states): "
+                        "they move as one forever (the invariant diagonal)")
+            if _same_angle(a.theta0 + math.pi, b.theta0) \
+                    and all(v == 0.0 for v in (p.X0, p.Y0, p.Xdot0, p.Ydot0)):
+                return (f"{pair} start with opposite headings and equal phases, the platform "
+                        "at rest: their forces on it cancel and it never moves")
+    return None

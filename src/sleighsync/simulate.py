@@ -1,25 +1,27 @@
-"""The front door: ``simulate(system)`` -> summary + sampled trajectory (xarray)."""
+"""The front door: ``simulate(system)`` -> summary + sampled trajectory (xarray).
+
+Light to import (``import sleighsync`` imports it): the engine, pandas and xarray are imported
+when a run is made, not before.
+"""
 
 from __future__ import annotations
 
+import html
 import math
+import warnings
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
 
-from .engine.ensemble import (
+from .defaults import (
     DEFAULT_ATOL,
-    DEFAULT_AVERAGE_PERIODS,
     DEFAULT_MAX_STEPS,
     DEFAULT_METHOD,
     DEFAULT_RTOL,
+    DEFAULT_SAMPLE_INTERVAL,
     DEFAULT_STEADY_TOL,
     DEFAULT_T_MAX,
-    EnsembleResult,
-    report_flags,
-    run_ensemble,
 )
 from .engine.layout import (
     N_SLEIGH_Y,
@@ -35,10 +37,13 @@ from .engine.layout import (
     Y_Y,
     Y_YD,
 )
-from .errors import check_errors
-from .params import System
+from .errors import SymmetricStartWarning, check_errors
+from .params import System, symmetric_start
 
-DEFAULT_SAMPLE_INTERVAL = 0.05
+if TYPE_CHECKING:
+    import xarray as xr
+
+    from .engine.ensemble import EnsembleResult
 
 
 @dataclass(frozen=True)
@@ -46,7 +51,9 @@ class Summary:
     """Per-sleigh period averages and the run's invariant residuals.
 
     ``ubar``, ``omegabar``, ``thetabar``: averages over the last ``average_periods`` whole forcing
-    periods, from quadrature states (``thetabar`` of the continuous, unwrapped heading).
+    periods (the window ``average_window``; ``None`` for a run that stopped early, which has no
+    averages: ``t_reached`` says where it stopped), from quadrature states (``thetabar`` of the
+    continuous, unwrapped heading).
     ``heading_difference``: ``thetabar_2 - thetabar_1`` wrapped to (-pi, pi] (``None`` for one
     sleigh). ``platform_amplitude``: max |(X, Y)| over the same window. ``residuals``: momentum
     (relative to the momentum scale, ``None`` on fixed ground), power (relative to the energy
@@ -82,7 +89,9 @@ class Summary:
     residuals_abs: dict[str, float | None]
     status: str
     t_end: float
-    average_window: tuple[float, float]
+    average_window: tuple[float, float] | None
+    average_periods: int
+    t_reached: float
     n_steps: int
     n_rejected: int
     n_fev: int
@@ -93,6 +102,7 @@ class Summary:
     steady_state: str = "too short"
     decay_rate: float | None = None
     drift_per_period: float | None = None
+    symmetric_start: str | None = None
     params: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -115,13 +125,43 @@ class Summary:
                            "power": opt(row["res_power_abs"]),
                            "constraint": opt(row["res_constraint"])},
             status=row["status"], t_end=t_end,
-            average_window=(row["average_window_start"], row["t_reached"]),
+            average_window=((row["average_window_start"], row["t_reached"])
+                            if row["status"] == "ok" else None),
+            average_periods=int(row["average_periods"]), t_reached=row["t_reached"],
             n_steps=row["n_steps"], n_rejected=row["n_rejected"], n_fev=row["n_fev"],
             model=system.model, quality=row["quality"], converged=bool(row["converged"]),
             steady_residual=opt(row["steady_residual"]), steady_state=row["steady_state"],
             decay_rate=opt(row["decay_rate"]), drift_per_period=opt(row["drift_per_period"]),
-            params=system.to_dict(),
+            symmetric_start=symmetric_start(system), params=system.to_dict(),
         )
+
+    def __repr__(self) -> str:
+        if self.status != "ok":
+            return (f"<Summary: {self.model}, stopped at t = {self.t_reached:g} s "
+                    f"({self.status}): no averages>")
+        ub = ", ".join(f"{u:.6g}" for u in self.ubar)
+        hd = ("" if self.heading_difference is None
+              else f", heading difference {self.heading_difference:.4f} rad")
+        res = "n/a" if self.steady_residual is None else f"{self.steady_residual:.2g} m/s"
+        conv = "converged" if self.converged else "NOT converged"
+        return (f"<Summary: {self.model}, ubar = ({ub}) m/s{hd}, platform amplitude "
+                f"{self.platform_amplitude:.3g} m, quality {self.quality}, {conv} "
+                f"(residual {res})>")
+
+    def _repr_html_(self) -> str:
+        rows = [("status", self.status), ("window", "n/a" if self.average_window is None else
+                                          f"[{self.average_window[0]:.6g}, "
+                                          f"{self.average_window[1]:.6g}] s "
+                                          f"({self.average_periods} periods)")]
+        rows += [(f"ubar_{i + 1}", f"{u:.10g} m/s") for i, u in enumerate(self.ubar)]
+        if self.heading_difference is not None:
+            rows.append(("heading difference", f"{self.heading_difference:.10g} rad"))
+        rows += [("platform amplitude", f"{self.platform_amplitude:.6g} m"),
+                 ("quality", self.quality), ("converged", str(self.converged)),
+                 ("steady residual", f"{self.steady_residual} m/s")]
+        body = "".join(f"<tr><th style='text-align:left'>{html.escape(k)}</th>"
+                       f"<td>{html.escape(str(v))}</td></tr>" for k, v in rows)
+        return f"<table>{body}</table>"
 
     def to_dict(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -141,6 +181,10 @@ class SimulationResult:
 def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
     """The sampled trajectory ``k`` of an ensemble as an xarray Dataset."""
     system = res.systems[k]
+    import xarray as xr
+
+    from .metadata import CONVENTIONS, scalar_attrs, sleigh_variables
+
     n = system.n
     tr = res.traj[k]
     t = res.sample_t
@@ -155,8 +199,6 @@ def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
     phi = np.array(system.sleigh_values("phi"))
     B = np.array(system.sleigh_values("B"))
     tau = B[None, :] * np.sin(system.Omega * t[:, None] + phi[None, :])
-    units = {"X": "m", "Y": "m", "Xdot": "m/s", "Ydot": "m/s", "x": "m", "y": "m",
-             "theta": "rad", "u": "m/s", "omega": "rad/s", "tau": "N m"}
     ds = xr.Dataset(
         {
             "X": ("time", tr[:, Y_X]), "Y": ("time", tr[:, Y_Y]),
@@ -164,30 +206,50 @@ def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
             "u": (("time", "sleigh"), per(S_U)), "omega": (("time", "sleigh"), per(S_W)),
             "theta": (("time", "sleigh"), per(S_TH)), "x": (("time", "sleigh"), per(S_X)),
             "y": (("time", "sleigh"), per(S_Y)), "tau": (("time", "sleigh"), tau),
+            **sleigh_variables(system),  # the per-sleigh parameters, along `sleigh`
         },
-        coords={"time": ("time", t, {"units": "s"}), "sleigh": sl},
+        coords={"time": ("time", t), "sleigh": sl},
     )
-    for name, u in units.items():
-        ds[name].attrs["units"] = u
-    ds["x"].attrs["long_name"] = "absolute x of the sleigh's centre of mass"
-    ds["u"].attrs["long_name"] = "forward speed relative to the platform"
-    attrs: dict[str, Any] = {}
-    for key, val in system.to_dict().items():
-        attrs[key] = np.asarray(val) if isinstance(val, list) else val
+    for name, (unit, long_name) in TRAJECTORY_META.items():
+        ds[name].attrs.update(units=unit, long_name=long_name)
+    ds["sleigh"].attrs.update(long_name="sleigh number (1-based)", units="1")
     row = res.row(k)
-    attrs.update(method=res.method, rtol=res.rtol, atol=res.atol, t_end=res.t_end,
-                 average_window_start=float(res.t_avg[k]),
-                 status=row["status"],  # "ok", or why the run stopped early at t_reached
-                 t_reached=row["t_reached"], n_steps=row["n_steps"])
-    ds.attrs.update(attrs)
+    ds.attrs.update(
+        Conventions=CONVENTIONS, title=f"sleighsync trajectory ({system.model} equations)",
+        source=f"sleighsync {_version()}", **scalar_attrs(system), method=res.method,
+        rtol=res.rtol, atol=res.atol, t_end=res.t_end,
+        average_window_start=float(row["average_window_start"]),
+        average_periods=int(row["average_periods"]),
+        status=row["status"],  # "ok", or why the run stopped early at t_reached
+        t_reached=row["t_reached"], n_steps=row["n_steps"], quality=row["quality"],
+        converged=int(row["converged"]))
     return ds
+
+
+TRAJECTORY_META = {
+    "time": ("s", "time"),
+    "X": ("m", "platform displacement along x"), "Y": ("m", "platform displacement along y"),
+    "Xdot": ("m s-1", "platform velocity along x"), "Ydot": ("m s-1", "platform velocity along y"),
+    "u": ("m s-1", "forward speed of the knife edge relative to the platform"),
+    "omega": ("rad s-1", "yaw rate"), "theta": ("rad", "heading (continuous, unwrapped)"),
+    "x": ("m", "absolute x of the sleigh's centre of mass"),
+    "y": ("m", "absolute y of the sleigh's centre of mass"),
+    "tau": ("N m", "rotor torque B sin(Omega t + phi)"),
+}
+"""Units (UDUNITS) and long names of the trajectory's variables."""
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
 
 
 def simulate(
     system: System,
     t_end: float | None = None,
     *,
-    average_periods: int = DEFAULT_AVERAGE_PERIODS,
+    average_periods: int | None = None,
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
     method: str = DEFAULT_METHOD,
@@ -199,6 +261,7 @@ def simulate(
     steady_tol: float = DEFAULT_STEADY_TOL,
     t_max: float = DEFAULT_T_MAX,
     errors: str = "warn",
+    progress: Any = False,
 ) -> SimulationResult:
     """Integrate one system and summarise it.
 
@@ -209,7 +272,8 @@ def simulate(
     t_end
         Duration [s] (default 1000, the paper's); not used with ``steady``.
     average_periods
-        Averages over the last this-many whole forcing periods (default 30).
+        Averages over the last this-many whole forcing periods (default 30, or as many as fit
+        in the second half of a shorter run; the summary says which).
     rtol, atol, method, max_steps
         Integrator options; the defaults (DOP853, rtol = atol = 1e-8) give ubar to 3e-10 or
         better in the paper's 1000 s runs
@@ -230,15 +294,21 @@ def simulate(
         ``"warn"`` (default): a :class:`~sleighsync.errors.SleighsyncWarning` when the run
         stopped early, has a quality flag or had not settled; ``"raise"``: raise
         :class:`~sleighsync.errors.RunError` instead; ``"ignore"``: neither.
+    progress
+        ``True``: say when the run waits for the engine to load or compile (the first run of a
+        process), and show the run as a one-step bar (in a notebook, a ``tqdm.auto`` bar); see
+        :func:`~sleighsync.run_ensemble`.
 
     Returns
     -------
     SimulationResult
         ``.summary`` (:class:`Summary`) and ``.trajectory`` (xarray Dataset or ``None``).
     """
+    from .engine.ensemble import report_flags, run_ensemble
+
     check_errors(errors)
     if not isinstance(system, System):
-        raise ValueError(f"`system` must be a System, got {type(system).__name__}")
+        raise TypeError(f"`system` must be a System, got {type(system).__name__}")
     if sample not in ("interval", "stroboscopic"):
         raise ValueError(f"`sample` must be 'interval' or 'stroboscopic', got {sample!r}")
     t_run = (t_max if steady else (1000.0 if t_end is None else t_end))
@@ -252,8 +322,12 @@ def simulate(
     res = run_ensemble([system], t_end, average_periods=average_periods, rtol=rtol, atol=atol,
                        method=method, max_steps=max_steps, sample_interval=sample_interval,
                        sample_times=sample_times, steady=steady, steady_tol=steady_tol,
-                       t_max=t_max, threads=1, errors="ignore")
+                       t_max=t_max, threads=1, errors="ignore", progress=progress)
     report_flags(res, errors, what="run")
     summary = Summary.from_row(res.row(0), system, float(res.t_end))
+    if summary.symmetric_start and errors != "ignore":
+        warnings.warn(f"the run starts on an invariant set: {summary.symmetric_start}; give "
+                      "other theta0 to see the generic motion", SymmetricStartWarning,
+                      stacklevel=2)
     traj = trajectory_dataset(res, 0) if res.traj is not None else None
     return SimulationResult(system, summary, traj)

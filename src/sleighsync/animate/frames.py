@@ -33,6 +33,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon, Rectangle
 from PIL import Image
 
+from ..defaults import DEFAULT_SIZE
 from ..params import System
 from ..style import PLATFORM_COLOR, SPRING_COLOR, WALL_COLOR, sleigh_color
 from .geometry import ARROW_LENGTH, DEFAULT_TRAIL, SceneGeometry
@@ -40,7 +41,6 @@ from .geometry import ARROW_LENGTH, DEFAULT_TRAIL, SceneGeometry
 __all__ = ["ARROW_LENGTH", "DEFAULT_SIZE", "DEFAULT_TRAIL", "FrameRenderer", "check_size",
            "dphi_label"]
 
-DEFAULT_SIZE = (960, 540)
 
 
 def check_size(size: Sequence[int], fmt: str | None = None) -> tuple[int, int]:

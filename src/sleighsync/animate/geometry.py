@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
+from ..defaults import DEFAULT_TRAIL
 from ..params import System
 
-DEFAULT_TRAIL = 5.0
 ARROW_LENGTH = 1.55
 """Heading arrow from C to its tip, in units of the sleigh's size ``b`` (0.5 m when b = 0)."""
 

@@ -9,9 +9,17 @@ import sys
 import time
 
 from .._io import check_writable
+from ..defaults import DEFAULT_STARTS
+from ..limits import MAX_TASKS
 from ..progress import Progress
-from ..stability.continuation import DEFAULT_STARTS, continue_dphi
-from ._common import add_system_options, dump_json, number, system_from_args, write_atomic
+from ._common import (
+    add_system_options,
+    dump_json,
+    number,
+    positive_int,
+    system_from_args,
+    write_atomic,
+)
 
 
 def register(sub) -> None:
@@ -34,43 +42,24 @@ def register(sub) -> None:
                    help="largest dphi step (default 2pi/64)")
     g.add_argument("--width", type=number, default=1e-4,
                    help="bisect boundaries to this bracket width [rad] (default 1e-4)")
-    p.add_argument("--output", metavar="FILE.csv", help="write the branch table (csv or parquet)")
+    p.add_argument("--output", metavar="FILE.csv", help="write the branch table (csv or "
+                                                        "parquet; the folder must exist)")
     p.add_argument("--plot", metavar="FILE.png", help="plot max |multiplier| and heading "
-                                                      "difference against dphi")
+                                                      "difference against dphi (the folder "
+                                                      "must exist)")
+    p.add_argument("--max-tasks", type=positive_int, default=MAX_TASKS, metavar="N",
+                   help=f"refuse a continuation of more than N orbits (at least one per --step "
+                        f"across --span per branch; default {MAX_TASKS:,})")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (boundaries and the table) on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress")
     p.set_defaults(func=run)
 
 
-def _plot(cont, path: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t = cont.table
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
-    for b, part in t.groupby("branch"):
-        part = part.sort_values("dphi")
-        rel = part["heading_relation"].iloc[0]
-        a1.plot(part["dphi"], part["max_modulus"], ".-", ms=3, label=f"branch {b} ({rel})")
-        a2.plot(part["dphi"], part["heading_difference"], ".", ms=3)
-    a1.axhline(1.0, color="k", lw=0.8)
-    for bd in cont.boundaries:
-        for ax in (a1, a2):
-            ax.axvline(bd.dphi, color="0.6", lw=0.6, ls="--")
-    a1.set_ylabel("largest non-symmetry |multiplier|")
-    a1.set_yscale("log")
-    a1.legend(fontsize=8)
-    a2.set_ylabel(r"$\bar\theta_2 - \bar\theta_1$ [rad]")
-    a2.set_xlabel(r"$\Delta\phi$ [rad]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def run(args: argparse.Namespace) -> int:
+    from ..stability.continuation import check_size, continue_dphi
+    from ..stability.plots import plot_branches
+
     system = system_from_args(args)
     if system.n < 2:
         raise ValueError("--n-sleighs must be >= 2 for a continuation in dphi")
@@ -90,12 +79,12 @@ def run(args: argparse.Namespace) -> int:
     for opt, path in (("--output", args.output), ("--plot", args.plot)):
         if path:
             check_writable(path, opt)
-    total = len(args.starts) * (int((hi - lo) / args.step) + 2)
+    total = check_size(len(args.starts), (lo, hi), args.step, args.max_tasks)
     prog = Progress("continuation", total, unit="orbits (estimate)", quiet=args.quiet or args.json)
     t0 = time.perf_counter()
     try:
         cont = continue_dphi(system, args.starts, span=(lo, hi), step=args.step,
-                             width=args.width, guess_time=args.t_end,
+                             width=args.width, guess_time=args.t_end, max_tasks=args.max_tasks,
                              progress=lambda b, d, o: prog.advance(1, f"branch {b} dphi {d:.4f}"))
     finally:
         prog.close()
@@ -106,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         else:
             write_atomic(args.output, lambda p: cont.table.to_parquet(p, index=False))
     if args.plot:
-        write_atomic(args.plot, lambda p: _plot(cont, p))
+        write_atomic(args.plot, lambda p: plot_branches(cont, p))
     rc = 0 if len(cont.table) else 1  # no orbit found at any start
     if args.json:
         print(dump_json({"boundaries": [b.to_dict() for b in cont.boundaries],

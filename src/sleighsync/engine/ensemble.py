@@ -10,18 +10,31 @@ How and why: ``docs/performance.md``.
 
 from __future__ import annotations
 
+import html
 import math
+import numbers
 import os
 import warnings
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
 import pandas as pd
+import xarray as xr
 
 from ..angles import wrap_angle
+from ..defaults import (  # noqa: F401 - the run defaults, re-exported
+    DEFAULT_ATOL,
+    DEFAULT_AVERAGE_PERIODS,
+    DEFAULT_MAX_STEPS,
+    DEFAULT_METHOD,
+    DEFAULT_RTOL,
+    DEFAULT_STEADY_TOL,
+    DEFAULT_T_MAX,
+)
 from ..errors import (
     NotSteadyWarning,
     QualityWarning,
@@ -29,20 +42,14 @@ from ..errors import (
     RunFailedWarning,
     check_errors,
 )
-from ..params import System
+from ..metadata import input_columns, summary_dataset
+from ..params import System, short_repr
+from ..progress import as_progress
 from ._runner import RUNNERS
 from .layout import GLOBAL_FIELDS, INT_FIELDS, N_GF, N_SF, SLEIGH_FIELDS, STATUS
 from .model import LANES, initial_state, n_state, pack_params
 from .steady import SC_GEOMETRIC, STEADY_CLASSES
 from .tableaux import TABLEAUX
-
-DEFAULT_METHOD = "dop853"
-DEFAULT_RTOL = 1e-8
-DEFAULT_ATOL = 1e-8
-DEFAULT_MAX_STEPS = 2_000_000
-DEFAULT_AVERAGE_PERIODS = 30
-DEFAULT_STEADY_TOL = 1e-8  # m/s: the window average of u within this of its limit
-DEFAULT_T_MAX = 20_000.0  # s: the longest run when running until steady
 
 # Quality: a balance law violated by more than this times max(rtol, atol) flags the run. The
 # residuals are integration error accumulated over thousands of steps: on the 7,200 runs of
@@ -61,6 +68,7 @@ class _Group:
     Pm: np.ndarray
     Y0: np.ndarray
     t_avg: np.ndarray
+    n_avg: np.ndarray
     traj: np.ndarray
     summ: np.ndarray
     final: np.ndarray
@@ -82,8 +90,8 @@ def _dealt(idx: list[int], n_chunks: int) -> list[int]:
     return [idx[j] for c in range(n_chunks) for j in range(c, len(idx), n_chunks)]
 
 
-def run_batch(groups, t_end, n_avg, steady, steady_tol, rtol, atol, max_steps, tab, sample_t,
-              threads):
+def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sample_t, threads,
+              advance=None):
     """``run_lanes`` over contiguous chunks of every group's rows on ``threads`` Python threads
     (the kernel releases the GIL). All chunks of all groups (:func:`chunk_count`) are handed
     out as threads become free, so a slower core, a costlier stretch of rows or many small
@@ -93,7 +101,8 @@ def run_batch(groups, t_end, n_avg, steady, steady_tol, rtol, atol, max_steps, t
     chunking and any order give the same numbers.
 
     Threads rather than a Numba ``prange``: the parallel wrapper made Numba generate the
-    runner's machine code a second time, which doubled the cold start.
+    runner's machine code a second time, which doubled the cold start. ``advance(rows)`` is
+    called from this (the calling) thread as each chunk finishes.
     """
     jobs = []
     for g in groups:
@@ -105,17 +114,23 @@ def run_batch(groups, t_end, n_avg, steady, steady_tol, rtol, atol, max_steps, t
 
     def chunk(job):
         g, run, lo, hi = job
-        run(g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, n_avg, steady, steady_tol, rtol, atol,
+        run(g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, g.n_avg, steady, steady_tol, rtol, atol,
             max_steps, tab, sample_t, g.traj, g.summ, g.final, g.status)
 
     if len(jobs) == 1 or threads == 1:
         for job in jobs:
             chunk(job)
+            if advance is not None:
+                advance(job[3] - job[2])
         return
     pool = ThreadPoolExecutor(max_workers=min(threads, len(jobs)))
     try:
-        for f in [pool.submit(chunk, job) for job in jobs]:
+        futures = {pool.submit(chunk, job): job for job in jobs}
+        for f in as_completed(futures):
             f.result()
+            if advance is not None:
+                job = futures[f]
+                advance(job[3] - job[2])
     except BaseException:
         # Ctrl-C or a failure: drop the chunks not started (the running ones cannot be
         # interrupted inside the kernel and finish in the background) instead of running them
@@ -144,7 +159,7 @@ class EnsembleResult:
     method: str
     rtol: float
     atol: float
-    average_periods: int = DEFAULT_AVERAGE_PERIODS
+    average_periods: np.ndarray | int = DEFAULT_AVERAGE_PERIODS  # per row
     steady: bool = False
     steady_tol: float = DEFAULT_STEADY_TOL
 
@@ -180,10 +195,39 @@ class EnsembleResult:
         d["converged"] = bool(d["status"] == "ok" and cls == SC_GEOMETRIC
                               and d["steady_residual"] <= self.steady_tol)
         d["quality"] = quality(d, sysk.model, max(self.rtol, self.atol))
+        d["average_periods"] = int(np.broadcast_to(self.average_periods, len(self.systems))[k])
         return d
 
-    def table(self) -> pd.DataFrame:
-        return pd.DataFrame([self.row(k) for k in range(len(self.systems))])
+    def table(self, inputs: bool = True) -> pd.DataFrame:
+        """One row per trajectory: the inputs that vary over the batch (``dphi``, the initial
+        headings ``theta0_i`` and every parameter that differs between the systems,
+        :func:`sleighsync.metadata.input_columns`), then the summary fields."""
+        tab = pd.DataFrame([self.row(k) for k in range(len(self.systems))])
+        if not inputs:
+            return tab
+        cols = input_columns(self.systems)
+        return pd.concat([cols, tab.drop(columns=[c for c in cols if c in tab])], axis=1)
+
+    def to_xarray(self) -> xr.Dataset:
+        """The table as a Dataset whose coordinates are the varied inputs: an N-d grid when the
+        runs form one (``.sel(dphi=...)``), else a ``run`` dimension; per-sleigh fields along
+        ``sleigh``; CF units and names."""
+        cols = input_columns(self.systems)
+        ds = summary_dataset(self.table(), list(cols.columns),
+                             max(s.n for s in self.systems))
+        ds.attrs.update(method=self.method, rtol=self.rtol, atol=self.atol, t_end=self.t_end,
+                        steady=int(self.steady),
+                        steady_tol=self.steady_tol)
+        return ds
+
+    def __repr__(self) -> str:
+        f = self.flags()
+        return (f"<EnsembleResult: {len(self.systems)} runs of {self.t_end:g} s"
+                f"{' (until steady)' if self.steady else ''}; failed {f['failed']}, "
+                f"quality flags {f['quality']}, not converged {f['not converged']}>")
+
+    def _repr_html_(self) -> str:
+        return f"<p>{html.escape(repr(self))}</p>" + self.table().head(10).to_html()
 
     def flags(self) -> dict[str, int]:
         """How many rows failed, have a quality flag, and did not settle."""
@@ -230,6 +274,16 @@ def report_flags(res: EnsembleResult, errors: str, what: str = "runs") -> None:
         warnings.warn(text, cls, stacklevel=3)
 
 
+def average_periods_for(system: System, t_end: float, average_periods: int | None) -> int:
+    """The window of a run: ``average_periods`` if given, else as many whole forcing periods
+    as fit in the second half of the run, at most ``DEFAULT_AVERAGE_PERIODS`` (30: the paper's
+    protocol), at least one."""
+    if average_periods is not None:
+        return average_periods
+    fit = int(math.floor(0.5 * t_end / system.period * (1 + 1e-12)))
+    return max(1, min(DEFAULT_AVERAGE_PERIODS, fit))
+
+
 def average_window_start(system: System, t_end: float, average_periods: int) -> float:
     """Start of the last ``average_periods`` whole forcing periods before ``t_end``."""
     if isinstance(average_periods, bool) or int(average_periods) != average_periods \
@@ -248,10 +302,21 @@ def average_window_start(system: System, t_end: float, average_periods: int) -> 
     return max(t_avg, 0.0)
 
 
-def check_run_options(t_end, rtol, atol, method, max_steps) -> None:
-    for name, v in (("t_end", t_end), ("rtol", rtol), ("atol", atol)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ValueError(f"`{name}` must be a finite number > 0, got {v!r}")
+def _real(name: str, v: Any) -> float:
+    """``v`` as a float: any real number (Python or NumPy scalar, 0-d array), not a bool."""
+    if isinstance(v, np.ndarray) and v.ndim == 0:
+        v = v.item()
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) \
+            or not math.isfinite(v):
+        raise ValueError(f"`{name}` must be a finite number > 0, got {short_repr(v)}")
+    return float(v)
+
+
+def check_run_options(t_end, rtol, atol, method, max_steps) -> tuple[float, float, float, int]:
+    """Validate the run options; returns ``(t_end, rtol, atol, max_steps)`` as Python numbers
+    (NumPy scalars are accepted)."""
+    t_end, rtol, atol = (_real(k, v) for k, v in (("t_end", t_end), ("rtol", rtol),
+                                                   ("atol", atol)))
     if t_end <= 0:
         raise ValueError(f"`t_end` must be > 0, got {t_end:g}")
     if rtol <= 0 or rtol >= 1:
@@ -260,8 +325,10 @@ def check_run_options(t_end, rtol, atol, method, max_steps) -> None:
         raise ValueError(f"`atol` must be > 0, got {atol:g}")
     if method not in TABLEAUX:
         raise ValueError(f"`method` must be one of {', '.join(TABLEAUX)}; got {method!r}")
-    if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1:
-        raise ValueError(f"`max_steps` must be an integer >= 1, got {max_steps!r}")
+    if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, numbers.Real) \
+            or not math.isfinite(max_steps) or int(max_steps) != max_steps or max_steps < 1:
+        raise ValueError(f"`max_steps` must be an integer >= 1, got {short_repr(max_steps)}")
+    return t_end, rtol, atol, int(max_steps)
 
 
 def _sample_times(sample_interval, sample_times, t_run: float, ntraj: int, nsd: int):
@@ -295,11 +362,28 @@ def _sample_times(sample_interval, sample_times, t_run: float, ntraj: int, nsd: 
     return np.minimum(np.arange(nsamp) * float(sample_interval), float(t_run))
 
 
+def check_systems(systems: object) -> list[System]:
+    """``systems`` as a list, or a ``TypeError`` naming the first entry that is not a System."""
+    what = "`systems` must be a sequence of System objects"
+    if isinstance(systems, System):
+        raise TypeError(f"{what}, got one System; pass [system]")
+    if isinstance(systems, (str, bytes)):
+        raise TypeError(f"{what}, got {type(systems).__name__}")
+    try:
+        out = list(systems)  # type: ignore[call-overload]
+    except TypeError:
+        raise TypeError(f"{what}, got {type(systems).__name__}") from None
+    for i, s in enumerate(out):
+        if not isinstance(s, System):
+            raise TypeError(f"`systems[{i}]` must be a System, got {type(s).__name__}")
+    return out
+
+
 def run_ensemble(
     systems: Sequence[System],
     t_end: float | None = None,
     *,
-    average_periods: int = DEFAULT_AVERAGE_PERIODS,
+    average_periods: int | None = None,
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
     method: str = DEFAULT_METHOD,
@@ -311,6 +395,7 @@ def run_ensemble(
     t_max: float = DEFAULT_T_MAX,
     threads: int | None = None,
     errors: str = "warn",
+    progress: Any = False,
 ) -> EnsembleResult:
     """Integrate every system in ``systems``; one summary row each.
 
@@ -322,7 +407,9 @@ def run_ensemble(
     t_end
         Duration of every run [s] (default 1000, the paper's); not used with ``steady``.
     average_periods
-        Averages are taken over the last this-many whole forcing periods.
+        Averages are taken over the last this-many whole forcing periods; default: 30 (the
+        paper's protocol), or as many as fit in the second half of a shorter run (each row's
+        ``average_window_start`` says where its window began).
     rtol, atol, method, max_steps
         Integrator options (``method`` one of ``dopri5``, ``dop853``).
     sample_interval, sample_times
@@ -348,7 +435,7 @@ def run_ensemble(
         columns ``status``, ``quality`` and ``converged`` still say it).
     """
     check_errors(errors)
-    systems = list(systems)
+    systems = check_systems(systems)
     if not systems:
         raise ValueError("`systems` must hold at least one System")
     if steady:
@@ -360,15 +447,26 @@ def run_ensemble(
     else:
         t_run = 1000.0 if t_end is None else t_end
         name = "t_end"
-    check_run_options(t_run, rtol, atol, method, max_steps)
-    if isinstance(steady_tol, bool) or not isinstance(steady_tol, (int, float)) \
+    t_run, rtol, atol, max_steps = check_run_options(t_run, rtol, atol, method, max_steps)
+    if steady:
+        t_max = t_run
+    elif t_end is not None:
+        t_end = t_run
+    if isinstance(steady_tol, np.ndarray) and steady_tol.ndim == 0:
+        steady_tol = steady_tol.item()
+    if isinstance(steady_tol, (bool, np.bool_)) or not isinstance(steady_tol, numbers.Real) \
             or not (steady_tol > 0 and math.isfinite(steady_tol)):
-        raise ValueError(f"`steady_tol` must be a number > 0 [m/s], got {steady_tol!r}")
+        raise ValueError(f"`steady_tol` must be a number > 0 [m/s], got "
+                         f"{short_repr(steady_tol)}")
+    steady_tol = float(steady_tol)
     tab = TABLEAUX[method]
     n_max = max(s.n for s in systems)
     ntraj = len(systems)
     try:
-        t_avg = np.array([average_window_start(s, t_run, average_periods) for s in systems])
+        periods = [average_periods_for(s, t_run, average_periods) for s in systems]
+        t_avg = np.array([average_window_start(s, t_run, na)  # (validates it)
+                          for s, na in zip(systems, periods, strict=True)])
+        n_avg = np.array(periods, dtype=np.int64)
     except ValueError as exc:
         raise ValueError(str(exc).replace("`t_end`", f"`{name}`")) from None
     sample_t = _sample_times(sample_interval, sample_times, float(t_run), ntraj,
@@ -396,12 +494,22 @@ def run_ensemble(
         ns = n_state(n)
         parts.append((idx, _Group(
             n, np.stack([pack_params(systems[k]) for k in idx]),
-            np.stack([initial_state(systems[k]) for k in idx]), t_avg[idx],
+            np.stack([initial_state(systems[k]) for k in idx]), t_avg[idx], n_avg[idx],
             np.full((m, len(sample_t), ns), np.nan), np.full((m, N_SF * n + N_GF), np.nan),
             np.full((m, ns), np.nan), np.zeros(m, dtype=np.int64))))
-    run_batch([g for _, g in parts], float(t_run), int(average_periods), bool(steady),
-              float(steady_tol), float(rtol), float(atol), int(max_steps), tab, sample_t,
-              threads)
+    prog = as_progress(progress, "trajectories", "runs")
+    if prog is not None:
+        prog.start(ntraj)
+        if not all(RUNNERS[LANES if len(idx) >= LANES else 1].signatures for idx, _ in parts):
+            prog.note("first run in this process: loading the compiled engine from its cache "
+                      "(about a second), or compiling it once (tens of seconds)")
+    try:
+        run_batch([g for _, g in parts], float(t_run), bool(steady), float(steady_tol),
+                  float(rtol), float(atol), int(max_steps), tab, sample_t, threads,
+                  advance=None if prog is None else prog.advance)
+    finally:
+        if prog is not None and progress is True:  # (a caller's Progress is theirs to close)
+            prog.close()
     for idx, g in parts:
         ns = n_state(g.n)
         traj[idx, :, :ns] = g.traj
@@ -410,8 +518,7 @@ def run_ensemble(
         status[idx] = g.status
     res = EnsembleResult(systems, summ, status, final, sample_t,
                          traj if len(sample_t) else None, float(t_run), t_avg, method,
-                         float(rtol), float(atol), int(average_periods), bool(steady),
-                         float(steady_tol))
+                         float(rtol), float(atol), n_avg, bool(steady), float(steady_tol))
     report_flags(res, errors)
     return res
 

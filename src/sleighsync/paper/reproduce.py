@@ -23,12 +23,12 @@ import pandas as pd
 import xarray as xr
 
 from .._io import write_atomic
+from ..defaults import PAPER_MODELS  # noqa: F401 - (declared with every default)
 from ..engine.ensemble import run_ensemble
 from ..params import build_system
 from ..progress import Progress
 from ..simulate import trajectory_dataset
 
-PAPER_MODELS = ("consistent", "as-printed", "as-printed-signfix")
 QUARTERS = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)
 FIGURES = ("fig3", "fig4", "fig5", "fig6", "fig7")
 
@@ -115,11 +115,11 @@ def _grid_table(model: str, dphis: Sequence[float], heads: np.ndarray, t_end: fl
                for d in dphis for a, b in heads]
     if steady is None:
         tab = run_ensemble(systems, t_end, average_periods=average_periods,
-                           errors="ignore").table()  # the report counts them
+                           errors="ignore").table(inputs=False)  # the report counts them
     else:
         tab = run_ensemble(systems, average_periods=average_periods, steady=True,
                            t_max=steady.steady_t_max, steady_tol=steady.steady_tol,
-                           errors="ignore").table()
+                           errors="ignore").table(inputs=False)
     tab.insert(0, "dphi", np.repeat(np.asarray(dphis, dtype=float), len(heads)))
     tab.insert(1, "draw", np.tile(np.arange(len(heads)), len(dphis)))
     tab.insert(2, "theta0_1", np.tile(heads[:, 0], len(dphis)))
@@ -300,11 +300,8 @@ def load_data(out: str, model: str) -> ModelData:
 
 
 def save_figures(data: ModelData, out: str) -> dict[str, str]:
-    """Draw fig3-fig7 for one set as PNG and PDF; returns {figure name: PNG path}."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """Draw fig3-fig7 for one set as PNG and PDF; returns {figure name: PNG path}. (The
+    figures are not pyplot's: no backend is chosen, nothing to close.)"""
     from . import figures
 
     pngs = {}
@@ -316,7 +313,6 @@ def save_figures(data: ModelData, out: str) -> dict[str, str]:
             write_atomic(path, lambda p, e=ext, f=fig: f.savefig(p, format=e, dpi=110))
             if ext == "png":
                 pngs[name] = path
-        plt.close(fig)
     return pngs
 
 

@@ -21,10 +21,14 @@ import numpy as np
 import xarray as xr
 
 from ..engine.ensemble import run_ensemble
+from ..limits import MAX_TASKS, check_memory, check_tasks
 from ..params import System
 
 CLASSES = ("aligned", "opposed", "drift+", "drift-", "other", "failed")
 CLASS_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#98df8a", "#7f7f7f", "#000000")
+# memory per grid point (its System, summary row and dataset share): measured ~2.9 kB with
+# tracemalloc on a 48 x 48 grid; the systems and rows of the whole grid are held at once
+BYTES_PER_POINT = 4000
 
 
 def classify_row(row: dict, heading_tol: float = 1e-3, drift_tol: float = 1e-6) -> int:
@@ -46,11 +50,23 @@ def classify_row(row: dict, heading_tol: float = 1e-3, drift_tol: float = 1e-6) 
     return CLASSES.index("other")
 
 
+def check_size(n_theta: int, n_x0: int = 1, max_tasks: int = MAX_TASKS) -> int:
+    """The number of runs of a basins grid, or ``ValueError`` above the size limits (at most
+    ``max_tasks`` runs, a memory estimate within half of this machine's); nothing allocated."""
+    total = n_theta ** 2 * n_x0
+    grid = f"the basins grid of `n_theta` = {n_theta:,} squared" + (
+        f" x {n_x0} X0 values" if n_x0 > 1 else "")
+    check_tasks(total, grid, max_tasks, advice="lower `n_theta`", unit="runs")
+    check_memory(total * BYTES_PER_POINT, f"{grid} ({total:,} runs)", "lower `n_theta`")
+    return total
+
+
 def basins(system: System, n_theta: int = 32, *, X0: Sequence[float] | None = None,
-           t_end: float = 1000.0, average_periods: int = 30, rtol: float = 1e-10,
+           t_end: float = 1000.0, average_periods: int | None = None, rtol: float = 1e-10,
            atol: float = 1e-12, heading_tol: float = 1e-3, drift_tol: float = 1e-6,
            chunks: int = 8, threads: int | None = None,
-           progress: Callable[[int, int], None] | None = None) -> xr.Dataset:
+           progress: Callable[[int, int], None] | None = None,
+           max_tasks: int = MAX_TASKS) -> xr.Dataset:
     """Classify the final state on an ``n_theta x n_theta`` grid of initial headings.
 
     Parameters
@@ -63,6 +79,9 @@ def basins(system: System, n_theta: int = 32, *, X0: Sequence[float] | None = No
         Optional initial platform displacements (a third grid axis); default: the system's.
     chunks
         The grid runs in this many ensemble batches, with ``progress(done, total)`` after each.
+    max_tasks
+        Refuse a grid of more points (default :data:`~sleighsync.limits.MAX_TASKS`), and one
+        whose memory estimate exceeds half of this machine's, before anything is allocated.
 
     Returns
     -------
@@ -76,10 +95,11 @@ def basins(system: System, n_theta: int = 32, *, X0: Sequence[float] | None = No
         raise ValueError("`system` must be a System with two sleighs")
     if isinstance(n_theta, bool) or int(n_theta) != n_theta or n_theta < 1:
         raise ValueError(f"`n_theta` must be an integer >= 1, got {n_theta!r}")
-    th = np.arange(int(n_theta)) * (2 * math.pi / n_theta)
     x0s = np.array([system.platform.X0] if X0 is None else list(X0), dtype=float)
-    if x0s.size == 0 or not np.all(np.isfinite(x0s)):
+    if x0s.ndim != 1 or x0s.size == 0 or not np.all(np.isfinite(x0s)):
         raise ValueError("`X0` must hold finite displacements")
+    check_size(int(n_theta), x0s.size, max_tasks)
+    th = np.arange(int(n_theta)) * (2 * math.pi / n_theta)
     systems = []
     for x0 in x0s:
         pl = replace(system.platform, X0=float(x0))
@@ -128,17 +148,27 @@ def class_counts(ds: xr.Dataset) -> dict[str, int]:
     return {c: int(np.sum(k == i)) for i, c in enumerate(CLASSES) if np.any(k == i)}
 
 
-def plot_basins(ds: xr.Dataset, path: str) -> None:
-    """Draw the class map (one panel per ``X0``) as an image file (png, pdf, svg)."""
-    import matplotlib
+def plot_basins(ds: xr.Dataset, path: str | None = None, *, ax=None):
+    """Draw the class map of :func:`basins`, one panel per ``X0``: on ``ax`` (one axes, or a
+    sequence of one per ``X0``) if given, else in a new figure (not pyplot's: nothing to close,
+    the backend untouched); written to ``path`` (png, pdf, svg) if given.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Returns the figure.
+    """
     from matplotlib.colors import ListedColormap
+    from matplotlib.figure import Figure
     from matplotlib.patches import Patch
 
     nx0 = ds.sizes["X0"]
-    fig, axes = plt.subplots(1, nx0, figsize=(4.2 * nx0 + 1.6, 4.2), squeeze=False)
+    own = ax is None
+    if own:
+        fig = Figure(figsize=(4.2 * nx0 + 1.6, 4.2))
+        axes = np.asarray(fig.subplots(1, nx0, squeeze=False))
+    else:
+        axes = np.asarray(ax, dtype=object).reshape(1, -1)
+        if axes.size != nx0:
+            raise ValueError(f"`ax` must be {nx0} axes (one per X0), got {axes.size}")
+        fig = axes[0, 0].figure
     cmap = ListedColormap(CLASS_COLORS)
     th = ds["theta1"].values
     step = th[1] - th[0] if len(th) > 1 else 2 * math.pi
@@ -152,10 +182,15 @@ def plot_basins(ds: xr.Dataset, path: str) -> None:
         ax.set_ylabel(r"$\theta_2(0)$ [rad]")
         ax.set_title(f"X0 = {float(ds['X0'][j]):g} m")
     present = sorted(set(np.unique(ds["klass"].values).tolist()))
-    fig.legend(handles=[Patch(color=CLASS_COLORS[i], label=CLASSES[i]) for i in present],
-               loc="center right")
-    fig.suptitle(f"final state, dphi = {float(ds.attrs.get('dphi', 0.0)):.4f} rad, "
-                 f"t_end = {float(ds.attrs.get('t_end', 0.0)):g} s")
-    fig.tight_layout(rect=(0, 0, 1 - 1.4 / (4.2 * nx0 + 1.6), 1))
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    handles = [Patch(color=CLASS_COLORS[i], label=CLASSES[i]) for i in present]
+    what = (f"final state, dphi = {float(ds.attrs.get('dphi', 0.0)):.4f} rad, "
+            f"t_end = {float(ds.attrs.get('t_end', 0.0)):g} s")
+    if own:
+        fig.legend(handles=handles, loc="center right")
+        fig.suptitle(what)
+        fig.tight_layout(rect=(0, 0, 1 - 1.4 / (4.2 * nx0 + 1.6), 1))
+    else:
+        axes[0, -1].legend(handles=handles, fontsize=7, loc="upper right")
+    if path is not None:
+        fig.savefig(path, dpi=120)
+    return fig
