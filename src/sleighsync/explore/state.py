@@ -26,7 +26,7 @@ import xarray as xr
 
 from ..angles import wrap_angle
 from ..animate.geometry import SceneGeometry
-from ..engine.ensemble import DEFAULT_AVERAGE_PERIODS, run_ensemble
+from ..engine.ensemble import average_periods_for, run_ensemble
 from ..params import ALL_PARAMS, MODELS, PLATFORM_PARAMS, SLEIGH_PARAMS, System, build_system
 from ..simulate import trajectory_dataset
 from ..stability.basins import CLASSES, classify_row
@@ -119,12 +119,12 @@ class Inputs:
                             **params)
 
     def average_periods(self, system: System) -> int:
-        """The default 30 periods, or as many whole periods as fit in ``t_end``."""
-        fit = int(math.floor(self.t_end / system.period * (1 + 1e-12)))
-        if fit < 1:
+        """The window ``simulate`` would use: 30 periods, or as many whole periods as fit in
+        the second half of a shorter run."""
+        if self.t_end < system.period * (1 - 1e-12):
             raise ValueError(f"`t_end` must be at least one forcing period ({system.period:.4g} "
                              f"s), got {self.t_end:g}")
-        return min(DEFAULT_AVERAGE_PERIODS, fit)
+        return average_periods_for(system, self.t_end, None)
 
 
 def _number_list(name: str, text: Any, n: int, per: str) -> tuple[float, ...]:
@@ -263,11 +263,7 @@ def cli_command(inputs: Inputs) -> str:
     for name, v in inputs.extra.items():
         text = ",".join(f"{x:.10g}" for x in v) if isinstance(v, list) else f"{v:.10g}"
         parts += ["--param", q(f"{name}={text}")]
-    parts += ["--t-end", f"{inputs.t_end:g}"]
-    system = inputs.system()
-    k = inputs.average_periods(system)
-    if k != DEFAULT_AVERAGE_PERIODS:
-        parts += ["--average-periods", str(k)]
+    parts += ["--t-end", f"{inputs.t_end:g}"]  # the window follows simulate's own default
     return " ".join(parts)
 
 
