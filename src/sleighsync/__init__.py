@@ -2,7 +2,8 @@
 
 Front doors: :func:`simulate` (one run: summary + trajectory), :func:`run_ensemble` (many runs,
 one summary row each), :func:`build_system` / :class:`System` (validated parameters),
-:func:`load_sweep` (a sweep's verified table).
+:func:`load_sweep` (a sweep's verified table), :func:`explorer` (the live explorer in a
+notebook; needs the ``explore`` extra).
 
 Importing the package is light (NumPy only): the compiled engine, pandas, xarray and the sweep
 store load on first use of what needs them (``run_ensemble``, ``load_sweep``; ``simulate``
@@ -29,10 +30,19 @@ if TYPE_CHECKING:  # (for type checkers and documentation tools, which do not ru
     from .engine.ensemble import EnsembleResult, run_ensemble
     from .sweep import load_sweep
 
+
+def explorer(**params):
+    """The live explorer in a notebook: ``sleighsync.explorer(dphi="pi/2")`` (see
+    :func:`sleighsync.explore.app.explorer`). Panel is imported here, not with sleighsync."""
+    from .explore.app import explorer as _explorer
+
+    return _explorer(**params)
+
+
 __all__ = [
     "MODELS", "EnsembleResult", "Forcing", "Platform", "SimulationResult", "Sleigh", "Summary",
-    "System", "build_system", "load_sweep", "parse_number", "run_ensemble", "simulate", "vary",
-    "__version__",
+    "System", "build_system", "explorer", "load_sweep", "parse_number", "run_ensemble", "simulate",
+    "vary", "__version__",
 ]
 
 
