@@ -28,6 +28,7 @@ nav:
       - Sweeps: sweeps.md
       - Reproducing the paper: reproduce.md
       - Animations: animate.md
+      - The live explorer: explore.md
       - Performance: performance.md
   - Command line: cli.md
   - API reference:
@@ -38,6 +39,7 @@ nav:
       - sweep: api/sweep.md
       - paper: api/paper.md
       - animate: api/animate.md
+      - explore: api/explore.md
       - symbolic: api/symbolic.md
   - Changelog: changelog.md
 
