@@ -44,7 +44,7 @@ def test_the_hooks_find_every_public_module_and_export():
     assert sorted(exports) == sorted(n for n in sleighsync.__all__ if not n.startswith("__"))
     for name, path in exports.items():  # each export is defined where the table says
         module, _, attr = path.rpartition(".")
-        assert getattr(sys.modules[module], attr) is getattr(sleighsync, name), name
+        assert getattr(importlib.import_module(module), attr) is getattr(sleighsync, name), name
 
 
 def test_sphinx_roles_become_references_or_code():

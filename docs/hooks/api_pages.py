@@ -72,11 +72,13 @@ def _expand(package: str) -> list[str]:
 
 def exports() -> list[tuple[str, str]]:
     """``(name, where it is defined)`` for each name of ``sleighsync.__all__``, read from the
-    package's ``__init__.py`` (its ``__all__`` and its ``from .module import name`` lines)."""
+    package's ``__init__.py`` (its ``__all__``, its ``from .module import name`` lines, also
+    those under ``if TYPE_CHECKING:`` for the names it loads lazily)."""
     tree = ast.parse((SRC / PACKAGE / "__init__.py").read_text(encoding="utf-8"))
     names: list[str] = []
     origin: dict[str, str] = {}
-    for node in tree.body:
+    nodes = [m for n in tree.body for m in (n.body if isinstance(n, ast.If) else [n])]
+    for node in nodes:
         if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module:
             for alias in node.names:
                 origin[alias.asname or alias.name] = f"{PACKAGE}.{node.module}.{alias.name}"

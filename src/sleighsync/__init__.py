@@ -24,19 +24,13 @@ _LAZY = {  # name -> module that defines it, imported on first access
     "EnsembleResult": ".engine.ensemble",
     "run_ensemble": ".engine.ensemble",
     "load_sweep": ".sweep",
+    "explorer": ".explore.app",  # Panel and Bokeh: the `explore` extra
 }
 
 if TYPE_CHECKING:  # (for type checkers and documentation tools, which do not run __getattr__)
     from .engine.ensemble import EnsembleResult, run_ensemble
+    from .explore.app import explorer
     from .sweep import load_sweep
-
-
-def explorer(**params):
-    """The live explorer in a notebook: ``sleighsync.explorer(dphi="pi/2")`` (see
-    :func:`sleighsync.explore.app.explorer`). Panel is imported here, not with sleighsync."""
-    from .explore.app import explorer as _explorer
-
-    return _explorer(**params)
 
 
 __all__ = [
@@ -48,7 +42,14 @@ __all__ = [
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
+        try:
+            module = importlib.import_module(_LAZY[name], __name__)
+        except ImportError as e:
+            if name != "explorer":
+                raise
+            raise ImportError(f"sleighsync.explorer needs Panel and Bokeh (the `explore` extra: "
+                              f"pip install 'sleighsync[explore]'): {e}") from e
+        value = getattr(module, name)
         globals()[name] = value  # once: later lookups do not come here
         return value
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
