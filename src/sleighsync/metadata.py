@@ -50,6 +50,17 @@ SUMMARY: dict[str, tuple[str, str]] = {
     "heading_difference": ("rad", "thetabar_2 - thetabar_1 wrapped to (-pi, pi]"),
     "converged": ("1", "window averages within steady_tol of their limits"),
 }
+# the fields that are labels or counts: a long name (and units "1" for the counts)
+LABELS: dict[str, str] = {
+    "model": "equation set (consistent, as-printed, as-printed-signfix, fixed)",
+    "status": "how the run ended (ok, or why it stopped early)",
+    "steady_state": "steady-state class of the certificate (geometric, no_decay, too_short)",
+    "quality": "failed balance checks (ok, momentum, power, constraint joined by +; n/a)",
+}
+COUNTS: dict[str, str] = {
+    "n_sleighs": "number of sleighs",
+    "average_periods": "whole forcing periods in the averaging window",
+}
 FLAGS = {"steady_class": ((0, 1, 2), "geometric no_decay too_short"),
          "status_code": ((0, 1, 2, 3),
                          "ok non_finite_state step_size_underflow too_many_steps")}
@@ -110,6 +121,14 @@ def _attrs_of(name: str) -> dict[str, Any]:
             return {"units": cf_units(decl[base].unit), "long_name": decl[base].description}
     if base == "dphi":
         return {"units": "rad", "long_name": "torque phase difference phi_2 - phi_1"}
+    if name in LABELS:
+        return {"long_name": LABELS[name]}
+    if name in COUNTS:
+        return {"units": "1", "long_name": COUNTS[name]}
+    if name == "sleigh":
+        return {"units": "1", "long_name": "sleigh number (1-based)"}
+    if name == "run":
+        return {"units": "1", "long_name": "run number (0-based, the order of the inputs)"}
     return {}
 
 
@@ -141,6 +160,15 @@ def summary_dataset(table: pd.DataFrame, inputs: Sequence[str], n_max: int) -> x
         coords.update({c: ("run", df[c].to_numpy()) for c in inputs})
     data: dict[str, Any] = {}
     sleighs = np.arange(1, n_max + 1)
+    for name in SLEIGH_PARAMS:  # phi_1, phi_2 -> phi along sleigh (unless one is a grid axis)
+        cols = [f"{name}_{i}" for i in sleighs]
+        if any(c in coords for c in cols if c in grid) or not any(c in coords for c in cols):
+            continue
+        arr = np.stack([df[c].to_numpy(float) if c in df else np.full(len(df), np.nan)
+                        for c in cols], axis=-1)
+        for c in cols:
+            coords.pop(c, None)
+        coords[name] = ((*dims, "sleigh"), arr.reshape(*shape, n_max))
     for name in per:
         arr = np.stack([df[f"{name}_{i}"].to_numpy(float) if f"{name}_{i}" in df
                         else np.full(len(df), np.nan) for i in sleighs], axis=-1)
