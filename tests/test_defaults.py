@@ -13,7 +13,7 @@ import pytest
 
 from sleighsync import System, build_system, simulate, vary
 from sleighsync.cli import main
-from sleighsync.errors import SymmetricStartWarning
+from sleighsync.errors import NotSteadyWarning, RunError, RunFailedWarning, SymmetricStartWarning
 from sleighsync.params import default_theta0, symmetric_start
 
 
@@ -117,3 +117,31 @@ def test_cli_notes_when_omega_moves_with_k(capsys):
     assert main(["simulate", "--param", "K=2", "--param", "Omega=1", "--t-end", "100",
                  "--json"]) == 0
     assert "moved with" not in capsys.readouterr().err
+
+
+def test_a_short_run_averages_over_what_fits_in_its_second_half():
+    s = build_system()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NotSteadyWarning)
+        r = simulate(s, t_end=100.0)
+    k = math.floor(50.0 / s.period)  # whole periods in the second half: 7 at Omega = 1
+    assert r.summary.average_periods == k == 7
+    start, end = r.summary.average_window
+    assert end == r.summary.t_reached == 100.0
+    assert start == pytest.approx(100.0 - k * s.period, abs=1e-12) and start >= 50.0
+    assert "window" in r.summary._repr_html_()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NotSteadyWarning)
+        r = simulate(s, t_end=1000.0)  # the paper's protocol: 30 periods
+    assert r.summary.average_periods == 30
+
+
+def test_a_run_that_stops_early_warns_and_claims_no_window():
+    s = build_system()
+    with pytest.warns(RunFailedWarning, match="stopped early"):
+        r = simulate(s, t_end=100.0, max_steps=10)
+    assert r.summary.status == "too many steps"
+    assert 0.0 < r.summary.t_reached < 100.0  # where it stopped, not the t_end asked for
+    assert r.summary.average_window is None and all(math.isnan(u) for u in r.summary.ubar)
+    with pytest.raises(RunError, match="stopped early"):
+        simulate(s, t_end=100.0, max_steps=10, errors="raise")
