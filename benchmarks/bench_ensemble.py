@@ -68,6 +68,23 @@ def run_sub(args, env):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def startup_times(repeats: int = 7) -> dict[str, tuple[float, float]]:
+    """Wall time of fresh processes (best and worst of ``repeats``): the bare interpreter, then
+    ``import sleighsync`` and ``sleighsync --help`` (both include the interpreter's start)."""
+    jobs = {"python -c pass": [sys.executable, "-c", "pass"],
+            "import sleighsync": [sys.executable, "-c", "import sleighsync"],
+            "sleighsync --help": [sys.executable, "-m", "sleighsync", "--help"]}
+    out = {}
+    for name, cmd in jobs.items():
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True)
+            times.append(time.perf_counter() - t0)
+        out[name] = (min(times), max(times))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a 720-trajectory sweep, fewer repeats")
@@ -77,6 +94,8 @@ def main() -> None:
     sysp = paper_system()
     print(f"machine: {machine()}")
     print(f"engine defaults: {DEFAULT_METHOD}, rtol {DEFAULT_RTOL:g}, atol {DEFAULT_ATOL:g}")
+    for name, (lo, hi) in startup_times(3 if args.quick else 7).items():
+        print(f"{name}: best {lo:.3f} s, worst {hi:.3f} s (fresh processes)")
 
     ref, t_ref, nfev_ref = scipy_ubar(sysp, method="DOP853", rtol=1e-12, atol=1e-14)
     print(f"reference: SciPy DOP853 rtol 1e-12: ubar = {ref.tolist()}  ({t_ref:.1f} s)")
