@@ -109,22 +109,22 @@ def strobe_rows(n):
     return R_SLEIGH + N_SLEIGH_R * n + (3 + N_DHIST) * n
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sr_q(n):  # first row: each sleigh's quadrature of u at the previous sample
     return R_SLEIGH + N_SLEIGH_R * n
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sr_a(n):  # each sleigh's mean u over the last whole block (NaN: none yet)
     return R_SLEIGH + N_SLEIGH_R * n + n
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sr_s(n):  # each sleigh's window sum of (j + 1) Delta_j (signed)
     return R_SLEIGH + N_SLEIGH_R * n + 2 * n
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sr_d(n):  # N_DHIST rows of n: the last |Delta| of each sleigh (ring by strobe count)
     return R_SLEIGH + N_SLEIGH_R * n + 3 * n
 

@@ -59,7 +59,7 @@ def pi_control(err, err_prev, h, rejected_before, error_order):
     return False, h * fac
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def landing(t, h, target):
     """``(step, lands)``: the step to try from ``t`` towards ``target``. A step that would end
     within ``LANDING_SLACK`` of the target is stretched or cut to land on it exactly.
@@ -71,7 +71,7 @@ def landing(t, h, target):
     return h, False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trial_error(err):
     """The error norm to control with: ``NONFINITE_ERR`` when the estimate is NaN or inf."""
     if not (err == err) or err == np.inf:
@@ -79,13 +79,13 @@ def trial_error(err):
     return err
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def step_underflow(h, t):
     """True when the step ``h`` has shrunk below ``MIN_STEP_REL * max(1, |t|)`` (or is NaN)."""
     return not (h >= MIN_STEP_REL * max(1.0, abs(t)))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def next_err_prev(err):
     """The previous-error memory of the controller after an accepted step."""
     return max(err, ERR_FLOOR)
@@ -291,7 +291,7 @@ def make_lane_stepper(fun, lanes: int):
     L = lanes
     vzero, vfma, vaxpy = make_vector_ops(L)
 
-    @njit(cache=True, inline="always")
+    @njit(cache=True)
     def combine(dst, y, h, K, A, i, rows, ny):
         """``dst = y + h * sum_{k < i} A[i, k] K[k]`` over the first ``rows`` components, every
         lane at once: vector operations on rows of L contiguous values, bit-for-bit the scalar

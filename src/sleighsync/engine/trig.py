@@ -1,4 +1,4 @@
-"""``sincos_reduced(x)``: sine and cosine from one argument reduction, inlined by Numba.
+"""``sincos_reduced(x)``: sine and cosine from one argument reduction, inlined by LLVM.
 
 The vector field needs ``cos theta_i`` and ``sin theta_i`` of every sleigh and the forcing
 phase at every evaluation; with libm these are separate calls (about 20 ns for the pair on the
@@ -46,7 +46,7 @@ _C6 = -1.13596475577881948265e-11
 REDUCTION_LIMIT = 1e5
 
 
-@njit(cache=True, fastmath={"contract"}, inline="always")
+@njit(cache=True, fastmath={"contract"})
 def sincos_reduced(x):
     """``(sin x, cos x)`` for ``|x| < REDUCTION_LIMIT`` only: no branch, no call, so that
     loops over independent arguments stay straight-line code. Outside that range the result
@@ -78,7 +78,7 @@ def sincos_reduced(x):
     return sa * a, sb * b
 
 
-@njit(cache=True, fastmath={"contract"}, inline="always")
+@njit(cache=True, fastmath={"contract"})
 def in_range(x):
     """True when :func:`sincos_reduced` is valid for ``x`` (False for NaN and infinities)."""
     return abs(x) < REDUCTION_LIMIT
