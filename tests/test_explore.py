@@ -97,6 +97,7 @@ def test_app_accepts_a_refused_field_once_it_fits():
     app.close()
 
 
+@pytest.mark.slow  # an orbit and a Fig. 5 panel: full suite only
 def test_app_orbit_on_demand_and_fig5_tap():
     pytest.importorskip("panel")
     from sleighsync.explore.app import Explorer

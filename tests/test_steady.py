@@ -67,6 +67,7 @@ def test_drift_per_period_is_the_slope_of_thetabar():
     assert abs(b.omegabar[0] * T - b.drift_per_period) < 1e-6 * abs(slope)
 
 
+@pytest.mark.slow  # a compile of its own (samples at every period): full suite only
 def test_stroboscopic_samples_are_the_dense_trajectory_at_k_T():
     s = build_system(dphi=1.0, theta0=[0.5, 2.5])
     T = s.period
