@@ -21,7 +21,7 @@ from sleighsync.errors import (
 TH0 = [0.5, 2.5]
 
 
-@pytest.mark.slow  # runs at eight extreme parameter points: full suite only
+@pytest.mark.slow  # I = 1e-12 is stiff: many steps; full suite only
 @pytest.mark.filterwarnings("ignore::sleighsync.errors.NotSteadyWarning")  # 100 s: short
 def test_extreme_parameters_are_flagged_and_the_paper_is_not():
     systems = [build_system(dphi=1.0, theta0=TH0, m=1e12),  # momentum off by about half
