@@ -127,6 +127,30 @@ def test_explorer_front_door_for_notebooks():
     app.close()
 
 
+@pytest.mark.slow
+def test_explorer_renders_in_a_jupyter_kernel(tmp_path):
+    """The notebook front door in a real kernel: the cell's output is the page (HTML with
+    Bokeh's document), the run's result arrives, and close() stops the background work."""
+    pytest.importorskip("panel")
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell('import sleighsync\n'
+                                          'app = sleighsync.explorer(dphi="pi", t_end=200)\n'
+                                          'app'),
+                nbformat.v4.new_code_cell("assert app.wait(120)\n"
+                                          "print(app.view.row['heading_difference'])\n"
+                                          "app.close()")]
+    nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
+                            resources={"metadata": {"path": str(tmp_path)}}).execute()
+    shown = nb.cells[0].outputs
+    assert not [o for o in shown if o.output_type == "error"]
+    mimes = {m for o in shown for m in o.get("data", {})}
+    assert mimes & {"text/html", "application/vnd.holoviews_exec.v0+json"}, mimes
+    printed = "".join(o.get("text", "") for o in nb.cells[1].outputs)
+    assert abs(float(printed)) < 1e-6  # at dphi = pi the headings align
+
+
 def test_import_sleighsync_does_not_import_panel():
     code = "import sys, sleighsync; print('panel' in sys.modules, 'bokeh' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -47,7 +47,7 @@ return attr ? found.map(e => e.getAttribute(attr)) : found;
 
 
 def _browser_or_skip():
-    pytest.importorskip("selenium", reason="selenium is in the `explore` extra (make install)")
+    pytest.importorskip("selenium", reason="selenium is in the `dev` extra (make install)")
     pytest.importorskip("panel", reason="panel is in the `explore` extra (make install)")
     missing = [p for p in (CHROMIUM, CHROMEDRIVER) if not os.access(p, os.X_OK)]
     if missing:

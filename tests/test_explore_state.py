@@ -75,7 +75,8 @@ def test_limits_of_the_fig5_panel():
 def test_the_command_line_runs_the_same_system(capsys):
     """The page's `sleighsync simulate ...` gives the page's numbers, bit for bit."""
     i = S.Inputs()
-    for name, text in (("dphi", "pi/2"), ("B", "1, 0.8"), ("K", "1.5"), ("t_end", "300")):
+    for name, text in (("dphi", "pi/2"), ("B", "1, 2/3"), ("K", "1.5"), ("t_end", "300"),
+                       ("theta0", "pi/3, 2*pi/3")):  # values no short decimal writes exactly
         i = S.with_field(i, name, text)
     view = S.compute_run(i)
     cmd = S.cli_command(i)
@@ -83,7 +84,8 @@ def test_the_command_line_runs_the_same_system(capsys):
     assert main(["simulate", *argv, "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["ubar"] == [view.row["ubar_1"], view.row["ubar_2"]]
-    assert d["params"]["B"] == [1.0, 0.8] and d["params"]["K"] == 1.5
+    assert d["params"]["B"] == [1.0, 2 / 3] and d["params"]["K"] == 1.5
+    assert d["theta0"] == [math.pi / 3, 2 * math.pi / 3]
 
 
 def test_the_sweep_spec_is_the_fig5_panel():
@@ -162,3 +164,42 @@ def test_latest_drops_stale_results_and_skips_superseded_jobs():
     w.submit(lambda: 1 / 0, applied.append, errors.append)
     assert w.wait(5) and isinstance(errors[0], ZeroDivisionError)
     w.shutdown()
+
+
+def test_a_stoppable_job_stops_when_a_newer_one_comes():
+    applied, seen = [], []
+    started, go_on = threading.Event(), threading.Event()
+    w = Latest("test")
+
+    def slow(stale):
+        started.set()
+        go_on.wait(5)
+        seen.append(stale())
+        if stale():
+            raise S.Superseded("stopped")
+        return "old"
+
+    w.submit(slow, applied.append, pytest.fail, stoppable=True)
+    assert started.wait(5)
+    w.submit(lambda stale: (seen.append(stale()), "new")[1], applied.append, pytest.fail,
+             stoppable=True)
+    go_on.set()
+    assert w.wait(5)
+    assert applied == ["new"] and seen == [True, False]  # the old job saw it was stale
+    w.shutdown()
+
+
+def test_the_fig5_panel_stops_after_the_chunk_it_is_in():
+    calls = []
+
+    def stale():  # stale from the second check on: after the first chunk
+        calls.append(1)
+        return len(calls) > 1
+
+    i = S.with_field(S.Inputs(), "t_end", "200")
+    with pytest.raises(S.Superseded, match=r"after (\d+) of 144 runs") as e:
+        S.compute_fig5(i, *S.FIG5_COARSE, threads=1, stale=stale)
+    done = int(e.value.args[0].split("after ")[1].split(" of")[0])
+    assert 0 < done < 144  # what ran is one chunk, not the panel
+    view = S.compute_fig5(i, *S.FIG5_COARSE, threads=1, stale=lambda: False)
+    assert len(view.du) == 144

@@ -103,11 +103,13 @@ def run(args: argparse.Namespace) -> int:
 
     system = system_from_args(args)
     inputs = inputs_from_system(system, args.t_end)
+    port = _check_port(args.host, args.port)  # a host that is no address is refused first
     if args.host not in LOOPBACK:
         print(f"sleighsync: warning: --host {args.host} lets other machines reach the explorer "
               "(no authentication, and every visitor can make this machine compute)",
               file=sys.stderr, flush=True)
-    port = _check_port(args.host, args.port)
+        # Bokeh logs its own warning for the wildcard origin this needs: ours said it once
+        logging.getLogger("bokeh.server.util").setLevel(logging.ERROR)
     if args.verbose:
         handler = logging.StreamHandler(sys.stderr)
         handler.setFormatter(logging.Formatter("%(asctime)s %(name)s: %(message)s"))

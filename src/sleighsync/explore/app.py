@@ -334,8 +334,9 @@ class Explorer(pn.viewable.Viewer):
         self._started["fig5"] = started
         self.fig5_busy.value = True
         self.fig5_status.object = f"computing Fig. 5: {grid[0]} Δφ × {grid[1]} draws ..."
-        self._fig5.submit(lambda: compute_fig5(inputs, *grid), self._apply_fig5,
-                          partial(self._apply_error, "fig5"), started)
+        self._fig5.submit(lambda stale: compute_fig5(inputs, *grid, stale=stale),
+                          self._apply_fig5, partial(self._apply_error, "fig5"), started,
+                          stoppable=True)
 
     def _on_orbit(self, event) -> None:
         inputs = self.inputs

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import shlex
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from typing import Any
@@ -27,9 +27,18 @@ import xarray as xr
 from ..angles import wrap_angle
 from ..animate.geometry import SceneGeometry
 from ..engine.ensemble import average_periods_for, run_ensemble
-from ..params import ALL_PARAMS, MODELS, PLATFORM_PARAMS, SLEIGH_PARAMS, System, build_system
+from ..params import (
+    ALL_PARAMS,
+    MODELS,
+    PLATFORM_PARAMS,
+    SLEIGH_PARAMS,
+    System,
+    build_system,
+    default_theta0,
+)
 from ..simulate import trajectory_dataset
 from ..stability.basins import CLASSES, classify_row
+from .worker import Superseded
 
 # ---------------------------------------------------------------------------------------------
 # limits: what one request may cost (docs/explore.md lists them)
@@ -68,7 +77,7 @@ def angle_text(v: float) -> str:
 def _theta_default(i: int) -> float:
     """Initial heading of sleigh ``i`` (0-based) when the page adds a sleigh: 0.5, 2.5, ...
     wrapped, a generic (not symmetric) set that starts with the paper's pair."""
-    return round(float(np.remainder(0.5 + 2.0 * i, 2 * math.pi)), 4)
+    return default_theta0(i + 1)[i]
 
 
 @dataclass(frozen=True)
@@ -241,6 +250,12 @@ def inputs_from_system(system: System, t_end: float = 1000.0) -> Inputs:
 
 # ---------------------------------------------------------------------------------------------
 # the equivalent command line and sweep spec
+def _exact(x: float) -> str:
+    """``x`` as the shortest text that reads back as the same double (``repr``): the copied
+    command must give the page's numbers bit for bit."""
+    return repr(float(x))
+
+
 def cli_command(inputs: Inputs) -> str:
     """The ``sleighsync simulate`` command that runs the page's current system."""
     q = shlex.quote
@@ -250,10 +265,10 @@ def cli_command(inputs: Inputs) -> str:
     parts += ["--n-sleighs", str(inputs.n_sleighs)]
     if inputs.n_sleighs > 1:
         parts += ["--dphi", q(inputs.text("dphi"))]
-    parts += ["--theta0", *[q(f"{x:.10g}") for x in inputs.theta0]]
+    parts += ["--theta0", *[q(_exact(x)) for x in inputs.theta0]]
     for name in PER_SLEIGH:
         if getattr(inputs, name) != (SLEIGH_PARAMS[name].default,):
-            values = ",".join(f"{x:.10g}" for x in getattr(inputs, name))
+            values = ",".join(_exact(x) for x in getattr(inputs, name))
             parts += ["--param", q(f"{name}={values}")]
     for name in ("K", "M"):
         if getattr(inputs, name) != 1.0:
@@ -261,7 +276,7 @@ def cli_command(inputs: Inputs) -> str:
     if inputs.freq_name == "Omega" or inputs.freq != 1.0:
         parts += ["--param", q(f"{inputs.freq_name}={inputs.text(inputs.freq_name)}")]
     for name, v in inputs.extra.items():
-        text = ",".join(f"{x:.10g}" for x in v) if isinstance(v, list) else f"{v:.10g}"
+        text = ",".join(_exact(x) for x in v) if isinstance(v, list) else _exact(v)
         parts += ["--param", q(f"{name}={text}")]
     parts += ["--t-end", f"{inputs.t_end:g}"]  # the window follows simulate's own default
     return " ".join(parts)
@@ -411,8 +426,11 @@ def check_fig5(inputs: Inputs, n_dphi: int, n_draws: int) -> None:
 
 
 def compute_fig5(inputs: Inputs, n_dphi: int, n_draws: int, seed: int = FIG5_SEED,
-                 threads: int | None = None) -> Fig5View:
-    """Run the Fig. 5 sweep of :func:`fig5_spec` with :func:`~sleighsync.run_ensemble`."""
+                 threads: int | None = None,
+                 stale: Callable[[], bool] | None = None) -> Fig5View:
+    """Run the Fig. 5 sweep of :func:`fig5_spec` with :func:`~sleighsync.run_ensemble`.
+    ``stale()``, checked as each chunk of the ensemble finishes, stops it early: the chunks
+    not started are dropped and :class:`~.worker.Superseded` is raised."""
     from ..sweep.tasks import Tasks
 
     check_fig5(inputs, n_dphi, n_draws)
@@ -420,8 +438,13 @@ def compute_fig5(inputs: Inputs, n_dphi: int, n_draws: int, seed: int = FIG5_SEE
     spec = fig5_spec(inputs, n_dphi, n_draws, seed)
     tasks = Tasks(spec)
     systems = [tasks.system(k) for k in range(len(tasks))]
+
+    def check(done: int, total: int) -> None:
+        if stale is not None and stale():
+            raise Superseded(f"Fig. 5 panel stopped after {done} of {total} runs")
+
     res = run_ensemble(systems, spec.system.t_end, average_periods=spec.system.average_periods,
-                       threads=threads, errors="ignore")
+                       threads=threads, errors="ignore", progress=check)
     tab = res.table()
     dphi = np.array([s.dphi for s in systems])
     return Fig5View(

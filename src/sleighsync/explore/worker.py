@@ -5,8 +5,9 @@ thread, one at a time. Every submission takes the next number of a generation co
 whose generation is no longer the newest when it would start is skipped, and a result whose
 generation is no longer the newest when it arrives is dropped. So a burst of changes (a slider
 dragged across) costs at most the job running now plus the newest one, and a stale result never
-overwrites a newer one. (A running engine kernel cannot be interrupted; it finishes and is
-dropped.)
+overwrites a newer one. A job submitted with ``stoppable=True`` is given a ``stale()`` check
+and stops early when it turns true (the Fig. 5 panel checks it as each chunk of the ensemble
+finishes, :class:`Superseded`); a running engine kernel itself cannot be interrupted.
 """
 
 from __future__ import annotations
@@ -20,6 +21,10 @@ from functools import partial
 from typing import Any
 
 log = logging.getLogger("sleighsync.explore")
+
+
+class Superseded(Exception):
+    """Raised inside a stoppable job whose result nobody will use any more."""
 
 
 class Latest:
@@ -52,11 +57,17 @@ class Latest:
     def is_current(self, generation: int) -> bool:
         return generation == self._generation
 
-    def submit(self, job: Callable[[], Any], on_result: Callable[[Any], None],
-               on_error: Callable[[Exception], None], started: float | None = None) -> int:
+    def _stale(self, generation: int) -> bool:
+        return generation != self._generation
+
+    def submit(self, job: Callable[..., Any], on_result: Callable[[Any], None],
+               on_error: Callable[[Exception], None], started: float | None = None,
+               stoppable: bool = False) -> int:
         """Run ``job()`` in the background; ``on_result(value)`` or ``on_error(exc)`` follow
         (through ``dispatch``) unless a newer job was submitted meanwhile. Returns the job's
-        generation. ``started``: ``time.perf_counter()`` of the user's change, for the log."""
+        generation. ``started``: ``time.perf_counter()`` of the user's change, for the log.
+        ``stoppable``: call ``job(stale)`` instead, ``stale()`` true once a newer job (or
+        :meth:`cancel`) came, so that the job can stop early (raising :class:`Superseded`)."""
         started = time.perf_counter() if started is None else started
         with self._lock:
             self._generation += 1
@@ -70,7 +81,11 @@ class Latest:
                 self._finish(gen)
                 return
             try:
-                value = job()
+                value = job(partial(self._stale, gen)) if stoppable else job()
+            except Superseded:
+                log.info("%s #%d: superseded, stopped early", self.name, gen)
+                self._finish(gen)
+                return
             except Exception as exc:  # noqa: BLE001 - shown in the page as one line
                 # bound now: Python unbinds `exc` when the except block ends
                 self._deliver(gen, partial(on_error, exc), started, "error")
