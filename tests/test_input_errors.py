@@ -36,12 +36,14 @@ LONG_SUM = "+".join(["1"] * 20000)
     ("+".join(["1"] * (MAX_EXPRESSION_DEPTH + 2)), f"nested deeper than {MAX_EXPRESSION_DEPTH}"),
     (True, "a bool"), (np.bool_(False), "a bool"), (1j, "complex"),
     (np.complex128(1.0), "complex"), (10 ** 400, "too large for a float"),
+    ("nan", "not finite"), ("-inf", "not finite"), ("2*Infinity", "not finite"),
 ])
 def test_parse_number_refuses_with_the_reason(text, reason):
     with pytest.raises(NumberError, match=reason.replace("(", r"\(")) as info:
         parse_number(text)
     assert isinstance(info.value, ValueError) and "\n" not in str(info.value)
-    assert len(str(info.value)) < 200  # a 40,000-character input is not echoed whole
+    assert len(str(info.value)) < 260  # a 40,000-character input is not echoed whole
+    assert str(info.value).endswith(NumberError.ALLOWED)  # and what is allowed
 
 
 def test_parse_number_limits_leave_ordinary_expressions_alone():
@@ -251,3 +253,14 @@ def test_cli_warnings_are_one_line(capsys, monkeypatch):
     err = capsys.readouterr().err.splitlines()
     assert err == ["sleighsync: warning: balance laws violated",
                    "sleighsync: warning: RuntimeWarning: overflow in exp"]
+
+
+def test_cli_lines_name_the_command_and_what_is_allowed(capsys):
+    assert main(["simulate", "--theta0", "nan", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("sleighsync simulate: error: argument --theta0: not a number: 'nan'")
+    assert "allowed: a finite number" in err and err.count("\n") == 1
+    assert main(["simulate", "--t-end", "5"]) == 2  # no --average-periods was given: not blamed
+    err = capsys.readouterr().err
+    assert "--t-end = 5 s is shorter than one forcing period" in err
+    assert "--average-periods" not in err

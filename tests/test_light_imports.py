@@ -42,3 +42,13 @@ def test_the_lazy_names_resolve():
 
     assert sleighsync.run_ensemble is run_ensemble
     assert callable(sleighsync.simulate)  # the function, not the module of that name
+
+
+def test_subpackages_are_attributes_after_import_sleighsync():
+    code = ("import sleighsync\n"
+            "spec = sleighsync.examples.load('fig5')\n"
+            "assert type(spec).__name__ == 'SweepSpec'\n"
+            "assert sleighsync.stability.__name__ == 'sleighsync.stability'\n"
+            "try:\n    sleighsync.no_such_thing\nexcept AttributeError:\n    pass\n"
+            "else:\n    raise SystemExit('no AttributeError')\n")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd="/")

@@ -13,6 +13,7 @@ loads the engine when it runs).
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from typing import TYPE_CHECKING, Any
 
 from .params import MODELS, Forcing, Platform, Sleigh, System, build_system, parse_number, vary
@@ -52,6 +53,9 @@ def __getattr__(name: str) -> Any:
         value = getattr(module, name)
         globals()[name] = value  # once: later lookups do not come here
         return value
+    if not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        # a subpackage or module (sleighsync.examples.load(...) after `import sleighsync`)
+        return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 

@@ -95,7 +95,12 @@ def _main(argv: list[str] | None) -> int:
     except (UsageError, ValueError, TypeError, OverflowError) as exc:
         # TypeError / OverflowError: an input of the wrong type or size that reached a check
         # written for ValueError only; still the user's input, still one line
-        print(f"sleighsync: error: {_one_line(option_names(str(exc), args))}", file=sys.stderr)
+        msg = _one_line(option_names(str(exc), args))
+        if isinstance(exc, UsageError) and msg.startswith("sleighsync"):
+            prog, _, rest = msg.partition(": ")  # "sleighsync simulate: ..." from the parser
+            print(f"{prog}: error: {rest}", file=sys.stderr)
+        else:
+            print(f"sleighsync: error: {msg}", file=sys.stderr)
         return 2
     except RecursionError:
         print("sleighsync: error: an input is nested too deeply to read (RecursionError)",

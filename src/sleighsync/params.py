@@ -133,8 +133,11 @@ expression would reach Python's recursion limit."""
 class NumberError(ValueError):
     """Not a number; ``reason`` says why when that is more than "not a number" (else None)."""
 
+    ALLOWED = "allowed: a finite number or an arithmetic expression in pi, e.g. 3*pi/2"
+
     def __init__(self, text: Any, reason: str | None = None) -> None:
-        super().__init__(f"not a number: {short_repr(text)}" + (f" ({reason})" if reason else ""))
+        super().__init__(f"not a number: {short_repr(text)}" + (f" ({reason})" if reason else "")
+                         + f"; {self.ALLOWED}")
         self.reason = reason
 
 
@@ -203,6 +206,8 @@ def parse_number(text: Any) -> float:
             return float(node.value)
         if isinstance(node, ast.Name) and node.id.lower() in _NAMES:
             return _NAMES[node.id.lower()]
+        if isinstance(node, ast.Name) and node.id.lower() in ("nan", "inf", "infinity"):
+            raise NumberError(text, "not finite")
         if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
             value = _BINOPS[type(node.op)](ev(node.left), ev(node.right))
         elif isinstance(node, ast.UnaryOp) and type(node.op) in _UNOPS:

@@ -127,7 +127,8 @@ def run(args: argparse.Namespace) -> int:
     default = args.theta0 is None and not any(p.split("=", 1)[0].strip() == "theta0"
                                               for p in args.param)
     print(f"initial headings theta0 = ({heads}) rad{' (the default)' if default else ''}")
-    print(f"averages over [{w0:.6g}, {w1:.6g}] s ({s.average_periods} forcing periods)")
+    k = s.average_periods
+    print(f"averages over [{w0:.6g}, {w1:.6g}] s ({k} forcing period{'s' if k != 1 else ''})")
     for i in range(system.n):
         print(f"  sleigh {i + 1}: ubar = {_fmt(s.ubar[i])} m/s, omegabar = "
               f"{_fmt(s.omegabar[i])} rad/s, thetabar = {_fmt(s.thetabar[i])} rad")

@@ -280,6 +280,10 @@ def average_periods_for(system: System, t_end: float, average_periods: int | Non
     protocol), at least one."""
     if average_periods is not None:
         return average_periods
+    if t_end < system.period * (1 - 1e-12):
+        raise ValueError(f"`t_end` = {t_end:g} s is shorter than one forcing period "
+                         f"({system.period:.6g} s), the shortest averaging window; allowed: "
+                         f"`t_end` >= {system.period:.6g} s")
     fit = int(math.floor(0.5 * t_end / system.period * (1 + 1e-12)))
     return max(1, min(DEFAULT_AVERAGE_PERIODS, fit))
 
