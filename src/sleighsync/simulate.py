@@ -173,9 +173,34 @@ class Summary:
 
 @dataclass(frozen=True)
 class SimulationResult:
+    """What :func:`simulate` returns.
+
+    ``system``: the validated system that was run; ``summary``: its :class:`Summary`
+    (averages, residuals, certificate, quality); ``trajectory``: the sampled states as an
+    xarray Dataset over ``time`` (and ``sleigh``), or ``None`` when no samples were asked for.
+    """
+
     system: System
     summary: Summary
     trajectory: xr.Dataset | None
+
+    def __repr__(self) -> str:
+        tr = self.trajectory
+        if tr is None or tr.sizes.get("time", 0) == 0:
+            samples = "no trajectory"
+        else:
+            t = tr["time"].values
+            samples = f"trajectory of {len(t)} samples over [{t[0]:.6g}, {t[-1]:.6g}] s"
+        return (f"<SimulationResult: {self.system.n} sleigh(s), dphi = {self.system.dphi:.6g} "
+                f"rad; {samples}; {self.summary!r}>")
+
+    def _repr_html_(self) -> str:
+        head = html.escape(f"{self.system.model} equations, {self.system.n} sleigh(s), "
+                           f"dphi = {self.system.dphi:.6g} rad")
+        parts = [f"<p><b>SimulationResult</b>: {head}</p>", self.summary._repr_html_()]
+        if self.trajectory is not None:
+            parts.append(self.trajectory._repr_html_())
+        return "".join(parts)
 
 
 def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:

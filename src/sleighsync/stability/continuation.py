@@ -99,7 +99,24 @@ class Continuation:
     boundaries: list[Boundary]
     orbits: list[Orbit]
 
+    def __repr__(self) -> str:
+        n_branches = self.table["branch"].nunique() if len(self.table) else 0
+        at = ", ".join(f"{b.dphi:.4f}" for b in self.boundaries[:8])
+        more = ", ..." if len(self.boundaries) > 8 else ""
+        return (f"<Continuation: {len(self.table)} orbits on {n_branches} branch(es), "
+                f"{len(self.boundaries)} boundaries" + (f" at dphi = {at}{more} rad>" if at
+                                                        else ">"))
+
+    def _repr_html_(self) -> str:
+        import html
+
+        bt = self.boundaries_table()
+        return (f"<p>{html.escape(repr(self))}</p>"
+                + (bt.to_html(index=False) if len(bt) else "")
+                + self.table.head(10).to_html(index=False))
+
     def boundaries_table(self) -> pd.DataFrame:
+        """One row per located boundary (:meth:`Boundary.to_dict`)."""
         return pd.DataFrame([b.to_dict() for b in self.boundaries])
 
 

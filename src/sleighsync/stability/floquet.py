@@ -168,8 +168,26 @@ class Orbit:
     jacobian: str = "variational"
     extra: dict = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        ub = ", ".join(f"{u:.6g}" for u in self.ubar)
+        state = ("stable" if self.stable else "unstable") if self.converged else "NOT converged"
+        return (f"<Orbit: {self.system.model}, dphi = {self.system.dphi:.6g} rad, {state} "
+                f"(max |multiplier| {self.max_modulus:.6g}), {self.heading_relation} headings, "
+                f"ubar = ({ub}) m/s, rotation per period {float(self.alpha[0]):.3g} rad>")
+
+    def _repr_html_(self) -> str:
+        import html
+
+        sym = set(self.symmetry_indices)
+        rows = "".join(f"<tr><td>{j + 1}</td><td>{m.real:.8g}</td><td>{m.imag:.8g}</td>"
+                       f"<td>{abs(m):.8g}</td><td>{'symmetry' if j in sym else ''}</td></tr>"
+                       for j, m in enumerate(self.multipliers))
+        return (f"<p>{html.escape(repr(self))}</p><table><tr><th>multiplier</th><th>re</th>"
+                f"<th>im</th><th>|mu|</th><th></th></tr>{rows}</table>")
+
     @property
     def symmetry_index(self) -> int:
+        """Index into ``multipliers`` of the (first) multiplier the rotation symmetry fixes at 1."""
         return self.symmetry_indices[0]
 
     @property

@@ -48,6 +48,16 @@ class SweepRun:
     wall_seconds: float
     backend: dict[str, Any]
 
+    def __str__(self) -> str:
+        how = ", ".join(f"{k} {v}" for k, v in self.backend.items())
+        done = ("resumed: " if self.resumed else "") + \
+            f"{self.computed_chunks} of {self.n_chunks} chunks computed"
+        return (f"{self.n_tasks:,} tasks into {self.path} ({done}) in "
+                f"{self.wall_seconds:.3g} s on {how}")
+
+    def __repr__(self) -> str:
+        return f"<SweepRun: {self}>"
+
 
 def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike, *,
               backend: str = "local", workers: int | None = None, scheduler: str | None = None,

@@ -17,7 +17,8 @@ UNSETTLED_COLOR = "#d62728"
 
 
 def draw(sweep: pd.DataFrame, *, title: str = "", fig=None, axes=None) -> Figure:
-    """``sweep``: one row per (dphi, draw) with heading_difference, ubar_1, ubar_2 (and
+    """``sweep``: one row per (dphi, draw) with heading_difference, ubar_1, ubar_2 (the draw
+    column named ``draw`` or, as a sweep store names it, ``<axis>_draw``), and
     ``converged``, when the rows carry the certificate). Draws on ``axes`` (two) or in ``fig``
     if given (:func:`~sleighsync.paper.figures._style.panels`); returns the figure."""
     ok = sweep[sweep["status"] == "ok"]
@@ -29,7 +30,11 @@ def draw(sweep: pd.DataFrame, *, title: str = "", fig=None, axes=None) -> Figure
     d = ok["dphi"].to_numpy(float)
     hd = A.wrap_angle(-ok["heading_difference"].to_numpy(float))  # thetabar_1 - thetabar_2
     du = (ok["ubar_1"] - ok["ubar_2"]).to_numpy(float)
-    n = int(ok["draw"].nunique()) if "draw" in ok else 0
+    # initial conditions: the reproduction's `draw` column, a sweep store's `<axis>_draw`,
+    # else the rows per dphi
+    draws = [c for c in ok.columns if c == "draw" or str(c).endswith("_draw")]
+    n = int(ok[draws[0]].nunique()) if draws else \
+        (int(round(len(ok) / ok["dphi"].nunique())) if len(ok) else 0)
     t_end = float(ok["t_reached"].max()) if "t_reached" in ok and len(ok) else float("nan")
     for a, v, lab in ((ax[0], hd, r"wrap($\bar\theta_1 - \bar\theta_2$) [rad]"),
                       (ax[1], du, r"$\bar u_1 - \bar u_2$ [m/s]")):
