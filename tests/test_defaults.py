@@ -145,3 +145,11 @@ def test_a_run_that_stops_early_warns_and_claims_no_window():
     assert r.summary.average_window is None and all(math.isnan(u) for u in r.summary.ubar)
     with pytest.raises(RunError, match="stopped early"):
         simulate(s, t_end=100.0, max_steps=10, errors="raise")
+
+
+def test_orbit_says_which_headings_it_started_from(capsys):
+    assert main(["orbit", "--dphi", "pi", "--t-end", "200", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["theta0"] == default_theta0(2) and d["theta0_default"] is True
+    assert main(["orbit", "--dphi", "pi", "--t-end", "200", "--theta0", "1", "2"]) == 0
+    assert "started from theta0 = (1, 2) rad, run 200 s" in capsys.readouterr().out

@@ -73,6 +73,7 @@ def test_every_variable_has_cf_attributes(grid):
     for name, (values, meanings) in FLAGS.items():
         if name in ds:
             assert list(ds[name].attrs["flag_values"]) == list(values)
+            assert ds[name].attrs["flag_values"].dtype == ds[name].dtype  # as CF requires
             assert ds[name].attrs["flag_meanings"] == meanings
             assert set(np.unique(ds[name].values)) <= set(values)
     assert ds["ubar"].attrs["units"] == "m s-1" and ds["K"].attrs["units"] == "N/m"

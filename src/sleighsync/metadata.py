@@ -187,7 +187,7 @@ def summary_dataset(table: pd.DataFrame, inputs: Sequence[str], n_max: int) -> x
         ds[name].attrs.update(_attrs_of(str(name)))
     for name, (values, meanings) in FLAGS.items():
         if name in ds:
-            ds[name].attrs.update(flag_values=np.array(values, dtype=np.int8),
+            ds[name].attrs.update(flag_values=np.array(values, dtype=ds[name].dtype),
                                   flag_meanings=meanings)
     ds.attrs["Conventions"] = CONVENTIONS
     return ds

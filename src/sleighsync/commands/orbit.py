@@ -63,12 +63,18 @@ def run(args: argparse.Namespace) -> int:
     d = orbit.to_dict()
     d["wall_time"] = wall
     d["convergence_orders"] = convergence_orders(orbit.newton_residuals)
+    heads = list(system.sleigh_values("theta0"))  # where the run to the first guess started
+    default = args.theta0 is None and not any(p.split("=", 1)[0].strip() == "theta0"
+                                              for p in args.param)
+    d["theta0"], d["theta0_default"] = heads, default
     if args.json:
         print(dump_json(d))
         return 0 if orbit.converged else 1
     print(f"model {system.model}, {system.n} sleigh(s), dphi = {system.dphi:.6g} rad, period "
           f"{orbit.period:.6g} s, {'converged' if orbit.converged else 'NOT converged'} "
           f"({wall:.2f} s wall)")
+    print(f"started from theta0 = ({', '.join(f'{t:.6g}' for t in heads)}) rad"
+          f"{' (the default)' if default else ''}, run {args.t_end:g} s to the first guess")
     print("Newton residuals: " + ", ".join(f"{r:.3e}" for r in orbit.newton_residuals))
     print(f"drift per period alpha = {orbit.alpha[0]:.10g} rad (omegabar = "
           f"{orbit.omegabar:.6g} rad/s)")
