@@ -86,6 +86,7 @@ from .layout import (
 )
 from .model import (
     LANES,
+    _rhs_one,
     invariants,
     make_rhs_lanes,
     n_state,
@@ -567,7 +568,9 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
                 for r in range(s + 1):
                     for j in range(ny):
                         K1[r, j] = K[r, j, l]
-                have_ext = False
+                # a runtime False, not the literal: a literal argument would make Numba
+                # compile dense_eval a second time (Literal[bool](False)), ~1-2 s of cold start
+                have_ext = isamp < 0
                 while isamp < nsamp and sample_t[isamp] <= tnew:
                     x = (sample_t[isamp] - t) / h
                     have_ext = dense_eval(tab, t, h, y1, yn1, K1, x, p, n, yout, ytmp1, work1,
@@ -621,7 +624,9 @@ def make_runner(lanes: int):
     """
     name = f"run_lanes_{lanes}"
     env = dict(_run_lanes.__globals__)
-    step = rk_step_lanes if lanes == LANES else make_lane_stepper(make_rhs_lanes(lanes), lanes)
+    # one lane: the field of model.rhs itself (one dispatcher, one compile for both)
+    field = {LANES: rhs_lanes, 1: _rhs_one}.get(lanes) or make_rhs_lanes(lanes)
+    step = rk_step_lanes if lanes == LANES else make_lane_stepper(field, lanes)
     env.update(_L=lanes, _STEP=step)
     f = FunctionType(_run_lanes.__code__, env, name)
     f.__qualname__ = name

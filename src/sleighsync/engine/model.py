@@ -398,8 +398,9 @@ def rhs(t, y, p, n, dy, work):
         raise ValueError("rhs: `work` must hold n_work_lanes(n) values")
     tt = np.empty(1)
     tt[0] = t
+    stage = n - n  # stage 0 as a runtime int: the literal 0 would compile the field again
     _rhs_one(tt, y.reshape((y.shape[0], 1)), p.reshape((p.shape[0], 1)), n,
-             dy.reshape((1, dy.shape[0], 1)), 0, work.reshape((work.shape[0], 1)))
+             dy.reshape((1, dy.shape[0], 1)), stage, work.reshape((work.shape[0], 1)))
     a0 = N_WORK_BLOCKS * n
     return work[a0 + W_AX], work[a0 + W_AY]
 
