@@ -24,6 +24,14 @@ class UsageError(Exception):
 
 
 class Parser(argparse.ArgumentParser):
+    """The ``argparse`` parser of ``sleighsync`` and of each subcommand.
+
+    Two changes to ``argparse.ArgumentParser``: a usage error raises :class:`UsageError` (one
+    line, exit 2, no usage dump) instead of exiting, and a value that starts with ``-`` followed
+    by a digit, ``.``, ``(``, ``pi`` or ``tau`` (``-pi/2``, ``-3*pi/2``) is read as a value, not
+    as an option.
+    """
+
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         # "-pi/2", "-3*pi/2", "-0.5" are values, not options (argparse knows only "-0.5")
@@ -31,10 +39,17 @@ class Parser(argparse.ArgumentParser):
                                                    re.IGNORECASE)
 
     def error(self, message: str):  # one line, exit 2, no usage dump
+        """Raise :class:`UsageError` with ``message`` prefixed by the program name (instead of
+        printing the usage and exiting)."""
         raise UsageError(f"{self.prog}: {message}")
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``sleighsync`` parser with every subcommand of :mod:`sleighsync.commands` registered.
+
+    Each public module of the commands package is imported and its ``register(subparsers)``
+    called, in alphabetical order of the module names; a subcommand is required.
+    """
     parser = Parser(
         prog="sleighsync",
         description="Dynamics and synchronization of Chaplygin sleighs on a spring-mounted "
@@ -81,6 +96,19 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``sleighsync`` with the arguments ``argv`` (default: ``sys.argv[1:]``).
+
+    Warnings are printed as one line on stderr while it runs. A usage error, or a ``ValueError``,
+    ``TypeError``, ``OverflowError``, ``RecursionError``, ``MemoryError`` or ``OSError`` from the
+    command, is printed as one line on stderr and gives exit code 2; Ctrl-C gives 130, a closed
+    stdout pipe 0.
+
+    Returns
+    -------
+    int
+        The exit code: the command's own (0 on success, 1 where the command says its result
+        failed), or one of the codes above.
+    """
     with warnings.catch_warnings():
         warnings.showwarning = _show_warning
         return _main(argv)

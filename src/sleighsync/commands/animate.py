@@ -20,6 +20,8 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def register(sub) -> None:
+    """Add the ``animate`` subcommand (render a clip) and its options to ``sub``, the subparsers of
+    :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser(
         "animate", help="render the sleighs on the platform to .mp4, .gif or .html",
         description="Simulate from t = 0 and render a window of the run: the platform on its "
@@ -60,6 +62,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Simulate the system and render the clip ``args.out``; returns 0 (a bad option raises
+    ``ValueError``)."""
     from ..animate import check_window, render_clip
 
     system = system_from_args(args)

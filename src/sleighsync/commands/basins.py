@@ -21,6 +21,8 @@ from ._common import (
 
 
 def register(sub) -> None:
+    """Add the ``basins`` subcommand (basins of attraction) and its options to ``sub``, the
+    subparsers of :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser(
         "basins", help="basins of attraction over (theta1(0), theta2(0))",
         description="Run one trajectory per grid point of initial headings (and optionally "
@@ -52,6 +54,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the grid of initial headings and print the counts per final state; write ``--output`` /
+    ``--image`` if given. Returns 1 if every run failed, else 0."""
     from ..stability.basins import basins, check_size, class_counts, plot_basins
 
     gridded = {"theta0": "--n-theta"} | ({"X0": "--X0"} if args.X0 else {})

@@ -23,6 +23,8 @@ from ._common import (
 
 
 def register(sub) -> None:
+    """Add the ``continue`` subcommand (continuation in dphi) and its options to ``sub``, the
+    subparsers of :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser(
         "continue", help="continue periodic orbits in dphi and locate stability boundaries",
         description="Seed one branch at each --starts value (the orbit reached after --t-end "
@@ -57,6 +59,9 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Continue the periodic orbits in dphi from each of ``--starts`` and print the branches and
+    boundaries (or ``--json``); write ``--output`` / ``--plot`` if given. Returns 1 if no orbit
+    was found at any start, else 0."""
     from ..stability.continuation import check_size, continue_dphi
     from ..stability.plots import plot_branches
 

@@ -9,6 +9,8 @@ from ._common import positive_int, write_atomic
 
 
 def register(sub) -> None:
+    """Add the ``derive`` subcommand (symbolic equations of motion) and its options to ``sub``, the
+    subparsers of :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser(
         "derive", help="derive the equations of motion symbolically and check the compiled model",
         description="Derive the reduced equations of motion of N sleighs on the platform with "
@@ -43,6 +45,10 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Derive the equations of motion and print them (text, ``--latex``, ``--python`` or
+    ``--table``), or write the table into ``--update``; with ``--check`` compare them with the
+    compiled model. Returns 1 if the check exceeds ``--tolerance``, else 0; ``ValueError`` if
+    sympy is missing or an option is bad."""
     try:
         from .. import symbolic as derive
         derive.require_sympy()

@@ -9,6 +9,8 @@ from .. import examples
 
 
 def register(sub) -> None:
+    """Add the ``example`` subcommand (print a shipped sweep spec) and its options to ``sub``, the
+    subparsers of :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser(
         "example", help="print an example sweep spec (TOML) that ships with sleighsync",
         description="Print the example sweep spec NAME to stdout, to edit or to run as it is; "
@@ -22,6 +24,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Print the example spec ``args.name`` to stdout, or list the examples when no name is given;
+    returns 0 (``ValueError`` for an unknown name)."""
     if args.name is None:
         width = max(len(n) for n in examples.names())
         for name in examples.names():

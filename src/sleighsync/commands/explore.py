@@ -25,6 +25,8 @@ def _port(text: str) -> int:
 
 
 def register(sub) -> None:
+    """Add the ``explore`` subcommand (the live explorer) and its options to ``sub``, the subparsers
+    of :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser(
         "explore", help="a live explorer in the browser: drag dphi, watch the sleighs lock",
         description="Serve a web page (Panel/Bokeh) that simulates the system as you change "
@@ -99,6 +101,8 @@ def serve(make_page, host: str, port: int, show: bool) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Check the system and the address, then serve the explorer on ``--host``/``--port`` until
+    Ctrl-C (warning on stderr for a host other than this machine's loopback); returns 0."""
     from ..explore.state import inputs_from_system  # no Panel: fast, and checks everything
 
     system = system_from_args(args)

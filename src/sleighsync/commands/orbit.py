@@ -13,6 +13,8 @@ from ._common import add_system_options, dump_json, number, positive_int, system
 
 
 def register(sub) -> None:
+    """Add the ``orbit`` subcommand (periodic orbit and Floquet multipliers) and its options to
+    ``sub``, the subparsers of :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser(
         "orbit", help="find the periodic orbit (modulo rotation) and its Floquet multipliers",
         description="Run --t-end seconds from the initial state for a guess, then Newton-shoot "
@@ -44,6 +46,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Find the periodic orbit (modulo rotation) reached from the initial state and print it and its
+    Floquet multipliers (or ``--json``). Returns 1 if Newton did not converge, else 0."""
     from ..stability.floquet import convergence_orders, find_orbit
 
     system = system_from_args(args)

@@ -10,6 +10,8 @@ from ._common import dump_json
 
 
 def register(sub) -> None:
+    """Add the ``params`` subcommand (list the model parameters) and its options to ``sub``, the
+    subparsers of :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser("params", help="list the model parameters (defaults, bounds, units)",
                        description="List every parameter accepted by --param, from the one "
                                    "declaration that also validates it.")
@@ -22,6 +24,8 @@ def _default(p):
 
 
 def run(args: argparse.Namespace) -> int:
+    """Print every parameter ``--param`` accepts, by group (per sleigh, platform, forcing), with its
+    default, allowed values, description and unit (or a JSON list with ``--json``); returns 0."""
     groups = (("per sleigh (scalar, or a comma list with one value per sleigh)", SLEIGH_PARAMS),
               ("platform", PLATFORM_PARAMS), ("forcing", FORCING_PARAMS))
     if args.json:

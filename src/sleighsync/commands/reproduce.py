@@ -11,6 +11,9 @@ from ..defaults import PAPER_MODELS
 
 
 def register(sub) -> None:
+    """Add the ``reproduce`` subcommand (reproduce the paper's figures and claims) and its options
+    to ``sub``, the subparsers of :func:`~sleighsync.cli.build_parser`; its ``func`` is
+    :func:`run`."""
     p = sub.add_parser(
         "reproduce", help="reproduce the paper's Figures 3-7 and check its claims",
         description="Compute the data behind the paper's Figures 3-7 for one or all equation "
@@ -28,6 +31,9 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Reproduce the paper for ``--model`` into ``--out`` (figures, data,
+    ``report.md``/``report.html``) and print the verdict table; returns 0. Refuses
+    (``ValueError``) a non-empty ``--out`` that holds no earlier reproduction."""
     from ..paper.reproduce import FULL, QUICK, reproduce
 
     models = PAPER_MODELS if args.model == "all" else (args.model,)

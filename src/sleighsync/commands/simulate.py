@@ -20,6 +20,8 @@ from ._common import (
 
 
 def register(sub) -> None:
+    """Add the ``simulate`` subcommand (one run and its summary) and its options to ``sub``, the
+    subparsers of :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser(
         "simulate", help="integrate one system and print its summary",
         description="Integrate N sleighs on the platform and print period averages, the "
@@ -72,6 +74,9 @@ def _advice(status: str, args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Integrate the system and print its summary (or ``--json``); write the trajectory to
+    ``--output`` if given. Returns 1 if the run stopped early (with ``--strict`` also for a
+    quality flag or averages not settled), else 0."""
     from ..simulate import simulate
 
     system = system_from_args(args)

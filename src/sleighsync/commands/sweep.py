@@ -15,6 +15,8 @@ from ._common import number, positive_int
 
 
 def register(sub) -> None:
+    """Add the ``sweep`` and ``sweep-info`` subcommands and their options to ``sub``, the subparsers
+    of :func:`~sleighsync.cli.build_parser`; their ``func`` are :func:`run` and :func:`run_info`."""
     p = sub.add_parser(
         "sweep", help="run a TOML parameter sweep into a resumable Parquet store",
         description="Run every task of a sweep spec (`sleighsync example fig5` prints one; "
@@ -74,6 +76,9 @@ def _statuses(df) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run (or ``--resume``) the sweep of ``args.spec`` into ``--out`` on the chosen backend and
+    print a summary line and warnings. Returns 1 if a chunk failed on the cluster (the finished
+    chunks are kept), else 0."""
     from ..sweep import load_sweep, run_sweep
 
     backend = args.backend
@@ -124,6 +129,9 @@ def _flags(df) -> list[str]:
 
 
 def run_info(args: argparse.Namespace) -> int:
+    """``sleighsync sweep-info``: verify the store ``args.dir`` and print its spec, progress,
+    verification, runs, counts by status and the first ``--rows`` rows; returns 0. A chunk file
+    that fails verification is an error (a ``StoreError``) unless ``--verified-only``."""
     from ..sweep import SweepStore
 
     if args.rows < 0:

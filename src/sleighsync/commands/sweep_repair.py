@@ -6,6 +6,8 @@ import argparse
 
 
 def register(sub) -> None:
+    """Add the ``sweep-repair`` subcommand (rebuild a sweep store's manifest) and its options to
+    ``sub``, the subparsers of :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser(
         "sweep-repair", help="rebuild a sweep store's manifest from its spec and chunks",
         description="Rebuild DIR/manifest.json (missing, truncated, emptied, edited, or of the "
@@ -27,6 +29,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Rebuild the manifest of the store ``args.dir`` from its spec and chunks
+    (:func:`~sleighsync.sweep.repair.repair_store`) and print what was done; returns 0."""
     from ..sweep import SweepSpec
     from ..sweep.repair import repair_store
 
