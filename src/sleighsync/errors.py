@@ -41,5 +41,12 @@ ERRORS = ("warn", "raise", "ignore")
 
 
 def check_errors(errors: str) -> None:
+    """Check the ``errors`` option of :func:`~sleighsync.simulate` and the like.
+
+    Raises
+    ------
+    ValueError
+        If ``errors`` is not one of ``"warn"``, ``"raise"``, ``"ignore"``.
+    """
     if errors not in ERRORS:
         raise ValueError(f"`errors` must be one of {', '.join(ERRORS)}; got {errors!r}")

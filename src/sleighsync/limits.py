@@ -31,6 +31,7 @@ def physical_memory() -> int | None:
 
 
 def fmt_bytes(n: float) -> str:
+    """``n`` bytes for a message, in binary units: ``"512 bytes"``, ``"1.5 KiB"``, ... up to PiB."""
     for unit in ("bytes", "KiB", "MiB", "GiB", "TiB", "PiB"):
         if n < 1024 or unit == "PiB":
             return f"{n:.0f} {unit}" if unit == "bytes" else f"{n:.1f} {unit}"

@@ -44,6 +44,9 @@ class Param:
     rule: str = ""  # a default that is a rule rather than a number (``default`` is then NaN)
 
     def allowed(self) -> str:
+        """The allowed values in words, for messages and ``sleighsync params``:
+        ``"a finite number"``, or with its lower bound: ``"a finite number > 0"`` (an open
+        bound), ``"a finite number >= 0"``."""
         if self.low is None:
             return "a finite number"
         return f"a finite number {'>' if self.low_open else '>='} {self.low:g}"
@@ -303,6 +306,15 @@ class Forcing:
             object.__setattr__(self, "Omega", FORCING_PARAMS["Omega"].check(self.Omega))
 
     def frequency(self, platform: Platform) -> float:
+        """The forcing frequency Omega [rad/s] on ``platform``: ``Omega`` if given, else
+        ``beta * sqrt(K / M)`` (beta is a ratio to sqrt(K/M), not to the platform's natural
+        frequency sqrt(2K/M)).
+
+        Raises
+        ------
+        ValueError
+            If ``Omega`` is not given and ``platform.K`` is 0.
+        """
         if self.Omega is not None:
             return self.Omega
         if platform.K == 0.0:
@@ -335,14 +347,17 @@ class System:
 
     @property
     def n(self) -> int:
+        """The number of sleighs."""
         return len(self.sleighs)
 
     @property
     def Omega(self) -> float:  # noqa: N802 - the paper's symbol
+        """The forcing frequency Omega [rad/s] (:meth:`Forcing.frequency` on this platform)."""
         return self.forcing.frequency(self.platform)
 
     @property
     def period(self) -> float:
+        """The forcing period ``T = 2 pi / Omega`` [s]."""
         return 2.0 * math.pi / self.Omega
 
     @property
@@ -351,9 +366,12 @@ class System:
         return self.sleighs[1].phi - self.sleighs[0].phi if self.n > 1 else 0.0
 
     def with_model(self, model: str) -> System:
+        """A copy of this system with the equation set ``model`` (validated: one of ``MODELS``)."""
         return replace(self, model=model)
 
     def sleigh_values(self, name: str) -> tuple[float, ...]:
+        """The attribute ``name`` of every sleigh (e.g. ``"theta0"``, ``"B"``, ``"phi"``), in sleigh
+        order."""
         return tuple(getattr(s, name) for s in self.sleighs)
 
     def to_dict(self) -> dict[str, Any]:

@@ -91,6 +91,8 @@ class Progress:
             self._print(f"{self.label}: {done}/{self.total} {self.unit} already done")
 
     def close(self) -> None:
+        """Stop the display: close the bar, or print the final line (plain lines, when a total was
+        set). Idempotent; nothing is shown when ``quiet``."""
         if self._closed:
             return
         self._closed = True
@@ -133,6 +135,7 @@ class Progress:
             self._print(self.line(text))
 
     def advance(self, n: int = 1, text: str | None = None) -> None:
+        """Count ``n`` more done (relative :meth:`update`); ``text`` is shown beside the count."""
         self.update(self.done + n, text=text)
 
     def __call__(self, done: int, total: int) -> None:
@@ -151,6 +154,8 @@ class Progress:
             self._print(f"[{time.monotonic() - self.t0:6.1f} s] {text}")
 
     def line(self, text: str | None = None) -> str:
+        """The plain progress line: ``label: done/total unit (pct%), text, rate/s, elapsed, ETA``
+        (the rate counts only the work done since :meth:`start`)."""
         total = self.total or 0
         dt = time.monotonic() - self.t0
         rate = (self.done - self.done0) / dt if dt > 0 else 0.0

@@ -107,6 +107,19 @@ class Summary:
 
     @classmethod
     def from_row(cls, row: dict, system: System, t_end: float) -> Summary:
+        """The summary of one run from its row of the ensemble table.
+
+        Parameters
+        ----------
+        row
+            The run's row (:meth:`~sleighsync.engine.ensemble.EnsembleResult.row`): per-sleigh
+            columns ``NAME_i`` (1-based), residuals ``res_*``, status and certificate columns.
+        system
+            The system that was run (gives ``n``, the model, the parameters and whether
+            it starts on an invariant set).
+        t_end
+            The run's requested duration [s].
+        """
         n = system.n
 
         def per(name: str) -> tuple[float, ...]:
@@ -164,6 +177,8 @@ class Summary:
         return f"<table>{body}</table>"
 
     def to_dict(self) -> dict[str, Any]:
+        """Every field as plain data (tuples become lists), for JSON
+        (``sleighsync simulate --json``)."""
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}
         for k, v in d.items():
             if isinstance(v, tuple):
@@ -173,6 +188,19 @@ class Summary:
 
 @dataclass(frozen=True)
 class SimulationResult:
+    """What :func:`simulate` returns: the system, its summary and its sampled trajectory.
+
+    ``system``: the :class:`~sleighsync.params.System` that was run. ``summary``: the
+    :class:`Summary` (period averages, residuals, status, steady-state certificate).
+    ``trajectory``: an xarray Dataset of the samples (``None`` with ``sample_interval=None``)
+    with dimensions ``time`` [s] and ``sleigh`` (1-based): the platform's ``X``, ``Y`` [m] and
+    ``Xdot``, ``Ydot`` [m/s]; per sleigh ``u`` [m/s], ``omega`` [rad/s], ``theta`` [rad,
+    unwrapped], ``x``, ``y`` [m, absolute centre of mass], the torque ``tau`` [N m] and the
+    sleigh's parameters; units and long names as attributes (``TRAJECTORY_META``), the run's
+    settings and status as global attributes. A run that stopped early has samples up to the stop
+    only.
+    """
+
     system: System
     summary: Summary
     trajectory: xr.Dataset | None

@@ -42,6 +42,8 @@ class Tableau(NamedTuple):
 
     @property
     def stages(self) -> int:
+        """The number of stages ``s`` of one step (the length of ``B``; ``A`` has one row more, the
+        FSAL row)."""
         return len(self.B)
 
 
