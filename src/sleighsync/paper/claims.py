@@ -49,6 +49,8 @@ class Measurement:
     readings: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     def reading_verdicts(self) -> dict[str, str]:
+        """The verdict of each reading, from the checks it names alone (``{}`` for a claim with one
+        meaning)."""
         return {r: verdict_of({k: self.checks[k] for k in keys})
                 for r, keys in self.readings.items()}
 
@@ -63,6 +65,8 @@ class Measurement:
 
     @property
     def verdict(self) -> str:
+        """``holds``, ``partly`` or ``does not hold``: from every check (:func:`verdict_of`), or for
+        a claim with readings, the verdict of :attr:`reading`."""
         r = self.reading
         return verdict_of(self.checks) if r is None else self.reading_verdicts()[r]
 
@@ -77,6 +81,14 @@ def verdict_of(checks: dict[str, bool]) -> str:
 
 @dataclass(frozen=True)
 class Claim:
+    """One claim of the paper and how it is evaluated.
+
+    ``key``: a short name (the report's row); ``claim``: the statement as the paper makes it;
+    ``quantity``: what is measured; ``interpretation``: how the statement is read, with its
+    tolerances; ``evaluate``: a function of one equation set's
+    :class:`~sleighsync.paper.reproduce.ModelData` that returns the :class:`Measurement`.
+    """
+
     key: str
     claim: str
     quantity: str
@@ -126,6 +138,12 @@ def _best(data, dphi: float) -> tuple[float, float]:
 # ------------------------------------------------------------------------------------------------
 # the claims
 def claim_dphi0(data) -> Measurement:
+    """dphi = 0: identical, in-phase limit cycles and mean headings pi apart.
+
+    Checks, over every draw of the sweep at dphi = 0: ``|wrap(thetabar_2 - thetabar_1)|`` within
+    ``TOL_ANGLE`` of pi (every run ok), ``|ubar_1 - ubar_2| <= TOL_SPEED``, and the two sleighs'
+    (u, omega) cycles of the trajectory within ``TOL_CYCLE`` of each other without a time shift.
+    """
     r = _rows(data.sweep, 0.0)
     hd = r["heading_difference"].to_numpy(float)
     du = float(np.max(np.abs(r["ubar_1"] - r["ubar_2"])))
@@ -151,6 +169,14 @@ def _slow_fast(data, dphi: float) -> tuple[float, float, int]:
 
 
 def claim_quarters(data) -> Measurement:
+    """dphi = pi/2 and 3pi/2: speeds and limit cycles differ, one sleigh is slow and its motion
+    bounded.
+
+    At both values: every draw's ``|ubar_1 - ubar_2| > TOL_SPEED`` (every run ok), the cycles
+    differ by more than ``TOL_CYCLE`` at the best time shift, the slower sleigh's displacement
+    over the averaging window is below ``SLOW_RATIO`` times the faster one's, and its mean drift
+    speed (displacement / window) is at most ``TOL_SPEED``.
+    """
     vals, checks = {}, {}
     speeds, cycles, slow_ok, bounded = True, True, True, True
     for dphi, lab in ((0.5 * math.pi, "pi/2"), (1.5 * math.pi, "3pi/2")):
@@ -177,6 +203,8 @@ def claim_quarters(data) -> Measurement:
 
 
 def claim_quarter_headings(data) -> Measurement:
+    """dphi = pi/2 and 3pi/2: equal mean headings, ``|wrap(thetabar_2 - thetabar_1)| <= TOL_ANGLE``
+    for every draw (every run ok)."""
     vals, ok = {}, True
     for dphi, lab in ((0.5 * math.pi, "pi/2"), (1.5 * math.pi, "3pi/2")):
         r = _rows(data.sweep, dphi)
@@ -188,6 +216,12 @@ def claim_quarter_headings(data) -> Measurement:
 
 
 def claim_dphi_pi(data) -> Measurement:
+    """dphi = pi: identical limit cycles in anti-phase, equal ubar and equal thetabar.
+
+    Checks, over every draw: ``|wrap(thetabar_2 - thetabar_1)| <= TOL_ANGLE`` (every run ok),
+    ``|ubar_1 - ubar_2| <= TOL_SPEED``, and sleigh 2's cycle shifted by half a forcing period
+    within ``TOL_CYCLE`` of sleigh 1's.
+    """
     r = _rows(data.sweep, math.pi)
     hd = float(np.max(np.abs(A.wrap_angle(r["heading_difference"].to_numpy(float)))))
     du = float(np.max(np.abs(r["ubar_1"] - r["ubar_2"])))
@@ -220,6 +254,7 @@ class Edge:
     relation: str
 
     def text(self) -> str:
+        """The edge in words: ``dphi +- half_width rad (branch, heading relation, kind)``."""
         return (f"{self.dphi:.6f} +- {self.half_width:.2g} rad (branch {self.branch}, "
                 f"{self.relation} headings, {self.kind})")
 
@@ -291,6 +326,8 @@ class Band:
 
     @property
     def found(self) -> bool:
+        """Whether the band has an end, i.e. exactly one (aligned or opposed) heading relation is
+        stable at the start."""
         return self.end is not None
 
 
@@ -369,6 +406,16 @@ def _fig5a_continuation(data) -> tuple[dict[str, str], dict[str, bool]]:
 
 
 def claim_fig5a(data) -> Measurement:
+    """Fig. 5a: headings synchronized on [0, pi/2 - eps] and [3pi/2 + eps, 2pi], eps < 0.045.
+
+    From the sweep: every grid point of the two intervals is locked (the same heading difference
+    for every draw) and the locked bands end within ``EPS_PAPER`` of pi/2 and 3pi/2, to one grid
+    step. From the Floquet continuation, where the data has it: the same two checks on the band
+    in which one heading relation alone is stable (:func:`sync_band`), to half the bisection
+    bracket. With the continuation the claim has two readings of eps (where every initial
+    condition stops locking, or where the locked branch loses stability); the bistable bands
+    between them are listed in the values.
+    """
     st = _stats(data)
     d = st["dphi"].to_numpy(float)
     lk = st["locked"].to_numpy(bool)
@@ -475,6 +522,12 @@ FIG5B_READINGS = ("as printed: ubar_1 - ubar_2",
 
 
 def claim_fig5b(data) -> Measurement:
+    """Fig. 5b: ``ubar_1 - ubar_2`` (median over draws) is a half cosine on [0, pi]: zero at 0 and
+    pi (within ``TOL_SPEED``, every draw), decreasing on (0, pi/2) and (pi/2, pi) (at least 90 %
+    of the grid steps down, 10 degrees either side of pi/2 left out), with a step increase at
+    pi/2 (the largest upward jump on [0, pi] above 5 times the median step and within 10 degrees
+    of pi/2). Which sleigh is "1" is a convention: two readings, ``ubar_1 - ubar_2`` as printed
+    and its mirror ``ubar_2 - ubar_1``."""
     st = _stats(data)
     d = st["dphi"].to_numpy(float)
     du = st["du_median"].to_numpy(float)
@@ -495,6 +548,9 @@ def claim_fig5b(data) -> Measurement:
 
 
 def claim_fig6(data) -> Measurement:
+    """Fig. 6: at dphi = pi the mean heading ``(thetabar_1 + thetabar_2) / 2`` equals the mean
+    initial heading ``(theta1(0) + theta2(0)) / 2``, modulo pi, within ``TOL_ANGLE`` for every
+    draw (every run ok)."""
     r = _rows(data.sweep, math.pi)
     off = np.abs(A.mean_heading_offset(r))
     return Measurement(
@@ -506,6 +562,9 @@ def claim_fig6(data) -> Measurement:
 
 
 def claim_fig7(data) -> Measurement:
+    """Fig. 7: the platform amplitude ``max|(X, Y)|`` (median over draws) is negligible at dphi = 0
+    (below ``NEGLIGIBLE`` times the largest of the four quarters), larger at pi/2 and 3pi/2 than
+    at 0, and smaller at pi than at pi/2 and 3pi/2."""
     amp = {q: float(_rows(data.sweep, q)["platform_amplitude"].median()) for q in
            (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)}
     a0, a1, a2, a3 = amp.values()
@@ -543,6 +602,10 @@ def _fingerprint(tab: pd.DataFrame) -> dict[str, bool]:
 
 
 def claim_beta(data) -> Measurement:
+    """The results do not change for beta in [0.8, 2]: for each beta of the data's beta sweep, the
+    qualitative features at the four quarter values of dphi (headings, speeds, mean heading,
+    platform amplitude; the same tolerances) are the same yes/no as in the main sweep at beta =
+    1. One check per beta."""
     ref = _fingerprint(data.sweep)
     vals, checks = {}, {}
     for b, g in data.beta.groupby("beta", sort=True):
@@ -556,6 +619,9 @@ def claim_beta(data) -> Measurement:
 
 
 def claim_figure8(data) -> Measurement:
+    """The limit cycles are figure-8 shaped in (u, omega): at dphi = 0, pi/2, pi and 3pi/2, one
+    forcing period of each sleigh's (u, omega) curve crosses itself exactly once, with two loops
+    of opposite orientation (:func:`~sleighsync.paper.analysis.cycle_shape`)."""
     vals, checks = {}, {}
     for q, lab in ((0.0, "0"), (0.5 * math.pi, "pi/2"), (math.pi, "pi"),
                    (1.5 * math.pi, "3pi/2")):

@@ -31,6 +31,7 @@ class Report:
     convergence: dict[str, dict[str, str]] = field(default_factory=dict)
 
     def verdict(self, key: str, model: str) -> str:
+        """The verdict of claim ``key`` on the equation set ``model`` (from :attr:`results`)."""
         return self.results[key][model].verdict
 
     def fixed_verdict(self, key: str, model: str) -> str | None:
@@ -51,6 +52,8 @@ class Report:
         return text
 
     def scores(self) -> dict[str, float]:
+        """The score of each equation set: the sum over the claims of holds = 1, partly = 1/2, does
+        not hold = 0."""
         return {m: sum(SCORE[self.verdict(c.key, m)] for c in CLAIMS) for m in self.models}
 
     def best_match(self) -> str:
@@ -138,10 +141,13 @@ def build(datas: dict, *, config=None, wall_time: float | None = None) -> Report
 
 
 def verdict_table(rep: Report) -> dict[str, dict[str, str]]:
+    """The verdicts as ``{claim key: {model: verdict}}``, claims in the order of ``CLAIMS``."""
     return {c.key: {m: rep.verdict(c.key, m) for m in rep.models} for c in CLAIMS}
 
 
 def summary_lines(rep: Report) -> list[str]:
+    """The report's summary (Markdown lines): each equation set's score, the set that matches the
+    paper best, and with the consistent equations which claims hold, partly hold and do not hold."""
     s = rep.scores()
     best = rep.best_match()
     lines = [f"Score (holds = 1, partly = 1/2) over {len(CLAIMS)} claims: "

@@ -99,6 +99,7 @@ class ModelData:
 
     @property
     def period(self) -> float:
+        """The forcing period [s] of the data (the trajectories' ``period`` attribute)."""
         return float(self.traj.attrs["period"])
 
 

@@ -83,6 +83,8 @@ class Boundary:
     heading_relation: str
 
     def to_dict(self) -> dict[str, Any]:
+        """The boundary as plain data (JSON): the fields, the critical multiplier as ``[re, im]``
+        and its modulus and angle [rad]."""
         z = self.critical_multiplier
         return {"branch": self.branch, "dphi": self.dphi, "width": self.width,
                 "kind": self.kind, "stable_side": self.stable_side,
@@ -100,6 +102,8 @@ class Continuation:
     orbits: list[Orbit]
 
     def boundaries_table(self) -> pd.DataFrame:
+        """The boundaries as a DataFrame, one row of :meth:`Boundary.to_dict` each (no columns when
+        no boundary was found)."""
         return pd.DataFrame([b.to_dict() for b in self.boundaries])
 
 

@@ -170,6 +170,8 @@ class Orbit:
 
     @property
     def symmetry_index(self) -> int:
+        """The index in ``multipliers`` of the (first) symmetry multiplier, the one equal to 1 that
+        the rotation symmetry gives."""
         return self.symmetry_indices[0]
 
     @property
@@ -191,9 +193,15 @@ class Orbit:
 
     @property
     def stable(self) -> bool:
+        """Whether the orbit converged and every non-symmetry multiplier lies inside the unit circle
+        (``max_modulus < 1``)."""
         return bool(self.converged and self.max_modulus < 1.0)
 
     def to_dict(self) -> dict[str, Any]:
+        """The orbit as plain data (JSON, ``sleighsync orbit --json``): system identity, period,
+        drift ``alpha``, multipliers as ``[re, im]`` and moduli, the symmetry multipliers and how
+        far they are from 1, stability, heading relation, averages, Newton residuals and the
+        state. The monodromy matrix is left out."""
         return {
             "model": self.system.model, "n_sleighs": self.system.n, "dphi": self.system.dphi,
             "period": self.period, "alpha": [float(a) for a in self.alpha],
