@@ -29,11 +29,14 @@ from .tasks import Tasks
 class Progress(Protocol):
     """What :func:`run_sweep` reports to (the CLI shows a bar or plain lines)."""
 
-    def start(self, total: int, done: int) -> None: ...
+    def start(self, total: int, done: int) -> None:
+        """The sweep has ``total`` tasks, ``done`` of them already stored (on resume)."""
 
-    def advance(self, n: int) -> None: ...
+    def advance(self, n: int) -> None:
+        """``n`` more tasks are done (a chunk was stored)."""
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """The sweep has ended (also after an error)."""
 
 
 @dataclass(frozen=True)

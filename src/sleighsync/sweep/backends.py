@@ -89,11 +89,14 @@ class LocalBackend:
         pass
 
     def describe(self) -> dict[str, Any]:
+        """What ran the chunks, for the manifest: ``{"backend": "local", "threads": N}``."""
         from ..engine.ensemble import default_threads
 
         return {"backend": "local", "threads": self.threads or default_threads()}
 
     def run(self, spec: SweepSpec, chunks: Iterable[int], on_result: OnResult) -> None:
+        """Compute each chunk of ``chunks`` in turn in this process and pass each
+        :class:`ChunkResult` to ``on_result`` as soon as it is done."""
         for c in chunks:
             on_result(compute_chunk(spec, c, self.threads))
 
@@ -149,12 +152,24 @@ class DaskBackend:
         self.client = self.cluster = None
 
     def describe(self) -> dict[str, Any]:
+        """What ran the chunks, for the manifest: the scheduler address, the number of workers and
+        whether the cluster was a local one started here."""
         workers = self.client.scheduler_info(n_workers=-1)["workers"] if self.client else {}
         return {"backend": "dask", "scheduler": self.client.scheduler.address
                 if self.client else self.scheduler, "workers": len(workers),
                 "local_cluster": self.cluster is not None}
 
     def run(self, spec: SweepSpec, chunks: Iterable[int], on_result: OnResult) -> None:
+        """Submit every chunk of ``chunks`` to the cluster and pass each :class:`ChunkResult` to
+        ``on_result`` as it completes (in completion order, not chunk order). Whatever is still
+        pending is cancelled when this returns or raises.
+
+        Raises
+        ------
+        RuntimeError
+            If a chunk fails (after its retries), or a worker runs another sleighsync version;
+            the chunks passed to ``on_result`` before stay stored.
+        """
         from distributed import as_completed
 
         from .. import __version__

@@ -78,9 +78,12 @@ class Expect:
 
     @property
     def n_chunks(self) -> int:
+        """The number of chunks (``n_tasks / chunk_size``, rounded up)."""
         return -(-self.n_tasks // self.chunk_size)
 
     def tasks(self, chunk: int) -> tuple[int, int]:
+        """The task range ``(start, stop)`` of ``chunk`` (``stop`` excluded; the last chunk may be
+        shorter)."""
         start = chunk * self.chunk_size
         return start, min(start + self.chunk_size, self.n_tasks)
 
@@ -94,6 +97,8 @@ class Expect:
 
     @classmethod
     def of(cls, spec_digest: str, n_tasks: int, chunk_size: int, schema: pa.Schema) -> Expect:
+        """The expectation of a sweep with digest ``spec_digest``, ``n_tasks`` tasks in chunks of
+        ``chunk_size``, its columns the names and Arrow types of ``schema``."""
         return cls(spec_digest, n_tasks, chunk_size,
                    tuple((f.name, str(f.type)) for f in schema))
 
@@ -137,6 +142,7 @@ def content_digest(table: pa.Table, identity: Mapping[str, Any]) -> str:
 
 
 def file_sha256(path: str) -> str:
+    """The SHA-256 (hex) of the bytes of the file ``path``."""
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -195,6 +201,8 @@ JOURNAL = ".journal"
 
 
 def append_journal(folder: str, chunk: int, record: Mapping[str, Any]) -> None:
+    """Append the manifest record of ``chunk`` as one JSON line to the journal in ``folder``,
+    fsynced before it returns."""
     line = json.dumps({"chunk": chunk, **record}) + "\n"
     with open(os.path.join(folder, JOURNAL), "a") as fh:
         fh.write(line)
@@ -357,6 +365,8 @@ class Scan:
     temps: list[str] = field(default_factory=list)  # temporary files (a writer's, live or dead)
 
     def problems(self, folder: str) -> list[str]:
+        """One line per failed or unexplained file of the results folder ``folder`` (path: what is
+        wrong)."""
         out = [f"{os.path.join(folder, f)}: {e}" for f, e in sorted(self.failed.items())]
         out += [f"{os.path.join(folder, f)}: no chunk of this sweep has this name; ignored"
                 for f in self.unexplained]

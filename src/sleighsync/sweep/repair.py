@@ -60,6 +60,9 @@ class RepairReport:
     temps_removed: int = 0
 
     def lines(self) -> list[str]:
+        """The report as lines for the terminal: where the spec came from, the manifest's state,
+        upgraded, verified and set-aside chunk files, temporary files removed, and whether the
+        store is complete or how many chunks ``sleighsync sweep --resume`` still computes."""
         out = [f"sweep-repair {self.path}: spec from {self.spec_from}; manifest was "
                f"{self.manifest_was}, now rebuilt"]
         if self.upgraded:

@@ -201,6 +201,9 @@ class SystemSpec:
         object.__setattr__(self, "params", out)
 
     def to_dict(self) -> dict[str, Any]:
+        """The canonical plain form (part of the spec's digest): the run settings and the sorted
+        params; a steady sweep has ``steady``, ``steady_tol`` and ``t_max`` instead of ``t_end``
+        (a fixed-length one has none of them, so its digest does not change)."""
         d = {"n_sleighs": self.n_sleighs, "model": self.model, "t_end": self.t_end,
              "average_periods": self.average_periods, "rtol": self.rtol, "atol": self.atol,
              "method": self.method, "max_steps": self.max_steps}
@@ -302,6 +305,8 @@ class GridAxis:
         return self.num if self.values is None else len(self.values)
 
     def to_dict(self) -> dict[str, Any]:
+        """The canonical plain form: ``kind = "grid"`` with ``values``, or with ``start``, ``stop``,
+        ``num`` and ``endpoint``."""
         if self.values is not None:
             return {"kind": "grid",
                     "values": [list(v) if isinstance(v, tuple) else v for v in self.values]}
@@ -348,6 +353,7 @@ class RandomAxis:
 
     @property
     def per_sleigh(self) -> bool:
+        """Whether the parameter is per sleigh (one value per sleigh in every draw)."""
         return self.name in SLEIGH_PARAMS
 
     def width(self, n_max: int) -> int:
@@ -404,6 +410,7 @@ class RandomAxis:
         return self.samples
 
     def to_dict(self) -> dict[str, Any]:
+        """The canonical plain form: ``kind = "random"``, ``uniform``, ``samples``, ``seed``."""
         return {"kind": "random", "uniform": list(self.uniform), "samples": self.samples,
                 "seed": self.seed}
 
@@ -584,6 +591,8 @@ class SweepSpec:
 
     @property
     def n_tasks(self) -> int:
+        """The number of trajectories: the product of the axis lengths (``combine = "product"``),
+        the common length (``"zip"``), or 1 without axes."""
         if not self.axes:
             return 1
         if self.combine == "zip":
@@ -592,6 +601,7 @@ class SweepSpec:
 
     @property
     def n_chunks(self) -> int:
+        """The number of chunks (``n_tasks / chunk_size``, rounded up)."""
         return -(-self.n_tasks // self.chunk_size)
 
     def check_size(self, max_tasks: int = MAX_TASKS) -> None:

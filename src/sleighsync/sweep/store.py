@@ -62,12 +62,14 @@ __all__ = ["CHUNK_RE", "FORMAT", "MANIFEST", "RESULTS", "StoreError", "SweepStor
 
 
 def package_version() -> str:
+    """The installed sleighsync version (``sleighsync.__version__``)."""
     from .. import __version__  # late: this module is imported while the package initialises
 
     return __version__
 
 
 def now() -> str:
+    """The current UTC time, ISO 8601 to the second (e.g. ``2026-01-31T12:00:00+00:00``)."""
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
@@ -87,6 +89,8 @@ def git_revision() -> str | None:
 
 
 def platform_info() -> dict[str, Any]:
+    """Where the sweep runs, for the manifest: Python, platform, machine, host name, CPU count and
+    the versions of numpy, numba, pandas and pyarrow."""
     import numba
     import numpy
 
@@ -362,6 +366,7 @@ class SweepStore:
         self._lock_fd = fd
 
     def close(self) -> None:
+        """Release the writer's lock (if held). Idempotent."""
         if self._lock_fd is not None:
             os.close(self._lock_fd)
             self._lock_fd = None
@@ -413,12 +418,15 @@ class SweepStore:
     # -- chunks --------------------------------------------------------------------------
     @property
     def spec(self) -> SweepSpec:
+        """The store's sweep spec, read from the manifest (once)."""
         if self._spec is None:
             self._spec = SweepSpec.from_dict(self.manifest["spec"], source=self.manifest_path)
         return self._spec
 
     @property
     def expect(self) -> Expect:
+        """What the chunk files must be (:class:`~sleighsync.sweep.chunks.Expect`): the spec's
+        digest, its task ranges and the result columns (computed once)."""
         if self._expect is None:
             spec = self.spec
             self._expect = Expect.of(spec.digest, spec.n_tasks, spec.chunk_size,
@@ -426,6 +434,7 @@ class SweepStore:
         return self._expect
 
     def chunk_path(self, chunk: int) -> str:
+        """The path of the file of ``chunk`` in ``results/``."""
         return os.path.join(self.results, chunk_name(chunk, self.expect.n_chunks))
 
     def scan(self, *, records: dict[str, Any] | None = None, keep: bool = False) -> Scan:
@@ -454,6 +463,9 @@ class SweepStore:
                   f"sweep has this name; set aside as {aside}", file=sys.stderr)
 
     def write_chunk(self, chunk: int, df: pd.DataFrame, schema: pa.Schema) -> None:
+        """Writer only: store the rows ``df`` of ``chunk`` (with the Arrow ``schema``) as its
+        verified chunk file, atomically, with the sweep's identity and checksums
+        (:func:`~sleighsync.sweep.chunks.write_chunk_file`), and record it for the manifest."""
         table = pa.Table.from_pandas(df, schema=schema, preserve_index=False)
         self.records[chunk] = write_chunk_file(
             self.chunk_path(chunk), table, spec_digest=self.spec.digest,
@@ -510,6 +522,7 @@ class SweepStore:
         return df
 
     def expect_columns(self) -> list[str]:
+        """The names of the result columns, in order."""
         return [name for name, _ in self.expect.columns]
 
 

@@ -56,9 +56,17 @@ class Tasks:
 
     @property
     def n_chunks(self) -> int:
+        """The number of chunks of the sweep."""
         return self.spec.n_chunks
 
     def chunk_range(self, chunk: int) -> range:
+        """The task indices of ``chunk``.
+
+        Raises
+        ------
+        ValueError
+            If ``chunk`` is not in ``[0, n_chunks)``.
+        """
         if not 0 <= chunk < self.n_chunks:
             raise ValueError(f"`chunk` must be in [0, {self.n_chunks}), got {chunk}")
         cs = self.spec.chunk_size
@@ -115,12 +123,15 @@ class Tasks:
         return n, model, kwargs, cols
 
     def system(self, k: int) -> System:
+        """The :class:`~sleighsync.params.System` of task ``k``: the spec's system with the task's
+        axis values (validated by :func:`~sleighsync.params.build_system`)."""
         n, model, kwargs, _ = self._assignment(k)
         dphi = kwargs.pop("dphi", None)
         return build_system(n_sleighs=n, model=model, dphi=dphi, **kwargs)
 
     # -- one chunk -----------------------------------------------------------------------
     def systems(self, chunk: int) -> list[System]:
+        """The systems of every task of ``chunk``, in task order."""
         return [self.system(k) for k in self.chunk_range(chunk)]
 
     def inputs(self, chunk: int) -> pd.DataFrame:
