@@ -63,9 +63,13 @@ class TimePlots:
 
     @property
     def figures(self) -> list:
+        """The three figures: u(t), θ(t) and the platform's X(t), Y(t)."""
         return [self.u, self.theta, self.platform]
 
     def show(self, view: RunView, span: str = "window") -> None:
+        """Show the run ``view``: the samples of its averaging window (``span="window"``), or of the
+        whole run with the window shaded (any other ``span``). The platform's X, Y are shown in
+        mm; the lines of sleighs the run does not have are emptied."""
         keep = view.in_window() if span == "window" else np.ones(len(view.t), dtype=bool)
         t = view.t[keep]
         n = view.system.n
@@ -98,6 +102,7 @@ class CyclePlot:
                          line_color="black")
 
     def show(self, view: RunView) -> None:
+        """Show each sleigh's (u, ω) curve over the averaging window of the run ``view``."""
         w = view.in_window()
         n = view.system.n
         for i, src in enumerate(self.src):
@@ -105,6 +110,8 @@ class CyclePlot:
                         else {"x": [], "y": []})
 
     def markers(self, u: np.ndarray, omega: np.ndarray) -> None:
+        """Place one marker per sleigh at ``(u[i], omega[i])`` [m/s, rad/s], in the sleigh's colour
+        (the scene's current frame)."""
         self.marks.data = {"u": list(u), "omega": list(omega),
                            "color": [sleigh_color(i + 1) for i in range(len(u))]}
 
@@ -136,9 +143,12 @@ class Fig5Plot:
 
     @property
     def figures(self) -> list:
+        """The two panels: wrap(θ̄1 − θ̄2) and ū1 − ū2 against Δφ."""
         return [self.theta, self.u]
 
     def show(self, view: Fig5View) -> None:
+        """Show the runs of ``view`` that ended ``ok``: black circles where the certificate says
+        settled, red crosses where not; clears the selection."""
         ok = view.ok
         settled = view.converged[ok]
         self.src.selected.indices = []
@@ -147,5 +157,6 @@ class Fig5Plot:
                          "marker": np.where(settled, "circle", "x")}
 
     def mark(self, dphi: float) -> None:
+        """Move the line of the current Δφ to ``dphi`` [rad] (wrapped to [0, 2π)) on both panels."""
         for span in self.current:
             span.location = float(np.remainder(dphi, 2 * math.pi))

@@ -324,6 +324,8 @@ class RunView:
     seconds: float  # wall time of the computation
 
     def in_window(self) -> np.ndarray:
+        """Which samples lie in the averaging window (``t >= window[0]``, to 1e-9 s): a boolean mask
+        over ``t``."""
         return self.t >= self.window[0] - 1e-9
 
 
@@ -459,6 +461,14 @@ def compute_fig5(inputs: Inputs, n_dphi: int, n_draws: int, seed: int = FIG5_SEE
 # the orbit
 @dataclass(frozen=True)
 class OrbitView:
+    """What the page shows of the periodic orbit (:func:`compute_orbit`).
+
+    ``converged``: whether Newton converged; ``max_modulus``: the largest modulus of the
+    non-symmetry Floquet multipliers; ``stable``: converged and ``max_modulus < 1``; ``moduli``:
+    the moduli of the non-symmetry multipliers, largest first; ``sync_state``: the orbit's
+    synchronization state; ``seconds``: wall time of the computation [s].
+    """
+
     converged: bool
     max_modulus: float
     stable: bool

@@ -52,9 +52,13 @@ class Latest:
 
     @property
     def generation(self) -> int:
+        """The number of the newest job (it grows with every :meth:`submit`, :meth:`cancel` and
+        :meth:`shutdown`)."""
         return self._generation
 
     def is_current(self, generation: int) -> bool:
+        """Whether ``generation`` is still the newest job's (no newer job, cancel or shutdown came
+        since)."""
         return generation == self._generation
 
     def _stale(self, generation: int) -> bool:
@@ -132,6 +136,8 @@ class Latest:
         return self._idle.wait(timeout)
 
     def shutdown(self) -> None:
+        """Stop: drop whatever still runs (its result is not applied), cancel the queued job and
+        release the worker thread without waiting for it."""
         with self._lock:
             self._generation += 1  # whatever still runs is dropped
         self._pool.shutdown(wait=False, cancel_futures=True)
