@@ -50,6 +50,8 @@ SUMMARY: dict[str, tuple[str, str]] = {
     "heading_difference": ("rad", "thetabar_2 - thetabar_1 wrapped to (-pi, pi]"),
     "converged": ("1", "window averages within steady_tol of their limits"),
 }
+"""Units (UDUNITS syntax, as CF asks) and a long name for every summary field: ``name -> (units,
+long_name)``."""
 # the fields that are labels or counts: a long name (and units "1" for the counts)
 LABELS: dict[str, str] = {
     "model": "equation set (consistent, as-printed, as-printed-signfix, fixed)",

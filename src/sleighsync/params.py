@@ -92,6 +92,8 @@ SLEIGH_PARAMS: dict[str, Param] = {
         Param("y0", 0.0, "initial y of the centre of mass relative to the platform centre", "m"),
     )
 }
+"""The per-sleigh parameters by name, each declared once (default, description, unit, lower
+bound); each takes one value for every sleigh or one per sleigh."""
 
 PLATFORM_PARAMS: dict[str, Param] = {
     p.name: p
@@ -105,6 +107,7 @@ PLATFORM_PARAMS: dict[str, Param] = {
         Param("Ydot0", 0.0, "initial platform velocity along Y", "m/s"),
     )
 }
+"""The platform's parameters by name: mass, spring stiffness, initial displacement and velocity."""
 
 FORCING_PARAMS: dict[str, Param] = {
     p.name: p
@@ -116,8 +119,11 @@ FORCING_PARAMS: dict[str, Param] = {
               "when K or M change)", "rad/s", 0.0, True, rule="beta*sqrt(K/M)"),
     )
 }
+"""The forcing's parameters by name: ``beta`` and ``Omega``."""
 
 ALL_PARAMS: dict[str, Param] = {**SLEIGH_PARAMS, **PLATFORM_PARAMS, **FORCING_PARAMS}
+"""Every declared parameter by name (per sleigh, platform, forcing): the names ``--param
+NAME=VALUE`` accepts."""
 
 
 # --------------------------------------------------------------------------------------------

@@ -380,6 +380,8 @@ def make_rhs_lanes(lanes: int):
 
 
 rhs_lanes = make_rhs_lanes(LANES)
+"""The vector field compiled for ``LANES`` (4) trajectories at once (:func:`make_rhs_lanes`), the
+one the engine's stepper calls."""
 _rhs_one = make_rhs_lanes(1)
 
 

@@ -50,7 +50,10 @@ FIG5_COARSE = (36, 4)  # (dphi values, initial-heading draws): computed on every
 FIG5_FINE = (120, 8)  # on request
 FIG5_SEED = 1  # the draws of examples/fig5.toml
 SCENE_WINDOW = 20.0  # s: the scene animates the last this-many seconds of the run
+"""How much of the end of the run the scene animates [s]."""
 FRAME_DT = 0.1  # s of simulation per frame: 10 frames a second in real time (see FRAME_MS)
+"""Simulated time per frame of the scene [s]; the page plays it in real time (10 frames a
+second)."""
 RUN_SAMPLES = 2000  # samples over the whole run for the time plots (the window has its own)
 WINDOW_SAMPLES_PER_PERIOD = 64
 

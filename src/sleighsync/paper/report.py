@@ -31,7 +31,7 @@ class Report:
     convergence: dict[str, dict[str, str]] = field(default_factory=dict)
 
     def verdict(self, key: str, model: str) -> str:
-        """The verdict of claim ``key`` on the equation set ``model`` (from :attr:`results`)."""
+        """The verdict of claim ``key`` on the equation set ``model`` (from ``results``)."""
         return self.results[key][model].verdict
 
     def fixed_verdict(self, key: str, model: str) -> str | None:

@@ -66,10 +66,13 @@ class Config:
 
 
 FULL = Config()
+"""The paper's setup: 360 values of dphi on [0, 2 pi), 20 initial-heading draws, 1000 s runs."""
 QUICK = Config(n_dphi=24, n_draws=4, t_end=300.0, betas=(0.8, 2.0), n_beta_draws=2,
                traj_t_end=300.0, samples_per_period=64, average_periods=10, clip_seconds=2.0,
                clip_fps=6.0, clip_size=(320, 200), floquet_step=2.0 * math.pi / 16,
                steady_t_max=3000.0, basins_n_theta=6, name="quick")
+"""A coarse smoke run (``sleighsync reproduce --quick``): 24 values of dphi (15 degrees apart), 4
+draws, 300 s runs."""
 
 
 @dataclass

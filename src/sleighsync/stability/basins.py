@@ -25,6 +25,10 @@ from ..limits import MAX_TASKS, check_memory, check_tasks
 from ..params import System
 
 CLASSES = ("aligned", "opposed", "drift+", "drift-", "other", "failed")
+"""The final states a basins run is classified into (:func:`classify_row` returns an index into
+this): ``aligned`` or ``opposed`` headings (no drift), ``drift+`` / ``drift-`` (both sleighs
+turning at the same mean yaw rate, positive or negative), ``other``, and ``failed`` (stopped
+early, or no finite averages)."""
 CLASS_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#98df8a", "#7f7f7f", "#000000")
 # memory per grid point (its System, summary row and dataset share): measured ~2.9 kB with
 # tracemalloc on a 48 x 48 grid; the systems and rows of the whole grid are held at once

@@ -35,6 +35,7 @@ from typing import Any
 from ..engine.layout import SLEIGH_P_NAMES
 
 SYMPY_MISSING = "sympy is not installed; install it with: pip install sleighsync[derive]"
+"""The message when sympy (the ``derive`` extra) is not installed."""
 
 SLEIGH_SYMBOLS = SLEIGH_P_NAMES
 """Per-sleigh parameters (those the vector field reads, declared once in the engine's layout),
