@@ -77,7 +77,7 @@ plugins:
             show_signature_annotations: true
             separate_signature: true
             merge_init_into_class: true
-            show_if_no_docstring: true   # every public object, documented or not
+            show_if_no_docstring: false  # tests/test_docs.py: every public object has a docstring
             extensions:
               - docs/hooks/sphinx_roles.py:SphinxRoles
   - mkdocs-jupyter:

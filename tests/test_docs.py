@@ -1,10 +1,12 @@
 """The documentation: the site builds with ``mkdocs build --strict`` (as ``make docs`` does,
 notebooks executed), its API reference shows every public module and every name of
-``sleighsync.__all__``, and the three tutorial notebooks run from any folder, their own
-``assert`` cells checking the physics they show."""
+``sleighsync.__all__``, every public object has a docstring (the reference shows only those),
+and the three tutorial notebooks run from any folder, their own ``assert`` cells checking the
+physics they show."""
 
 from __future__ import annotations
 
+import ast
 import importlib.util
 import os
 import re
@@ -45,6 +47,58 @@ def test_the_hooks_find_every_public_module_and_export():
     for name, path in exports.items():  # each export is defined where the table says
         module, _, attr = path.rpartition(".")
         assert getattr(importlib.import_module(module), attr) is getattr(sleighsync, name), name
+
+
+def _public_objects():
+    """``(dotted name, "file:line", has a docstring)`` for every public module, module-level
+    function and class, and method and property of a public class (nested classes too), read
+    from the source files with ``ast``. Public: no leading underscore in its own name nor in
+    any enclosing package, module or class; a property's setter and deleter go with it."""
+    src = ROOT / "src"
+
+    def members(body, prefix: str, path: Path):
+        for node in body:
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                continue
+            if node.name.startswith("_") or any(
+                    isinstance(d, ast.Attribute) and d.attr in ("setter", "deleter")
+                    for d in getattr(node, "decorator_list", [])):
+                continue
+            name = f"{prefix}.{node.name}"
+            yield name, f"{path.relative_to(ROOT)}:{node.lineno}", ast.get_docstring(node)
+            if isinstance(node, ast.ClassDef):
+                yield from members(node.body, name, path)
+
+    for path in sorted((src / "sleighsync").rglob("*.py")):
+        parts = path.relative_to(src).with_suffix("").parts
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        if any(p.startswith("_") for p in parts):
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        module = ".".join(parts)
+        yield module, f"{path.relative_to(ROOT)}:1", ast.get_docstring(tree)
+        yield from members(tree.body, module, path)
+
+
+def test_every_public_object_has_a_docstring():
+    """The API reference shows only documented objects (``show_if_no_docstring: false``): a
+    public function, class, method or property without a docstring would be missing from it."""
+    objects = list(_public_objects())
+    names = {name for name, _, _ in objects}
+    # the walk sees what the reference renders (a check that the walk itself is not empty)
+    assert set(_hook("api_pages").public_modules()) <= names
+    assert {"sleighsync.simulate.SimulationResult", "sleighsync.params.System.Omega",
+            "sleighsync.cli.main", "sleighsync.paper.claims.claim_fig5a"} <= names
+    assert not any(".__" in n or "._" in n for n in names)
+    missing = [f"{name} ({where})" for name, where, doc in objects if not (doc or "").strip()]
+    assert not missing, f"{len(missing)} public objects without a docstring:\n" + \
+        "\n".join(missing)
+
+
+def test_the_reference_hides_undocumented_objects():
+    text = (ROOT / "mkdocs.yml").read_text(encoding="utf-8")
+    assert re.search(r"^\s*show_if_no_docstring:\s*false\b", text, re.M)
 
 
 def test_sphinx_roles_become_references_or_code():
