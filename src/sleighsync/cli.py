@@ -100,8 +100,8 @@ def main(argv: list[str] | None = None) -> int:
 
     Warnings are printed as one line on stderr while it runs. A usage error, or a ``ValueError``,
     ``TypeError``, ``OverflowError``, ``RecursionError``, ``MemoryError`` or ``OSError`` from the
-    command, is printed as one line on stderr and gives exit code 2; Ctrl-C gives 130, a closed
-    stdout pipe 0.
+    command (a file that cannot be read or written; a stdout pipe whose reader has gone is one
+    too), is printed as one line on stderr and gives exit code 2; Ctrl-C gives 130.
 
     Returns
     -------
