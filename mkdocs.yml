@@ -48,7 +48,7 @@ markdown_extensions:
   - tables
   - toc:
       permalink: true
-  - pymdownx.arithmatex:   # $...$ stays TeX (no math renderer is loaded: no outside script)
+  - pymdownx.arithmatex:   # $...$ becomes \(...\) for MathJax (docs/hooks/mathjax.py)
       generic: true
   - pymdownx.highlight
   - pymdownx.superfences
@@ -59,6 +59,12 @@ markdown_extensions:
 hooks:
   - docs/hooks/api_pages.py   # the API pages list every public module of the source tree
   - docs/hooks/cli_help.py    # the command-line page shows each parser's --help
+  - docs/hooks/mathjax.py     # MathJax 3 from the docs extra, copied into the site (offline)
+
+# relative paths: the site loads no script from elsewhere (tests/test_docs.py checks)
+extra_javascript:
+  - javascripts/mathjax.js        # the configuration first
+  - assets/mathjax/tex-chtml.js   # then MathJax itself, put there by docs/hooks/mathjax.py
 
 plugins:
   - search

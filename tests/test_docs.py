@@ -119,6 +119,26 @@ def test_sphinx_roles_become_references_or_code():
     assert roles._rewrite("or in Python::\n\n    x = 1", stab, pkg) == "or in Python:\n\n    x = 1"
 
 
+def test_the_site_ships_its_own_mathjax():
+    """The maths renderer comes from the docs extra and is loaded by relative paths only: the
+    hook's file list has MathJax's bundle, fonts and TeX extensions from the installed package,
+    and mkdocs.yml loads the configuration before the bundle, from the site itself."""
+    mj = _hook("mathjax")
+    files = mj.site_files()
+    bundle = f"{mj.DEST}/{mj.BUNDLE}"
+    assert files[bundle].is_file() and files[bundle].stat().st_size > 500_000
+    assert any(u.endswith(".woff") for u in files) and any("/extensions/" in u for u in files)
+    assert sum(p.stat().st_size for p in files.values()) < 5_000_000  # the site stays small
+    config = yaml.safe_load(re.sub(r"!\w+", "", (ROOT / "mkdocs.yml").read_text("utf-8")))
+    assert config["extra_javascript"] == ["javascripts/mathjax.js", bundle]
+    assert (DOCS / "javascripts" / "mathjax.js").is_file()
+    assert "docs/hooks/mathjax.py" in config["hooks"]
+    page = ("<p>a</p>\n<!-- Load mathjax -->\n<script src=\"\"> </script>\n<script "
+            "type=\"text/x-mathjax-config\">MathJax.Hub.Config({})</script>\n"
+            "<!-- End of mathjax configuration -->\n<p>b</p>")
+    assert mj.on_post_page(page, None, None) == "<p>a</p>\n\n<p>b</p>"
+
+
 def test_nav_lists_every_page_and_the_tutorials():
     class Loader(yaml.SafeLoader):
         pass
@@ -199,6 +219,23 @@ def test_the_site_builds_strictly(tmp_path):
         assert "data:image/png;base64" in page and "Traceback" not in page, nb.name
     stability = (site / "tutorials" / "03-stability" / "index.html").read_text(encoding="utf-8")
     assert "anti-phase, headings aligned" in stability
+    # offline: every script is the site's own, by a relative path, MathJax included
+    assert (site / "assets" / "mathjax" / "tex-chtml.js").is_file()
+    assert list((site / "assets" / "mathjax" / "output" / "chtml" / "fonts" / "woff-v2").glob(
+        "*.woff"))
+    pages = sorted(site.rglob("*.html"))
+    for page in pages:
+        text = page.read_text(encoding="utf-8")
+        rel = page.relative_to(site).as_posix()
+        assert not re.search(r"<script[^>]*\ssrc=[\"']?(https?:)?//", text), rel
+        assert 'src=""' not in text and "src=''" not in text, rel
+        assert "MathJax.Hub" not in text, rel  # nbconvert's MathJax 2 block is gone
+    for page in (site / "index.html", site / "tutorials" / "01-first-run" / "index.html",
+                 site / "api" / "core" / "index.html"):
+        text = page.read_text(encoding="utf-8")
+        (src,) = re.findall(r'<script src="([^"]*tex-chtml\.js)"', text)
+        assert not src.startswith("/") and (page.parent / src).resolve().is_file(), page
+    assert '<span class="arithmatex">' in (site / "index.html").read_text(encoding="utf-8")
 
 
 @pytest.mark.slow
