@@ -8,6 +8,7 @@ copyright: Copyright (c) 2026 the sleighsync authors (MIT License)
 
 theme:
   name: material
+  font: false   # the system's fonts: no stylesheet from Google Fonts (the site works offline)
   features:
     - navigation.sections
     - navigation.top

@@ -228,6 +228,9 @@ def test_the_site_builds_strictly(tmp_path):
         text = page.read_text(encoding="utf-8")
         rel = page.relative_to(site).as_posix()
         assert not re.search(r"<script[^>]*\ssrc=[\"']?(https?:)?//", text), rel
+        for link in re.findall(r"<link\b[^>]*>", text):  # stylesheets, fonts, preconnects
+            if not re.search(r"\srel=[\"']?(canonical|alternate)\b", link):
+                assert not re.search(r"\shref=[\"']?(https?:)?//", link), (rel, link)
         assert 'src=""' not in text and "src=''" not in text, rel
         assert "MathJax.Hub" not in text, rel  # nbconvert's MathJax 2 block is gone
     for page in (site / "index.html", site / "tutorials" / "01-first-run" / "index.html",
