@@ -28,8 +28,8 @@ class Parser(argparse.ArgumentParser):
 
     Two changes to ``argparse.ArgumentParser``: a usage error raises :class:`UsageError` (one
     line, exit 2, no usage dump) instead of exiting, and a value that starts with ``-`` followed
-    by a digit, ``.``, ``(``, ``pi`` or ``tau`` (``-pi/2``, ``-3*pi/2``) is read as a value, not
-    as an option.
+    by a digit, ``.`` and a digit, ``(``, ``pi`` or ``tau`` (``-pi/2``, ``-3*pi/2``, ``-.5``) is
+    read as a value, not as an option.
     """
 
     def __init__(self, *args, **kwargs):

@@ -192,8 +192,9 @@ class SimulationResult:
 
     ``system``: the :class:`~sleighsync.params.System` that was run. ``summary``: the
     :class:`Summary` (period averages, residuals, status, steady-state certificate).
-    ``trajectory``: an xarray Dataset of the samples (``None`` with ``sample_interval=None``)
-    with dimensions ``time`` [s] and ``sleigh`` (1-based): the platform's ``X``, ``Y`` [m] and
+    ``trajectory``: an xarray Dataset of the samples (``None`` when none were asked for:
+    ``sample_interval=None`` without ``sample_times`` or ``sample="stroboscopic"``) with
+    dimensions ``time`` [s] and ``sleigh`` (1-based): the platform's ``X``, ``Y`` [m] and
     ``Xdot``, ``Ydot`` [m/s]; per sleigh ``u`` [m/s], ``omega`` [rad/s], ``theta`` [rad,
     unwrapped], ``x``, ``y`` [m, absolute centre of mass], the torque ``tau`` [N m] and the
     sleigh's parameters; units and long names as attributes (``TRAJECTORY_META``), the run's
