@@ -77,8 +77,9 @@ def _statuses(df) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run (or ``--resume``) the sweep of ``args.spec`` into ``--out`` on the chosen backend and
-    print a summary line and warnings. Returns 1 if a chunk failed on the cluster (the finished
-    chunks are kept), else 0."""
+    print a summary line and warnings. Returns 1 if the sweep raised ``RuntimeError`` (a chunk
+    failed on the cluster, or a chunk file did not read back as written; the finished chunks are
+    kept), else 0."""
     from ..sweep import load_sweep, run_sweep
 
     backend = args.backend
