@@ -38,6 +38,7 @@ class RunError(RuntimeError):
 
 
 ERRORS = ("warn", "raise", "ignore")
+"""The values of the ``errors`` option (:func:`check_errors`)."""
 
 
 def check_errors(errors: str) -> None:

@@ -58,7 +58,12 @@ from .tableaux import TABLEAUX
 # few hundred. Far beyond that the model is not solving its equations (m = 1e12: momentum off
 # by 47 %; I = 1e-12: the contact points slip at 1.8e-4 m/s).
 QUALITY_FACTORS = {"momentum": 1e4, "power": 1e4, "constraint": 1e3}
+"""A run is flagged when a balance law's residual exceeds this many times ``max(rtol, atol)``:
+momentum and power (relative residuals) 1e4, constraint (slip velocity, m/s) 1e3, far above
+the largest seen on the Fig. 5 sweep at the defaults (38, 0.7 and 1e-5 times the tolerance)."""
 BALANCED_MODELS = ("consistent", "fixed")  # the printed sets break the balances by design
+"""The equation sets whose runs are held to the balance laws (the printed sets break them by
+design: their quality is ``n/a``)."""
 
 @dataclass
 class _Group:

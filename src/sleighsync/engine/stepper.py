@@ -25,13 +25,21 @@ from .tableaux import DENSE_POLYNOMIAL
 # method and every caller (the batch runner, the variational flow). Numba freezes these module
 # constants into the compiled code.
 SAFETY = 0.9  # fraction of the optimal step factor actually taken
+"""The fraction of the optimal step factor actually taken."""
 MIN_FACTOR = 0.2  # minimum allowed decrease in a step size
+"""The smallest factor by which one step may shrink the step size."""
 MAX_FACTOR = 10.0  # maximum allowed increase in a step size
+"""The largest factor by which one step may grow the step size."""
 PI_BETA = 0.04  # weight of the previous error; the current one has 1/q - 0.75 PI_BETA
+"""The PI controller's weight of the previous error (the current one has ``1/q - 0.75 PI_BETA``)."""
 ERR_FLOOR = 1e-4  # the previous error is taken as at least this (and as this before step one)
+"""The previous error is taken as at least this (and as this before the first step)."""
 NONFINITE_ERR = 1e10  # error given to a trial step whose estimate is NaN or inf: shrink hard
+"""The error given to a trial step whose estimate is NaN or inf, so that it shrinks hard."""
 LANDING_SLACK = 1.0000001  # a step that ends within this factor of a target lands on it
+"""A step that would end within this factor of a target time lands on it."""
 MIN_STEP_REL = 1e-13  # a step smaller than this times max(1, |t|) is an underflow
+"""A step smaller than this times ``max(1, |t|)`` is an underflow (the run stops)."""
 
 
 @njit(cache=True)

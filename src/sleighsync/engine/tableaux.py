@@ -48,7 +48,9 @@ class Tableau(NamedTuple):
 
 
 DENSE_POLYNOMIAL = 1  # dense output y + h sum_k K_k sum_r P[k, r] x^(r+1)
+"""``Tableau.dense`` for a dense output polynomial ``y + h sum_k K_k sum_r P[k, r] x^(r+1)``."""
 DENSE_EXTRA_STAGES = 2  # DOP853's interpolant with extra stages (Hairer's CONTD8)
+"""``Tableau.dense`` for DOP853's interpolant with extra stages (Hairer's CONTD8)."""
 _TOL = 1e-13  # identities of float coefficients hold to rounding (entries up to ~40 in DOP853)
 
 
@@ -172,4 +174,6 @@ def _dop853() -> Tableau:
 
 
 TABLEAUX: dict[str, Tableau] = {"dopri5": _dopri5(), "dop853": _dop853()}
+"""The methods by name: ``dopri5`` (Dormand-Prince 5(4)) and ``dop853`` (Dormand-Prince 8(5,3))."""
 METHODS = tuple(TABLEAUX)
+"""The names a ``method`` option accepts (the keys of :data:`TABLEAUX`)."""

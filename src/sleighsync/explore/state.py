@@ -43,12 +43,20 @@ from .worker import Superseded
 # ---------------------------------------------------------------------------------------------
 # limits: what one request may cost (docs/explore.md lists them)
 MAX_SLEIGHS = 6
+"""The most sleighs the page simulates."""
 MAX_T_END = 5000.0  # s: a 5000 s run of six sleighs took 0.16-0.20 s (2 shared cores)
+"""The longest run the page makes [s] (six sleighs for 5000 s took 0.16-0.20 s on 2 shared
+cores)."""
 MAX_FIG5_ROWS = 1000  # trajectories in one Fig. 5 panel
+"""The most trajectories in one Fig. 5 panel."""
 MAX_FIG5_WORK = 1.0e6  # s of trajectory (rows x t_end) in one panel: 3-7 s on 2 cores
+"""The most simulated time in one Fig. 5 panel (rows x t_end) [s]: 3-7 s on 2 cores."""
 FIG5_COARSE = (36, 4)  # (dphi values, initial-heading draws): computed on every change
+"""The Fig. 5 panel computed on every change: (values of dphi, initial-heading draws)."""
 FIG5_FINE = (120, 8)  # on request
+"""The finer Fig. 5 panel computed on request: (values of dphi, initial-heading draws)."""
 FIG5_SEED = 1  # the draws of examples/fig5.toml
+"""The seed of the Fig. 5 panel's initial-heading draws (that of the ``fig5`` example spec)."""
 SCENE_WINDOW = 20.0  # s: the scene animates the last this-many seconds of the run
 """How much of the end of the run the scene animates [s]."""
 FRAME_DT = 0.1  # s of simulation per frame: 10 frames a second in real time (see FRAME_MS)

@@ -24,15 +24,23 @@ from . import analysis as A
 # 1e-6: more than 1000x the integration error, yet more than 1000x below the effects the paper
 # describes (speed differences of ~1e-3 m/s, heading differences of order 1 rad).
 TOL_ANGLE = 1e-6  # rad
+"""Two angles are equal within this [rad]."""
 TOL_SPEED = 1e-6  # m/s
+"""Two speeds are equal within this [m/s]."""
 TOL_CYCLE = 1e-5  # max-norm distance of two (u [m/s], omega [rad/s]) cycles
+"""Two (u [m/s], omega [rad/s]) cycles are equal within this max-norm distance."""
 NEGLIGIBLE = 1e-3  # platform amplitude "negligible": below this fraction of the largest one
+"""A platform amplitude is negligible below this fraction of the largest one compared."""
 SLOW_RATIO = 0.1  # "slow sleigh": displacement below this fraction of the fast one's
+"""A slow sleigh moves less than this fraction of the fast one's displacement."""
 EPS_PAPER = 0.045  # the paper's bound on epsilon (Fig. 5a)
+"""The paper's bound on epsilon (Fig. 5a) [rad]."""
 STEP_WINDOW = math.radians(10.0)  # "a step at pi/2": the largest jump lies within 10 degrees
+""""A step at pi/2": the largest jump lies within this of pi/2 (10 degrees) [rad]."""
 
 HOLDS, PARTLY, FAILS = "holds", "partly", "does not hold"
 SCORE = {HOLDS: 1.0, PARTLY: 0.5, FAILS: 0.0}
+"""Points per verdict for a set's score: holds 1, partly 1/2, does not hold 0."""
 
 
 @dataclass
@@ -519,6 +527,7 @@ def _fig5b_checks(d, du, z0, zpi, label: str) -> tuple[dict[str, str], dict[str,
 
 FIG5B_READINGS = ("as printed: ubar_1 - ubar_2",
                   "mirrored: ubar_2 - ubar_1 (the same as dphi -> -dphi)")
+"""The two readings of Fig. 5b: ``ubar_1 - ubar_2`` as printed, and mirrored."""
 
 
 def claim_fig5b(data) -> Measurement:
@@ -689,3 +698,4 @@ CLAIMS: tuple[Claim, ...] = (
           "figure-8 = exactly one self-crossing and two loops of opposite orientation, for "
           "both sleighs", claim_figure8),
 )
+"""Every claim the report evaluates, in the report's order."""

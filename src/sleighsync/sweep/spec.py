@@ -58,7 +58,10 @@ GRID_KEYS = ("kind", "start", "stop", "num", "endpoint", "values")
 RANDOM_KEYS = ("kind", "uniform", "samples", "seed")
 RUN_KEYS = ("combine", "chunk_size")
 DEFAULT_CHUNK_SIZE = 256
+"""Tasks per chunk file when the spec's ``run.chunk_size`` is not given."""
 MAX_SPEC_BYTES = 2**20  # a spec file is a few hundred bytes; 1 MiB is a mistake
+"""A spec file larger than this [bytes] is refused (a spec is a few hundred bytes; 1 MiB is a
+mistake)."""
 # memory of one task while its chunk is computed (its System, packed arrays, summary row and
 # table row): measured 4.0-4.3 kB with tracemalloc for two sleighs (chunks of 256 and 2048)
 CHUNK_BYTES_PER_TASK = 3000
