@@ -8,6 +8,7 @@ copyright: Copyright (c) 2026 the sleighsync authors (MIT License)
 
 theme:
   name: material
+  font: false   # the system's fonts: no stylesheet from Google Fonts (the site works offline)
   features:
     - navigation.sections
     - navigation.top
@@ -48,7 +49,7 @@ markdown_extensions:
   - tables
   - toc:
       permalink: true
-  - pymdownx.arithmatex:   # $...$ stays TeX (no math renderer is loaded: no outside script)
+  - pymdownx.arithmatex:   # $...$ becomes \(...\) for MathJax (docs/hooks/mathjax.py)
       generic: true
   - pymdownx.highlight
   - pymdownx.superfences
@@ -59,6 +60,12 @@ markdown_extensions:
 hooks:
   - docs/hooks/api_pages.py   # the API pages list every public module of the source tree
   - docs/hooks/cli_help.py    # the command-line page shows each parser's --help
+  - docs/hooks/mathjax.py     # MathJax 3 from the docs extra, copied into the site (offline)
+
+# relative paths: the site loads no script from elsewhere (tests/test_docs.py checks)
+extra_javascript:
+  - javascripts/mathjax.js        # the configuration first
+  - assets/mathjax/tex-chtml.js   # then MathJax itself, put there by docs/hooks/mathjax.py
 
 plugins:
   - search
@@ -77,7 +84,7 @@ plugins:
             show_signature_annotations: true
             separate_signature: true
             merge_init_into_class: true
-            show_if_no_docstring: true   # every public object, documented or not
+            show_if_no_docstring: false  # tests/test_docs.py: every public object has a docstring
             extensions:
               - docs/hooks/sphinx_roles.py:SphinxRoles
   - mkdocs-jupyter:

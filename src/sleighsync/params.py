@@ -44,6 +44,9 @@ class Param:
     rule: str = ""  # a default that is a rule rather than a number (``default`` is then NaN)
 
     def allowed(self) -> str:
+        """The allowed values in words, for messages and ``sleighsync params``:
+        ``"a finite number"``, or with its lower bound: ``"a finite number > 0"`` (an open
+        bound), ``"a finite number >= 0"``."""
         if self.low is None:
             return "a finite number"
         return f"a finite number {'>' if self.low_open else '>='} {self.low:g}"
@@ -89,6 +92,8 @@ SLEIGH_PARAMS: dict[str, Param] = {
         Param("y0", 0.0, "initial y of the centre of mass relative to the platform centre", "m"),
     )
 }
+"""The per-sleigh parameters by name, each declared once (default, description, unit, lower
+bound); each takes one value for every sleigh or one per sleigh."""
 
 PLATFORM_PARAMS: dict[str, Param] = {
     p.name: p
@@ -102,6 +107,7 @@ PLATFORM_PARAMS: dict[str, Param] = {
         Param("Ydot0", 0.0, "initial platform velocity along Y", "m/s"),
     )
 }
+"""The platform's parameters by name: mass, spring stiffness, initial displacement and velocity."""
 
 FORCING_PARAMS: dict[str, Param] = {
     p.name: p
@@ -113,8 +119,11 @@ FORCING_PARAMS: dict[str, Param] = {
               "when K or M change)", "rad/s", 0.0, True, rule="beta*sqrt(K/M)"),
     )
 }
+"""The forcing's parameters by name: ``beta`` and ``Omega``."""
 
 ALL_PARAMS: dict[str, Param] = {**SLEIGH_PARAMS, **PLATFORM_PARAMS, **FORCING_PARAMS}
+"""Every declared parameter by name (per sleigh, platform, forcing): the names ``--param
+NAME=VALUE`` accepts."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -308,6 +317,15 @@ class Forcing:
             object.__setattr__(self, "Omega", FORCING_PARAMS["Omega"].check(self.Omega))
 
     def frequency(self, platform: Platform) -> float:
+        """The forcing frequency Omega [rad/s] on ``platform``: ``Omega`` if given, else
+        ``beta * sqrt(K / M)`` (beta is a ratio to sqrt(K/M), not to the platform's natural
+        frequency sqrt(2K/M)).
+
+        Raises
+        ------
+        ValueError
+            If ``Omega`` is not given and ``platform.K`` is 0.
+        """
         if self.Omega is not None:
             return self.Omega
         if platform.K == 0.0:
@@ -340,14 +358,17 @@ class System:
 
     @property
     def n(self) -> int:
+        """The number of sleighs."""
         return len(self.sleighs)
 
     @property
     def Omega(self) -> float:  # noqa: N802 - the paper's symbol
+        """The forcing frequency Omega [rad/s] (:meth:`Forcing.frequency` on this platform)."""
         return self.forcing.frequency(self.platform)
 
     @property
     def period(self) -> float:
+        """The forcing period ``T = 2 pi / Omega`` [s]."""
         return 2.0 * math.pi / self.Omega
 
     @property
@@ -356,9 +377,12 @@ class System:
         return self.sleighs[1].phi - self.sleighs[0].phi if self.n > 1 else 0.0
 
     def with_model(self, model: str) -> System:
+        """A copy of this system with the equation set ``model`` (validated: one of ``MODELS``)."""
         return replace(self, model=model)
 
     def sleigh_values(self, name: str) -> tuple[float, ...]:
+        """The attribute ``name`` of every sleigh (e.g. ``"theta0"``, ``"B"``, ``"phi"``), in sleigh
+        order."""
         return tuple(getattr(s, name) for s in self.sleighs)
 
     def to_dict(self) -> dict[str, Any]:
