@@ -264,3 +264,11 @@ def test_cli_lines_name_the_command_and_what_is_allowed(capsys):
     err = capsys.readouterr().err
     assert "--t-end = 5 s is shorter than one forcing period" in err
     assert "--average-periods" not in err
+
+
+def test_a_reader_that_leaves_early_is_no_error():
+    """`sleighsync params | head -c 10`: the closed pipe ends the command quietly with 0 (a
+    BrokenPipeError is an OSError, and must not be reported as a file that cannot be read)."""
+    r = subprocess.run(["bash", "-c", f"set -o pipefail; {sys.executable} -m sleighsync "
+                        "params | head -c 10 > /dev/null"], capture_output=True, text=True)
+    assert r.returncode == 0 and "cannot access" not in r.stderr, r.stderr

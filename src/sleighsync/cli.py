@@ -139,19 +139,19 @@ def _main(argv: list[str] | None) -> int:
               "this machine has; see the size limits in `sleighsync COMMAND --help`",
               file=sys.stderr)
         return 2
-    except OSError as exc:  # a file could not be read or written
-        where = f" {exc.filename!r}" if getattr(exc, "filename", None) else ""
-        print(f"sleighsync: error: cannot access{where}: {exc.strerror or exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("sleighsync: interrupted", file=sys.stderr)
-        return 130
     except BrokenPipeError:  # e.g. `sleighsync orbit --json | head`: the reader left
         try:
             sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - silence the flush at exit
         except OSError:
             pass
         return 0
+    except OSError as exc:  # a file could not be read or written (after BrokenPipeError, one)
+        where = f" {exc.filename!r}" if getattr(exc, "filename", None) else ""
+        print(f"sleighsync: error: cannot access{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("sleighsync: interrupted", file=sys.stderr)
+        return 130
     return int(rc or 0)
 
 
