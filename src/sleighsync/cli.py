@@ -55,7 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
 # them as `t_end` and the like, the user typed --t-end. (Parameters are not here: they are
 # given as --param NAME=VALUE and the messages name them as NAME, which is what was typed.)
 _RUN_OPTIONS = ("t_end", "rtol", "atol", "method", "average_periods", "sample_interval",
-                "max_steps", "max_tasks", "n_theta", "step", "verified_only")
+                "max_steps", "max_tasks", "n_theta", "step", "verified_only",
+                "t_transient")
 
 
 def option_names(message: str, args: argparse.Namespace | None) -> str:

@@ -1,0 +1,290 @@
+"""The largest Lyapunov exponent (Benettin): what a steady state that does not converge is.
+
+A tangent vector ``v`` is integrated with the state (``v' = J(t, y) v``) and renormalised every
+``interval``; the exponent is the mean of the logarithms of the growth factors per unit time,
+after a transient. Two front doors:
+
+* :func:`largest_lyapunov` for a sleigh :class:`~sleighsync.params.System`, through the
+  hand-written tangent-linear field of :mod:`sleighsync.engine.variational` (the same field the
+  Floquet multipliers come from), renormalised once per forcing period;
+* :func:`lyapunov_field` for any vector field ``fun(t, y)`` with Jacobian ``jac(t, y)``
+  (plain Python/NumPy or Numba functions), integrated with SciPy: the test problems.
+
+**Neutral directions.** The sleigh equations are invariant under rotating every heading and the
+platform together, so the generator of that rotation is transported by the flow: one Lyapunov
+exponent is exactly zero, and the *largest* exponent of an attracting periodic (or relative
+periodic) orbit is 0, not negative, to the run's accuracy. (An autonomous system has the same
+zero along the flow; a forced one has none there, because time is not a state.) So
+:func:`largest_lyapunov` also follows a second tangent vector with the rotation generator
+projected out at every renormalisation: the exponent of the dynamics *modulo the rotation*
+(``reduced``), which is ``log |mu| / T`` (``mu`` the largest non-symmetry Floquet multiplier)
+on a relative periodic orbit, 0 on a quasi-periodic torus and positive in chaos. That one
+classifies; ``value`` is the plain largest exponent (``max(reduced, 0)`` to accuracy).
+
+**Convergence estimate.** The growth factors after the transient are cut into
+:data:`N_BLOCKS` blocks of equal length; ``error`` is the larger of the standard error of the
+block exponents and the change of the estimate between the whole run and its second half
+(what an orientation transient of the tangent vector leaves). A value within
+``max(ZERO_SIGMAS * error, zero_tol)`` of 0 counts as zero.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..defaults import DEFAULT_ORBIT_ATOL, DEFAULT_ORBIT_RTOL
+from ..params import System
+
+N_BLOCKS = 8  # blocks of the convergence estimate
+ZERO_SIGMAS = 3.0  # an exponent within this many error estimates of 0 counts as zero
+DEFAULT_ZERO_TOL = 1e-3  # 1/s: ... and always within this (the slowest decays measured on the
+#                          sleighs' orbits are ~1e-2 per second; chaos here is ~1e-1)
+DEFAULT_LYAP_T_END = 2000.0  # s: error ~ 1e-3 /s on the test problems
+CLASSES = ("chaotic", "quasi-periodic", "periodic", "neutral", "stable")
+"""Classifications: for a sleigh system ``chaotic`` / ``quasi-periodic`` / ``periodic`` (a
+relative periodic orbit: modulo the rotation, the reduced exponent is negative); for a generic
+field ``chaotic`` / ``neutral`` (largest exponent zero: periodic with a neutral direction, or
+quasi-periodic) / ``stable`` (negative: e.g. a forced system's attracting periodic orbit)."""
+
+
+@dataclass(frozen=True)
+class LyapunovResult:
+    """The largest Lyapunov exponent of one run and what it says.
+
+    ``value`` and ``error`` [1/s]: the exponent and its convergence estimate; ``reduced`` /
+    ``reduced_error``: the same modulo the rotation symmetry (sleigh systems; ``None`` for a
+    generic field unless ``neutral`` directions were given); ``classification``: one of
+    :data:`CLASSES`; ``drift_per_period`` / ``drift_error`` [rad]: the mean change of sleigh
+    1's heading per forcing period and its convergence estimate (the rotation number is
+    ``drift_per_period / (2 pi)``; ``None`` for a generic field); ``t_transient``,
+    ``t_end``, ``interval``, ``renormalizations``: the protocol.
+    """
+
+    value: float
+    error: float
+    classification: str
+    reduced: float | None
+    reduced_error: float | None
+    drift_per_period: float | None
+    drift_error: float | None
+    t_transient: float
+    t_end: float
+    interval: float
+    renormalizations: int
+
+    @property
+    def rotation_number(self) -> float | None:
+        """Heading turns per forcing period, ``drift_per_period / (2 pi)``."""
+        return None if self.drift_per_period is None else self.drift_per_period / (2 * math.pi)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        d["rotation_number"] = self.rotation_number
+        return d
+
+
+# ---------------------------------------------------------------------------------------------
+def _estimate(logs: np.ndarray, interval: float) -> tuple[float, float]:
+    """Exponent and convergence estimate from the log growth factors of equal intervals."""
+    k = len(logs)
+    value = float(logs.sum() / (k * interval))
+    second = float(logs[k // 2:].sum() / ((k - k // 2) * interval))
+    nb = min(N_BLOCKS, k)
+    blocks = np.array([b.sum() / (len(b) * interval) for b in np.array_split(logs, nb)])
+    stderr = float(blocks.std(ddof=1) / math.sqrt(nb)) if nb > 1 else math.inf
+    return value, max(stderr, abs(value - second))
+
+
+def _is_zero(value: float, error: float, zero_tol: float) -> bool:
+    return abs(value) <= max(ZERO_SIGMAS * error, zero_tol)
+
+
+def _check_protocol(t_end: float, t_transient: float, interval: float) -> int:
+    for name, v in (("t_end", t_end), ("t_transient", t_transient), ("interval", interval)):
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            raise ValueError(f"`{name}` must be a finite number, got {v!r}")
+    if not interval > 0:
+        raise ValueError(f"`interval` must be > 0, got {interval:g}")
+    if t_transient < 0:
+        raise ValueError(f"`t_transient` must be >= 0, got {t_transient:g}")
+    k = int(round((t_end - t_transient) / interval))
+    if k < 2 * N_BLOCKS:
+        raise ValueError(f"the measured time `t_end` - `t_transient` = "
+                         f"{t_end - t_transient:g} s must hold at least {2 * N_BLOCKS} "
+                         f"renormalisation intervals of {interval:g} s")
+    return k
+
+
+def _unit(rng: np.random.Generator, n: int) -> np.ndarray:
+    v = rng.standard_normal(n)
+    return v / np.linalg.norm(v)
+
+
+def _project_out(w: np.ndarray, X: np.ndarray | None) -> np.ndarray:
+    """``w`` minus its orthogonal projection on the columns of ``X``."""
+    if X is None or X.size == 0:
+        return w
+    coef, *_ = np.linalg.lstsq(X, w, rcond=None)
+    return w - X @ coef
+
+
+# ---------------------------------------------------------------------------------------------
+def lyapunov_field(fun: Callable, jac: Callable, y0, *, t_end: float,
+                   t0: float = 0.0, t_transient: float = 0.0, interval: float = 1.0,
+                   rtol: float = 1e-9, atol: float = 1e-11, method: str = "DOP853",
+                   neutral: Callable | None = None, seed: int = 0,
+                   zero_tol: float = DEFAULT_ZERO_TOL) -> LyapunovResult:
+    """Largest Lyapunov exponent of ``y' = fun(t, y)`` (Benettin, SciPy's ``solve_ivp``).
+
+    ``jac(t, y)`` returns the ``(n, n)`` Jacobian. The state runs from ``(t0, y0)`` for
+    ``t_transient``, then the tangent vector (a random unit vector from ``seed``) is
+    renormalised every ``interval`` up to ``t0 + t_end``. ``neutral(t, y)``, if given, returns
+    directions (columns) that are exact neutral directions of the flow (a symmetry generator,
+    ``fun`` itself for an autonomous field): a second tangent vector with them projected out
+    gives ``reduced``. Classification: ``chaotic``, ``neutral`` or ``stable``
+    (:data:`CLASSES`), from ``reduced`` when there is one.
+    """
+    from scipy.integrate import solve_ivp
+
+    y = np.atleast_1d(np.asarray(y0, dtype=float)).copy()
+    if y.ndim != 1 or not np.all(np.isfinite(y)):
+        raise ValueError("`y0` must be a 1-dimensional array of finite numbers")
+    k = _check_protocol(t_end, t_transient, interval)
+    n = len(y)
+    ncol = 2 if neutral is not None else 1
+
+    def aug(t, z):
+        J = np.asarray(jac(t, z[:n]), dtype=float).reshape(n, n)
+        out = np.empty_like(z)
+        out[:n] = fun(t, z[:n])
+        for c in range(ncol):
+            out[n * (c + 1):n * (c + 2)] = J @ z[n * (c + 1):n * (c + 2)]
+        return out
+
+    t = float(t0)
+    if t_transient > 0:
+        sol = solve_ivp(fun, (t, t + t_transient), y, method=method, rtol=rtol, atol=atol)
+        if not sol.success:
+            raise RuntimeError(f"the transient integration failed: {sol.message}")
+        y, t = sol.y[:, -1].copy(), t + t_transient
+    rng = np.random.default_rng(seed)
+    z = np.concatenate([y] + [_unit(rng, n) for _ in range(ncol)])
+    if neutral is not None:
+        w = _project_out(z[2 * n:], np.atleast_2d(np.asarray(neutral(t, y), float).T).T)
+        z[2 * n:] = w / np.linalg.norm(w)
+    logs = np.empty((ncol, k))
+    for j in range(k):
+        sol = solve_ivp(aug, (t, t + interval), z, method=method, rtol=rtol, atol=atol)
+        if not sol.success:
+            raise RuntimeError(f"the tangent integration failed at t = {t:g}: {sol.message}")
+        z, t = sol.y[:, -1].copy(), t + interval
+        if neutral is not None:
+            X = np.asarray(neutral(t, z[:n]), dtype=float).reshape(n, -1)
+            z[2 * n:] = _project_out(z[2 * n:], X)
+        for c in range(ncol):
+            seg = slice(n * (c + 1), n * (c + 2))
+            g = float(np.linalg.norm(z[seg]))
+            logs[c, j] = math.log(g)
+            z[seg] /= g
+    value, error = _estimate(logs[0], interval)
+    reduced = reduced_error = None
+    lead, lead_err = value, error
+    if neutral is not None:
+        reduced, reduced_error = _estimate(logs[1], interval)
+        lead, lead_err = reduced, reduced_error
+    if _is_zero(lead, lead_err, zero_tol):
+        cls = "neutral"
+    else:
+        cls = "chaotic" if lead > 0 else "stable"
+    return LyapunovResult(value, error, cls, reduced, reduced_error, None, None,
+                          float(t_transient), float(t_end), float(interval), k)
+
+
+# ---------------------------------------------------------------------------------------------
+def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
+                     t_transient: float | None = None, periods: int = 1,
+                     start: np.ndarray | None = None, rtol: float = DEFAULT_ORBIT_RTOL,
+                     atol: float = DEFAULT_ORBIT_ATOL, seed: int = 0,
+                     zero_tol: float = DEFAULT_ZERO_TOL) -> LyapunovResult:
+    """Largest Lyapunov exponent of a sleigh system, with and without the rotation direction.
+
+    From the system's initial state (or the reduced state ``start`` at ``t = 0``) the flow runs
+    ``t_transient`` seconds (default: a whole number of forcing periods near ``t_end / 4``;
+    0 when ``start`` is given), then two tangent vectors of the variational field
+    (:func:`sleighsync.engine.variational.rhs_var`) are renormalised every ``periods`` forcing
+    periods up to ``t_end``: one as it is (``value``), one with the rotation generator
+    projected out (``reduced``, which classifies: ``chaotic`` if positive, ``quasi-periodic``
+    if zero, ``periodic`` if negative; within the error estimate). ``drift_per_period`` is the
+    mean change of sleigh 1's heading per forcing period over the same time (the rotation
+    number times 2 pi; for detuned forcing the period is that of the reference ``Omega``).
+    """
+    from ..engine.layout import R_SLEIGH, S_TH
+    from ..engine.model import initial_state, n_state, pack_params
+    from ..engine.variational import flow, n_reduced, reduced_from_full
+    from .floquet import generators
+
+    if isinstance(periods, bool) or not isinstance(periods, (int, np.integer)) or periods < 1:
+        raise ValueError(f"`periods` must be an integer >= 1, got {periods!r}")
+    for name, v in (("rtol", rtol), ("atol", atol)):
+        if not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v)):
+            raise ValueError(f"`{name}` must be a finite number > 0, got {v!r}")
+    n = system.n
+    nr = n_reduced(n)
+    T = system.period
+    interval = periods * T
+    if t_transient is None:
+        t_transient = 0.0 if start is not None else round(t_end / 4 / T) * T
+    k = _check_protocol(t_end, t_transient, interval)
+    t_transient = float(round(t_transient / T) * T)  # the phase of the forcing is kept
+    p = pack_params(system)
+    if start is None:
+        r = reduced_from_full(initial_state(system)[:n_state(n)], n)
+    else:
+        r = np.asarray(start, dtype=float).copy()
+        if r.shape != (nr,) or not np.all(np.isfinite(r)):
+            raise ValueError(f"`start` must be a reduced state of {nr} finite values")
+    if t_transient > 0:
+        r = flow(p, r, n, 0.0, [t_transient], rtol=rtol, atol=atol)[0]
+    rng = np.random.default_rng(seed)
+    # on fixed ground the platform is held: its components stay out of the tangent vectors
+    active = np.arange(R_SLEIGH, nr) if system.model == "fixed" else np.arange(nr)
+
+    def unit() -> np.ndarray:
+        v = np.zeros(nr)
+        v[active] = _unit(rng, len(active))
+        return v
+
+    v = unit()
+    w = _project_out(unit(), generators(system, r))
+    w /= np.linalg.norm(w)
+    th1 = R_SLEIGH + S_TH  # theta of sleigh 1 in the reduced state
+    logs = np.empty((2, k))
+    theta = np.empty(k + 1)
+    theta[0] = r[th1]
+    t = t_transient
+    y = np.concatenate([r, v, w])
+    for j in range(k):
+        y = flow(p, y, n, t, [t + interval], rtol=rtol, atol=atol)[0]
+        t += interval
+        r = y[:nr]
+        theta[j + 1] = r[th1]
+        y[2 * nr:] = _project_out(y[2 * nr:], generators(system, r))
+        for c in (1, 2):
+            seg = slice(nr * c, nr * (c + 1))
+            g = float(np.linalg.norm(y[seg]))
+            logs[c - 1, j] = math.log(g)
+            y[seg] /= g
+    value, error = _estimate(logs[0], interval)
+    reduced, reduced_error = _estimate(logs[1], interval)
+    drift, drift_error = _estimate(np.diff(theta), float(periods))
+    if _is_zero(reduced, reduced_error, zero_tol):
+        cls = "quasi-periodic"
+    else:
+        cls = "chaotic" if reduced > 0 else "periodic"
+    return LyapunovResult(value, error, cls, reduced, reduced_error, drift, drift_error,
+                          float(t_transient), float(t_end), float(interval), k)
