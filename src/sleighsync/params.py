@@ -79,6 +79,10 @@ SLEIGH_PARAMS: dict[str, Param] = {
         Param("c_r", 1.0, "viscous damping of the yaw rate omega", "N m s/rad", 0.0),
         Param("B", 1.0, "amplitude of the rotor torque tau = B sin(Omega t + phi)", "N m"),
         Param("phi", 0.0, "phase of the rotor torque", "rad", angle=True),
+        Param("dOmega", 0.0, "detuning: this sleigh's torque is B sin((Omega + dOmega) t + "
+              "phi); Omega + dOmega must be > 0. Not 0: the forcing has no common period and "
+              "the period-based tools (orbit, continue, basins, steady, stroboscopic samples) "
+              "refuse", "rad/s"),
         Param("theta0", math.nan, "initial heading (the default, (0.5, 2.5) for two sleighs, "
               "never starts on a symmetric invariant set)", "rad", angle=True,
               rule="0.5+2(i-1) mod 2pi"),
@@ -268,6 +272,7 @@ class Sleigh:
     omega0: float = 0.0
     x0: float = 0.0
     y0: float = 0.0
+    dOmega: float = 0.0  # noqa: N815 - Omega is the paper's symbol
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -332,6 +337,11 @@ class System:
             raise ValueError(f"`model` must be one of {', '.join(MODELS)}; "
                              f"got {short_repr(self.model)}")
         self.forcing.frequency(self.platform)  # raises when K = 0 and Omega is not given
+        for i, w in enumerate(self.Omegas):
+            if not w > 0.0:
+                raise ValueError(f"`dOmega[{i + 1}]` must make Omega + dOmega > 0 (Omega = "
+                                 f"{self.Omega:g} rad/s), got dOmega = "
+                                 f"{self.sleighs[i].dOmega:g}")
 
     @property
     def n(self) -> int:
@@ -343,7 +353,30 @@ class System:
 
     @property
     def period(self) -> float:
+        """The forcing period ``2 pi / Omega`` (of the reference ``Omega`` when detuned: then
+        the forcing as a whole has no period, :meth:`require_periodic_forcing`)."""
         return 2.0 * math.pi / self.Omega
+
+    @property
+    def Omegas(self) -> tuple[float, ...]:  # noqa: N802 - the paper's symbol
+        """Each sleigh's forcing frequency ``Omega + dOmega_i`` [rad/s] (``Omega`` itself, the
+        same float, when ``dOmega_i = 0``)."""
+        om = self.Omega
+        return tuple(om + s.dOmega if s.dOmega != 0.0 else om for s in self.sleighs)
+
+    @property
+    def detuned(self) -> bool:
+        """True when some sleigh's forcing frequency differs from ``Omega`` (``dOmega != 0``)."""
+        return any(s.dOmega != 0.0 for s in self.sleighs)
+
+    def require_periodic_forcing(self, what: str) -> None:
+        """Raise a one-line ``ValueError`` when the forcing has no common period (detuned
+        sleighs), naming ``what`` needs it; periodic forcing passes."""
+        if self.detuned:
+            d = ", ".join(f"{s.dOmega:g}" for s in self.sleighs)
+            raise ValueError(f"{what} needs periodic forcing, but the sleighs are detuned "
+                             f"(dOmega = {d} rad/s) and the forcing has no common period "
+                             "(plain runs and lyapunov take detuned sleighs)")
 
     @property
     def dphi(self) -> float:

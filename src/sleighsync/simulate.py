@@ -198,7 +198,8 @@ def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
 
     phi = np.array(system.sleigh_values("phi"))
     B = np.array(system.sleigh_values("B"))
-    tau = B[None, :] * np.sin(system.Omega * t[:, None] + phi[None, :])
+    Om = np.array(system.Omegas)  # each sleigh's forcing frequency (all Omega unless detuned)
+    tau = B[None, :] * np.sin(Om[None, :] * t[:, None] + phi[None, :])
     ds = xr.Dataset(
         {
             "X": ("time", tr[:, Y_X]), "Y": ("time", tr[:, Y_Y]),
@@ -315,6 +316,7 @@ def simulate(
     if sample_times is not None:
         sample_interval = None
     elif sample == "stroboscopic":
+        system.require_periodic_forcing("`sample` = 'stroboscopic' (once per forcing period)")
         if isinstance(t_run, (int, float)) and math.isfinite(t_run) and t_run > 0:
             k = int(math.floor(t_run / system.period * (1 + 1e-12)))
             sample_times = np.minimum(np.arange(k + 1) * system.period, float(t_run))

@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     system = system_from_args(args)
     if system.n != 2:
         raise ValueError(f"basins need two sleighs, got --n-sleighs {system.n}")
+    system.require_periodic_forcing("`basins` (classified by drift per forcing period)")
     if args.output and not args.output.endswith(".nc"):
         raise ValueError(f"--output must name a .nc file, got {args.output!r}")
     if args.image and not args.image.endswith((".png", ".pdf", ".svg")):

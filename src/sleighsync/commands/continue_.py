@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     system = system_from_args(args)
     if system.n < 2:
         raise ValueError("--n-sleighs must be >= 2 for a continuation in dphi")
+    system.require_periodic_forcing("`continue` (branches of periodic orbits)")
     lo, hi = args.span
     if not lo < hi:
         raise ValueError(f"--span must be increasing, got {lo:g} {hi:g}")

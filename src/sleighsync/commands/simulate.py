@@ -83,6 +83,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--sample-interval must be > 0, got {args.sample_interval:g}")
     if args.steady and args.t_end is not None:
         raise ValueError("--steady runs until steady or --t-max; it takes no --t-end")
+    for flag in ("steady", "stroboscopic"):
+        if getattr(args, flag):
+            system.require_periodic_forcing(f"--{flag}")
     for name in ("t_max", "steady_tol"):
         if not getattr(args, name) > 0:
             raise ValueError(f"--{name.replace('_', '-')} must be > 0, got "

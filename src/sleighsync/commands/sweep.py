@@ -116,10 +116,16 @@ def _flags(df) -> list[str]:
             out.append(f"{bad} rows violate their balance laws (column `quality`)")
     if "converged" in df:
         ok = df["status"] == "ok"
-        unset = int((ok & ~df["converged"].astype(bool)).sum())
+        # detuned rows have no certificate (steady_state "aperiodic forcing"): not unsettled
+        aper = df["steady_state"] == "aperiodic forcing" if "steady_state" in df else False
+        unset = int((ok & ~df["converged"].astype(bool) & ~aper).sum())
         if unset:
             out.append(f"{unset} rows had not settled (column `converged`; steady = true in "
                        "[system] runs each task until steady)")
+        n_aper = int((ok & aper).sum()) if "steady_state" in df else 0
+        if n_aper:
+            out.append(f"{n_aper} rows have detuned sleighs: no steady-state certificate "
+                       "(steady_state `aperiodic forcing`)")
     return out
 
 

@@ -186,8 +186,10 @@ class EnsembleResult:
             d["res_momentum"] = math.nan
             d["res_momentum_abs"] = math.nan
         cls = int(d["steady_class"])
-        if d["status"] != "ok":
-            d["steady_state"] = "failed"
+        if d["status"] != "ok" or sysk.detuned:
+            # detuned: the certificate compares states one reference period apart, which
+            # says nothing when the forcing has no common period
+            d["steady_state"] = "failed" if d["status"] != "ok" else APERIODIC
             for key in ("steady_residual", "decay_rate", "drift_per_period"):
                 d[key] = math.nan
         else:
@@ -235,7 +237,11 @@ class EnsembleResult:
         return {"failed": sum(r["status"] != "ok" for r in rows),
                 "quality": sum(r["quality"] not in ("ok", "n/a") for r in rows),
                 "not converged": sum(r["status"] == "ok" and not r["converged"]
-                                     for r in rows)}
+                                     and r["steady_state"] != APERIODIC for r in rows)}
+
+
+APERIODIC = "aperiodic forcing"
+"""``steady_state`` of a row whose sleighs are detuned: no certificate applies."""
 
 
 def quality(row: dict, model: str, tol: float) -> str:
@@ -439,6 +445,8 @@ def run_ensemble(
     if not systems:
         raise ValueError("`systems` must hold at least one System")
     if steady:
+        for s in systems:
+            s.require_periodic_forcing("`steady` (run until the certificate holds)")
         if t_end is not None:
             raise ValueError("with `steady` the run length is set by `t_max` (and the "
                              "certificate), not `t_end`")

@@ -22,7 +22,7 @@ Reduced state ``r`` of the stability code (positions dropped, ``4 + 3 n`` values
 
 Parameter vector ``p`` (:func:`sleighsync.engine.model.pack_params`)::
 
-    P_MODEL, P_N, P_M, P_K, P_OMEGA                  global (N_GLOBAL_P values)
+    P_MODEL, P_N, P_M, P_K, P_OMEGA, P_DETUNED       global (N_GLOBAL_P values)
     N_GLOBAL_P + N_SLEIGH_P i + SP_*                 m, I, b, c, c_r, B, phi of sleigh i
     N_GLOBAL_P + N_SLEIGH_P n + N_DERIVED_P i + D_*  derived constants of sleigh i
 """
@@ -52,16 +52,20 @@ R_SLEIGH = 4
 N_SLEIGH_R = 3
 
 # ---------------------------------------------------------------------------- parameters
-N_GLOBAL_P = 5
-P_MODEL, P_N, P_M, P_K, P_OMEGA = 0, 1, 2, 3, 4  # model id, n, platform M, spring K, Omega
+N_GLOBAL_P = 6
+# model id, n, platform M, spring K, the reference Omega (periods, windows, strobes), and 1.0
+# when some sleigh is detuned (its own frequency D_OMEGA differs from Omega), else 0.0: the
+# field then evaluates sin/cos of each sleigh's phase instead of one sincos(Omega t) for all
+P_MODEL, P_N, P_M, P_K, P_OMEGA, P_DETUNED = 0, 1, 2, 3, 4, 5
 SLEIGH_P_NAMES = ("m", "I", "b", "c", "c_r", "B", "phi")
 """The per-sleigh parameters the vector field reads, in packed order (names of
 :data:`sleighsync.params.SLEIGH_PARAMS`)."""
 N_SLEIGH_P = len(SLEIGH_P_NAMES)
 SP_M, SP_I, SP_B, SP_C, SP_CR, SP_BAMP, SP_PHI = 0, 1, 2, 3, 4, 5, 6
-N_DERIVED_P = 7
-# derived per sleigh: m I / (I + m b^2), 1/I, c/m, 1/m, 1/(I + m b^2), B cos(phi), B sin(phi)
-D_ALPHA, D_INV_I, D_C_OVER_M, D_INV_M, D_INV_J, D_B_COS, D_B_SIN = 0, 1, 2, 3, 4, 5, 6
+N_DERIVED_P = 8
+# derived per sleigh: m I / (I + m b^2), 1/I, c/m, 1/m, 1/(I + m b^2), B cos(phi), B sin(phi),
+# the sleigh's forcing frequency Omega + dOmega (exactly Omega when dOmega = 0)
+D_ALPHA, D_INV_I, D_C_OVER_M, D_INV_M, D_INV_J, D_B_COS, D_B_SIN, D_OMEGA = range(N_DERIVED_P)
 
 # ---------------------------------------------------------------------------- field scratch
 # ``work`` of the lane field: four blocks of n rows, then the global rows

@@ -48,6 +48,7 @@ from .layout import (
     D_INV_I,
     D_INV_J,
     D_INV_M,
+    D_OMEGA,
     FIXED,
     G_INT_X,
     G_INT_Y,
@@ -61,6 +62,7 @@ from .layout import (
     N_SLEIGH_Y,
     N_WORK_BLOCKS,
     N_WORK_GLOBAL,
+    P_DETUNED,
     P_K,
     P_M,
     P_MODEL,
@@ -121,9 +123,9 @@ def n_total(n):
 def pack_params(system: System, n_max: int | None = None) -> np.ndarray:
     """Flat float64 parameter vector for the compiled kernels.
 
-    Layout (:mod:`.layout`): ``[model_id, n, M, K, Omega]``, then ``n`` blocks
+    Layout (:mod:`.layout`): ``[model_id, n, M, K, Omega, detuned]``, then ``n`` blocks
     ``[m, I, b, c, c_r, B, phi]`` (``SP_*``), then ``n`` blocks of derived constants
-    ``[alpha, 1/I, c/m, 1/m, 1/(I + m b^2), B cos phi, B sin phi]`` (``D_*``), with
+    ``[alpha, 1/I, c/m, 1/m, 1/(I + m b^2), B cos phi, B sin phi, Omega_i]`` (``D_*``), with
     ``alpha = m I / (I + m b^2)``; zero padding up to ``n_max`` sleighs. The derived constants
     spare the field its divisions, and the torque terms let one ``sincos(Omega t)`` serve every
     sleigh: ``B sin(Omega t + phi) = B cos(phi) sin(Omega t) + B sin(phi) cos(Omega t)``.
@@ -137,9 +139,10 @@ def pack_params(system: System, n_max: int | None = None) -> np.ndarray:
     glob[P_M] = pl.M
     glob[P_K] = pl.K
     glob[P_OMEGA] = system.Omega
+    glob[P_DETUNED] = 1.0 if system.detuned else 0.0
     blocks: list[float] = []
     derived: list[float] = []
-    for s in system.sleighs:
+    for s, om in zip(system.sleighs, system.Omegas, strict=True):
         blocks += [getattr(s, k) for k in SLEIGH_P_NAMES]
         J = s.I + s.m * s.b * s.b
         d = [0.0] * N_DERIVED_P
@@ -150,6 +153,7 @@ def pack_params(system: System, n_max: int | None = None) -> np.ndarray:
         d[D_INV_J] = 1.0 / J
         d[D_B_COS] = s.B * math.cos(s.phi)
         d[D_B_SIN] = s.B * math.sin(s.phi)
+        d[D_OMEGA] = om
         derived += d
     p = np.zeros(N_GLOBAL_P + (N_SLEIGH_P + N_DERIVED_P) * n_max)
     vals = glob + blocks + derived
@@ -243,6 +247,31 @@ def make_rhs_lanes(lanes: int):
                 if not in_range(th):
                     work[wc + i, l] = math.cos(th)
                     work[ws + i, l] = math.sin(th)
+        # the torques, B sin(Omega_i t + phi) = B cos(phi) sin(Omega_i t) + B sin(phi) cos(...):
+        # with one frequency (the default) one sincos(Omega t) serves every sleigh; detuned
+        # sleighs (in any lane) take their own, and an undetuned lane among them gets the same
+        # bits either way (its Omega_i is Omega, the same float)
+        detuned = False
+        for l in range(L):
+            if p[P_DETUNED, l] != 0.0:
+                detuned = True
+        if detuned:
+            for i in range(n):
+                d = d0 + N_DERIVED_P * i
+                for l in range(L):
+                    ph = p[d + D_OMEGA, l] * t[l]
+                    if in_range(ph):
+                        sf, cf = sincos_reduced(ph)
+                    else:
+                        sf = math.sin(ph)
+                        cf = math.cos(ph)
+                    work[wt + i, l] = p[d + D_B_COS, l] * sf + p[d + D_B_SIN, l] * cf
+        else:
+            for i in range(n):
+                d = d0 + N_DERIVED_P * i
+                for l in range(L):
+                    work[wt + i, l] = (p[d + D_B_COS, l] * work[a0 + W_SIN_WT, l]
+                                       + p[d + D_B_SIN, l] * work[a0 + W_COS_WT, l])
         if model == FIXED:
             for i in range(n):
                 o = N_GLOBAL_P + N_SLEIGH_P * i
@@ -252,8 +281,7 @@ def make_rhs_lanes(lanes: int):
                     m = p[o + SP_M, l]
                     b = p[o + SP_B, l]
                     cr = p[o + SP_CR, l]
-                    tau = (p[d + D_B_COS, l] * work[a0 + W_SIN_WT, l]
-                           + p[d + D_B_SIN, l] * work[a0 + W_COS_WT, l])
+                    tau = work[wt + i, l]
                     u = y[k + S_U, l]
                     w = y[k + S_W, l]
                     ct = work[wc + i, l]
@@ -261,7 +289,6 @@ def make_rhs_lanes(lanes: int):
                     du = b * w * w - p[d + D_C_OVER_M, l] * u
                     dw = (-m * b * u * w - cr * w + tau) * p[d + D_INV_J, l]
                     work[wl + i, l] = m * (u * w + b * dw)
-                    work[wt + i, l] = tau
                     dy[k + S_U, l] = du
                     dy[k + S_W, l] = dw
                     dy[k + S_TH, l] = w
@@ -290,13 +317,11 @@ def make_rhs_lanes(lanes: int):
                     b = p[o + SP_B, l]
                     c = p[o + SP_C, l]
                     cr = p[o + SP_CR, l]
-                    tau = (p[d + D_B_COS, l] * work[a0 + W_SIN_WT, l]
-                           + p[d + D_B_SIN, l] * work[a0 + W_COS_WT, l])
+                    tau = work[wt + i, l]
                     u = y[k + S_U, l]
                     w = y[k + S_W, l]
                     ct = work[wc + i, l]
                     st = work[ws + i, l]
-                    work[wt + i, l] = tau
                     alpha = p[d + D_ALPHA, l]
                     s = -1.0 if model == AS_PRINTED else b
                     beta = alpha * (u * w + s * (tau - cr * w) * p[d + D_INV_I, l])

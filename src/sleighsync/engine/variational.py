@@ -26,7 +26,9 @@ from numba import njit
 from .layout import (
     AS_PRINTED,
     CONSISTENT,
+    D_OMEGA,
     FIXED,
+    N_DERIVED_P,
     N_GLOBAL_P,
     N_SLEIGH_P,
     N_SLEIGH_R,
@@ -35,7 +37,6 @@ from .layout import (
     P_K,
     P_M,
     P_MODEL,
-    P_OMEGA,
     R_SLEIGH,
     S_TH,
     S_U,
@@ -86,7 +87,7 @@ def rhs_var(t, y, p, n, dy, work):
     model = int(p[P_MODEL])
     M = p[P_M]
     K = p[P_K]
-    Om = p[P_OMEGA]
+    dom = N_GLOBAL_P + N_SLEIGH_P * n + D_OMEGA  # sleigh i's forcing frequency: + N_DERIVED_P i
     nr = R_SLEIGH + N_SLEIGH_R * n
     ncol = y.shape[0] // nr - 1
     # work blocks (layout.VW_*): cos, sin, tau, beta, dtau/dd, alpha, dbeta/du, dbeta/dw
@@ -98,7 +99,7 @@ def rhs_var(t, y, p, n, dy, work):
             b = p[o + SP_B]
             c = p[o + SP_C]
             cr = p[o + SP_CR]
-            ph = Om * t + p[o + SP_PHI]
+            ph = p[dom + N_DERIVED_P * i] * t + p[o + SP_PHI]
             tau = p[o + SP_BAMP] * math.sin(ph)
             dtau = i * p[o + SP_BAMP] * math.cos(ph)
             k = R_SLEIGH + N_SLEIGH_R * i
@@ -136,7 +137,7 @@ def rhs_var(t, y, p, n, dy, work):
         b = p[o + SP_B]
         cr = p[o + SP_CR]
         c = p[o + SP_C]
-        ph = Om * t + p[o + SP_PHI]
+        ph = p[dom + N_DERIVED_P * i] * t + p[o + SP_PHI]
         tau = p[o + SP_BAMP] * math.sin(ph)
         k = R_SLEIGH + N_SLEIGH_R * i
         u = y[k + S_U]

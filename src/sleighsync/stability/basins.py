@@ -93,6 +93,7 @@ def basins(system: System, n_theta: int = 32, *, X0: Sequence[float] | None = No
     """
     if not isinstance(system, System) or system.n != 2:
         raise ValueError("`system` must be a System with two sleighs")
+    system.require_periodic_forcing("`basins` (classified by drift per forcing period)")
     if isinstance(n_theta, bool) or int(n_theta) != n_theta or n_theta < 1:
         raise ValueError(f"`n_theta` must be an integer >= 1, got {n_theta!r}")
     x0s = np.array([system.platform.X0] if X0 is None else list(X0), dtype=float)

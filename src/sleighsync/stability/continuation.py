@@ -278,6 +278,7 @@ def continue_dphi(system: System | None = None, starts: Sequence[float] = DEFAUL
     system = build_system() if system is None else system
     if not isinstance(system, System) or system.n < 2:
         raise ValueError("`system` must be a System with at least two sleighs")
+    system.require_periodic_forcing("`continue` (branches of periodic orbits)")
     if not (span[0] < span[1]):
         raise ValueError(f"`span` must be increasing, got {span!r}")
     for name, v in (("step", step), ("width", width), ("min_step", min_step or width)):

@@ -110,6 +110,7 @@ def period_map(system: System, r: np.ndarray, *, periods: int = 1, columns: int 
     ``columns``: 0 (state only), ``nr`` (monodromy ``dP/dr``) or ``nr + 1`` (also ``dP/dd``,
     the derivative with respect to a shift of ``dphi``).
     """
+    system.require_periodic_forcing("the period map")
     n = system.n
     nr = n_reduced(n)
     p = pack_params(system) if p is None else p
@@ -216,6 +217,7 @@ class Orbit:
 def guess_from_simulation(system: System, t_end: float = 1000.0, *, rtol: float = 1e-10,
                           atol: float = 1e-12) -> np.ndarray:
     """Reduced state after a long run, taken at a whole number of forcing periods."""
+    system.require_periodic_forcing("an orbit guess")
     k = max(1, math.ceil(t_end / system.period))
     res = run_ensemble([system], k * system.period, average_periods=1, rtol=rtol, atol=atol,
                        threads=1, errors="ignore")  # a guess: checked below, refined by Newton
@@ -390,6 +392,7 @@ def find_orbit(system: System, guess: np.ndarray | None = None, *, alpha: Sequen
     """
     if not isinstance(system, System):
         raise ValueError(f"`system` must be a System, got {type(system).__name__}")  # noqa: TRY004
+    system.require_periodic_forcing("`orbit` (a periodic orbit)")
     if jacobian not in ("variational", "fd"):
         raise ValueError(f"`jacobian` must be 'variational' or 'fd', got {jacobian!r}")
     if isinstance(periods, bool) or int(periods) != periods or periods < 1:

@@ -45,11 +45,16 @@ ZERO_SIGMAS = 3.0  # an exponent within this many error estimates of 0 counts as
 DEFAULT_ZERO_TOL = 1e-3  # 1/s: ... and always within this (the slowest decays measured on the
 #                          sleighs' orbits are ~1e-2 per second; chaos here is ~1e-1)
 DEFAULT_LYAP_T_END = 2000.0  # s: error ~ 1e-3 /s on the test problems
-CLASSES = ("chaotic", "quasi-periodic", "periodic", "neutral", "stable")
-"""Classifications: for a sleigh system ``chaotic`` / ``quasi-periodic`` / ``periodic`` (a
-relative periodic orbit: modulo the rotation, the reduced exponent is negative); for a generic
-field ``chaotic`` / ``neutral`` (largest exponent zero: periodic with a neutral direction, or
-quasi-periodic) / ``stable`` (negative: e.g. a forced system's attracting periodic orbit)."""
+CLASSES = ("chaotic", "quasi-periodic", "periodic", "forced quasi-periodic", "neutral",
+           "stable")
+"""Classifications: for a sleigh system ``chaotic`` (reduced exponent positive),
+``quasi-periodic`` (zero: a phase that runs freely against the forcing, a torus), and when it
+is negative, ``periodic`` (a relative periodic orbit) or, for detuned sleighs,
+``forced quasi-periodic`` (the response follows the two or more forcing frequencies and has no
+free phase of its own; in a forced system such a response attracts, like a damped oscillator
+driven at two frequencies); for a generic field ``chaotic`` / ``neutral`` (largest exponent
+zero: periodic with a neutral direction, or quasi-periodic) / ``stable`` (negative: e.g. a
+forced system's attracting periodic orbit)."""
 
 
 @dataclass(frozen=True)
@@ -219,7 +224,8 @@ def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
     (:func:`sleighsync.engine.variational.rhs_var`) are renormalised every ``periods`` forcing
     periods up to ``t_end``: one as it is (``value``), one with the rotation generator
     projected out (``reduced``, which classifies: ``chaotic`` if positive, ``quasi-periodic``
-    if zero, ``periodic`` if negative; within the error estimate). ``drift_per_period`` is the
+    if zero, ``periodic`` if negative, or ``forced quasi-periodic`` for detuned sleighs;
+    within the error estimate, :data:`CLASSES`). ``drift_per_period`` is the
     mean change of sleigh 1's heading per forcing period over the same time (the rotation
     number times 2 pi; for detuned forcing the period is that of the reference ``Omega``).
     """
@@ -284,7 +290,9 @@ def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
     drift, drift_error = _estimate(np.diff(theta), float(periods))
     if _is_zero(reduced, reduced_error, zero_tol):
         cls = "quasi-periodic"
+    elif reduced > 0:
+        cls = "chaotic"
     else:
-        cls = "chaotic" if reduced > 0 else "periodic"
+        cls = "forced quasi-periodic" if system.detuned else "periodic"
     return LyapunovResult(value, error, cls, reduced, reduced_error, drift, drift_error,
                           float(t_transient), float(t_end), float(interval), k)

@@ -228,6 +228,8 @@ class Tasks:
                 dphi = kwargs.pop("dphi", None)
                 s = build_system(n_sleighs=n, model=model, dphi=dphi, **kwargs)
                 average_window_start(s, sysspec.run_length, sysspec.average_periods)
+                if sysspec.steady:
+                    s.require_periodic_forcing("`system.steady` = true")
             except ValueError as exc:
                 where = label or ", ".join(f"{a.name}[{i}]" for a, i in
                                            zip(self.spec.axes, self.axis_indices(k), strict=True))
