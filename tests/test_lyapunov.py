@@ -148,3 +148,22 @@ def test_lyapunov_cli(capsys):
     assert main(["lyapunov", "--t-end", "10"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "--t-end - --t-transient" in err
+
+
+def test_rows_whose_certificate_fails_are_classified_from_where_they_stopped():
+    from sleighsync import build_system, run_ensemble
+    from sleighsync.stability.lyapunov import lyapunov_of_rows
+
+    systems = [build_system(dphi=math.pi), build_system(dphi=0.885),
+               build_system(dphi=0.0, dOmega=[0.0, 0.3])]
+    res = run_ensemble(systems, 1000.0, threads=1, errors="ignore")
+    assert [res.row(k)["converged"] for k in range(3)] == [True, False, False]
+    tab = lyapunov_of_rows(res, t_end=600.0)
+    assert list(tab["row"]) == [1, 2]  # only the rows without a certificate
+    assert tab.set_index("row").loc[2, "classification"] == "forced quasi-periodic"
+    # a settled row continued from its end: modulo the rotation, the Floquet rate again
+    orbit = find_orbit(systems[0])
+    again = lyapunov_of_rows(res, rows=[0], t_end=600.0).iloc[0]
+    assert again["reduced"] == pytest.approx(math.log(orbit.max_modulus) / orbit.period,
+                                             abs=3e-3)
+    assert again["classification"] == "periodic"

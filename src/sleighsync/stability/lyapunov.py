@@ -213,21 +213,21 @@ def lyapunov_field(fun: Callable, jac: Callable, y0, *, t_end: float,
 # ---------------------------------------------------------------------------------------------
 def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
                      t_transient: float | None = None, periods: int = 1,
-                     start: np.ndarray | None = None, rtol: float = DEFAULT_ORBIT_RTOL,
-                     atol: float = DEFAULT_ORBIT_ATOL, seed: int = 0,
-                     zero_tol: float = DEFAULT_ZERO_TOL) -> LyapunovResult:
+                     start: np.ndarray | None = None, t0: float = 0.0,
+                     rtol: float = DEFAULT_ORBIT_RTOL, atol: float = DEFAULT_ORBIT_ATOL,
+                     seed: int = 0, zero_tol: float = DEFAULT_ZERO_TOL) -> LyapunovResult:
     """Largest Lyapunov exponent of a sleigh system, with and without the rotation direction.
 
-    From the system's initial state (or the reduced state ``start`` at ``t = 0``) the flow runs
-    ``t_transient`` seconds (default: a whole number of forcing periods near ``t_end / 4``;
-    0 when ``start`` is given), then two tangent vectors of the variational field
-    (:func:`sleighsync.engine.variational.rhs_var`) are renormalised every ``periods`` forcing
-    periods up to ``t_end``: one as it is (``value``), one with the rotation generator
-    projected out (``reduced``, which classifies: ``chaotic`` if positive, ``quasi-periodic``
-    if zero, ``periodic`` if negative, or ``forced quasi-periodic`` for detuned sleighs;
-    within the error estimate, :data:`CLASSES`). ``drift_per_period`` is the
-    mean change of sleigh 1's heading per forcing period over the same time (the rotation
-    number times 2 pi; for detuned forcing the period is that of the reference ``Omega``).
+    From the system's initial state (or the reduced state ``start`` at time ``t0``, e.g. the
+    end of a run) the flow runs ``t_transient`` seconds (default: a whole number of forcing
+    periods near ``t_end / 4``; 0 when ``start`` is given), then two tangent vectors of the
+    variational field (:func:`sleighsync.engine.variational.rhs_var`) are renormalised every
+    ``periods`` forcing periods up to ``t0 + t_end``: one as it is (``value``), one with the
+    rotation generator projected out (``reduced``, which classifies: ``chaotic`` if positive,
+    ``quasi-periodic`` if zero, ``periodic`` if negative, or ``forced quasi-periodic`` for
+    detuned sleighs; within the error estimate, :data:`CLASSES`). ``drift_per_period`` is the
+    mean change of sleigh 1's heading per forcing period over the same time (the rotation number
+    times 2 pi; for detuned forcing the period is that of the reference ``Omega``).
     """
     from ..engine.layout import R_SLEIGH, S_TH
     from ..engine.model import initial_state, n_state, pack_params
@@ -239,6 +239,9 @@ def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
     for name, v in (("rtol", rtol), ("atol", atol)):
         if not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v)):
             raise ValueError(f"`{name}` must be a finite number > 0, got {v!r}")
+    if not (isinstance(t0, (int, float, np.floating)) and math.isfinite(t0)):
+        raise ValueError(f"`t0` must be a finite number, got {t0!r}")
+    t0 = float(t0)
     n = system.n
     nr = n_reduced(n)
     T = system.period
@@ -255,7 +258,7 @@ def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
         if r.shape != (nr,) or not np.all(np.isfinite(r)):
             raise ValueError(f"`start` must be a reduced state of {nr} finite values")
     if t_transient > 0:
-        r = flow(p, r, n, 0.0, [t_transient], rtol=rtol, atol=atol)[0]
+        r = flow(p, r, n, t0, [t0 + t_transient], rtol=rtol, atol=atol)[0]
     rng = np.random.default_rng(seed)
     # on fixed ground the platform is held: its components stay out of the tangent vectors
     active = np.arange(R_SLEIGH, nr) if system.model == "fixed" else np.arange(nr)
@@ -272,7 +275,7 @@ def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
     logs = np.empty((2, k))
     theta = np.empty(k + 1)
     theta[0] = r[th1]
-    t = t_transient
+    t = t0 + t_transient
     y = np.concatenate([r, v, w])
     for j in range(k):
         y = flow(p, y, n, t, [t + interval], rtol=rtol, atol=atol)[0]
@@ -296,3 +299,42 @@ def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
         cls = "forced quasi-periodic" if system.detuned else "periodic"
     return LyapunovResult(value, error, cls, reduced, reduced_error, drift, drift_error,
                           float(t_transient), float(t_end), float(interval), k)
+
+
+def lyapunov_of_rows(result: Any, rows: Any = None, *, t_end: float = DEFAULT_LYAP_T_END,
+                     **kw: Any):
+    """Classify the rows of a batch whose steady-state certificate does not hold.
+
+    ``result`` is an :class:`~sleighsync.engine.ensemble.EnsembleResult`; ``rows`` the row
+    indices to examine (default: every row that ran to its end, ``status`` ok, but is not
+    ``converged``, detuned rows included). Each row's run is continued from its final state at
+    its ``t_reached`` through :func:`largest_lyapunov` (``t_end`` seconds more; ``t_transient``
+    0 unless given in ``kw``). Returns a DataFrame with ``row``, ``value``, ``error``,
+    ``reduced``, ``reduced_error``, ``drift_per_period``, ``rotation_number`` and
+    ``classification``.
+    """
+    import pandas as pd
+
+    from ..engine.model import n_state
+    from ..engine.variational import reduced_from_full
+
+    if rows is None:
+        rows = [k for k in range(len(result.systems))
+                if (r := result.row(k))["status"] == "ok" and not r["converged"]]
+    kw.setdefault("t_transient", 0.0)
+    out = []
+    for k in rows:
+        row = result.row(k)
+        if row["status"] != "ok":
+            raise ValueError(f"`rows`: row {k} stopped early (status {row['status']!r})")
+        s = result.systems[k]
+        start = reduced_from_full(result.final[k][:n_state(s.n)], s.n)
+        res = largest_lyapunov(s, t_end=t_end, start=start, t0=row["t_reached"], **kw)
+        d = {"row": k}
+        d.update({f: getattr(res, f) for f in ("value", "error", "reduced", "reduced_error",
+                                               "drift_per_period", "classification")})
+        d["rotation_number"] = res.rotation_number
+        out.append(d)
+    return pd.DataFrame(out, columns=["row", "value", "error", "reduced", "reduced_error",
+                                      "drift_per_period", "classification",
+                                      "rotation_number"])
