@@ -149,3 +149,36 @@ def test_lyapunov_of_detuned_uncoupled_sleighs_is_that_of_the_slower_decay():
     assert pair.reduced == pytest.approx(max(rates), abs=3e-3)
     assert pair.classification == "forced quasi-periodic"
     assert abs(pair.value) <= max(3 * pair.error, 1e-3)  # the rotations stay neutral
+
+
+def test_an_axis_of_one_sleighs_value():
+    text = """
+[system]
+t_end = 100.0
+average_periods = 5
+[system.params]
+B = [1.0, 0.8]
+[axes.dOmega_2]
+start = 0.0
+stop = 0.04
+num = 3
+[axes.theta0_1]
+values = [1.0, 2.0]
+"""
+    spec = SweepSpec.from_toml(text)
+    tasks = Tasks(spec)
+    tasks.validate()
+    s = tasks.system(5)  # dOmega_2 index 2, theta0_1 index 1 (the last axis varies fastest)
+    assert s.Omegas == (1.0, 1.04) and s.sleigh_values("theta0") == (2.0, 2.5)
+    assert s.sleigh_values("B") == (1.0, 0.8)  # the base system's other values stay
+    assert tasks._assignment(5)[3] == {"dOmega_2": 0.04, "theta0_1": 2.0}
+    assert SweepSpec.from_toml(spec.to_toml()) == spec
+    for bad, msg in [
+        ("[axes.dOmega]\nvalues = [0.0]\n", "sets every sleigh's dOmega already"),
+        ("[axes.dOmega_3]\nvalues = [0.0]\n", "addresses sleigh 3, but the sweep has at most 2"),
+        ("[axes.Omega_2]\nvalues = [1.0]\n", "unknown parameter"),
+    ]:
+        with pytest.raises(SpecError, match=msg):
+            SweepSpec.from_toml(text + bad)
+    with pytest.raises(SpecError, match=r"Omega \+ dOmega > 0"):
+        Tasks(SweepSpec.from_toml(text.replace("stop = 0.04", "stop = -2.0"))).validate()

@@ -43,6 +43,13 @@ def _duffing_jac(t, y):
     return np.array([[0.0, 1.0], [-3.0 * y[0] ** 2, -0.05]])
 
 
+def test_duffing_is_chaotic():
+    res = lyapunov_field(_duffing, _duffing_jac, [2.5, 0.0], t_transient=20 * math.pi,
+                         t_end=220 * math.pi, interval=2 * math.pi)
+    assert res.classification == "chaotic" and 0.06 < res.value < 0.16, res
+
+
+@pytest.mark.slow  # ~10 s: two long integrations
 def test_duffing_is_chaotic_and_agrees_with_two_trajectories():
     kw = dict(t_transient=100 * math.pi, t_end=1000 * math.pi / 2 + 100 * math.pi,
               interval=2 * math.pi)

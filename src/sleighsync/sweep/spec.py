@@ -20,6 +20,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -91,8 +92,19 @@ def _int(value: Any, key: str, low: int) -> int:
     return int(value)
 
 
+def sleigh_axis(name: str) -> tuple[str, int] | None:
+    """``(parameter, sleigh number)`` for the name of an axis that varies one sleigh's value
+    of a per-sleigh parameter (``dOmega_2``: sleigh 2's detuning), else ``None``."""
+    m = re.fullmatch(r"(.+)_([1-9][0-9]*)", name)
+    if m and m.group(1) in SLEIGH_PARAMS:
+        return m.group(1), int(m.group(2))
+    return None
+
+
 def _check_param(name: str, value: float, key: str) -> float:
     """Check ``value`` against the bounds declared for parameter ``name``."""
+    if name not in ALL_PARAMS and (sa := sleigh_axis(name)) is not None:
+        name = sa[0]
     if name in ALL_PARAMS:
         try:
             return ALL_PARAMS[name].check(value)
@@ -213,8 +225,9 @@ class SystemSpec:
 
 
 def _axis_kind(name: str) -> str:
-    if name not in AXIS_NAMES:
-        raise SpecError(f"`axes.{name}`: unknown parameter; allowed: {', '.join(AXIS_NAMES)}")
+    if name not in AXIS_NAMES and sleigh_axis(name) is None:
+        raise SpecError(f"`axes.{name}`: unknown parameter; allowed: {', '.join(AXIS_NAMES)}, "
+                        "or NAME_i for sleigh i's value of a per-sleigh NAME (e.g. dOmega_2)")
     return name
 
 
@@ -458,6 +471,14 @@ class SweepSpec:
             if a.name in self.system.params:
                 raise SpecError(f"`axes.{a.name}` is also set in [system.params]; give one")
         have = set(names) | set(self.system.params)
+        for a in axes:
+            sa = sleigh_axis(a.name)
+            if sa is not None and sa[0] in names:
+                raise SpecError(f"`axes.{a.name}`: axes.{sa[0]} sets every sleigh's {sa[0]} "
+                                "already; give one of them")
+            if sa is not None and sa[0] == "phi" and "dphi" in have:
+                raise SpecError(f"`axes.{a.name}`: dphi sets every phase; give either dphi or "
+                                "phi values")
         if "dphi" in have and "phi" in have:
             raise SpecError("`axes.dphi`: give either dphi or phi (as an axis or in "
                             "[system.params]), not both")
@@ -476,6 +497,11 @@ class SweepSpec:
             if a.name == "n_sleighs":
                 n_values = list(a.resolved())
         object.__setattr__(self, "n_max", max(n_values))
+        for a in axes:
+            sa = sleigh_axis(a.name)
+            if sa is not None and sa[1] > self.n_max:
+                raise SpecError(f"`axes.{a.name}` addresses sleigh {sa[1]}, but the sweep has "
+                                f"at most {self.n_max} sleighs")
         for a in axes:
             if isinstance(a, RandomAxis):
                 a.check_draws(self.n_max)  # bounds of every draw, without drawing them all

@@ -17,8 +17,8 @@ import pyarrow as pa
 
 from ..engine.ensemble import average_window_start
 from ..engine.layout import GLOBAL_FIELDS, INT_FIELDS, SLEIGH_FIELDS
-from ..params import SLEIGH_PARAMS, System, build_system
-from .spec import GridAxis, RandomAxis, SpecError, SweepSpec
+from ..params import SLEIGH_PARAMS, System, build_system, default_theta0
+from .spec import GridAxis, RandomAxis, SpecError, SweepSpec, sleigh_axis
 
 DRAW_BLOCK = 4096  # random draws are made (and kept) this many rows at a time
 REPRESENTATIVE_ALL = 1000  # validation builds every value of an axis this long or shorter
@@ -97,6 +97,23 @@ class Tasks:
         cols: dict[str, Any] = {}
         for axis, v, i in picked:
             name = axis.name
+            sa = sleigh_axis(name)
+            if sa is not None:  # one sleigh's value: the others keep the base system's
+                base_name, j = sa
+                if j > n:
+                    raise ValueError(f"`axes.{name}` addresses sleigh {j}, but the task has "
+                                     f"{n} sleighs")
+                base = kwargs.get(base_name)
+                if base is None:
+                    base = default_theta0(n) if base_name == "theta0" else \
+                        SLEIGH_PARAMS[base_name].default
+                per = list(base) if isinstance(base, list) else [base] * n
+                per[j - 1] = float(v)
+                kwargs[base_name] = per
+                cols[name] = float(v)
+                if isinstance(axis, RandomAxis):
+                    cols[f"{name}_draw"] = i
+                continue
             if isinstance(axis, RandomAxis) and axis.per_sleigh:
                 value: Any = [float(x) for x in v[:n]]
             elif isinstance(axis, RandomAxis):
