@@ -29,8 +29,8 @@ def register(sub) -> None:
     add_system_options(p, t_end=LYAP_T_END, omit=("rtol", "atol", "method", "average_periods"))
     g = p.add_argument_group("Lyapunov")
     g.add_argument("--t-transient", type=number, default=None,
-                   help="seconds before the exponent is measured (default: the whole forcing "
-                        "periods nearest --t-end / 4)")
+                   help="seconds before the exponent is measured, rounded to whole forcing "
+                        "periods (default: the whole periods nearest --t-end / 4)")
     g.add_argument("--periods", type=positive_int, default=1,
                    help="forcing periods between renormalisations (default 1)")
     g.add_argument("--seed", type=int, default=0,

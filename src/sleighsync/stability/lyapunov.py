@@ -218,9 +218,9 @@ def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
                      seed: int = 0, zero_tol: float = DEFAULT_ZERO_TOL) -> LyapunovResult:
     """Largest Lyapunov exponent of a sleigh system, with and without the rotation direction.
 
-    From the system's initial state (or the reduced state ``start`` at time ``t0``, e.g. the
-    end of a run) the flow runs ``t_transient`` seconds (default: a whole number of forcing
-    periods near ``t_end / 4``; 0 when ``start`` is given), then two tangent vectors of the
+    From the system's initial state (or the reduced state ``start`` at time ``t0``, e.g. the end
+    of a run) the flow runs ``t_transient`` seconds (rounded to whole forcing periods; default:
+    those nearest ``t_end / 4``, 0 when ``start`` is given), then two tangent vectors of the
     variational field (:func:`sleighsync.engine.variational.rhs_var`) are renormalised every
     ``periods`` forcing periods up to ``t0 + t_end``: one as it is (``value``), one with the
     rotation generator projected out (``reduced``, which classifies: ``chaotic`` if positive,
