@@ -79,10 +79,9 @@ SLEIGH_PARAMS: dict[str, Param] = {
         Param("c_r", 1.0, "viscous damping of the yaw rate omega", "N m s/rad", 0.0),
         Param("B", 1.0, "amplitude of the rotor torque tau = B sin(Omega t + phi)", "N m"),
         Param("phi", 0.0, "phase of the rotor torque", "rad", angle=True),
-        Param("dOmega", 0.0, "detuning: this sleigh's torque is B sin((Omega + dOmega) t + "
-              "phi); Omega + dOmega must be > 0. Not 0: the forcing has no common period and "
-              "the period-based tools (orbit, continue, basins, steady, stroboscopic samples) "
-              "refuse", "rad/s"),
+        Param("dOmega", 0.0, "detuning: the torque is B sin((Omega + dOmega) t + phi), "
+              "Omega + dOmega > 0; not 0, the forcing has no common period (orbit, continue, "
+              "basins, steady runs refuse it)", "rad/s"),
         Param("theta0", math.nan, "initial heading (the default, (0.5, 2.5) for two sleighs, "
               "never starts on a symmetric invariant set)", "rad", angle=True,
               rule="0.5+2(i-1) mod 2pi"),
