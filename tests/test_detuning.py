@@ -103,6 +103,8 @@ def test_period_based_tools_refuse_detuned_forcing(call):
 
 
 def test_detuning_bounds():
+    with pytest.raises(ValueError, match="`Omega` takes one number .* detuning dOmega_i"):
+        build_system(Omega=[1.0, 1.1])
     with pytest.raises(ValueError, match=r"`dOmega\[2\]` must make Omega \+ dOmega > 0"):
         build_system(dOmega=[0.0, -1.0])
     with pytest.raises(ValueError, match="`dOmega`"):
@@ -176,7 +178,8 @@ values = [1.0, 2.0]
     for bad, msg in [
         ("[axes.dOmega]\nvalues = [0.0]\n", "sets every sleigh's dOmega already"),
         ("[axes.dOmega_3]\nvalues = [0.0]\n", "addresses sleigh 3, but the sweep has at most 2"),
-        ("[axes.Omega_2]\nvalues = [1.0]\n", "unknown parameter"),
+        ("[axes.Omega_2]\nvalues = [1.0]\n", "axes.dOmega_2"),
+        ("[axes.foo_2]\nvalues = [1.0]\n", "unknown parameter"),
     ]:
         with pytest.raises(SpecError, match=msg):
             SweepSpec.from_toml(text + bad)

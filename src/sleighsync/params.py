@@ -506,6 +506,11 @@ def build_system(
     sleighs = tuple(
         Sleigh(**{name: vals[i] for name, vals in per.items()}) for i in range(n)
     )
+    for name in ("Omega", "beta"):
+        if name in params and _as_list(name, params[name]) is not None:
+            raise ValueError(f"`{name}` takes one number (the reference frequency); give each "
+                             "sleigh's own frequency as its detuning dOmega_i = Omega_i - Omega, "
+                             "e.g. dOmega = [0, 0.05]")
     platform = Platform(**{k: params[k] for k in PLATFORM_PARAMS if k in params})
     forcing = Forcing(beta=params.get("beta", 1.0), Omega=params.get("Omega"))
     return System(sleighs=sleighs, platform=platform, forcing=forcing, model=model)

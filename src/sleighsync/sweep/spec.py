@@ -225,6 +225,10 @@ class SystemSpec:
 
 
 def _axis_kind(name: str) -> str:
+    if re.fullmatch(r"(Omega|beta)_[0-9]+", name):
+        raise SpecError(f"`axes.{name}`: the forcing frequency is one number; vary a sleigh's "
+                        f"own frequency by its detuning, axes.dOmega_{name.split('_')[1]} "
+                        "(Omega_i = Omega + dOmega_i)")
     if name not in AXIS_NAMES and sleigh_axis(name) is None:
         raise SpecError(f"`axes.{name}`: unknown parameter; allowed: {', '.join(AXIS_NAMES)}, "
                         "or NAME_i for sleigh i's value of a per-sleigh NAME (e.g. dOmega_2)")
