@@ -102,6 +102,11 @@ def test_period_based_tools_refuse_detuned_forcing(call):
     assert "\n" not in str(exc.value)
 
 
+def test_equal_detuning_of_every_sleigh_points_to_omega():
+    with pytest.raises(ValueError, match=r"give Omega = 1.3 and dOmega = 0 instead"):
+        find_orbit(build_system(dOmega=[0.3, 0.3]))
+
+
 def test_detuning_bounds():
     with pytest.raises(ValueError, match="`Omega` takes one number .* detuning dOmega_i"):
         build_system(Omega=[1.0, 1.1])

@@ -371,11 +371,16 @@ class System:
     def require_periodic_forcing(self, what: str) -> None:
         """Raise a one-line ``ValueError`` when the forcing has no common period (detuned
         sleighs), naming ``what`` needs it; periodic forcing passes."""
-        if self.detuned:
-            d = ", ".join(f"{s.dOmega:g}" for s in self.sleighs)
-            raise ValueError(f"{what} needs periodic forcing, but the sleighs are detuned "
-                             f"(dOmega = {d} rad/s) and the forcing has no common period "
-                             "(plain runs and lyapunov take detuned sleighs)")
+        if not self.detuned:
+            return
+        if len(set(self.Omegas)) == 1:  # one frequency after all, just not the reference one
+            raise ValueError(f"{what} takes the forcing period from Omega, but every sleigh is "
+                             f"detuned by dOmega = {self.sleighs[0].dOmega:g} rad/s: give "
+                             f"Omega = {self.Omegas[0]!r} and dOmega = 0 instead")
+        d = ", ".join(f"{s.dOmega:g}" for s in self.sleighs)
+        raise ValueError(f"{what} needs periodic forcing, but the sleighs are detuned "
+                         f"(dOmega = {d} rad/s) and the forcing has no common period "
+                         "(plain runs and lyapunov take detuned sleighs)")
 
     @property
     def dphi(self) -> float:
