@@ -82,6 +82,9 @@ SLEIGH_PARAMS: dict[str, Param] = {
         Param("c_r", 1.0, "viscous damping of the yaw rate omega", "N m s/rad", 0.0),
         Param("B", 1.0, "amplitude of the rotor torque tau = B sin(Omega t + phi)", "N m"),
         Param("phi", 0.0, "phase of the rotor torque", "rad", angle=True),
+        Param("dOmega", 0.0, "detuning: the torque is B sin((Omega + dOmega) t + phi), "
+              "Omega + dOmega > 0; not 0, the forcing has no common period (orbit, continue, "
+              "basins, steady runs refuse it)", "rad/s"),
         Param("theta0", math.nan, "initial heading (the default, (0.5, 2.5) for two sleighs, "
               "never starts on a symmetric invariant set)", "rad", angle=True,
               rule="0.5+2(i-1) mod 2pi"),
@@ -282,6 +285,7 @@ class Sleigh:
     omega0: float = 0.0
     x0: float = 0.0
     y0: float = 0.0
+    dOmega: float = 0.0  # noqa: N815 - Omega is the paper's symbol
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -355,6 +359,11 @@ class System:
             raise ValueError(f"`model` must be one of {', '.join(MODELS)}; "
                              f"got {short_repr(self.model)}")
         self.forcing.frequency(self.platform)  # raises when K = 0 and Omega is not given
+        for i, w in enumerate(self.Omegas):
+            if not w > 0.0:
+                raise ValueError(f"`dOmega[{i + 1}]` must make Omega + dOmega > 0 (Omega = "
+                                 f"{self.Omega:g} rad/s), got dOmega = "
+                                 f"{self.sleighs[i].dOmega:g}")
 
     @property
     def n(self) -> int:
@@ -368,8 +377,35 @@ class System:
 
     @property
     def period(self) -> float:
-        """The forcing period ``T = 2 pi / Omega`` [s]."""
+        """The forcing period ``2 pi / Omega`` (of the reference ``Omega`` when detuned: then
+        the forcing as a whole has no period, :meth:`require_periodic_forcing`)."""
         return 2.0 * math.pi / self.Omega
+
+    @property
+    def Omegas(self) -> tuple[float, ...]:  # noqa: N802 - the paper's symbol
+        """Each sleigh's forcing frequency ``Omega + dOmega_i`` [rad/s] (``Omega`` itself, the
+        same float, when ``dOmega_i = 0``)."""
+        om = self.Omega
+        return tuple(om + s.dOmega if s.dOmega != 0.0 else om for s in self.sleighs)
+
+    @property
+    def detuned(self) -> bool:
+        """True when some sleigh's forcing frequency differs from ``Omega`` (``dOmega != 0``)."""
+        return any(s.dOmega != 0.0 for s in self.sleighs)
+
+    def require_periodic_forcing(self, what: str) -> None:
+        """Raise a one-line ``ValueError`` when the forcing has no common period (detuned
+        sleighs), naming ``what`` needs it; periodic forcing passes."""
+        if not self.detuned:
+            return
+        if len(set(self.Omegas)) == 1:  # one frequency after all, just not the reference one
+            raise ValueError(f"{what} takes the forcing period from Omega, but every sleigh is "
+                             f"detuned by dOmega = {self.sleighs[0].dOmega:g} rad/s: give "
+                             f"Omega = {self.Omegas[0]!r} and dOmega = 0 instead")
+        d = ", ".join(f"{s.dOmega:g}" for s in self.sleighs)
+        raise ValueError(f"{what} needs periodic forcing, but the sleighs are detuned "
+                         f"(dOmega = {d} rad/s) and the forcing has no common period "
+                         "(plain runs and lyapunov take detuned sleighs)")
 
     @property
     def dphi(self) -> float:
@@ -503,6 +539,11 @@ def build_system(
     sleighs = tuple(
         Sleigh(**{name: vals[i] for name, vals in per.items()}) for i in range(n)
     )
+    for name in ("Omega", "beta"):
+        if name in params and _as_list(name, params[name]) is not None:
+            raise ValueError(f"`{name}` takes one number (the reference frequency); give each "
+                             "sleigh's own frequency as its detuning dOmega_i = Omega_i - Omega, "
+                             "e.g. dOmega = [0, 0.05]")
     platform = Platform(**{k: params[k] for k in PLATFORM_PARAMS if k in params})
     forcing = Forcing(beta=params.get("beta", 1.0), Omega=params.get("Omega"))
     return System(sleighs=sleighs, platform=platform, forcing=forcing, model=model)
