@@ -15,6 +15,8 @@ LYAP_T_END = 2000.0  # s; the API's default (stability.lyapunov.DEFAULT_LYAP_T_E
 
 
 def register(sub) -> None:
+    """Add the ``lyapunov`` subcommand (largest Lyapunov exponent and the classification of
+    the motion) and its options to the subcommand parsers ``sub``."""
     p = sub.add_parser(
         "lyapunov", help="largest Lyapunov exponent: periodic, quasi-periodic or chaotic",
         description="Run --t-transient seconds from the initial state, then follow two tangent "
@@ -44,6 +46,9 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Estimate the largest Lyapunov exponent of the run the options describe and print it
+    with its error estimate, the drift per period and the classification (or one JSON object
+    with ``--json``); returns the exit code."""
     from ..stability.lyapunov import largest_lyapunov
 
     system = system_from_args(args)

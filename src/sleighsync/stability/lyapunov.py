@@ -88,6 +88,7 @@ class LyapunovResult:
         return None if self.drift_per_period is None else self.drift_per_period / (2 * math.pi)
 
     def to_dict(self) -> dict[str, Any]:
+        """Every field, plus ``rotation_number``, as plain values for JSON."""
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}
         d["rotation_number"] = self.rotation_number
         return d
