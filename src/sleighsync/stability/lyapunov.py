@@ -40,11 +40,15 @@ import numpy as np
 from ..defaults import DEFAULT_ORBIT_ATOL, DEFAULT_ORBIT_RTOL
 from ..params import System
 
-N_BLOCKS = 8  # blocks of the convergence estimate
-ZERO_SIGMAS = 3.0  # an exponent within this many error estimates of 0 counts as zero
-DEFAULT_ZERO_TOL = 1e-3  # 1/s: ... and always within this (the slowest decays measured on the
-#                          sleighs' orbits are ~1e-2 per second; chaos here is ~1e-1)
-DEFAULT_LYAP_T_END = 2000.0  # s: error ~ 1e-3 /s on the test problems
+N_BLOCKS = 8
+"""Blocks the run is cut into for the error estimate (the spread of the blocks' exponents)."""
+ZERO_SIGMAS = 3.0
+"""An exponent within this many error estimates of 0 counts as zero."""
+DEFAULT_ZERO_TOL = 1e-3
+"""1/s: an exponent within this of 0 always counts as zero (the slowest decays measured on the
+sleighs' orbits are ~1e-2 per second; chaos here is ~1e-1)."""
+DEFAULT_LYAP_T_END = 2000.0
+"""Default length of the run [s]: an error of about 1e-3 per second on the test problems."""
 CLASSES = ("chaotic", "quasi-periodic", "periodic", "forced quasi-periodic", "neutral",
            "stable")
 """Classifications: for a sleigh system ``chaotic`` (reduced exponent positive),
