@@ -44,3 +44,46 @@ def test_custom_cache_dir_is_where_numba_puts_the_engine(tmp_path, monkeypatch):
     here = Path(_jitcache.__file__).parent
     numba_sub = caching._CacheLocator.get_suitable_cache_subpath(str(here / "model.py"))
     assert _jitcache.cache_dir() == tmp_path / numba_sub
+
+
+RACE = r"""
+import sys
+from pathlib import Path
+root, guarded = sys.argv[1], sys.argv[2] == "1"
+sys.path.insert(0, root)
+from sleighsync.engine import _jitcache
+folder = Path(root) / "eng"
+if guarded:
+    _jitcache.install_locator(folder, _jitcache.folder_digest(folder))
+from eng.a import f
+print(f())
+"""
+
+
+@pytest.mark.parametrize("guarded", [True, False])
+def test_a_kernel_compiled_from_other_sources_is_never_loaded(tmp_path, guarded):
+    """The race of two processes around an edit: a kernel saved from the old sources after the
+    cache was cleared. Numba stamps it with its own file's hash only, so after an edit of a
+    callee in another file it would be loaded again (the unguarded case shows it); stamped
+    with the folder's digest it is compiled again."""
+    import os
+    import subprocess
+    import sys
+
+    eng = tmp_path / "eng"
+    eng.mkdir()
+    (eng / "__init__.py").write_text("")
+    (eng / "a.py").write_text("from numba import njit\nfrom .b import g\n\n\n"
+                              "@njit(cache=True)\ndef f():\n    return g()\n")
+    (eng / "b.py").write_text("from numba import njit\n\n\n@njit\ndef g():\n    return 1\n")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+
+    def run() -> str:
+        out = subprocess.run([sys.executable, "-c", RACE, str(tmp_path), str(int(guarded))],
+                             env=env, capture_output=True, text=True, check=True)
+        return out.stdout.strip()
+
+    assert run() == "1"  # compiled and saved from the old sources (the late writer)
+    (eng / "b.py").write_text("from numba import njit\n\n\n@njit\ndef g():\n    return 2\n")
+    # unguarded: the stale kernel runs (should Numba ever track callees, drop that case)
+    assert run() == ("2" if guarded else "1")

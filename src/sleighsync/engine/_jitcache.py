@@ -7,6 +7,14 @@ every module of the compiled folder (``engine/*.py``, found by a glob, so a new 
 covered without a list to keep) and, when the hash changed, removes the folder's cached kernels
 so they are rebuilt. That is the folder's ``__pycache__``, or, when ``NUMBA_CACHE_DIR`` is set,
 the subfolder Numba uses for it there. Best effort: a read-only install is left alone.
+
+Deleting is not enough when two processes overlap an edit: a process that imported the old
+sources can compile and save its kernels *after* a newer process has cleared the cache, and
+Numba would stamp them with the defining file's hash, which an edit of another module leaves
+unchanged; every later process would then run the old code. So the engine's kernels are also
+stamped with the folder's digest as this process read it (:func:`install_locator`: a Numba
+cache locator for this folder whose source stamp carries the digest): a kernel saved from
+other sources never matches and is compiled again.
 """
 
 from __future__ import annotations
@@ -33,13 +41,56 @@ def cache_dir(folder: Path | None = None) -> Path:
     return Path(custom) / sub
 
 
-def sync_cache() -> None:
+def folder_digest(folder: Path | None = None) -> str:
+    """SHA-256 of the names and bytes of every module of ``folder`` (default: this one)."""
     h = hashlib.sha256()
-    for f in sorted(_HERE.glob("*.py")):  # every module of the compiled folder
+    for f in sorted((_HERE if folder is None else Path(folder)).glob("*.py")):
         h.update(f.name.encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
+def install_locator(folder: Path, digest: str) -> None:
+    """Make Numba stamp the cached kernels of functions defined in ``folder`` with ``digest``
+    as well as with their own file's hash (so a kernel compiled from other sources of the
+    folder is never loaded). Numba's locators for ``NUMBA_CACHE_DIR`` and ``__pycache__`` are
+    subclassed and put first; other folders fall through to Numba's own. Idempotent."""
+    from numba.core import caching
+
+    folder = Path(folder).resolve()
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # (renamed in Numba 0.60)
+    classes = impl._locator_classes
+    for c in list(classes):  # a previous install for this folder
+        if getattr(c, "_sleighsync_folder", None) == folder:
+            classes.remove(c)
+    mine = []
+    user = getattr(caching, "UserProvidedCacheLocator", None) or \
+        caching._UserProvidedCacheLocator
+    tree = getattr(caching, "InTreeCacheLocator", None) or caching._InTreeCacheLocator
+    for base in (user, tree):
+        def from_function(cls, py_func, py_file, _base=base):
+            if Path(py_file).resolve().parent != cls._sleighsync_folder:
+                return None
+            return _base.from_function.__func__(cls, py_func, py_file)
+
+        def get_source_stamp(self, _base=base):
+            return (_base.get_source_stamp(self), self._sleighsync_digest)
+
+        mine.append(type(f"Sleighsync{base.__name__}", (base,), {
+            "_sleighsync_folder": folder, "_sleighsync_digest": digest,
+            "from_function": classmethod(from_function), "get_source_stamp": get_source_stamp}))
+    classes[:0] = mine
+
+
+def sync_cache() -> None:
+    """Drop this folder's cached kernels when its sources changed, and stamp the kernels this
+    process compiles with the digest of the sources it read (:func:`install_locator`)."""
+    digest = folder_digest()
+    try:
+        install_locator(_HERE, digest)
+    except (ImportError, AttributeError):  # a Numba without these locators: deletion only
+        pass
     cache = cache_dir()
     stamp = cache / "sleighsync-jit.stamp"
-    digest = h.hexdigest()
     try:
         if stamp.exists() and stamp.read_text().strip() == digest:
             return
