@@ -87,3 +87,26 @@ def test_a_kernel_compiled_from_other_sources_is_never_loaded(tmp_path, guarded)
     (eng / "b.py").write_text("from numba import njit\n\n\n@njit\ndef g():\n    return 2\n")
     # unguarded: the stale kernel runs (should Numba ever track callees, drop that case)
     assert run() == ("2" if guarded else "1")
+
+
+def test_every_engine_kernel_is_stamped_with_the_engine_digest():
+    """Each cached kernel of the engine is declared through _jitcache.njit, so its cache
+    carries the digest of the sources this process read (a plain numba.njit would not)."""
+    import importlib
+    import pkgutil
+
+    from numba.core.registry import CPUDispatcher
+
+    import sleighsync.engine as engine
+
+    found = 0
+    for info in pkgutil.iter_modules(engine.__path__):
+        mod = importlib.import_module(f"sleighsync.engine.{info.name}")
+        for name, obj in vars(mod).items():
+            if isinstance(obj, CPUDispatcher) and obj._cache.__class__.__name__ != "NullCache" \
+                    and obj.py_func.__module__.startswith("sleighsync.engine"):
+                locator = obj._cache._impl.locator
+                assert type(locator).__name__.startswith("Sleighsync"), f"{info.name}.{name}"
+                assert locator.get_source_stamp()[1] == _jitcache.folder_digest(), name
+                found += 1
+    assert found >= 20

@@ -81,14 +81,39 @@ def install_locator(folder: Path, digest: str) -> None:
     classes[:0] = mine
 
 
-def sync_cache() -> None:
-    """Drop this folder's cached kernels when its sources changed, and stamp the kernels this
-    process compiles with the digest of the sources it read (:func:`install_locator`)."""
-    digest = folder_digest()
+_DIGEST: str | None = None  # of the engine's sources, as this process read them at import
+_INSTALLED = False
+
+
+def ensure_locator() -> None:
+    """Install the engine's cache locator once (before the first engine kernel is declared)."""
+    global _INSTALLED
+    if _INSTALLED:
+        return
     try:
-        install_locator(_HERE, digest)
+        install_locator(_HERE, _DIGEST or folder_digest())
     except (ImportError, AttributeError):  # a Numba without these locators: deletion only
         pass
+    _INSTALLED = True
+
+
+def njit(*args, **kwargs):
+    """``numba.njit``, after :func:`ensure_locator`: every engine kernel is declared through
+    this, so its cache is stamped with the engine's digest. (Numba is imported here, not when
+    the engine package is: ``engine.layout`` stays light.)"""
+    ensure_locator()
+    from numba import njit as numba_njit
+
+    return numba_njit(*args, **kwargs)
+
+
+def sync_cache() -> None:
+    """Drop this folder's cached kernels when its sources changed, and remember the digest of
+    the sources this process read, which :func:`njit` stamps its kernels with."""
+    global _DIGEST
+    digest = folder_digest()
+    if _DIGEST is None:  # the first call, at the engine's import: the sources this process runs
+        _DIGEST = digest
     cache = cache_dir()
     stamp = cache / "sleighsync-jit.stamp"
     try:

@@ -11,8 +11,8 @@ import math
 from types import FunctionType
 
 import numpy as np
-from numba import njit
 
+from ._jitcache import njit  # numba.njit, the cache stamped with the sources
 from .layout import (
     G_INT_X,
     G_INT_Y,

@@ -35,9 +35,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ..params import System
+from ._jitcache import njit  # numba.njit, the cache stamped with the sources
 from .layout import (
     AS_PRINTED,
     CONSISTENT,

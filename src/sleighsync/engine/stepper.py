@@ -15,8 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from ._jitcache import njit  # numba.njit, the cache stamped with the sources
 from ._simd import make_vector_ops
 from .tableaux import DENSE_POLYNOMIAL
 

@@ -23,7 +23,7 @@ apart.
 
 from __future__ import annotations
 
-from numba import njit
+from ._jitcache import njit  # numba.njit, the cache stamped with the sources
 
 _INVPIO2 = 6.36619772367581382433e-01  # 2/pi
 _PIO2_1 = 1.57079632673412561417e+00  # first 33 bits of pi/2

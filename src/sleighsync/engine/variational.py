@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ._jitcache import njit  # numba.njit, the cache stamped with the sources
 from .layout import (
     AS_PRINTED,
     CONSISTENT,
