@@ -60,6 +60,7 @@ print(f())
 """
 
 
+@pytest.mark.slow  # two compiles in fresh processes per case
 @pytest.mark.parametrize("guarded", [True, False])
 def test_a_kernel_compiled_from_other_sources_is_never_loaded(tmp_path, guarded):
     """The race of two processes around an edit: a kernel saved from the old sources after the

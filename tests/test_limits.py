@@ -167,6 +167,7 @@ def test_huge_sweeps_refused_at_once_in_process(tmp_path, capsys, text, msg):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow  # five fresh processes: the full suite runs them
 @pytest.mark.parametrize("args,msg", [
     (["sweep", "{spec}", "--out", "{out}"], "10,000,000,000 tasks, more than the limit"),
     (["sweep", "{spec1e9}", "--out", "{out}"], "1,000,000,000 tasks, more than the limit"),
