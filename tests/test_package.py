@@ -2,14 +2,11 @@
 license, the example specs and ``py.typed``, and the wheel installs into a fresh virtual
 environment where the command runs.
 
-Nothing is downloaded. The build runs without isolation (``--no-isolation``), from the
-setuptools, wheel and build of the dev extra. The fresh environment is made without
-``--system-site-packages``; the wheel goes in with ``--no-deps``, and the dependencies are those
-of the environment running the tests, made visible by one ``.pth`` line naming its
-site-packages. Such a line only appends that folder to ``sys.path`` (the ``.pth`` files inside
-it are not run, so the editable install of the source tree stays out), which is why
-``sleighsync`` is imported from the wheel; ``pip check`` then says whether the wheel's declared
-dependencies are all met.
+The build runs without isolation (``--no-isolation``), from the setuptools, wheel and build of
+the dev extra. The fresh environment is made without ``--system-site-packages``, and the wheel
+goes in as a user installs it: pip resolves and installs its declared dependencies from the
+package index this machine is configured with (about 30 s), so a dependency missing from
+``pyproject.toml`` fails here; ``pip check`` then says whether they are all met.
 """
 
 from __future__ import annotations
@@ -19,7 +16,6 @@ import json
 import os
 import subprocess
 import sys
-import sysconfig
 import tarfile
 import tomllib
 import venv
@@ -58,16 +54,13 @@ def dist(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def fresh(dist, tmp_path_factory):
-    """A fresh virtual environment with the wheel installed; returns its bin folder."""
+    """A fresh virtual environment with the wheel and its dependencies installed; returns its
+    bin folder."""
     env_dir = tmp_path_factory.mktemp("fresh-venv")
     venv.EnvBuilder(system_site_packages=False, with_pip=False).create(env_dir)
     py = env_dir / "bin" / "python"
     _run([sys.executable, "-m", "pip", "--python", str(py), "install", "--quiet",
-          "--no-deps", "--no-index", str(dist[1])])
-    purelib = _run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"]
-                   ).stdout.strip()
-    ours = sysconfig.get_paths()["purelib"]
-    Path(purelib, "_test_dependencies.pth").write_text(ours + "\n", encoding="utf-8")
+          str(dist[1])], env=_clean_env())
     return env_dir / "bin"
 
 
