@@ -136,7 +136,7 @@ def test_continuation_boundaries_match_a_brute_force_sweep():
     cont = continue_dphi(s, starts=(0.0, math.pi / 2, math.pi), span=(0.0, math.pi),
                          step=math.pi / 16)
     crossings = sorted({round(b.dphi, 6) for b in cont.boundaries
-                        if b.kind.startswith("multiplier")})
+                        if b.kind.startswith("pitchfork")})
     assert len(crossings) == 2
     for b in cont.boundaries:
         assert b.width <= 1e-4
@@ -151,11 +151,18 @@ def test_continuation_boundaries_match_a_brute_force_sweep():
         assert abs(c - e) <= step, (crossings, edges)
     # opposed headings are stable below the first crossing, aligned ones above the second
     t = cont.table
-    opp = t[t["heading_relation"] == "opposed"]
-    ali = t[t["heading_relation"] == "aligned"]
+    opp = t[t["regime"] == "opposed"]
+    ali = t[t["regime"] == "aligned"]
     assert (opp["stable"] == (opp["dphi"] < crossings[0])).all()
     assert (ali["stable"] == (ali["dphi"] > crossings[1])).all()
-    assert t[t["heading_relation"] == "other"]["stable"].all()
+    # the drifting branch that joins the two crossings is stable; the drifting branches born
+    # at the pitchforks of the unstable parts (found by branch switching) are not
+    drift = t[t["regime"] == "drifting"]
+    joined = {b.branch for b in cont.boundaries if b.joins is not None
+              and any(abs(b.value - c) < 1e-6 for c in crossings)}
+    assert len(joined) == 1
+    assert drift[drift["branch"].isin(joined)]["stable"].all()
+    assert not drift[~drift["branch"].isin(joined)]["stable"].any()
 
 
 def test_orbit_cli_json(capsys):

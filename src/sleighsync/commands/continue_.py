@@ -1,5 +1,5 @@
-"""``sleighsync continue``: follow branches of periodic orbits in dphi, locate where they lose
-stability (bisection), write the branch table and a plot."""
+"""``sleighsync continue``: follow branches of periodic orbits in one parameter (dphi by
+default), locate where they change stability, write the branch table and a plot."""
 
 from __future__ import annotations
 
@@ -11,7 +11,14 @@ import time
 from .._io import check_writable
 from ..limits import MAX_TASKS
 from ..progress import Progress
-from ..stability.continuation import DEFAULT_STARTS, check_size, continue_dphi
+from ..stability.continuation import (
+    DEFAULT_STARTS,
+    DEFAULT_WIDTH,
+    METHODS,
+    check_size,
+    continue_orbits,
+)
+from ..stability.parameter import allowed_text, parameter
 from ._common import (
     add_system_options,
     dump_json,
@@ -24,29 +31,42 @@ from ._common import (
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "continue", help="continue periodic orbits in dphi and locate stability boundaries",
+        "continue", help="continue periodic orbits in one parameter and locate stability "
+                         "boundaries",
         description="Seed one branch at each --starts value (the orbit reached after --t-end "
-                    "seconds), follow it across --span with a tangent predictor, and bisect "
-                    "every stability change to --width rad. Example: sleighsync continue "
-                    "--theta0 0.5 2.5 --output branches.csv --plot branches.png",
+                    "seconds), follow it across --span (pseudo-arclength: around folds), locate "
+                    "every change of stability to --width, and start the drifting branches "
+                    "born at the pitchforks of the symmetric ones. Examples: sleighsync "
+                    "continue --output branches.csv --plot branches.png; sleighsync continue "
+                    "--vary beta --span 0.5 3 --dphi 0.8; sleighsync continue --vary B[2] "
+                    "--span 0.5 1.5 --dphi pi",
     )
-    # dphi is the continuation parameter (--starts, --span); options it would ignore are refused
-    add_system_options(p, omit=("rtol", "atol", "method", "average_periods", "dphi"))
+    # the shooting has its own tolerances: options it would ignore are refused
+    add_system_options(p, omit=("rtol", "atol", "method", "average_periods"))
     g = p.add_argument_group("continuation")
-    g.add_argument("--starts", type=number, nargs="+", default=list(DEFAULT_STARTS),
-                   metavar="DPHI", help="dphi values that seed branches (default 0 pi/2 pi "
-                                        "3pi/2)")
-    g.add_argument("--span", type=number, nargs=2, default=[0.0, 2 * math.pi],
-                   metavar=("LO", "HI"), help="dphi range (default 0 2pi)")
-    g.add_argument("--step", type=number, default=2 * math.pi / 64,
-                   help="largest dphi step (default 2pi/64)")
-    g.add_argument("--width", type=number, default=1e-4,
-                   help="bisect boundaries to this bracket width [rad] (default 1e-4)")
+    g.add_argument("--vary", default="dphi", metavar="NAME",
+                   help=f"the parameter to continue in (default dphi): {allowed_text()}")
+    g.add_argument("--starts", type=number, nargs="+", default=None, metavar="VALUE",
+                   help="values that seed branches (default for dphi: 0 pi/2 pi 3pi/2; "
+                        "otherwise the system's own value)")
+    g.add_argument("--span", type=number, nargs=2, default=None, metavar=("LO", "HI"),
+                   help="parameter range (default 0 2pi for dphi; required otherwise)")
+    g.add_argument("--step", type=number, default=None,
+                   help="largest step (arclength, about the parameter's units; default "
+                        "span/64)")
+    g.add_argument("--width", type=number, default=DEFAULT_WIDTH,
+                   help=f"locate boundaries to this bracket in the parameter (default "
+                        f"{DEFAULT_WIDTH:g})")
+    g.add_argument("--continuation", choices=METHODS, default="arclength",
+                   help="pseudo-arclength (default; goes around folds) or natural-parameter "
+                        "steps (stop at a fold)")
+    g.add_argument("--no-switch", action="store_true",
+                   help="do not start the drifting branches born at pitchforks")
     p.add_argument("--output", metavar="FILE.csv", help="write the branch table (csv or "
                                                         "parquet; the folder must exist)")
     p.add_argument("--plot", metavar="FILE.png", help="plot max |multiplier| and heading "
-                                                      "difference against dphi (the folder "
-                                                      "must exist)")
+                                                      "difference against the parameter "
+                                                      "(the folder must exist)")
     p.add_argument("--max-tasks", type=positive_int, default=MAX_TASKS, metavar="N",
                    help=f"refuse a continuation of more than N orbits (at least one per --step "
                         f"across --span per branch; default {MAX_TASKS:,})")
@@ -62,22 +82,10 @@ def _plot(cont, path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    t = cont.table
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
-    for b, part in t.groupby("branch"):
-        part = part.sort_values("dphi")
-        rel = part["heading_relation"].iloc[0]
-        a1.plot(part["dphi"], part["max_modulus"], ".-", ms=3, label=f"branch {b} ({rel})")
-        a2.plot(part["dphi"], part["heading_difference"], ".", ms=3)
-    a1.axhline(1.0, color="k", lw=0.8)
-    for bd in cont.boundaries:
-        for ax in (a1, a2):
-            ax.axvline(bd.dphi, color="0.6", lw=0.6, ls="--")
-    a1.set_ylabel("largest non-symmetry |multiplier|")
-    a1.set_yscale("log")
-    a1.legend(fontsize=8)
-    a2.set_ylabel(r"$\bar\theta_2 - \bar\theta_1$ [rad]")
-    a2.set_xlabel(r"$\Delta\phi$ [rad]")
+    from ..stability.figures import plot_branches
+
+    fig, axes = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
+    plot_branches(cont, ax=axes)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -85,17 +93,27 @@ def _plot(cont, path: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     system = system_from_args(args)
-    if system.n < 2:
-        raise ValueError("--n-sleighs must be >= 2 for a continuation in dphi")
-    lo, hi = args.span
+    param = parameter(args.vary, system)
+    if param.name == "dphi" and args.dphi is not None:
+        raise ValueError("--dphi is the continuation parameter here (--vary dphi): give "
+                         "--starts and --span instead")
+    if args.span is None and param.name != "dphi":
+        raise ValueError(f"--span LO HI is required for a continuation in {param.label}")
+    lo, hi = args.span if args.span is not None else (0.0, 2 * math.pi)
     if not lo < hi:
         raise ValueError(f"--span must be increasing, got {lo:g} {hi:g}")
-    for name in ("step", "width"):
-        if not getattr(args, name) > 0:
-            raise ValueError(f"--{name} must be > 0, got {getattr(args, name):g}")
-    for d in args.starts:
+    starts = args.starts
+    if starts is None:
+        starts = list(DEFAULT_STARTS) if param.name == "dphi" else [param.get(system)]
+    step = args.step if args.step is not None else (hi - lo) / 64
+    for name, v in (("step", step), ("width", args.width)):
+        if not v > 0:
+            raise ValueError(f"--{name} must be > 0, got {v:g}")
+    for d in starts:
         if not lo <= d <= hi:
             raise ValueError(f"--starts: {d:g} lies outside --span [{lo:g}, {hi:g}]")
+    if not args.t_end > 0:
+        raise ValueError(f"--t-end must be > 0, got {args.t_end:g}")
     if args.output and not args.output.endswith((".csv", ".parquet")):
         raise ValueError(f"--output must name a .csv or .parquet file, got {args.output!r}")
     if args.plot and not args.plot.endswith((".png", ".pdf", ".svg")):
@@ -103,13 +121,15 @@ def run(args: argparse.Namespace) -> int:
     for opt, path in (("--output", args.output), ("--plot", args.plot)):
         if path:
             check_writable(path, opt)
-    total = check_size(len(args.starts), (lo, hi), args.step, args.max_tasks)
+    total = check_size(len(starts), (lo, hi), step, args.max_tasks, param.unit or "units")
     prog = Progress("continuation", total, unit="orbits (estimate)", quiet=args.quiet or args.json)
     t0 = time.perf_counter()
     try:
-        cont = continue_dphi(system, args.starts, span=(lo, hi), step=args.step,
-                             width=args.width, guess_time=args.t_end, max_tasks=args.max_tasks,
-                             progress=lambda b, d, o: prog.advance(1, f"branch {b} dphi {d:.4f}"))
+        cont = continue_orbits(system, param, (lo, hi), starts, method=args.continuation,
+                               step=step, width=args.width, switch=not args.no_switch,
+                               guess_time=args.t_end, max_tasks=args.max_tasks,
+                               progress=lambda b, v, o: prog.advance(
+                                   1, f"branch {b} {param.label} {v:.4f}"))
     finally:
         prog.close()
     wall = time.perf_counter() - t0
@@ -122,26 +142,34 @@ def run(args: argparse.Namespace) -> int:
         write_atomic(args.plot, lambda p: _plot(cont, p))
     rc = 0 if len(cont.table) else 1  # no orbit found at any start
     if args.json:
-        print(dump_json({"boundaries": [b.to_dict() for b in cont.boundaries],
+        print(dump_json({"parameter": param.label,
+                         "boundaries": [b.to_dict() for b in cont.boundaries],
+                         "bifurcations": [b.to_dict() for b in cont.bifurcations],
                          "table": cont.table.to_dict(orient="records"), "wall_time": wall}))
         return rc
     if rc:
         print("sleighsync: error: no periodic orbit found at any of --starts", file=sys.stderr)
         return rc
+    u = f" {param.unit}" if param.unit else ""
     print(f"{len(cont.table)} orbits on {cont.table['branch'].nunique()} branches in "
-          f"{wall:.1f} s")
+          f"{wall:.1f} s ({args.continuation} continuation in {param.label})")
     for b, part in cont.table.groupby("branch"):
         st = part[part["stable"]]
-        rel = part["heading_relation"].iloc[0]
-        print(f"branch {b} ({rel}): dphi {part['dphi'].min():.5f} .. {part['dphi'].max():.5f}"
-              f", {len(st)} of {len(part)} orbits stable")
-    print("boundaries (dphi, bracket width, kind, critical multiplier):"
+        rel = part["regime"].iloc[len(part) // 2]
+        print(f"branch {b} ({rel}): {param.label} {part['value'].min():.5f} .. "
+              f"{part['value'].max():.5f}, {len(st)} of {len(part)} orbits stable")
+    print(f"boundaries ({param.label}, uncertainty, kind, critical multiplier):"
           + ("" if cont.boundaries else " none"))
     for bd in cont.boundaries:
         z = bd.critical_multiplier
-        print(f"  branch {bd.branch} ({bd.heading_relation}): {bd.dphi:.6f} +- "
-              f"{bd.width / 2:.1e} rad, {bd.kind}, stable {bd.stable_side}, "
+        print(f"  branch {bd.branch} ({bd.regime}): {bd.value:.8f} +- "
+              f"{bd.width / 2:.1e}{u}, {bd.kind}, stable {bd.stable_side}, "
               f"m = {z.real:+.6f}{z.imag:+.6f}i")
+    other = [b for b in cont.bifurcations if not b.stability_change]
+    if other:
+        print("other bifurcations (on unstable parts of branches):")
+        for bd in other:
+            print(f"  branch {bd.branch} ({bd.regime}): {bd.value:.8f}{u}, {bd.kind}")
     for path in (args.output, args.plot):
         if path:
             print(f"written {path}")

@@ -259,7 +259,7 @@ def stable_intervals(branches: pd.DataFrame, boundaries: pd.DataFrame,
     out = []
     bnd = boundaries if boundaries is not None else pd.DataFrame()
     for b, g in branches.groupby("branch", sort=True):
-        g = g.sort_values("dphi")
+        g = g.sort_values("s" if "s" in g else "dphi")  # along the branch (around folds)
         d = g["dphi"].to_numpy(float)
         st = g["stable"].to_numpy(bool)
         rel = str(g["heading_relation"].iloc[0])

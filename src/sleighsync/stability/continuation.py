@@ -1,8 +1,10 @@
-"""Continuation of relative periodic orbits (:mod:`.floquet`) in ``dphi``.
+"""Continuation of relative periodic orbits (:mod:`.floquet`) in any one parameter.
 
-:func:`continue_dphi` follows branches of orbits in ``dphi`` (natural parameter, tangent
-predictor from the phase-shift sensitivity column), detects where a multiplier leaves the unit
-circle and bisects each crossing to a given width.
+:func:`continue_orbits` seeds branches from long runs at given parameter values, follows each
+both ways (:mod:`.arclength`: pseudo-arclength around folds, or natural-parameter steps),
+locates every change of stability (and every other bifurcation it passes) to a given width,
+and switches branches at the pitchforks of the symmetric branches, where the drifting mirror
+pairs are born. :func:`continue_dphi` is the continuation in the torque phase difference.
 """
 
 from __future__ import annotations
@@ -10,93 +12,78 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from ..angles import wrap_angle
-from ..engine.model import pack_params
-from ..engine.variational import n_reduced
 from ..limits import MAX_TASKS, check_tasks
 from ..params import System, build_system
-from .floquet import (
-    DEFAULT_ATOL,
-    DEFAULT_RTOL,
-    Orbit,
-    _active,
-    _finish,
-    _linear_act,
-    _n_gen,
-    _solve_newton,
-    _theta_index,
-    act,
-    find_orbit,
-    generators,
-    period_map,
-)
+from . import arclength as al
+from .floquet import DEFAULT_ATOL, DEFAULT_RTOL, Orbit, find_orbit
+from .parameter import Parameter, parameter
+
+METHODS = ("arclength", "natural")
+DEFAULT_STARTS = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)
+DEFAULT_WIDTH = 1e-7
+"""Events are located until their bracket in the parameter is this narrow."""
+END_SNAP = 1e-3
+"""A drifting branch's end (estimated from its last orbits) is identified with a located
+pitchfork of a symmetric branch when they are this close (and within the estimate's error)."""
 
 
 def with_dphi(system: System, dphi: float) -> System:
     """The same system with ``phi_i = phi_1 + i dphi`` (sleigh ``i`` 0-based)."""
-    phi0 = system.sleighs[0].phi
-    sl = tuple(replace(s, phi=phi0 + i * float(dphi)) for i, s in enumerate(system.sleighs))
-    return replace(system, sleighs=sl)
-
-
-def _tangent(system: System, orbit: Orbit, rtol: float, atol: float) -> np.ndarray:
-    """``d(r, a)/d dphi`` along the branch: ``-F_z^{-1} F_d`` (active comps + angles)."""
-    nr = n_reduced(system.n)
-    act_idx = _active(system)
-    th = _theta_index(system.n)
-    fixed_cols = th[:_n_gen(system)]
-    rT, Phi, sens = period_map(system, orbit.state, columns=nr + 1, rtol=rtol, atol=atol)
-    G = _linear_act(system, -orbit.alpha)
-    Jm = (G @ Phi - np.eye(nr))[np.ix_(act_idx, act_idx)]
-    xi = generators(system, act(system, rT, -orbit.alpha))
-    pos = {c: j for j, c in enumerate(act_idx)}
-    for k, c in enumerate(fixed_cols):
-        Jm[:, pos[c]] = -xi[act_idx, k]
-    dz = np.linalg.solve(Jm, -(G @ sens)[act_idx])
-    dr = np.zeros(nr)
-    da = np.zeros(len(fixed_cols))
-    for k, c in enumerate(fixed_cols):
-        da[k] = dz[pos[c]]
-        dz[pos[c]] = 0.0
-    dr[act_idx] = dz
-    return np.concatenate([dr, da])
+    return Parameter("dphi").set(system, dphi)
 
 
 @dataclass
 class Boundary:
-    """A stability change on a branch, bracketed to ``width`` rad."""
+    """A change of stability, another bifurcation, or the end of a branch.
+
+    ``value`` is the varied parameter's value there (``parameter`` names it), ``dphi`` the
+    system's phase difference there (the same as ``value`` in a continuation in dphi);
+    ``width`` the bracket in the parameter (for an estimated end: twice the estimate's error).
+    """
 
     branch: int
     dphi: float
     width: float
-    kind: str  # "multiplier crosses the unit circle at +1" (or -1, a complex pair) / "branch ends"
-    stable_side: str  # "below" or "above" (the side of dphi where the orbit is stable)
+    kind: str
+    stable_side: str  # "below" or "above": the side of `value` where the branch is stable
     critical_multiplier: complex
     sync_state: str
     heading_relation: str
+    value: float = math.nan
+    parameter: str = "dphi"
+    stability_change: bool = True
+    joins: int | None = None  # a drifting branch's end: the symmetric branch it joins
+    regime: str = ""  # the branch's: opposed, aligned, drifting (Orbit.regime)
 
     def to_dict(self) -> dict[str, Any]:
         z = self.critical_multiplier
-        return {"branch": self.branch, "dphi": self.dphi, "width": self.width,
+        return {"branch": self.branch, "dphi": self.dphi, "value": self.value,
+                "parameter": self.parameter, "width": self.width,
                 "kind": self.kind, "stable_side": self.stable_side,
+                "stability_change": self.stability_change,
                 "critical_multiplier": [float(z.real), float(z.imag)],
                 "critical_modulus": float(abs(z)), "critical_angle": float(np.angle(z)),
-                "sync_state": self.sync_state, "heading_relation": self.heading_relation}
+                "sync_state": self.sync_state, "heading_relation": self.heading_relation,
+                "regime": self.regime, "joins": self.joins}
 
 
 @dataclass
 class Continuation:
-    """Branch table (one row per computed orbit) and the located stability boundaries."""
+    """Branch table (one row per computed orbit), the stability boundaries and branch ends,
+    every located bifurcation (``bifurcations``, a superset), the orbits."""
 
     table: pd.DataFrame
     boundaries: list[Boundary]
     orbits: list[Orbit]
+    bifurcations: list[Boundary] | None = None
+    parameter: str = "dphi"
 
     def boundaries_table(self) -> pd.DataFrame:
         return pd.DataFrame([b.to_dict() for b in self.boundaries])
@@ -106,7 +93,7 @@ def _row(branch: int, d: float, o: Orbit) -> dict[str, Any]:
     row: dict[str, Any] = {"branch": branch, "dphi": d, "stable": o.stable,
                            "max_modulus": o.max_modulus, "omegabar": o.omegabar,
                            "alpha": float(o.alpha[0]), "sync_state": o.sync_state,
-                           "heading_relation": o.heading_relation,
+                           "heading_relation": o.heading_relation, "regime": o.regime,
                            "heading_difference": o.heading_difference,
                            "platform_amplitude": o.platform_amplitude,
                            "newton_iterations": len(o.newton_residuals) - 1,
@@ -121,198 +108,279 @@ def _row(branch: int, d: float, o: Orbit) -> dict[str, Any]:
     return row
 
 
-def _same_orbit(a: dict[str, Any], b: dict[str, Any], tol: float = 1e-7) -> bool:
-    """Two table rows describe one orbit (modulo the rotation symmetry) at one dphi."""
-    if abs(a["dphi"] - b["dphi"]) > 1e-9 or a["heading_relation"] != b["heading_relation"]:
+def _same_orbit(a: dict[str, Any], b: dict[str, Any], tol: float = 1e-7,
+                mirror: bool = False) -> bool:
+    """Two table rows describe one orbit (modulo the rotation symmetry) at one parameter value;
+    with ``mirror`` also its mirror image (drift and heading difference reversed)."""
+    if abs(a["value"] - b["value"]) > 1e-9 or a["regime"] != b["regime"]:
         return False
-    dh = wrap_angle(a["heading_difference"] - b["heading_difference"])
-    keys = [k for k in a if k.startswith("ubar_")] + ["omegabar"]
-    return abs(dh) < 1e-6 and all(abs(a[k] - b[k]) < tol for k in keys)
-
-
-def _critical(o: Orbit) -> complex:
-    nt = o.nontrivial
-    return complex(nt[int(np.argmax(np.abs(nt)))]) if len(nt) else complex(0.0)
-
-
-def _solve_at(system: System, d: float, r: np.ndarray, a: np.ndarray, kw: dict) -> Orbit:
-    s = with_dphi(system, d)
-    p = pack_params(s)
-    rr, aa, res, ok = _solve_newton(s, r, a, periods=1, tol=kw["tol"], max_iter=kw["max_iter"],
-                                    rtol=kw["rtol"], atol=kw["atol"], jac="variational", p=p)
-    return _finish(s, rr, aa, res, ok, 1, kw["rtol"], kw["atol"], "variational",
-                   kw["n_samples"], p)
-
-
-def _z(o: Orbit) -> np.ndarray:
-    return np.concatenate([o.state, o.alpha])
-
-
-def _on_branch(z_new: np.ndarray, z_pred: np.ndarray, z_old: np.ndarray) -> bool:
-    """Continuity test: the corrector stayed near the predictor (not on a branch nearby).
-
-    Near a pitchfork the bifurcating orbits lie O(sqrt(d - d_c)) away while the predictor
-    errs by O(h^2), so this tells a jump to another branch from a genuine step.
-    """
-    step = float(np.max(np.abs(z_pred - z_old)))
-    return float(np.max(np.abs(z_new - z_pred))) <= 0.3 * step + 1e-7
-
-
-def _bisect(system, lo: tuple[float, Orbit], hi: tuple[float, Orbit], width: float,
-            kw: dict) -> tuple[float, float, Orbit, Orbit]:
-    """Bisect the stability change between two converged orbits to ``width`` rad.
-
-    The midpoint guess interpolates the bracket's ends; a midpoint orbit that jumped off the
-    branch (continuity test) ends the bisection with the bracket reached so far.
-    """
-    (dl, ol), (dh, oh) = lo, hi
-    while abs(dh - dl) > width:
-        dm = 0.5 * (dl + dh)
-        zl, zh = _z(ol), _z(oh)
-        zg = 0.5 * (zl + zh)
-        nr = len(ol.state)
-        om = _solve_at(system, dm, zg[:nr], zg[nr:], kw)
-        if not om.converged or not _on_branch(_z(om), zg, zl):
-            break
-        if om.stable == ol.stable:
-            dl, ol = dm, om
-        else:
-            dh, oh = dm, om
-    return dl, dh, ol, oh
-
-
-def _follow(system: System, branch: int, d0: float, o0: Orbit, direction: int, span, step,
-            min_step, width, kw, progress) -> tuple[list, list[Boundary], list[Orbit]]:
-    """Follow one branch from ``(d0, o0)`` in one direction; rows, boundaries, orbits."""
-    nr = n_reduced(system.n)
-    rows, bounds, orbits = [], [], []
-    d, o = d0, o0
-    h = step
-    lo_end, hi_end = span
-    while True:
-        if (direction > 0 and d >= hi_end - 1e-12) or (direction < 0 and d <= lo_end + 1e-12):
-            break
-        dn = min(hi_end, d + h) if direction > 0 else max(lo_end, d - h)
-        try:
-            tg = _tangent(o.system, o, kw["rtol"], kw["atol"])
-            pred = np.concatenate([o.state, o.alpha]) + (dn - d) * tg
-        except np.linalg.LinAlgError:
-            pred = np.concatenate([o.state, o.alpha])
-        on = _solve_at(system, dn, pred[:nr], pred[nr:], kw)
-        # a change of heading relation means the corrector crossed onto another branch (at a
-        # pitchfork the drifting orbits fold back onto the symmetric ones): not this branch
-        if not on.converged or not _on_branch(_z(on), pred, _z(o)) \
-                or on.heading_relation != o.heading_relation:
-            if h > min_step:
-                h /= 2
-                continue
-            crit = _critical(o)
-            bounds.append(Boundary(branch, d + direction * 0.5 * h, h, "branch ends (no "
-                                   "continuous orbit beyond: fold)",
-                                   "below" if direction > 0 else "above", crit,
-                                   o.sync_state, o.heading_relation))
-            break
-        if on.stable != o.stable:
-            lo, hi = ((d, o), (dn, on))
-            dl, dh, ol, oh = _bisect(system, lo, hi, width, kw)
-            ob = ol if not ol.stable else oh  # the unstable end carries the escaped multiplier
-            stable_side = ("below" if ol.stable else "above") if dl < dh else \
-                ("above" if ol.stable else "below")
-            ang = abs(float(np.angle(_critical(ob))))
-            kind = "multiplier crosses the unit circle at " + (
-                "+1" if ang < 1e-3 else "-1" if ang > math.pi - 1e-3 else "a complex pair")
-            bounds.append(Boundary(branch, 0.5 * (dl + dh), abs(dh - dl), kind,
-                                   stable_side, _critical(ob), ob.sync_state,
-                                   ob.heading_relation))
-        rows.append(_row(branch, dn, on))
-        orbits.append(on)
-        if progress is not None:
-            progress(branch, dn, on)
-        d, o = dn, on
-        h = min(step, 2 * h)
-    return rows, bounds, orbits
-
-
-DEFAULT_STARTS = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)
+    keys = [k for k in a if k.startswith("ubar_")]
+    if not all(abs(a[k] - b[k]) < tol for k in keys):
+        return False
+    for sgn in ((1.0, -1.0) if mirror else (1.0,)):
+        dh = wrap_angle(a["heading_difference"] - sgn * b["heading_difference"])
+        if abs(dh) < 1e-6 and abs(a["omegabar"] - sgn * b["omegabar"]) < tol:
+            return True
+    return False
 
 
 def check_size(n_starts: int, span: tuple[float, float], step: float,
-               max_tasks: int = MAX_TASKS) -> int:
+               max_tasks: int = MAX_TASKS, what: str = "rad") -> int:
     """Orbits a continuation computes at least (every branch steps across ``span``), or
     ``ValueError`` above ``max_tasks`` (a tiny ``step`` would run for ever); nothing computed."""
     steps = (span[1] - span[0]) / step
     if not math.isfinite(steps):  # a subnormal step
         raise ValueError(f"`step` = {step:g} is too small for a span of {span[1] - span[0]:g} "
-                         "rad; raise `step`")
+                         f"{what}; raise `step`")
     n = n_starts * (math.floor(steps) + 2)
     check_tasks(n, f"a continuation of {n_starts} branch{'es' if n_starts != 1 else ''} across "
-                   f"{span[1] - span[0]:g} rad in steps of `step` = {step:g}", max_tasks,
+                   f"{span[1] - span[0]:g} {what} in steps of `step` = {step:g}", max_tasks,
                 advice="raise `step`", unit="orbits at least")
     return n
 
 
-def continue_dphi(system: System | None = None, starts: Sequence[float] = DEFAULT_STARTS, *,
-                  span: tuple[float, float] = (0.0, 2 * math.pi), step: float = 2 * math.pi / 64,
-                  width: float = 1e-4, min_step: float | None = None, tol: float = 1e-10,
-                  max_iter: int = 12, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
-                  guess_time: float = 1000.0, n_samples: int = 64,
-                  progress: Callable[[int, float, Orbit], None] | None = None,
-                  max_tasks: int = MAX_TASKS) -> Continuation:
-    """Follow branches of orbits in ``dphi`` across ``span`` and locate stability boundaries.
+@dataclass
+class _Branch:
+    index: int
+    prob: al.Problem
+    points: list[al.Point]  # in arclength order
+    events: list[al.Event]
+    ends: tuple[str, str]
 
-    Each entry of ``starts`` seeds one branch: the orbit reached after ``guess_time`` seconds
-    from the system's initial state at that ``dphi``, refined by Newton, then followed both ways
-    with a tangent predictor and step halving down to ``min_step`` (default ``width``): a branch
-    ends where no orbit continuous with it (same heading relation) is found one ``min_step``
-    further. Between consecutive orbits whose stability differs, the crossing is bisected until
-    the bracket is ``<= width`` rad. More than ``max_tasks`` orbits (at least one per ``step``
-    across ``span`` per branch) are refused before anything runs.
+
+def _point_row(branch: int, pt: al.Point) -> dict[str, Any]:
+    row = _row(branch, pt.orbit.system.dphi, pt.orbit)
+    row["value"] = pt.lam
+    row["s"] = pt.s
+    return row
+
+
+def _on_existing(branches: list[_Branch], lam: float, row: dict, mirror: bool) -> bool:
+    """Does an orbit (``row`` at ``lam``) lie on a branch already followed? Each branch is
+    solved at ``lam`` from the interpolation of its bracketing points and compared."""
+    for br in branches:
+        pts = br.points
+        for a, b in zip(pts[:-1], pts[1:], strict=True):
+            if not (min(a.lam, b.lam) - 1e-12 <= lam <= max(a.lam, b.lam) + 1e-12):
+                continue
+            f = 0.0 if b.lam == a.lam else (lam - a.lam) / (b.lam - a.lam)
+            cand = a if abs(a.lam - lam) < 1e-12 else (b if abs(b.lam - lam) < 1e-12 else None)
+            if cand is None:
+                cand = br.prob.solve_at(lam, a.x + f * (b.x - a.x))
+            if cand is not None and _same_orbit(_point_row(br.index, cand), row,
+                                                mirror=mirror):
+                return True
+    return False
+
+
+def _boundary(br: _Branch, ev: al.Event, label: str) -> Boundary:
+    out = ev.hi if ev.hi.n_unstable >= ev.lo.n_unstable else ev.lo
+    change = ev.lo.orbit.stable != ev.hi.orbit.stable or "ends" in ev.kind \
+        or ("fold" in ev.kind and (ev.lo.orbit.stable or ev.hi.orbit.stable))
+    return Boundary(br.index, float(out.orbit.system.dphi) if label != "dphi" else ev.lam,
+                    ev.width, ev.kind, ev.stable_side, ev.critical, out.orbit.sync_state,
+                    ev.lo.orbit.heading_relation, value=ev.lam, parameter=label,
+                    stability_change=bool(change), regime=ev.lo.orbit.regime)
+
+
+def continue_orbits(system: System | None = None, vary: str | Parameter = "dphi",
+                    span: tuple[float, float] | None = None,
+                    starts: Sequence[float] | None = None, *, method: str = "arclength",
+                    step: float | None = None, width: float = DEFAULT_WIDTH,
+                    min_step: float | None = None, switch: bool = True, tol: float = 1e-10,
+                    max_iter: int = 12, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
+                    guess_time: float = 1000.0, n_samples: int = 64,
+                    progress: Callable[[int, float, Orbit], None] | None = None,
+                    max_tasks: int = MAX_TASKS, quiet: bool = False) -> Continuation:
+    """Follow branches of orbits in the parameter ``vary`` across ``span``; locate where they
+    change stability.
+
+    Parameters
+    ----------
+    system
+        The system at which every parameter but ``vary`` is held (default: the paper's).
+    vary
+        A name of :mod:`.parameter`: ``dphi``, ``beta``, ``Omega``, ``K``, ``M``, ``m``,
+        ``I``, ``b``, ``c``, ``c_r``, ``B``, ``phi[i]``; per-sleigh ones with an optional
+        1-based index (``B[2]``).
+    span
+        The parameter range (default ``(0, 2 pi)`` for ``dphi``; required otherwise).
+    starts
+        Values that seed one branch each: the orbit reached after ``guess_time`` seconds from
+        the system's initial state there, refined by Newton (default: the four quarters for
+        ``dphi``, the system's own value otherwise).
+    method
+        ``"arclength"`` (pseudo-arclength: around folds) or ``"natural"`` (stops at a fold).
+    step, min_step
+        Largest and smallest step (arclength units, about the parameter's; default
+        ``span / 64`` and ``step / 1024``).
+    width
+        Every event is located until its bracket in the parameter is this narrow.
+    switch
+        At a pitchfork of a symmetric branch that no branch followed so far ends at, start the
+        drifting branch born there (one of the mirror pair) and follow it too.
 
     Returns
     -------
     Continuation
-        ``table`` columns: branch, dphi, stable, max_modulus, omegabar, alpha, sync_state,
-        heading_relation, heading_difference, platform_amplitude, newton_iterations, residual,
-        ubar_i, mult_j_re/im (three largest non-symmetry multipliers), symmetry_multiplier_error.
+        ``table``: one row per orbit (branch, dphi, value, s (arclength), stable,
+        max_modulus, omegabar, alpha, sync_state, heading_relation, heading_difference,
+        platform_amplitude, newton_iterations, residual, ubar_i, mult_j_re/im (three largest
+        non-symmetry multipliers), symmetry_multiplier_error); ``boundaries``: changes of
+        stability and branch ends; ``bifurcations``: every located event.
     """
     system = build_system() if system is None else system
-    if not isinstance(system, System) or system.n < 2:
-        raise ValueError("`system` must be a System with at least two sleighs")
-    if not (span[0] < span[1]):
-        raise ValueError(f"`span` must be increasing, got {span!r}")
-    for name, v in (("step", step), ("width", width), ("min_step", min_step or width)):
+    if not isinstance(system, System):
+        raise TypeError(f"`system` must be a System, got {type(system).__name__}")
+    param = parameter(vary, system)
+    if method not in METHODS:
+        raise ValueError(f"`method` must be one of {', '.join(METHODS)}; got {method!r}")
+    if param.name == "dphi":
+        span = (0.0, 2 * math.pi) if span is None else span
+        starts = DEFAULT_STARTS if starts is None else starts
+    elif span is None:
+        raise ValueError(f"`span` must be given for a continuation in {param.label}")
+    span = (float(span[0]), float(span[1]))
+    if not (math.isfinite(span[0]) and math.isfinite(span[1]) and span[0] < span[1]):
+        raise ValueError(f"`span` must be increasing and finite, got {span!r}")
+    starts = [param.get(system)] if starts is None else [float(v) for v in starts]
+    step = (span[1] - span[0]) / 64 if step is None else step
+    min_step = step / 1024 if min_step is None else min_step
+    for name, v in (("step", step), ("width", width), ("min_step", min_step)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise ValueError(f"`{name}` must be a number > 0, got {v!r}")
-    min_step = width if min_step is None else min_step
-    check_size(len(starts), span, step, max_tasks)
-    kw = {"tol": tol, "max_iter": max_iter, "rtol": rtol, "atol": atol, "n_samples": n_samples}
-    rows: list[dict] = []
-    bounds: list[Boundary] = []
-    orbits: list[Orbit] = []
-    for b, d0 in enumerate(starts):
+    for d0 in starts:
         if not (span[0] <= d0 <= span[1]):
-            raise ValueError(f"start dphi {d0:g} lies outside span {span!r}")
-        s0 = with_dphi(system, d0)
+            raise ValueError(f"start {param.label} = {d0:g} lies outside span {span!r}")
+        param.set(system, d0)  # raises for a value outside the parameter's bounds
+    check_size(len(starts), span, step, max_tasks, param.unit or "units")
+    kw = {"tol": tol, "max_iter": max_iter, "rtol": rtol, "atol": atol, "n_samples": n_samples}
+    fkw = {"span": span, "step": step, "min_step": min_step, "width": width,
+           "method": method, "max_points": int(8 * (span[1] - span[0]) / step) + 200}
+    branches: list[_Branch] = []
+
+    def seen(b: int):
+        if progress is None:
+            return None
+        return lambda pt: progress(b, pt.lam, pt.orbit)
+
+    def run(prob: al.Problem, seed: al.Point) -> _Branch:
+        b = len(branches)
+        if progress is not None:
+            progress(b, seed.lam, seed.orbit)
+        lo = al.follow(prob, seed, -1, on_point=seen(b), **fkw)
+        hi = al.follow(prob, seed, +1, on_point=seen(b), **fkw)
+        for p in lo.points:
+            p.s = -abs(p.s)
+        pts = list(reversed(lo.points)) + [seed] + hi.points
+        br = _Branch(b, prob, pts, lo.events + hi.events, (lo.end, hi.end))
+        branches.append(br)
+        return br
+
+    for d0 in starts:
+        s0 = param.set(system, d0)
         o0 = find_orbit(s0, guess_time=guess_time, tol=tol, max_iter=max_iter, rtol=rtol,
                         atol=atol, n_samples=n_samples)
         if not o0.converged:
-            print(f"sleighsync: warning: no orbit found at dphi = {d0:g}", file=sys.stderr)
+            if not quiet:
+                print(f"sleighsync: warning: no orbit found at {param.label} = {d0:g}",
+                      file=sys.stderr)
             continue
-        r0 = _row(b, d0, o0)
-        if any(_same_orbit(r0, r) for r in rows):
+        row0 = _row(-1, o0.system.dphi, o0)
+        row0["value"] = d0
+        if _on_existing(branches, d0, row0, mirror=False):
             continue  # this start converged onto a branch already followed
-        rows.append(r0)
-        orbits.append(o0)
-        if progress is not None:
-            progress(b, d0, o0)
-        for direction in (-1, 1):
-            r_, b_, o_ = _follow(system, b, d0, o0, direction, span, step, min_step, width, kw,
-                                 progress)
-            rows += r_
-            bounds += b_
-            orbits += o_
+        prob = al.Problem(system, param, o0.state[al.held_columns(system)], **kw)
+        e_lam = np.zeros(len(prob.act_idx) + 1)
+        e_lam[-1] = 1.0
+        seed = prob.correct(prob.pack(o0.state, o0.alpha, d0), e_lam, d0)
+        if seed is None:
+            continue
+        run(prob, seed)
+
+    if switch and method == "arclength":
+        _switch_branches(branches, run, width, step)
+    return _assemble(branches, param, span)
+
+
+def _switch_branches(branches: list[_Branch], run, width: float, step: float) -> None:
+    """Start the drifting branch at every pitchfork of a symmetric branch that no branch ends
+    at (at most one per pitchfork; its mirror image is not followed)."""
+    done = 0
+    while done < len(branches):
+        br = branches[done]
+        done += 1
+        if br.points[0].orbit.regime not in al.SYMMETRIC:
+            continue
+        for ev in br.events:
+            if not ev.kind.startswith("pitchfork"):
+                continue
+            if any(e.kind.startswith("branch ends") and abs(e.lam - ev.lam) <= max(END_SNAP,
+                                                                                   e.width)
+                   for b in branches for e in b.events):
+                continue
+            pt = ev.lo if abs(ev.lo.lam - ev.lam) <= abs(ev.hi.lam - ev.lam) else ev.hi
+            v = al.branch_direction(br.prob, pt)
+            if v is None:
+                continue
+            eps = 0.25 * step
+            for sign in (1.0, -1.0):
+                x0 = pt.x + sign * eps * v
+                new = al.solve_at_drift(br.prob, float(x0[br.prob.pos[0]]), x0)
+                if new is not None and new.orbit.regime not in al.SYMMETRIC \
+                        and abs(new.drift) > 1e-9:
+                    row = _point_row(-1, new)
+                    if not _on_existing(branches, new.lam, row, mirror=True):
+                        run(br.prob, new)
+                    break
+
+
+def _assemble(branches: list[_Branch], param: Parameter, span) -> Continuation:
+    rows, orbits, bounds, bifs = [], [], [], []
+    label = param.label
+    for br in branches:
+        for pt in br.points:
+            rows.append(_point_row(br.index, pt))
+            orbits.append(pt.orbit)
+        for ev in br.events:
+            bd = _boundary(br, ev, label)
+            bifs.append(bd)
+    # a drifting branch's estimated end is the located pitchfork of the symmetric branch there
+    for bd in bifs:
+        if not bd.kind.startswith("branch ends"):
+            continue
+        near = [p for p in bifs if p.kind.startswith("pitchfork")
+                and abs(p.value - bd.value) <= max(END_SNAP, bd.width)]
+        if near:
+            p = min(near, key=lambda q: abs(q.value - bd.value))
+            bd.value, bd.width, bd.joins = p.value, p.width, p.branch
+            bd.dphi = p.dphi
+            bd.kind = f"branch ends at the pitchfork of branch {p.branch}"
+    for bd in bifs:
+        if bd.stability_change:
+            bounds.append(bd)
     table = pd.DataFrame(rows)
     if len(table):
-        table = table.sort_values(["branch", "dphi"], kind="stable").reset_index(drop=True)
-    bounds.sort(key=lambda x: (x.branch, x.dphi))
-    return Continuation(table, bounds, orbits)
+        table = table.sort_values(["branch", "s"], kind="stable").reset_index(drop=True)
+    table.attrs["parameter"] = label
+    bounds.sort(key=lambda x: (x.branch, x.value))
+    bifs.sort(key=lambda x: (x.branch, x.value))
+    return Continuation(table, bounds, orbits, bifs, label)
+
+
+def continue_dphi(system: System | None = None, starts: Sequence[float] = DEFAULT_STARTS, *,
+                  span: tuple[float, float] = (0.0, 2 * math.pi), step: float = 2 * math.pi / 64,
+                  width: float = DEFAULT_WIDTH, min_step: float | None = None,
+                  method: str = "arclength", switch: bool = True, tol: float = 1e-10,
+                  max_iter: int = 12, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
+                  guess_time: float = 1000.0, n_samples: int = 64,
+                  progress: Callable[[int, float, Orbit], None] | None = None,
+                  max_tasks: int = MAX_TASKS, quiet: bool = False) -> Continuation:
+    """:func:`continue_orbits` in ``dphi`` (at least two sleighs), seeded at ``starts``."""
+    system = build_system() if system is None else system
+    if not isinstance(system, System) or system.n < 2:
+        raise ValueError("`system` must be a System with at least two sleighs")
+    return continue_orbits(system, "dphi", span, starts, method=method, step=step, width=width,
+                           min_step=min_step, switch=switch, tol=tol, max_iter=max_iter,
+                           rtol=rtol, atol=atol, guess_time=guess_time, n_samples=n_samples,
+                           progress=progress, max_tasks=max_tasks, quiet=quiet)

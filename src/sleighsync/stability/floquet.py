@@ -35,6 +35,7 @@ from ..params import System
 DEFAULT_RTOL = 1e-12
 DEFAULT_ATOL = 1e-14
 SYNC_TOL = 1e-6  # relative tolerance of the in-phase / anti-phase and heading tests
+DRIFT_TOL = 1e-7  # rad per period: an orbit drifting less is locked (symmetric ones: ~1e-12)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -184,6 +185,16 @@ class Orbit:
         return self.multipliers[keep]
 
     @property
+    def regime(self) -> str:
+        """``drifting`` (the headings turn together: ``|alpha| > DRIFT_TOL``), else the heading
+        relation (``opposed``, ``aligned``, ``other``; ``single``). Unlike the heading relation
+        alone this tells a drifting orbit whose headings happen to be opposed (at ``dphi = 0``
+        the swap of two identical sleighs forces it) from a locked one."""
+        if self.heading_relation != "single" and float(np.max(np.abs(self.alpha))) > DRIFT_TOL:
+            return "drifting"
+        return self.heading_relation
+
+    @property
     def max_modulus(self) -> float:
         """Largest modulus among the non-symmetry multipliers (< 1: stable)."""
         nt = self.nontrivial
@@ -206,7 +217,8 @@ class Orbit:
                                                    for j in self.symmetry_indices)),
             "max_modulus": self.max_modulus, "stable": self.stable,
             "sync_state": self.sync_state, "heading_difference": self.heading_difference,
-            "heading_relation": self.heading_relation, "ubar": list(self.ubar),
+            "heading_relation": self.heading_relation, "regime": self.regime,
+            "ubar": list(self.ubar),
             "thetabar": list(self.thetabar), "platform_amplitude": self.platform_amplitude,
             "newton_residuals": list(self.newton_residuals), "converged": self.converged,
             "jacobian": self.jacobian, "state": [float(x) for x in self.state],
@@ -419,14 +431,20 @@ def find_orbit(system: System, guess: np.ndarray | None = None, *, alpha: Sequen
     return _finish(system, r, a, residuals, ok, int(periods), rtol, atol, jacobian, n_samples, p)
 
 
-def _finish(system, r, a, residuals, ok, periods, rtol, atol, jacobian, n_samples, p) -> Orbit:
+def _finish(system, r, a, residuals, ok, periods, rtol, atol, jacobian, n_samples, p,
+            Phi: np.ndarray | None = None) -> Orbit:
+    """The :class:`Orbit` at ``(r, a)``: multipliers (from ``Phi``, ``dP/dr`` at ``r``, when
+    the caller has it from its last Newton iteration; else integrated here) and the sync
+    classification from ``n_samples`` samples of one period."""
     nr = n_reduced(system.n)
     act_idx = _active(system)
     T = periods * system.period
     if jacobian == "fd":
         Mfull = monodromy_fd(system, r, a, periods=periods, rtol=rtol, atol=atol)
     else:
-        _, Phi, _ = period_map(system, r, periods=periods, columns=nr, rtol=rtol, atol=atol, p=p)
+        if Phi is None:
+            _, Phi, _ = period_map(system, r, periods=periods, columns=nr, rtol=rtol,
+                                   atol=atol, p=p)
         Mfull = _linear_act(system, -a) @ Phi
     Mred = Mfull[np.ix_(act_idx, act_idx)]
     mult, vecs = np.linalg.eig(Mred)
