@@ -45,8 +45,10 @@ def test_arclength_passes_a_fold_that_natural_continuation_stops_at(beta_branch)
     before, after = t.iloc[i + 1:], t.iloc[:i]  # s decreases from the seed at beta = 0.9
     assert before["stable"].all() and not after["stable"].any()
     assert after["value"].max() > fold.value + 5e-3
-    ends = [b for b in arc.boundaries if b.kind.startswith("branch ends")]
+    # the end of an unstable branch bounds no stable stretch: a bifurcation, not a boundary
+    ends = [b for b in arc.bifurcations if b.kind.startswith("branch ends")]
     assert len(ends) == 1 and after["value"].min() < ends[0].value + 1e-6
+    assert not ends[0].stability_change and all(b is not ends[0] for b in arc.boundaries)
     # between the fold and that end two drifting orbits coexist: distinct, each a solution
     b_mid = 0.5 * (fold.value + ends[0].value)
     up = before.iloc[np.argmin(np.abs(before["value"] - b_mid))]
@@ -159,3 +161,25 @@ def test_continue_cli_refuses(argv, words, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert words in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_stable_intervals_tile_the_circle_at_beta_1_and_each_holds_the_state_long_runs_reach():
+    """At beta = 1 one state is stable at each dphi: the stable intervals of the four
+    branches tile [0, 2 pi] end to end, each ending at a located boundary, and at each
+    interval's midpoint a long run (no continuation) settles on an orbit of that regime."""
+    c = continue_dphi(build_system(), quiet=True)
+    ivs = sorted(c.stable_intervals(), key=lambda iv: iv.lo)
+    assert ivs[0].lo == 0.0 and ivs[-1].hi == pytest.approx(2 * math.pi)
+    for a, b in zip(ivs[:-1], ivs[1:], strict=True):
+        assert b.lo == pytest.approx(a.hi, abs=1e-9)  # no gap, no overlap
+    bvals = [b.value for b in c.boundaries]
+    for iv in ivs:
+        for end, kind in ((iv.lo, iv.lo_kind), (iv.hi, iv.hi_kind)):
+            if kind != "span end":
+                assert min(abs(end - v) for v in bvals) < 1e-12
+    opposed = [iv for iv in ivs if iv.regime == "opposed"]
+    assert opposed[0].hi == pytest.approx(0.885, abs=1e-3)  # the issue's measured band
+    for iv in ivs:
+        mid = 0.5 * (iv.lo + iv.hi)
+        o = find_orbit(build_system(dphi=mid), guess_time=3000.0)
+        assert o.converged and o.stable and o.regime == iv.regime, (iv, o.regime)

@@ -97,6 +97,7 @@ class Event:
     hi: Point
     critical: complex
     extra: dict = field(default_factory=dict)
+    s: float = math.nan  # arclength along the branch (as Point.s)
 
     @property
     def stable_side(self) -> str:
@@ -588,7 +589,8 @@ def follow(prob: Problem, seed: Point, direction: int, *, span: tuple[float, flo
             if ref is not None and abs(ref[0] - lam_end) <= 10 * err + 1e-9:
                 (lam_end, err), how = ref, "Richardson in drift^2"
             events.append(Event("branch ends at a pitchfork (joins a symmetric branch)",
-                                lam_end, 2 * err, cur, new, complex(1.0), {"estimate": how}))
+                                lam_end, 2 * err, cur, new, complex(1.0), {"estimate": how},
+                                s=s + direction * 0.5 * prob.norm(new.x - cur.x)))
             return Leg(pts, events, "drift changes sign")
         if ok and new.orbit.regime != cur.orbit.regime:
             ok = False  # onto another branch
@@ -600,16 +602,19 @@ def follow(prob: Problem, seed: Point, direction: int, *, span: tuple[float, flo
         new.tangent = prob.tangent(new, t)
         s += direction * prob.norm(new.x - cur.x)
         new.s = s
-        # events between cur and new
+        # events between cur and new, placed on the arclength between them
+        found = []
         fold = method != "natural" and new.tangent[-1] * t[-1] < 0
         if fold:
-            events.append(locate_fold(prob, cur, new, width))
+            found.append(locate_fold(prob, cur, new, width))
         if new.n_unstable != cur.n_unstable:
             ev = locate_multiplier_event(prob, cur, new, width)
-            if fold and _multiplier_kind(ev.critical) == "+1":
-                ev = None  # the fold is that crossing
-            if ev is not None:
-                events.append(ev)
+            if not (fold and _multiplier_kind(ev.critical) == "+1"):  # else: the fold is it
+                found.append(ev)
+        step_len = prob.norm(new.x - cur.x)
+        for ev in found:
+            ev.s = cur.s + direction * min(prob.norm(ev.lo.x - cur.x), step_len)
+        events += found
         pts.append(new)
         if on_point is not None:
             on_point(new)

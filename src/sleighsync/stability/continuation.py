@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -61,6 +61,9 @@ class Boundary:
     stability_change: bool = True
     joins: int | None = None  # a drifting branch's end: the symmetric branch it joins
     regime: str = ""  # the branch's: opposed, aligned, drifting (Orbit.regime)
+    s: float = math.nan  # where on the branch (arclength, as the table's column s)
+    x: np.ndarray | None = field(default=None, repr=False)  # the orbit there (arclength.Point.x)
+    theta_hold: np.ndarray | None = field(default=None, repr=False)  # its phase condition
 
     def to_dict(self) -> dict[str, Any]:
         z = self.critical_multiplier
@@ -71,7 +74,7 @@ class Boundary:
                 "critical_multiplier": [float(z.real), float(z.imag)],
                 "critical_modulus": float(abs(z)), "critical_angle": float(np.angle(z)),
                 "sync_state": self.sync_state, "heading_relation": self.heading_relation,
-                "regime": self.regime, "joins": self.joins}
+                "regime": self.regime, "joins": self.joins, "s": self.s}
 
 
 @dataclass
@@ -84,9 +87,89 @@ class Continuation:
     orbits: list[Orbit]
     bifurcations: list[Boundary] | None = None
     parameter: str = "dphi"
+    span: tuple[float, float] = (0.0, 2 * math.pi)
 
     def boundaries_table(self) -> pd.DataFrame:
         return pd.DataFrame([b.to_dict() for b in self.boundaries])
+
+    def stable_intervals(self) -> list[Interval]:
+        """Where each branch is stable: see :func:`stable_intervals`."""
+        return stable_intervals(self)
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A stretch of one branch on which its orbits are stable: ``lo <= hi`` in the parameter,
+    each end's kind (a bifurcation's, ``span end``, ``first/last orbit found``) and half-width
+    (its uncertainty)."""
+
+    branch: int
+    regime: str
+    lo: float
+    hi: float
+    lo_kind: str
+    hi_kind: str
+    lo_error: float = 0.0
+    hi_error: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"branch": self.branch, "regime": self.regime, "lo": self.lo, "hi": self.hi,
+                "lo_kind": self.lo_kind, "hi_kind": self.hi_kind, "lo_error": self.lo_error,
+                "hi_error": self.hi_error}
+
+
+def _edge(s: np.ndarray, v: np.ndarray, bb: list[Boundary], span: tuple[float, float],
+          k_in: int, k_out: int | None, end_side: int) -> tuple[float, str, float]:
+    """The end of a stable run at orbit ``k_in``: the boundary between it and the unstable
+    orbit ``k_out`` (by arclength), or (``k_out`` None) the branch's own end beyond it."""
+    if k_out is None:
+        beyond = [x for x in bb if (x.s - s[k_in]) * end_side > 0]
+        if beyond:
+            x = min(beyond, key=lambda q: abs(q.s - s[k_in]))
+            return x.value, x.kind, 0.5 * x.width
+        at_end = abs(v[k_in] - span[0]) < 1e-9 or abs(v[k_in] - span[1]) < 1e-9
+        return float(v[k_in]), "span end" if at_end else "last orbit found", 0.0
+    a, c = sorted((s[k_in], s[k_out]))
+    inside = [x for x in bb if a <= x.s <= c]
+    if inside:
+        x = min(inside, key=lambda q: abs(q.s - s[k_in]))
+        return x.value, x.kind, 0.5 * x.width
+    return float(0.5 * (v[k_in] + v[k_out])), "between two orbits", 0.5 * abs(v[k_out] - v[k_in])
+
+
+def stable_intervals(cont: Continuation) -> list[Interval]:
+    """The stable stretches of every branch, in the parameter.
+
+    A run of consecutive stable orbits (along the arclength) ends at the located boundary
+    between its last stable and the next unstable orbit, at the end of the span, or where the
+    branch ends (a fold, a pitchfork a drifting branch joins, no orbit found further).
+    """
+    out: list[Interval] = []
+    t = cont.table
+    if not len(t):
+        return out
+    for b, g in t.groupby("branch", sort=True):
+        g = g.sort_values("s")
+        s = g["s"].to_numpy(float)
+        v = g["value"].to_numpy(float)
+        st = g["stable"].to_numpy(bool)
+        bb = [x for x in cont.boundaries if x.branch == b]
+
+        k = 0
+        while k < len(s):
+            if not st[k]:
+                k += 1
+                continue
+            j = k
+            while j + 1 < len(s) and st[j + 1]:
+                j += 1
+            e1 = _edge(s, v, bb, cont.span, k, k - 1 if k > 0 else None, -1)
+            e2 = _edge(s, v, bb, cont.span, j, j + 1 if j + 1 < len(s) else None, +1)
+            (lo, lk, le), (hi, hk, he) = sorted((e1, e2), key=lambda e: e[0])
+            regime = str(g["regime"].iloc[k:j + 1].mode().iloc[0])
+            out.append(Interval(int(b), regime, lo, hi, lk, hk, le, he))
+            k = j + 1
+    return out
 
 
 def _row(branch: int, d: float, o: Orbit) -> dict[str, Any]:
@@ -175,12 +258,15 @@ def _on_existing(branches: list[_Branch], lam: float, row: dict, mirror: bool) -
 
 def _boundary(br: _Branch, ev: al.Event, label: str) -> Boundary:
     out = ev.hi if ev.hi.n_unstable >= ev.lo.n_unstable else ev.lo
-    change = ev.lo.orbit.stable != ev.hi.orbit.stable or "ends" in ev.kind \
-        or ("fold" in ev.kind and (ev.lo.orbit.stable or ev.hi.orbit.stable))
+    # an end or a fold bounds a stable stretch only where the branch is stable next to it
+    change = ev.lo.orbit.stable != ev.hi.orbit.stable \
+        or (("ends" in ev.kind or "fold" in ev.kind)
+            and (ev.lo.orbit.stable or ev.hi.orbit.stable))
     return Boundary(br.index, float(out.orbit.system.dphi) if label != "dphi" else ev.lam,
                     ev.width, ev.kind, ev.stable_side, ev.critical, out.orbit.sync_state,
                     ev.lo.orbit.heading_relation, value=ev.lam, parameter=label,
-                    stability_change=bool(change), regime=ev.lo.orbit.regime)
+                    stability_change=bool(change), regime=ev.lo.orbit.regime, s=ev.s,
+                    x=ev.lo.x.copy(), theta_hold=br.prob.theta_hold.copy())
 
 
 def continue_orbits(system: System | None = None, vary: str | Parameter = "dphi",
@@ -365,7 +451,7 @@ def _assemble(branches: list[_Branch], param: Parameter, span) -> Continuation:
     table.attrs["parameter"] = label
     bounds.sort(key=lambda x: (x.branch, x.value))
     bifs.sort(key=lambda x: (x.branch, x.value))
-    return Continuation(table, bounds, orbits, bifs, label)
+    return Continuation(table, bounds, orbits, bifs, label, tuple(span))
 
 
 def continue_dphi(system: System | None = None, starts: Sequence[float] = DEFAULT_STARTS, *,
