@@ -1,0 +1,135 @@
+"""The stability atlas: boundaries over (dphi, a second parameter), the boundary curves, the
+brute-force overlay, and their checks against independent computations."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sleighsync import build_system, run_ensemble
+from sleighsync.engine.variational import reduced_index
+from sleighsync.stability.atlas import (
+    CLASSES,
+    atlas,
+    class_code,
+    classify_run,
+    grid_values,
+    parse_range,
+)
+from sleighsync.stability.floquet import find_orbit
+
+
+def test_parse_range_and_its_refusals():
+    name, v = parse_range("beta=0.5:3:26")
+    assert name == "beta" and len(v) == 26 and v[0] == 0.5 and v[-1] == 3.0
+    assert np.allclose(np.diff(v), 0.1)
+    for bad, words in (("beta", "NAME=START:STOP:NUM"), ("beta=1:2", "START:STOP:NUM"),
+                       ("beta=a:2:3", "numbers"), ("beta=1:2:x", "integer"),
+                       ("beta=2:1:3", "empty"), ("beta=1:2:0", ">= 2"),
+                       ("beta=1:2:1", ">= 2"), ("beta=1:1:3", "empty"),
+                       ("beta=1:inf:3", "numbers")):
+        with pytest.raises(ValueError, match=words):
+            parse_range(bad)
+    assert list(grid_values(1.0, 1.0, 1)) == [1.0]
+
+
+def test_class_codes():
+    assert CLASSES[class_code(set())] == "none"
+    assert CLASSES[class_code({"drifting", "opposed"})] == "opposed+drifting"
+    assert len({class_code(s) for s in ({"opposed"}, {"aligned"}, {"drifting"},
+                                        {"opposed", "aligned"})}) == 4
+
+
+def test_atlas_refuses_before_running():
+    s = build_system()
+    with pytest.raises(ValueError, match="other than dphi"):
+        atlas(s, "dphi", [1.0])
+    with pytest.raises(ValueError, match="unknown|allowed"):
+        atlas(s, "nope", [1.0])
+    with pytest.raises(ValueError, match="empty"):
+        atlas(s, "beta", [])
+    with pytest.raises(ValueError, match="overlay_draws"):
+        atlas(s, "beta", [1.0], overlay_draws=-1)
+
+
+# ---------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def two_betas():
+    """The consistent set's atlas at beta = 0.8 and 1.5, with its curves and a small overlay."""
+    return atlas(build_system(), "beta", [0.8, 1.5], overlay_draws=6, overlay_n_dphi=36,
+                 workers=2)
+
+
+def _opposed_state(beta: float, dphi: float) -> np.ndarray:
+    o = find_orbit(build_system(beta=beta, dphi=dphi, theta0=[0.5, 0.5 + math.pi]),
+                   guess_time=3000.0)
+    assert o.converged and o.stable and o.regime == "opposed"
+    full = np.zeros(4 + 5 * 2)
+    full[reduced_index(2)] = o.state
+    return full
+
+
+def _long_run_class(beta: float, dphi: float, full: np.ndarray) -> str:
+    """Where a long run from (near) the opposed orbit ends: run until steady."""
+    kw = {"beta": beta, "dphi": dphi, "theta0": [full[6], full[11] + 1e-3],
+          "u0": [full[4], full[9]], "omega0": [full[5], full[10]], "X0": full[0],
+          "Y0": full[1], "Xdot0": full[2], "Ydot0": full[3]}
+    res = run_ensemble([build_system(**kw)], steady=True, t_max=200_000.0, errors="ignore")
+    return classify_run(res.row(0))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("beta", [0.8, 1.5])
+def test_opposed_boundary_agrees_with_bisection_on_long_runs(two_betas, beta):
+    """The first opposed boundary of each row against a bisection in dphi with no
+    continuation at all: long runs from the opposed orbit stay opposed on one side and leave
+    it on the other; the bisected point lies within 0.02 rad of the atlas's boundary."""
+    b = two_betas.boundaries
+    row = b[(b["value"] == beta) & (b["regime"] == "opposed")].sort_values("dphi").iloc[0]
+    d0 = float(row["dphi"])
+    sgn = -1.0 if row["stable_side"] == "below" else 1.0  # towards the stable side
+    full = _opposed_state(beta, d0 + sgn * 0.15)
+    lo, hi = d0 + sgn * 0.1, d0 - sgn * 0.1  # lo stable, hi not
+    assert _long_run_class(beta, lo, full) == "opposed"
+    assert _long_run_class(beta, hi, full) != "opposed"
+    while abs(hi - lo) > 0.007:
+        mid = 0.5 * (lo + hi)
+        if _long_run_class(beta, mid, full) == "opposed":
+            lo = mid
+        else:
+            hi = mid
+    assert abs(0.5 * (lo + hi) - d0) < 0.02, (0.5 * (lo + hi), d0)
+
+
+@pytest.mark.slow
+def test_boundary_curves_pass_through_every_rows_boundaries(two_betas):
+    """Each pitchfork curve, traced through |mu| - 1 = 0 from a seed in one row, lands on the
+    other row at one of that row's located boundaries (to 1e-6 rad), and every located
+    pitchfork of a stability change lies on a curve."""
+    c = two_betas.curves
+    assert c is not None and len(c)
+    on = c[c["on_grid"] & (c["value"] != c.groupby("curve")["value"].transform("first"))]
+    on = on[np.isin(on["value"], two_betas.values)]
+    assert len(on) and np.nanmax(on["grid_error"]) < 1e-6
+    assert on["grid_error"].notna().all()
+    b = two_betas.boundaries
+    pf = b[b["kind"].str.startswith("pitchfork")]
+    for r in pf.itertuples():
+        near = c[(c["regime"] == r.regime) & np.isclose(c["value"], r.value)]
+        assert len(near) and np.min(np.abs(near["dphi"] - r.dphi)) < 1e-6, r
+
+
+@pytest.mark.slow
+def test_every_boundary_agrees_with_the_brute_force_overlay(two_betas):
+    """Random initial headings, run until steady: no judged cell reaches a state the
+    continuation calls unstable there, every state is lost within one overlay grid step of
+    its boundary, and every boundary away from another stable state is also seen appearing
+    within one step."""
+    ag = two_betas.agreement()
+    assert ag["cells_judged"] > 30 and ag["cells_disagreeing"] == 0, ag["disagreements"]
+    t = ag["boundaries"]
+    assert len(t) == len(two_betas.boundaries)
+    assert (t["loss_steps"] <= 1).all(), t
+    assert t[~t["bistable"]]["agrees"].all(), t
