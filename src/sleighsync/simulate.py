@@ -1,4 +1,8 @@
-"""The front door: ``simulate(system)`` -> summary + sampled trajectory (xarray)."""
+"""The front door: ``simulate(system)`` -> summary + sampled trajectory (xarray).
+
+Light to import (``import sleighsync`` imports it): the engine, pandas and xarray are imported
+when a run is made, not before.
+"""
 
 from __future__ import annotations
 
@@ -6,21 +10,18 @@ import html
 import math
 import warnings
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
 
-from .engine.ensemble import (
+from .defaults import (
     DEFAULT_ATOL,
     DEFAULT_MAX_STEPS,
     DEFAULT_METHOD,
     DEFAULT_RTOL,
+    DEFAULT_SAMPLE_INTERVAL,
     DEFAULT_STEADY_TOL,
     DEFAULT_T_MAX,
-    EnsembleResult,
-    report_flags,
-    run_ensemble,
 )
 from .engine.layout import (
     N_SLEIGH_Y,
@@ -37,10 +38,12 @@ from .engine.layout import (
     Y_YD,
 )
 from .errors import SymmetricStartWarning, check_errors
-from .metadata import CONVENTIONS, scalar_attrs, sleigh_variables
 from .params import System, symmetric_start
 
-DEFAULT_SAMPLE_INTERVAL = 0.05
+if TYPE_CHECKING:
+    import xarray as xr
+
+    from .engine.ensemble import EnsembleResult
 
 
 @dataclass(frozen=True)
@@ -178,6 +181,10 @@ class SimulationResult:
 def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
     """The sampled trajectory ``k`` of an ensemble as an xarray Dataset."""
     system = res.systems[k]
+    import xarray as xr
+
+    from .metadata import CONVENTIONS, scalar_attrs, sleigh_variables
+
     n = system.n
     tr = res.traj[k]
     t = res.sample_t
@@ -254,6 +261,7 @@ def simulate(
     steady_tol: float = DEFAULT_STEADY_TOL,
     t_max: float = DEFAULT_T_MAX,
     errors: str = "warn",
+    progress: Any = False,
 ) -> SimulationResult:
     """Integrate one system and summarise it.
 
@@ -286,12 +294,18 @@ def simulate(
         ``"warn"`` (default): a :class:`~sleighsync.errors.SleighsyncWarning` when the run
         stopped early, has a quality flag or had not settled; ``"raise"``: raise
         :class:`~sleighsync.errors.RunError` instead; ``"ignore"``: neither.
+    progress
+        ``True``: say when the run waits for the engine to load or compile (the first run of a
+        process), and show the run as a one-step bar (in a notebook, a ``tqdm.auto`` bar); see
+        :func:`~sleighsync.run_ensemble`.
 
     Returns
     -------
     SimulationResult
         ``.summary`` (:class:`Summary`) and ``.trajectory`` (xarray Dataset or ``None``).
     """
+    from .engine.ensemble import report_flags, run_ensemble
+
     check_errors(errors)
     if not isinstance(system, System):
         raise TypeError(f"`system` must be a System, got {type(system).__name__}")
@@ -308,7 +322,7 @@ def simulate(
     res = run_ensemble([system], t_end, average_periods=average_periods, rtol=rtol, atol=atol,
                        method=method, max_steps=max_steps, sample_interval=sample_interval,
                        sample_times=sample_times, steady=steady, steady_tol=steady_tol,
-                       t_max=t_max, threads=1, errors="ignore")
+                       t_max=t_max, threads=1, errors="ignore", progress=progress)
     report_flags(res, errors, what="run")
     summary = Summary.from_row(res.row(0), system, float(res.t_end))
     if summary.symmetric_start and errors != "ignore":

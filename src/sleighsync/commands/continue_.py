@@ -9,15 +9,11 @@ import sys
 import time
 
 from .._io import check_writable
+from ..defaults import CONTINUATION_METHODS as METHODS
+from ..defaults import DEFAULT_BOUNDARY_WIDTH as DEFAULT_WIDTH
+from ..defaults import DEFAULT_STARTS
 from ..limits import MAX_TASKS
 from ..progress import Progress
-from ..stability.continuation import (
-    DEFAULT_STARTS,
-    DEFAULT_WIDTH,
-    METHODS,
-    check_size,
-    continue_orbits,
-)
 from ..stability.parameter import allowed_text, parameter
 from ._common import (
     add_system_options,
@@ -76,22 +72,10 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _plot(cont, path: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ..stability.figures import plot_branches
-
-    fig, axes = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
-    plot_branches(cont, ax=axes)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def run(args: argparse.Namespace) -> int:
+    from ..stability.continuation import check_size, continue_orbits
+    from ..stability.plots import plot_branches
+
     system = system_from_args(args)
     param = parameter(args.vary, system)
     if param.name == "dphi" and args.dphi is not None:
@@ -139,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         else:
             write_atomic(args.output, lambda p: cont.table.to_parquet(p, index=False))
     if args.plot:
-        write_atomic(args.plot, lambda p: _plot(cont, p))
+        write_atomic(args.plot, lambda p: plot_branches(cont, p))
     rc = 0 if len(cont.table) else 1  # no orbit found at any start
     if args.json:
         print(dump_json({"parameter": param.label,

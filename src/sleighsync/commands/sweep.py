@@ -11,17 +11,17 @@ import sys
 from .._io import check_out_dir
 from ..limits import MAX_TASKS
 from ..progress import Progress
-from ..sweep import SweepStore, load_sweep, run_sweep
 from ._common import number, positive_int
 
 
 def register(sub) -> None:
     p = sub.add_parser(
         "sweep", help="run a TOML parameter sweep into a resumable Parquet store",
-        description="Run every task of a sweep spec (see examples/fig5.toml and docs/sweeps.md) "
-                    "and store one row per trajectory in DIR/results (Parquet, one file per "
-                    "chunk). Rerunning into the same DIR computes only the missing chunks. "
-                    "Example: sleighsync sweep examples/fig5.toml --out fig5 --dask-local 2",
+        description="Run every task of a sweep spec (`sleighsync example fig5` prints one; "
+                    "docs/sweeps.md) and store one row per trajectory in DIR/results (Parquet, one "
+                    "file per chunk). Rerunning into the same DIR computes only the missing "
+                    "chunks. Example: sleighsync example fig5 > fig5.toml && "
+                    "sleighsync sweep fig5.toml --out fig5 --dask-local 2",
     )
     p.add_argument("spec", nargs="?", metavar="SPEC.toml",
                    help="the sweep spec (optional with --resume: the stored spec is used)")
@@ -74,6 +74,8 @@ def _statuses(df) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..sweep import load_sweep, run_sweep
+
     backend = args.backend
     if backend is None:
         backend = "dask" if (args.scheduler or args.dask_local) else "local"
@@ -122,6 +124,8 @@ def _flags(df) -> list[str]:
 
 
 def run_info(args: argparse.Namespace) -> int:
+    from ..sweep import SweepStore
+
     if args.rows < 0:
         raise ValueError(f"--rows must be >= 0, got {args.rows}")
     store = SweepStore.open(args.dir)

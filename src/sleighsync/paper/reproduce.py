@@ -23,12 +23,12 @@ import pandas as pd
 import xarray as xr
 
 from .._io import write_atomic
+from ..defaults import PAPER_MODELS  # noqa: F401 - (declared with every default)
 from ..engine.ensemble import run_ensemble
 from ..params import build_system
 from ..progress import Progress
 from ..simulate import trajectory_dataset
 
-PAPER_MODELS = ("consistent", "as-printed", "as-printed-signfix")
 QUARTERS = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)
 FIGURES = ("fig3", "fig4", "fig5", "fig6", "fig7")
 
@@ -300,11 +300,8 @@ def load_data(out: str, model: str) -> ModelData:
 
 
 def save_figures(data: ModelData, out: str) -> dict[str, str]:
-    """Draw fig3-fig7 for one set as PNG and PDF; returns {figure name: PNG path}."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """Draw fig3-fig7 for one set as PNG and PDF; returns {figure name: PNG path}. (The
+    figures are not pyplot's: no backend is chosen, nothing to close.)"""
     from . import figures
 
     pngs = {}
@@ -316,7 +313,6 @@ def save_figures(data: ModelData, out: str) -> dict[str, str]:
             write_atomic(path, lambda p, e=ext, f=fig: f.savefig(p, format=e, dpi=110))
             if ext == "png":
                 pngs[name] = path
-        plt.close(fig)
     return pngs
 
 

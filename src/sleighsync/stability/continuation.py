@@ -19,16 +19,15 @@ import numpy as np
 import pandas as pd
 
 from ..angles import wrap_angle
+from ..defaults import CONTINUATION_METHODS as METHODS  # (declared with every default)
+from ..defaults import DEFAULT_BOUNDARY_WIDTH as DEFAULT_WIDTH
+from ..defaults import DEFAULT_STARTS
 from ..limits import MAX_TASKS, check_tasks
 from ..params import System, build_system
 from . import arclength as al
 from .floquet import DEFAULT_ATOL, DEFAULT_RTOL, Orbit, find_orbit
 from .parameter import Parameter, parameter
 
-METHODS = ("arclength", "natural")
-DEFAULT_STARTS = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)
-DEFAULT_WIDTH = 1e-7
-"""Events are located until their bracket in the parameter is this narrow."""
 END_SNAP = 1e-3
 """A drifting branch's end (estimated from its last orbits) is identified with a located
 pitchfork of a symmetric branch when they are this close (and within the estimate's error)."""
