@@ -133,3 +133,36 @@ def test_every_boundary_agrees_with_the_brute_force_overlay(two_betas):
     assert len(t) == len(two_betas.boundaries)
     assert (t["loss_steps"] <= 1).all(), t
     assert t[~t["bistable"]]["agrees"].all(), t
+
+
+@pytest.mark.slow
+def test_the_atlas_figure_draws_what_was_computed(two_betas, tmp_path):
+    """plot_atlas draws on the given axes and leaves the backend alone; every cell of the map
+    is the colour of the regimes stable there; at beta = 0.8, dphi = 0.2 opposed and aligned
+    coexist (bistable), at beta = 1.5, dphi = pi only the aligned state is stable; every traced
+    curve and the overlay are drawn."""
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    from sleighsync.stability.plots import GROUPS, group_of, plot_atlas
+
+    backend = matplotlib.get_backend()
+    fig, ax = plt.subplots()
+    try:
+        assert plot_atlas(two_betas, ax=ax, n_dphi=360) is fig
+        mesh = ax.collections[0]
+        arr = np.asarray(mesh.get_array()).reshape(2, 360)
+        d = (np.arange(360) + 0.5) * (2 * math.pi / 360)
+        for i, v in enumerate(two_betas.values):
+            assert [GROUPS[int(g)] for g in arr[i]] == \
+                [group_of(two_betas.stable_at(v, x)) for x in d]
+        assert two_betas.stable_at(0.8, 0.2) == {"opposed", "aligned"}
+        assert GROUPS[int(arr[0, int(0.2 / (2 * math.pi / 360))])] == "bistable"
+        assert GROUPS[int(arr[1, 180])] == "aligned only"
+        assert len(ax.lines) >= 2 * two_betas.curves["curve"].nunique()
+        assert len(ax.collections) == 2  # the map and the overlay markers
+    finally:
+        plt.close(fig)
+    own = plot_atlas(two_betas, tmp_path / "atlas.png")
+    assert (tmp_path / "atlas.png").stat().st_size > 10_000 and own.axes
+    assert matplotlib.get_backend() == backend
