@@ -166,3 +166,62 @@ def test_the_atlas_figure_draws_what_was_computed(two_betas, tmp_path):
     own = plot_atlas(two_betas, tmp_path / "atlas.png")
     assert (tmp_path / "atlas.png").stat().st_size > 10_000 and own.axes
     assert matplotlib.get_backend() == backend
+
+
+# --- the command --------------------------------------------------------------------------
+@pytest.mark.parametrize("argv,words", [
+    (["--vary", "nope=0.5:3:3"], "unknown parameter"),
+    (["--vary", "theta0=0:1:3"], "initial value"),
+    (["--vary", "dphi=0:1:3"], "first axis"),
+    (["--vary", "beta=3:0.5:3"], "empty"),
+    (["--vary", "beta=1:1:3"], "empty"),
+    (["--vary", "beta=0.5:3:1"], ">= 2"),
+    (["--vary", "beta=0.5:3:0"], ">= 2"),
+    (["--vary", "beta=0.5:3"], "START:STOP:NUM"),
+    (["--vary", "beta"], "NAME=START:STOP:NUM"),
+    (["--vary", "beta=x:3:4"], "numbers"),
+    (["--vary", "beta=-1:3:4"], "beta"),
+    (["--vary", "B[3]=0.5:1:2"], "B[3]"),
+    (["--vary", "beta=0.5:3:4", "--output", "a.txt"], "--output"),
+    (["--vary", "beta=0.5:3:4", "--plot", "a.txt"], "--plot"),
+    (["--vary", "beta=0.5:3:4", "--step", "0"], "--step"),
+    (["--vary", "beta=0.5:3:4", "--workers", "0"], "--workers"),
+    (["--vary", "beta=0.5:3:4", "--overlay-draws", "-1"], "--overlay-draws"),
+    (["--vary", "beta=0.5:3:4", "--n-sleighs", "1"], "two sleighs"),
+    (["--vary", "beta=0.5:3:4", "--dphi", "1"], "unrecognized arguments"),
+    (["--vary", "beta=0.5:3:100000", "--max-tasks", "1000"], "1,000"),
+    ([], "--vary"),
+])
+def test_atlas_cli_refuses(argv, words, capsys):
+    from sleighsync.cli import main
+
+    assert main(["atlas", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and words in err, err
+
+
+@pytest.mark.slow
+def test_atlas_json_at_beta_1_equals_continue(capsys):
+    """`atlas --json` gives every boundary with its value, dphi, kind and heading relation
+    (and the fields of `continue --json`); the row at beta = 1 holds the same boundaries as
+    `sleighsync continue` at beta = 1, each to 1e-4 rad."""
+    import json
+
+    from sleighsync.cli import main
+
+    assert main(["atlas", "--vary", "beta=1:1.2:2", "--json", "--overlay-draws", "0",
+                 "--no-curves", "--workers", "2"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["parameter"] == "beta" and out["values"] == [1.0, 1.2]
+    b = out["boundaries"]
+    assert main(["continue", "--json"]) == 0
+    cont = json.loads(capsys.readouterr().out)["boundaries"]
+    assert len(cont) >= 4
+    for key in set(cont[0]) | {"value", "dphi", "kind", "heading_relation"}:
+        assert all(key in r for r in b), key
+    at1 = [r for r in b if r["value"] == 1.0]
+    assert len(at1) == len(cont)
+    for c in cont:
+        same = [r for r in at1 if r["regime"] == c["regime"] and r["kind"] == c["kind"]]
+        assert min(abs(r["dphi"] - c["dphi"]) for r in same) < 1e-4, c
+    assert {r["regime"] for r in out["intervals"]} == {"opposed", "aligned", "drifting"}

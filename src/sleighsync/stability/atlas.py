@@ -309,6 +309,9 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
             raise ValueError(f"`{name}` must be an integer >= 0, got {v!r}")
     if overlay_draws and overlay_n_dphi < 2:
         raise ValueError("`overlay_n_dphi` must be >= 2 for an overlay")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(
+            workers, (int, np.integer)) or workers < 1):
+        raise ValueError(f"`workers` must be an integer >= 1, got {workers!r}")
     n_overlay = int(overlay_draws) * int(overlay_n_dphi) * vals.size
     check_size(vals.size, step, n_overlay, max_tasks)
     say = progress or (lambda stage, done, total: None)
@@ -347,7 +350,7 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
     if overlay_draws:
         t1 = time.perf_counter()
         out.overlay = overlay(system, param, vals, draws=overlay_draws, n_dphi=overlay_n_dphi,
-                              t_max=overlay_t_max, seed=seed, progress=say)
+                              t_max=overlay_t_max, seed=seed, threads=workers, progress=say)
         out.info["overlay_seconds"] = time.perf_counter() - t1
     out.info["wall_time"] = time.perf_counter() - t0
     return out
@@ -377,11 +380,12 @@ def classify_run(row: dict, heading_tol: float = 1e-3, drift_tol: float = 1e-6) 
 
 def overlay(system: System, vary: str | Parameter, values: Sequence[float], *,
             draws: int = 8, n_dphi: int = 72, t_max: float = 20_000.0, seed: int = 2021,
+            threads: int | None = None,
             progress: Callable[[str, int, int], None] | None = None) -> xr.Dataset:
     """The brute-force check: ``draws`` random initial heading pairs (uniform on [0, 2 pi)^2,
     the same for every cell) at each of ``n_dphi`` dphi values in [0, 2 pi) and each value,
     one ensemble run each, until steady (its certificate within 1e-8 m/s) or ``t_max`` s, the
-    final state classified (:func:`classify_run`).
+    final state classified (:func:`classify_run`); ``threads`` as in :func:`run_ensemble`.
 
     Until steady, not a fixed length: away from beta = 1 the approach to the orbit is slow
     (at beta = 2 the slowest multiplier is 0.97-0.99 per period of pi s, so after the paper's
@@ -409,9 +413,9 @@ def overlay(system: System, vary: str | Parameter, values: Sequence[float], *,
                 sl[0] = _with(sl[0], theta0=float(a))
                 sl[1] = _with(sl[1], theta0=float(b))
                 systems.append(_with(sd, sleighs=tuple(sl)))
-    if progress is not None:
-        progress(f"overlay: {len(systems):,} runs until steady (at most {t_max:g} s)", 0, 1)
-    res = run_ensemble(systems, steady=True, t_max=t_max,
+    stage = f"overlay: {len(systems):,} runs until steady (at most {t_max:g} s)"
+    res = run_ensemble(systems, steady=True, t_max=t_max, threads=threads,
+                       progress=(lambda d, n: progress(stage, d, n)) if progress else False,
                        errors="ignore")  # classified below (failed / other, converged)
     shape = (len(vals), n_dphi, draws)
     rows = [res.row(k) for k in range(len(systems))]
@@ -431,8 +435,6 @@ def overlay(system: System, vary: str | Parameter, values: Sequence[float], *,
                     coords={"value": vals, "dphi": dphi, "draw": np.arange(draws)})
     ds.attrs.update(classes=",".join(OVERLAY_CLASSES), t_max=float(t_max), seed=int(seed),
                     parameter=param.label)
-    if progress is not None:
-        progress("overlay done", 1, 1)
     return ds
 
 
