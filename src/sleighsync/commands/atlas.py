@@ -11,7 +11,12 @@ import sys
 import time
 
 from .._io import check_writable
-from ..defaults import DEFAULT_BOUNDARY_WIDTH, DEFAULT_T_MAX
+from ..defaults import (
+    DEFAULT_BOUNDARY_WIDTH,
+    DEFAULT_OVERLAY_DPHI,
+    DEFAULT_OVERLAY_DRAWS,
+    DEFAULT_T_MAX,
+)
 from ..limits import MAX_TASKS
 from ..progress import Progress
 from ..stability.parameter import NAMES
@@ -74,11 +79,13 @@ def register(sub) -> None:
                         f"{DEFAULT_BOUNDARY_WIDTH:g})")
     g.add_argument("--no-curves", action="store_true",
                    help="do not trace the boundaries as curves between the rows")
-    g.add_argument("--overlay-draws", type=_count, default=8, metavar="N",
-                   help="random initial heading pairs per overlay cell (default 8; 0: no "
-                        "overlay)")
-    g.add_argument("--overlay-dphi", type=positive_int, default=72, metavar="N",
-                   help="dphi values of the overlay per row (default 72: a 5 degree grid)")
+    g.add_argument("--overlay-draws", type=_count, default=DEFAULT_OVERLAY_DRAWS, metavar="N",
+                   help=f"random initial heading pairs per overlay cell (default "
+                        f"{DEFAULT_OVERLAY_DRAWS}; 0: no overlay)")
+    g.add_argument("--overlay-dphi", type=positive_int, default=DEFAULT_OVERLAY_DPHI,
+                   metavar="N", help=f"dphi values of the overlay per row (default "
+                                     f"{DEFAULT_OVERLAY_DPHI}: a "
+                                     f"{360 / DEFAULT_OVERLAY_DPHI:g} degree grid)")
     g.add_argument("--overlay-t-max", type=number, default=DEFAULT_T_MAX, metavar="S",
                    help=f"each overlay run lasts until steady or this long [s] (default "
                         f"{DEFAULT_T_MAX:g})")
@@ -125,11 +132,20 @@ class _Stages:
             self.prog.close()
 
 
-def _boundary_records(at) -> list[dict]:
+def _boundary_records(at, verdicts=None) -> list[dict]:
+    """The boundary table as records, with the overlay's verdict on each (``overlay_*``:
+    grid steps into the unstable side where runs still reach the state, into the stable side
+    before they first do, and whether both are within one step)."""
     out = []
-    for r in at.boundaries.to_dict(orient="records"):
+    for k, r in enumerate(at.boundaries.to_dict(orient="records")):
         r["critical_multiplier"] = [r.get("critical_re"), r.get("critical_im")]
         r["parameter"] = at.parameter
+        if verdicts is not None and len(verdicts) == len(at.boundaries):
+            v = verdicts.iloc[k]
+            r["overlay_loss_steps"] = float(v["loss_steps"])
+            r["overlay_seen_steps"] = float(v["seen_steps"])
+            r["overlay_next_to_another_state"] = bool(v["bistable"])
+            r["overlay_agrees"] = bool(v["agrees"])
         out.append(r)
     return out
 
@@ -182,10 +198,11 @@ def run(args: argparse.Namespace) -> int:
         from ..stability.plots import plot_atlas
 
         write_atomic(args.plot, lambda p: plot_atlas(at, p))
-    checks = _checks(at)
+    checks, verdicts = _checks(at)
     if args.json:
         print(dump_json({"parameter": at.parameter, "values": [float(v) for v in at.values],
-                         "model": system.model, "boundaries": _boundary_records(at),
+                         "model": system.model,
+                         "boundaries": _boundary_records(at, verdicts),
                          "intervals": at.intervals.to_dict(orient="records"),
                          "checks": checks, "wall_time": wall,
                          "timing": {k: at.info[k] for k in ("continuation_seconds",
@@ -197,8 +214,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _checks(at) -> dict:
+def _checks(at) -> tuple[dict, object]:
     out: dict = {}
+    verdicts = None
     c = at.curves
     if c is not None and len(c):
         g = c[c["on_grid"] & c["grid_error"].notna()]
@@ -211,7 +229,8 @@ def _checks(at) -> dict:
                                              "losses_within_one_step",
                                              "unseen_next_to_another_state")}
         out["overlay"]["disagreements"] = ag["disagreements"][:20]
-    return out
+        verdicts = ag["boundaries"]
+    return out, verdicts
 
 
 def _print_summary(at, checks: dict, wall: float) -> None:

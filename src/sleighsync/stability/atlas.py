@@ -32,6 +32,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
+from ..defaults import DEFAULT_OVERLAY_DPHI, DEFAULT_OVERLAY_DRAWS
 from ..engine.ensemble import run_ensemble
 from ..limits import MAX_TASKS, check_tasks
 from ..params import System, build_system
@@ -259,7 +260,8 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
           values: Sequence[float] | np.ndarray = (), *,
           starts: Sequence[float] = DEFAULT_STARTS, step: float = 2 * math.pi / 64,
           width: float = DEFAULT_WIDTH, guess_time: float = 1000.0,
-          trace: bool = True, overlay_draws: int = 8, overlay_n_dphi: int = 72,
+          trace: bool = True, overlay_draws: int = DEFAULT_OVERLAY_DRAWS,
+          overlay_n_dphi: int = DEFAULT_OVERLAY_DPHI,
           overlay_t_max: float = 20_000.0, seed: int = 2021, workers: int | None = None,
           progress: Callable[[str, int, int], None] | None = None,
           max_tasks: int = MAX_TASKS) -> Atlas:
@@ -379,7 +381,8 @@ def classify_run(row: dict, heading_tol: float = 1e-3, drift_tol: float = 1e-6) 
 
 
 def overlay(system: System, vary: str | Parameter, values: Sequence[float], *,
-            draws: int = 8, n_dphi: int = 72, t_max: float = 20_000.0, seed: int = 2021,
+            draws: int = DEFAULT_OVERLAY_DRAWS, n_dphi: int = DEFAULT_OVERLAY_DPHI,
+            t_max: float = 20_000.0, seed: int = 2021,
             threads: int | None = None,
             progress: Callable[[str, int, int], None] | None = None) -> xr.Dataset:
     """The brute-force check: ``draws`` random initial heading pairs (uniform on [0, 2 pi)^2,
