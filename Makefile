@@ -38,6 +38,7 @@ reproduce: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/bench_ensemble.py
 	$(PY) benchmarks/bench_animate.py
+	$(PY) benchmarks/bench_atlas.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks

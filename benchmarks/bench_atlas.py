@@ -9,7 +9,7 @@ spread (max - min) over the repeats, and the machine's load average before and a
 machine is shared: other work on it shows up as spread).
 
     .venv/bin/python benchmarks/bench_atlas.py [--repeats 3] [--model consistent]
-        [--vary beta=0.5:3:26] [--workers N] [-- extra atlas options]
+        [--vary beta=0.5:3:26] [--workers N] [--keep last.json] [-- extra atlas options]
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ def main() -> None:
     ap.add_argument("--model", default="consistent")
     ap.add_argument("--vary", default="beta=0.5:3:26")
     ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--keep", metavar="FILE.json", help="write the last repeat's JSON here")
     ap.add_argument("extra", nargs="*", help="further atlas options (after --)")
     args = ap.parse_args()
 
@@ -55,6 +56,9 @@ def main() -> None:
         if out.returncode != 0:
             sys.exit(f"atlas failed (exit {out.returncode}): {out.stderr.strip()[-500:]}")
         res = json.loads(out.stdout)
+        if args.keep:
+            with open(args.keep, "w") as fh:
+                fh.write(out.stdout)
         tm = res["timing"]
         walls.append(wall)
         ov = res["checks"].get("overlay", {})

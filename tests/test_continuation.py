@@ -26,6 +26,7 @@ def beta_branch():
     return s, nat, arc
 
 
+@pytest.mark.slow
 def test_arclength_passes_a_fold_that_natural_continuation_stops_at(beta_branch):
     s, nat, arc = beta_branch
     folds = [b for b in arc.bifurcations if b.kind.startswith("fold")]
@@ -56,6 +57,7 @@ def test_arclength_passes_a_fold_that_natural_continuation_stops_at(beta_branch)
     assert abs(up["omegabar"] - dn["omegabar"]) > 1e-3
 
 
+@pytest.mark.slow
 def test_the_drifting_state_is_lost_at_the_fold_in_long_runs(beta_branch):
     """Hysteresis, seen without the continuation: started on the stable drifting orbit at
     beta = fold + 0.004, a long run stays drifting there and stops drifting at fold - 0.004."""
@@ -104,6 +106,7 @@ def test_finite_difference_sensitivity_agrees_with_the_variational_one():
     assert len(ba) == len(bb) == 1 and abs(ba[0] - bb[0]) < 1e-7, (ba, bb)
 
 
+@pytest.mark.slow
 def test_branch_switching_finds_the_drifting_branch_from_symmetric_seeds():
     s = build_system(**PAPER)
     sw = continue_dphi(s, starts=(0.0, math.pi), span=(0.0, math.pi), step=math.pi / 16)
@@ -163,6 +166,7 @@ def test_continue_cli_refuses(argv, words, capsys):
     assert words in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_stable_intervals_tile_the_circle_at_beta_1_and_each_holds_the_state_long_runs_reach():
     """At beta = 1 one state is stable at each dphi: the stable intervals of the four
     branches tile [0, 2 pi] end to end, each ending at a located boundary, and at each
