@@ -26,10 +26,11 @@ DEFAULT_ORBIT_ATOL = 1e-14
 DEFAULT_STARTS = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)  # continuation seeds, dphi [rad]
 CONTINUATION_METHODS = ("arclength", "natural")  # the first is the default
 DEFAULT_BOUNDARY_WIDTH = 1e-7  # events are located until their bracket is this narrow
-# the atlas's brute-force overlay: random heading pairs per cell, cells per row (a 5 degree
-# grid); 4 x 72 keeps `atlas --vary beta=0.5:3:26` under 3 minutes on 2 cores (bench_atlas.py)
+# the atlas's brute-force overlay: random heading pairs per cell, cells per row (a 10 degree
+# grid); 4 x 36 keeps `atlas --vary beta=0.5:3:26` under 3 minutes on the shared 2 cores
+# (76-89 s; 4 x 72 took 255 s, 8 x 72 264 s: docs/stability.md, bench_atlas.py)
 DEFAULT_OVERLAY_DRAWS = 4
-DEFAULT_OVERLAY_DPHI = 72
+DEFAULT_OVERLAY_DPHI = 36
 
 # --- the paper reproduction
 PAPER_MODELS = ("consistent", "as-printed", "as-printed-signfix")
