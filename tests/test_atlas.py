@@ -201,17 +201,27 @@ def test_atlas_cli_refuses(argv, words, capsys):
 
 
 @pytest.mark.slow
-def test_atlas_json_at_beta_1_equals_continue(capsys):
+def test_atlas_json_at_beta_1_equals_continue(capsys, tmp_path):
     """`atlas --json` gives every boundary with its value, dphi, kind and heading relation
     (and the fields of `continue --json`); the row at beta = 1 holds the same boundaries as
-    `sleighsync continue` at beta = 1, each to 1e-4 rad."""
+    `sleighsync continue` at beta = 1, each to 1e-4 rad. The netCDF file holds the same
+    boundaries and a map whose cells at beta = 1 are stable where the intervals say."""
     import json
+
+    import xarray as xr
 
     from sleighsync.cli import main
 
+    nc = tmp_path / "atlas.nc"
     assert main(["atlas", "--vary", "beta=1:1.2:2", "--json", "--overlay-draws", "0",
-                 "--no-curves", "--workers", "2"]) == 0
+                 "--no-curves", "--workers", "2", "--output", str(nc)]) == 0
     out = json.loads(capsys.readouterr().out)
+    with xr.open_dataset(nc) as ds:
+        assert np.allclose(np.sort(ds["boundary_dphi"].values),
+                           np.sort([r["dphi"] for r in out["boundaries"]]))
+        row = ds["stable_opposed"].sel(beta=1.0).values
+        d = ds["dphi"].values
+        assert row[d < 0.88].all() and not row[(d > 0.89) & (d < 5.39)].any()
     assert out["parameter"] == "beta" and out["values"] == [1.0, 1.2]
     b = out["boundaries"]
     assert main(["continue", "--json"]) == 0
@@ -225,3 +235,22 @@ def test_atlas_json_at_beta_1_equals_continue(capsys):
         same = [r for r in at1 if r["regime"] == c["regime"] and r["kind"] == c["kind"]]
         assert min(abs(r["dphi"] - c["dphi"]) for r in same) < 1e-4, c
     assert {r["regime"] for r in out["intervals"]} == {"opposed", "aligned", "drifting"}
+
+
+@pytest.mark.slow
+def test_atlas_csv_is_the_boundary_table(tmp_path, capsys):
+    import pandas as pd
+
+    from sleighsync.cli import main
+
+    out = tmp_path / "atlas.csv"
+    assert main(["atlas", "--vary", "beta=1.5:2:2", "--overlay-draws", "0", "--no-curves",
+                 "--output", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    t = pd.read_csv(out)
+    assert {"value", "dphi", "kind", "heading_relation", "regime"} <= set(t.columns)
+    assert sorted(t["value"].unique()) == [1.5, 2.0]
+    # the opposed boundary at beta = 1.5 (the table in docs/stability.md) and its printout
+    opp = t[(t["value"] == 1.5) & (t["regime"] == "opposed")]["dphi"]
+    assert np.min(np.abs(opp - 1.600174)) < 1e-5
+    assert "1.60017" in printed
