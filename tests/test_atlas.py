@@ -52,6 +52,10 @@ def test_atlas_refuses_before_running():
         atlas(s, "beta", [])
     with pytest.raises(ValueError, match="overlay_draws"):
         atlas(s, "beta", [1.0], overlay_draws=-1)
+    with pytest.raises(ValueError, match="do not interact"):
+        atlas(build_system(model="fixed", n_sleighs=2), "B", [1.0])
+    with pytest.raises(ValueError, match="workers"):
+        atlas(s, "beta", [1.0], workers=0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -188,6 +192,7 @@ def test_the_atlas_figure_draws_what_was_computed(two_betas, tmp_path):
     (["--vary", "beta=0.5:3:4", "--workers", "0"], "--workers"),
     (["--vary", "beta=0.5:3:4", "--overlay-draws", "-1"], "--overlay-draws"),
     (["--vary", "beta=0.5:3:4", "--n-sleighs", "1"], "two sleighs"),
+    (["--vary", "B=0.8:1:2", "--model", "fixed", "--n-sleighs", "2"], "--model fixed"),
     (["--vary", "beta=0.5:3:4", "--dphi", "1"], "unrecognized arguments"),
     (["--vary", "beta=0.5:3:100000", "--max-tasks", "1000"], "1,000"),
     ([], "--vary"),

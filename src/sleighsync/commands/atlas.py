@@ -158,6 +158,10 @@ def run(args: argparse.Namespace) -> int:
     system = system_from_args(args)
     if system.n < 2:
         raise ValueError("an atlas needs at least two sleighs (dphi is their phase difference)")
+    if system.model == "fixed":
+        raise ValueError("--model fixed: the sleighs do not interact on fixed ground, so there "
+                         "is no synchronization to map; choose consistent, as-printed or "
+                         "as-printed-signfix")
     param = parameter(name, system)  # unknown name, index out of range: one line
     if param.name == "dphi":
         raise ValueError("--vary: dphi is the atlas's first axis; vary another parameter")

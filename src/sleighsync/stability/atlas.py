@@ -295,6 +295,10 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
         raise TypeError(f"`system` must be a System, got {type(system).__name__}")
     if system.n < 2:
         raise ValueError("an atlas needs at least two sleighs (dphi is their phase difference)")
+    if system.model == "fixed":
+        raise ValueError("an atlas maps synchronization through the platform; with model "
+                         "'fixed' the sleighs do not interact (choose consistent, as-printed "
+                         "or as-printed-signfix)")
     param = parameter(vary, system)
     if param.name == "dphi":
         raise ValueError("`vary` must be a parameter other than dphi (dphi is the atlas's "
