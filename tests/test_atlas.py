@@ -176,6 +176,7 @@ def test_the_atlas_figure_draws_what_was_computed(two_betas, tmp_path):
 @pytest.mark.parametrize("argv,words", [
     (["--vary", "nope=0.5:3:3"], "unknown parameter"),
     (["--vary", "theta0=0:1:3"], "initial value"),
+    (["--vary", "dOmega=0:0.1:3"], "periodic forcing"),
     (["--vary", "dphi=0:1:3"], "first axis"),
     (["--vary", "beta=3:0.5:3"], "empty"),
     (["--vary", "beta=1:1:3"], "empty"),
@@ -193,6 +194,7 @@ def test_the_atlas_figure_draws_what_was_computed(two_betas, tmp_path):
     (["--vary", "beta=0.5:3:4", "--overlay-draws", "-1"], "--overlay-draws"),
     (["--vary", "beta=0.5:3:4", "--n-sleighs", "1"], "two sleighs"),
     (["--vary", "B=0.8:1:2", "--model", "fixed", "--n-sleighs", "2"], "--model fixed"),
+    (["--vary", "beta=0.8:1:2", "--param", "dOmega=0,0.1"], "periodic forcing"),
     (["--vary", "beta=0.5:3:4", "--dphi", "1"], "unrecognized arguments"),
     (["--vary", "beta=0.5:3:100000", "--max-tasks", "1000"], "1,000"),
     ([], "--vary"),

@@ -1,10 +1,12 @@
 """The documentation: the site builds with ``mkdocs build --strict`` (as ``make docs`` does,
 notebooks executed), its API reference shows every public module and every name of
-``sleighsync.__all__``, and the three tutorial notebooks run from any folder, their own
-``assert`` cells checking the physics they show."""
+``sleighsync.__all__``, every public object has a docstring (the reference shows only those),
+and the three tutorial notebooks run from any folder, their own ``assert`` cells checking the
+physics they show."""
 
 from __future__ import annotations
 
+import ast
 import importlib.util
 import os
 import re
@@ -47,6 +49,58 @@ def test_the_hooks_find_every_public_module_and_export():
         assert getattr(importlib.import_module(module), attr) is getattr(sleighsync, name), name
 
 
+def _public_objects():
+    """``(dotted name, "file:line", has a docstring)`` for every public module, module-level
+    function and class, and method and property of a public class (nested classes too), read
+    from the source files with ``ast``. Public: no leading underscore in its own name nor in
+    any enclosing package, module or class; a property's setter and deleter go with it."""
+    src = ROOT / "src"
+
+    def members(body, prefix: str, path: Path):
+        for node in body:
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                continue
+            if node.name.startswith("_") or any(
+                    isinstance(d, ast.Attribute) and d.attr in ("setter", "deleter")
+                    for d in getattr(node, "decorator_list", [])):
+                continue
+            name = f"{prefix}.{node.name}"
+            yield name, f"{path.relative_to(ROOT)}:{node.lineno}", ast.get_docstring(node)
+            if isinstance(node, ast.ClassDef):
+                yield from members(node.body, name, path)
+
+    for path in sorted((src / "sleighsync").rglob("*.py")):
+        parts = path.relative_to(src).with_suffix("").parts
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        if any(p.startswith("_") for p in parts):
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        module = ".".join(parts)
+        yield module, f"{path.relative_to(ROOT)}:1", ast.get_docstring(tree)
+        yield from members(tree.body, module, path)
+
+
+def test_every_public_object_has_a_docstring():
+    """The API reference shows only documented objects (``show_if_no_docstring: false``): a
+    public function, class, method or property without a docstring would be missing from it."""
+    objects = list(_public_objects())
+    names = {name for name, _, _ in objects}
+    # the walk sees what the reference renders (a check that the walk itself is not empty)
+    assert set(_hook("api_pages").public_modules()) <= names
+    assert {"sleighsync.simulate.SimulationResult", "sleighsync.params.System.Omega",
+            "sleighsync.cli.main", "sleighsync.paper.claims.claim_fig5a"} <= names
+    assert not any(".__" in n or "._" in n for n in names)
+    missing = [f"{name} ({where})" for name, where, doc in objects if not (doc or "").strip()]
+    assert not missing, f"{len(missing)} public objects without a docstring:\n" + \
+        "\n".join(missing)
+
+
+def test_the_reference_hides_undocumented_objects():
+    text = (ROOT / "mkdocs.yml").read_text(encoding="utf-8")
+    assert re.search(r"^\s*show_if_no_docstring:\s*false\b", text, re.M)
+
+
 def test_sphinx_roles_become_references_or_code():
     roles = _hook("sphinx_roles")
     import griffe
@@ -63,6 +117,26 @@ def test_sphinx_roles_become_references_or_code():
     table = roles._rewrite("a\n===  ===\nx    y\n===  ===\n1    2\n===  ===\nb", stab, pkg)
     assert table.splitlines()[1] == "```text" and table.splitlines()[-2] == "```"
     assert roles._rewrite("or in Python::\n\n    x = 1", stab, pkg) == "or in Python:\n\n    x = 1"
+
+
+def test_the_site_ships_its_own_mathjax():
+    """The maths renderer comes from the docs extra and is loaded by relative paths only: the
+    hook's file list has MathJax's bundle, fonts and TeX extensions from the installed package,
+    and mkdocs.yml loads the configuration before the bundle, from the site itself."""
+    mj = _hook("mathjax")
+    files = mj.site_files()
+    bundle = f"{mj.DEST}/{mj.BUNDLE}"
+    assert files[bundle].is_file() and files[bundle].stat().st_size > 500_000
+    assert any(u.endswith(".woff") for u in files) and any("/extensions/" in u for u in files)
+    assert sum(p.stat().st_size for p in files.values()) < 5_000_000  # the site stays small
+    config = yaml.safe_load(re.sub(r"!\w+", "", (ROOT / "mkdocs.yml").read_text("utf-8")))
+    assert config["extra_javascript"] == ["javascripts/mathjax.js", bundle]
+    assert (DOCS / "javascripts" / "mathjax.js").is_file()
+    assert "docs/hooks/mathjax.py" in config["hooks"]
+    page = ("<p>a</p>\n<!-- Load mathjax -->\n<script src=\"\"> </script>\n<script "
+            "type=\"text/x-mathjax-config\">MathJax.Hub.Config({})</script>\n"
+            "<!-- End of mathjax configuration -->\n<p>b</p>")
+    assert mj.on_post_page(page, None, None) == "<p>a</p>\n\n<p>b</p>"
 
 
 def test_nav_lists_every_page_and_the_tutorials():
@@ -145,6 +219,26 @@ def test_the_site_builds_strictly(tmp_path):
         assert "data:image/png;base64" in page and "Traceback" not in page, nb.name
     stability = (site / "tutorials" / "03-stability" / "index.html").read_text(encoding="utf-8")
     assert "anti-phase, headings aligned" in stability
+    # offline: every script is the site's own, by a relative path, MathJax included
+    assert (site / "assets" / "mathjax" / "tex-chtml.js").is_file()
+    assert list((site / "assets" / "mathjax" / "output" / "chtml" / "fonts" / "woff-v2").glob(
+        "*.woff"))
+    pages = sorted(site.rglob("*.html"))
+    for page in pages:
+        text = page.read_text(encoding="utf-8")
+        rel = page.relative_to(site).as_posix()
+        assert not re.search(r"<script[^>]*\ssrc=[\"']?(https?:)?//", text), rel
+        for link in re.findall(r"<link\b[^>]*>", text):  # stylesheets, fonts, preconnects
+            if not re.search(r"\srel=[\"']?(canonical|alternate)\b", link):
+                assert not re.search(r"\shref=[\"']?(https?:)?//", link), (rel, link)
+        assert 'src=""' not in text and "src=''" not in text, rel
+        assert "MathJax.Hub" not in text, rel  # nbconvert's MathJax 2 block is gone
+    for page in (site / "index.html", site / "tutorials" / "01-first-run" / "index.html",
+                 site / "api" / "core" / "index.html"):
+        text = page.read_text(encoding="utf-8")
+        (src,) = re.findall(r'<script src="([^"]*tex-chtml\.js)"', text)
+        assert not src.startswith("/") and (page.parent / src).resolve().is_file(), page
+    assert '<span class="arithmatex">' in (site / "index.html").read_text(encoding="utf-8")
 
 
 @pytest.mark.slow

@@ -38,8 +38,16 @@ class RunError(RuntimeError):
 
 
 ERRORS = ("warn", "raise", "ignore")
+"""The values of the ``errors`` option (:func:`check_errors`)."""
 
 
 def check_errors(errors: str) -> None:
+    """Check the ``errors`` option of :func:`~sleighsync.simulate` and the like.
+
+    Raises
+    ------
+    ValueError
+        If ``errors`` is not one of ``"warn"``, ``"raise"``, ``"ignore"``.
+    """
     if errors not in ERRORS:
         raise ValueError(f"`errors` must be one of {', '.join(ERRORS)}; got {errors!r}")

@@ -50,6 +50,8 @@ SUMMARY: dict[str, tuple[str, str]] = {
     "heading_difference": ("rad", "thetabar_2 - thetabar_1 wrapped to (-pi, pi]"),
     "converged": ("1", "window averages within steady_tol of their limits"),
 }
+"""Units (UDUNITS syntax, as CF asks) and a long name for every summary field: ``name -> (units,
+long_name)``."""
 # the fields that are labels or counts: a long name (and units "1" for the counts)
 LABELS: dict[str, str] = {
     "model": "equation set (consistent, as-printed, as-printed-signfix, fixed)",
@@ -187,7 +189,7 @@ def summary_dataset(table: pd.DataFrame, inputs: Sequence[str], n_max: int) -> x
         ds[name].attrs.update(_attrs_of(str(name)))
     for name, (values, meanings) in FLAGS.items():
         if name in ds:
-            ds[name].attrs.update(flag_values=np.array(values, dtype=np.int8),
+            ds[name].attrs.update(flag_values=np.array(values, dtype=ds[name].dtype),
                                   flag_meanings=meanings)
     ds.attrs["Conventions"] = CONVENTIONS
     return ds

@@ -44,6 +44,9 @@ class Param:
     rule: str = ""  # a default that is a rule rather than a number (``default`` is then NaN)
 
     def allowed(self) -> str:
+        """The allowed values in words, for messages and ``sleighsync params``:
+        ``"a finite number"``, or with its lower bound: ``"a finite number > 0"`` (an open
+        bound), ``"a finite number >= 0"``."""
         if self.low is None:
             return "a finite number"
         return f"a finite number {'>' if self.low_open else '>='} {self.low:g}"
@@ -79,6 +82,9 @@ SLEIGH_PARAMS: dict[str, Param] = {
         Param("c_r", 1.0, "viscous damping of the yaw rate omega", "N m s/rad", 0.0),
         Param("B", 1.0, "amplitude of the rotor torque tau = B sin(Omega t + phi)", "N m"),
         Param("phi", 0.0, "phase of the rotor torque", "rad", angle=True),
+        Param("dOmega", 0.0, "detuning: the torque is B sin((Omega + dOmega) t + phi), "
+              "Omega + dOmega > 0; not 0, the forcing has no common period (orbit, continue, "
+              "basins, steady runs refuse it)", "rad/s"),
         Param("theta0", math.nan, "initial heading (the default, (0.5, 2.5) for two sleighs, "
               "never starts on a symmetric invariant set)", "rad", angle=True,
               rule="0.5+2(i-1) mod 2pi"),
@@ -89,6 +95,8 @@ SLEIGH_PARAMS: dict[str, Param] = {
         Param("y0", 0.0, "initial y of the centre of mass relative to the platform centre", "m"),
     )
 }
+"""The per-sleigh parameters by name, each declared once (default, description, unit, lower
+bound); each takes one value for every sleigh or one per sleigh."""
 
 PLATFORM_PARAMS: dict[str, Param] = {
     p.name: p
@@ -102,6 +110,7 @@ PLATFORM_PARAMS: dict[str, Param] = {
         Param("Ydot0", 0.0, "initial platform velocity along Y", "m/s"),
     )
 }
+"""The platform's parameters by name: mass, spring stiffness, initial displacement and velocity."""
 
 FORCING_PARAMS: dict[str, Param] = {
     p.name: p
@@ -113,8 +122,11 @@ FORCING_PARAMS: dict[str, Param] = {
               "when K or M change)", "rad/s", 0.0, True, rule="beta*sqrt(K/M)"),
     )
 }
+"""The forcing's parameters by name: ``beta`` and ``Omega``."""
 
 ALL_PARAMS: dict[str, Param] = {**SLEIGH_PARAMS, **PLATFORM_PARAMS, **FORCING_PARAMS}
+"""Every declared parameter by name (per sleigh, platform, forcing): the names ``--param
+NAME=VALUE`` accepts."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -133,8 +145,11 @@ expression would reach Python's recursion limit."""
 class NumberError(ValueError):
     """Not a number; ``reason`` says why when that is more than "not a number" (else None)."""
 
+    ALLOWED = "allowed: a finite number or an arithmetic expression in pi, e.g. 3*pi/2"
+
     def __init__(self, text: Any, reason: str | None = None) -> None:
-        super().__init__(f"not a number: {short_repr(text)}" + (f" ({reason})" if reason else ""))
+        super().__init__(f"not a number: {short_repr(text)}" + (f" ({reason})" if reason else "")
+                         + f"; {self.ALLOWED}")
         self.reason = reason
 
 
@@ -203,6 +218,8 @@ def parse_number(text: Any) -> float:
             return float(node.value)
         if isinstance(node, ast.Name) and node.id.lower() in _NAMES:
             return _NAMES[node.id.lower()]
+        if isinstance(node, ast.Name) and node.id.lower() in ("nan", "inf", "infinity"):
+            raise NumberError(text, "not finite")
         if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
             value = _BINOPS[type(node.op)](ev(node.left), ev(node.right))
         elif isinstance(node, ast.UnaryOp) and type(node.op) in _UNOPS:
@@ -268,6 +285,7 @@ class Sleigh:
     omega0: float = 0.0
     x0: float = 0.0
     y0: float = 0.0
+    dOmega: float = 0.0  # noqa: N815 - Omega is the paper's symbol
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -303,6 +321,15 @@ class Forcing:
             object.__setattr__(self, "Omega", FORCING_PARAMS["Omega"].check(self.Omega))
 
     def frequency(self, platform: Platform) -> float:
+        """The forcing frequency Omega [rad/s] on ``platform``: ``Omega`` if given, else
+        ``beta * sqrt(K / M)`` (beta is a ratio to sqrt(K/M), not to the platform's natural
+        frequency sqrt(2K/M)).
+
+        Raises
+        ------
+        ValueError
+            If ``Omega`` is not given and ``platform.K`` is 0.
+        """
         if self.Omega is not None:
             return self.Omega
         if platform.K == 0.0:
@@ -332,18 +359,53 @@ class System:
             raise ValueError(f"`model` must be one of {', '.join(MODELS)}; "
                              f"got {short_repr(self.model)}")
         self.forcing.frequency(self.platform)  # raises when K = 0 and Omega is not given
+        for i, w in enumerate(self.Omegas):
+            if not w > 0.0:
+                raise ValueError(f"`dOmega[{i + 1}]` must make Omega + dOmega > 0 (Omega = "
+                                 f"{self.Omega:g} rad/s), got dOmega = "
+                                 f"{self.sleighs[i].dOmega:g}")
 
     @property
     def n(self) -> int:
+        """The number of sleighs."""
         return len(self.sleighs)
 
     @property
     def Omega(self) -> float:  # noqa: N802 - the paper's symbol
+        """The forcing frequency Omega [rad/s] (:meth:`Forcing.frequency` on this platform)."""
         return self.forcing.frequency(self.platform)
 
     @property
     def period(self) -> float:
+        """The forcing period ``2 pi / Omega`` (of the reference ``Omega`` when detuned: then
+        the forcing as a whole has no period, :meth:`require_periodic_forcing`)."""
         return 2.0 * math.pi / self.Omega
+
+    @property
+    def Omegas(self) -> tuple[float, ...]:  # noqa: N802 - the paper's symbol
+        """Each sleigh's forcing frequency ``Omega + dOmega_i`` [rad/s] (``Omega`` itself, the
+        same float, when ``dOmega_i = 0``)."""
+        om = self.Omega
+        return tuple(om + s.dOmega if s.dOmega != 0.0 else om for s in self.sleighs)
+
+    @property
+    def detuned(self) -> bool:
+        """True when some sleigh's forcing frequency differs from ``Omega`` (``dOmega != 0``)."""
+        return any(s.dOmega != 0.0 for s in self.sleighs)
+
+    def require_periodic_forcing(self, what: str) -> None:
+        """Raise a one-line ``ValueError`` when the forcing has no common period (detuned
+        sleighs), naming ``what`` needs it; periodic forcing passes."""
+        if not self.detuned:
+            return
+        if len(set(self.Omegas)) == 1:  # one frequency after all, just not the reference one
+            raise ValueError(f"{what} takes the forcing period from Omega, but every sleigh is "
+                             f"detuned by dOmega = {self.sleighs[0].dOmega:g} rad/s: give "
+                             f"Omega = {self.Omegas[0]!r} and dOmega = 0 instead")
+        d = ", ".join(f"{s.dOmega:g}" for s in self.sleighs)
+        raise ValueError(f"{what} needs periodic forcing, but the sleighs are detuned "
+                         f"(dOmega = {d} rad/s) and the forcing has no common period "
+                         "(plain runs and lyapunov take detuned sleighs)")
 
     @property
     def dphi(self) -> float:
@@ -351,9 +413,12 @@ class System:
         return self.sleighs[1].phi - self.sleighs[0].phi if self.n > 1 else 0.0
 
     def with_model(self, model: str) -> System:
+        """A copy of this system with the equation set ``model`` (validated: one of ``MODELS``)."""
         return replace(self, model=model)
 
     def sleigh_values(self, name: str) -> tuple[float, ...]:
+        """The attribute ``name`` of every sleigh (e.g. ``"theta0"``, ``"B"``, ``"phi"``), in sleigh
+        order."""
         return tuple(getattr(s, name) for s in self.sleighs)
 
     def to_dict(self) -> dict[str, Any]:
@@ -474,6 +539,11 @@ def build_system(
     sleighs = tuple(
         Sleigh(**{name: vals[i] for name, vals in per.items()}) for i in range(n)
     )
+    for name in ("Omega", "beta"):
+        if name in params and _as_list(name, params[name]) is not None:
+            raise ValueError(f"`{name}` takes one number (the reference frequency); give each "
+                             "sleigh's own frequency as its detuning dOmega_i = Omega_i - Omega, "
+                             "e.g. dOmega = [0, 0.05]")
     platform = Platform(**{k: params[k] for k in PLATFORM_PARAMS if k in params})
     forcing = Forcing(beta=params.get("beta", 1.0), Omega=params.get("Omega"))
     return System(sleighs=sleighs, platform=platform, forcing=forcing, model=model)

@@ -107,6 +107,19 @@ class Summary:
 
     @classmethod
     def from_row(cls, row: dict, system: System, t_end: float) -> Summary:
+        """The summary of one run from its row of the ensemble table.
+
+        Parameters
+        ----------
+        row
+            The run's row (:meth:`~sleighsync.engine.ensemble.EnsembleResult.row`): per-sleigh
+            columns ``NAME_i`` (1-based), residuals ``res_*``, status and certificate columns.
+        system
+            The system that was run (gives ``n``, the model, the parameters and whether
+            it starts on an invariant set).
+        t_end
+            The run's requested duration [s].
+        """
         n = system.n
 
         def per(name: str) -> tuple[float, ...]:
@@ -164,6 +177,8 @@ class Summary:
         return f"<table>{body}</table>"
 
     def to_dict(self) -> dict[str, Any]:
+        """Every field as plain data (tuples become lists), for JSON
+        (``sleighsync simulate --json``)."""
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}
         for k, v in d.items():
             if isinstance(v, tuple):
@@ -173,9 +188,41 @@ class Summary:
 
 @dataclass(frozen=True)
 class SimulationResult:
+    """What :func:`simulate` returns: the system, its summary and its sampled trajectory.
+
+    ``system``: the :class:`~sleighsync.params.System` that was run. ``summary``: the
+    :class:`Summary` (period averages, residuals, status, steady-state certificate).
+    ``trajectory``: an xarray Dataset of the samples (``None`` when none were asked for:
+    ``sample_interval=None`` without ``sample_times`` or ``sample="stroboscopic"``) with
+    dimensions ``time`` [s] and ``sleigh`` (1-based): the platform's ``X``, ``Y`` [m] and
+    ``Xdot``, ``Ydot`` [m/s]; per sleigh ``u`` [m/s], ``omega`` [rad/s], ``theta`` [rad,
+    unwrapped], ``x``, ``y`` [m, absolute centre of mass], the torque ``tau`` [N m] and the
+    sleigh's parameters; units and long names as attributes (``TRAJECTORY_META``), the run's
+    settings and status as global attributes. A run that stopped early has samples up to the stop
+    only.
+    """
+
     system: System
     summary: Summary
     trajectory: xr.Dataset | None
+
+    def __repr__(self) -> str:
+        tr = self.trajectory
+        if tr is None or tr.sizes.get("time", 0) == 0:
+            samples = "no trajectory"
+        else:
+            t = tr["time"].values
+            samples = f"trajectory of {len(t)} samples over [{t[0]:.6g}, {t[-1]:.6g}] s"
+        return (f"<SimulationResult: {self.system.n} sleigh(s), dphi = {self.system.dphi:.6g} "
+                f"rad; {samples}; {self.summary!r}>")
+
+    def _repr_html_(self) -> str:
+        head = html.escape(f"{self.system.model} equations, {self.system.n} sleigh(s), "
+                           f"dphi = {self.system.dphi:.6g} rad")
+        parts = [f"<p><b>SimulationResult</b>: {head}</p>", self.summary._repr_html_()]
+        if self.trajectory is not None:
+            parts.append(self.trajectory._repr_html_())
+        return "".join(parts)
 
 
 def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
@@ -198,7 +245,8 @@ def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
 
     phi = np.array(system.sleigh_values("phi"))
     B = np.array(system.sleigh_values("B"))
-    tau = B[None, :] * np.sin(system.Omega * t[:, None] + phi[None, :])
+    Om = np.array(system.Omegas)  # each sleigh's forcing frequency (all Omega unless detuned)
+    tau = B[None, :] * np.sin(Om[None, :] * t[:, None] + phi[None, :])
     ds = xr.Dataset(
         {
             "X": ("time", tr[:, Y_X]), "Y": ("time", tr[:, Y_Y]),
@@ -315,6 +363,7 @@ def simulate(
     if sample_times is not None:
         sample_interval = None
     elif sample == "stroboscopic":
+        system.require_periodic_forcing("`sample` = 'stroboscopic' (once per forcing period)")
         if isinstance(t_run, (int, float)) and math.isfinite(t_run) and t_run > 0:
             k = int(math.floor(t_run / system.period * (1 + 1e-12)))
             sample_times = np.minimum(np.arange(k + 1) * system.period, float(t_run))

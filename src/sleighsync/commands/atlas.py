@@ -43,6 +43,8 @@ def _count(text: str) -> int:
 
 
 def register(sub) -> None:
+    """Add the ``atlas`` subcommand and its options to ``sub``, the subparsers of
+    :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser(
         "atlas", help="the stability atlas: where each synchronized state is stable over "
                       "dphi and a second parameter",
@@ -151,6 +153,8 @@ def _boundary_records(at, verdicts=None) -> list[dict]:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Compute the atlas over ``--vary``, print its rows, boundaries and checks (or ``--json``),
+    write ``--output`` / ``--plot`` if given. Returns 0."""
     from ..stability.atlas import atlas, check_size, parse_range
     from ..stability.parameter import parameter
 
@@ -162,6 +166,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--model fixed: the sleighs do not interact on fixed ground, so there "
                          "is no synchronization to map; choose consistent, as-printed or "
                          "as-printed-signfix")
+    system.require_periodic_forcing("`atlas` (branches of periodic orbits)")
     param = parameter(name, system)  # unknown name, index out of range: one line
     if param.name == "dphi":
         raise ValueError("--vary: dphi is the atlas's first axis; vary another parameter")

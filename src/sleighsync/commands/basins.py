@@ -21,6 +21,8 @@ from ._common import (
 
 
 def register(sub) -> None:
+    """Add the ``basins`` subcommand (basins of attraction) and its options to ``sub``, the
+    subparsers of :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser(
         "basins", help="basins of attraction over (theta1(0), theta2(0))",
         description="Run one trajectory per grid point of initial headings (and optionally "
@@ -52,6 +54,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the grid of initial headings and print the counts per final state; write ``--output`` /
+    ``--image`` if given. Returns 1 if every run failed, else 0."""
     from ..stability.basins import basins, check_size, class_counts, plot_basins
 
     gridded = {"theta0": "--n-theta"} | ({"X0": "--X0"} if args.X0 else {})
@@ -63,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
     system = system_from_args(args)
     if system.n != 2:
         raise ValueError(f"basins need two sleighs, got --n-sleighs {system.n}")
+    system.require_periodic_forcing("`basins` (classified by drift per forcing period)")
     if args.output and not args.output.endswith(".nc"):
         raise ValueError(f"--output must name a .nc file, got {args.output!r}")
     if args.image and not args.image.endswith((".png", ".pdf", ".svg")):

@@ -26,6 +26,9 @@ from ._common import (
 
 
 def register(sub) -> None:
+    """Add the ``continue`` subcommand (continuation in any parameter) and its options to
+    ``sub``, the subparsers of :func:`~sleighsync.cli.build_parser`; its ``func`` is
+    :func:`run`."""
     p = sub.add_parser(
         "continue", help="continue periodic orbits in one parameter and locate stability "
                          "boundaries",
@@ -73,10 +76,14 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Continue the periodic orbits in ``--vary`` (dphi by default) from each of ``--starts``
+    and print the branches and boundaries (or ``--json``); write ``--output`` / ``--plot`` if
+    given. Returns 1 if no orbit was found at any start, else 0."""
     from ..stability.continuation import check_size, continue_orbits
     from ..stability.plots import plot_branches
 
     system = system_from_args(args)
+    system.require_periodic_forcing("`continue` (branches of periodic orbits)")
     param = parameter(args.vary, system)
     if param.name == "dphi" and args.dphi is not None:
         raise ValueError("--dphi is the continuation parameter here (--vary dphi): give "

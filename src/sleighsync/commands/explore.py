@@ -25,6 +25,8 @@ def _port(text: str) -> int:
 
 
 def register(sub) -> None:
+    """Add the ``explore`` subcommand (the live explorer) and its options to ``sub``, the subparsers
+    of :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser(
         "explore", help="a live explorer in the browser: drag dphi, watch the sleighs lock",
         description="Serve a web page (Panel/Bokeh) that simulates the system as you change "
@@ -99,15 +101,19 @@ def serve(make_page, host: str, port: int, show: bool) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Check the system and the address, then serve the explorer on ``--host``/``--port`` until
+    Ctrl-C (warning on stderr for a host other than this machine's loopback); returns 0."""
     from ..explore.state import inputs_from_system  # no Panel: fast, and checks everything
 
     system = system_from_args(args)
     inputs = inputs_from_system(system, args.t_end)
+    port = _check_port(args.host, args.port)  # a host that is no address is refused first
     if args.host not in LOOPBACK:
         print(f"sleighsync: warning: --host {args.host} lets other machines reach the explorer "
               "(no authentication, and every visitor can make this machine compute)",
               file=sys.stderr, flush=True)
-    port = _check_port(args.host, args.port)
+        # Bokeh logs its own warning for the wildcard origin this needs: ours said it once
+        logging.getLogger("bokeh.server.util").setLevel(logging.ERROR)
     if args.verbose:
         handler = logging.StreamHandler(sys.stderr)
         handler.setFormatter(logging.Formatter("%(asctime)s %(name)s: %(message)s"))

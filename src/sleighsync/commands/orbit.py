@@ -13,6 +13,8 @@ from ._common import add_system_options, dump_json, number, positive_int, system
 
 
 def register(sub) -> None:
+    """Add the ``orbit`` subcommand (periodic orbit and Floquet multipliers) and its options to
+    ``sub``, the subparsers of :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser(
         "orbit", help="find the periodic orbit (modulo rotation) and its Floquet multipliers",
         description="Run --t-end seconds from the initial state for a guess, then Newton-shoot "
@@ -44,6 +46,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Find the periodic orbit (modulo rotation) reached from the initial state and print it and its
+    Floquet multipliers (or ``--json``). Returns 1 if Newton did not converge, else 0."""
     from ..stability.floquet import convergence_orders, find_orbit
 
     system = system_from_args(args)
@@ -63,12 +67,18 @@ def run(args: argparse.Namespace) -> int:
     d = orbit.to_dict()
     d["wall_time"] = wall
     d["convergence_orders"] = convergence_orders(orbit.newton_residuals)
+    heads = list(system.sleigh_values("theta0"))  # where the run to the first guess started
+    default = args.theta0 is None and not any(p.split("=", 1)[0].strip() == "theta0"
+                                              for p in args.param)
+    d["theta0"], d["theta0_default"] = heads, default
     if args.json:
         print(dump_json(d))
         return 0 if orbit.converged else 1
     print(f"model {system.model}, {system.n} sleigh(s), dphi = {system.dphi:.6g} rad, period "
           f"{orbit.period:.6g} s, {'converged' if orbit.converged else 'NOT converged'} "
           f"({wall:.2f} s wall)")
+    print(f"started from theta0 = ({', '.join(f'{t:.6g}' for t in heads)}) rad"
+          f"{' (the default)' if default else ''}, run {args.t_end:g} s to the first guess")
     print("Newton residuals: " + ", ".join(f"{r:.3e}" for r in orbit.newton_residuals))
     print(f"drift per period alpha = {orbit.alpha[0]:.10g} rad (omegabar = "
           f"{orbit.omegabar:.6g} rad/s)")

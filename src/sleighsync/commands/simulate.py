@@ -20,6 +20,8 @@ from ._common import (
 
 
 def register(sub) -> None:
+    """Add the ``simulate`` subcommand (one run and its summary) and its options to ``sub``, the
+    subparsers of :func:`~sleighsync.cli.build_parser`; its ``func`` is :func:`run`."""
     p = sub.add_parser(
         "simulate", help="integrate one system and print its summary",
         description="Integrate N sleighs on the platform and print period averages, the "
@@ -72,6 +74,9 @@ def _advice(status: str, args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Integrate the system and print its summary (or ``--json``); write the trajectory to
+    ``--output`` if given. Returns 1 if the run stopped early (with ``--strict`` also for a
+    quality flag or averages not settled), else 0."""
     from ..simulate import simulate
 
     system = system_from_args(args)
@@ -83,6 +88,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--sample-interval must be > 0, got {args.sample_interval:g}")
     if args.steady and args.t_end is not None:
         raise ValueError("--steady runs until steady or --t-max; it takes no --t-end")
+    for flag in ("steady", "stroboscopic"):
+        if getattr(args, flag):
+            system.require_periodic_forcing(f"--{flag}")
     for name in ("t_max", "steady_tol"):
         if not getattr(args, name) > 0:
             raise ValueError(f"--{name.replace('_', '-')} must be > 0, got "
@@ -127,7 +135,8 @@ def run(args: argparse.Namespace) -> int:
     default = args.theta0 is None and not any(p.split("=", 1)[0].strip() == "theta0"
                                               for p in args.param)
     print(f"initial headings theta0 = ({heads}) rad{' (the default)' if default else ''}")
-    print(f"averages over [{w0:.6g}, {w1:.6g}] s ({s.average_periods} forcing periods)")
+    k = s.average_periods
+    print(f"averages over [{w0:.6g}, {w1:.6g}] s ({k} forcing period{'s' if k != 1 else ''})")
     for i in range(system.n):
         print(f"  sleigh {i + 1}: ubar = {_fmt(s.ubar[i])} m/s, omegabar = "
               f"{_fmt(s.omegabar[i])} rad/s, thetabar = {_fmt(s.thetabar[i])} rad")

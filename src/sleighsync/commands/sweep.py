@@ -15,6 +15,8 @@ from ._common import number, positive_int
 
 
 def register(sub) -> None:
+    """Add the ``sweep`` and ``sweep-info`` subcommands and their options to ``sub``, the subparsers
+    of :func:`~sleighsync.cli.build_parser`; their ``func`` are :func:`run` and :func:`run_info`."""
     p = sub.add_parser(
         "sweep", help="run a TOML parameter sweep into a resumable Parquet store",
         description="Run every task of a sweep spec (`sleighsync example fig5` prints one; "
@@ -74,6 +76,10 @@ def _statuses(df) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run (or ``--resume``) the sweep of ``args.spec`` into ``--out`` on the chosen backend and
+    print a summary line and warnings. Returns 1 if the sweep raised ``RuntimeError`` (a chunk
+    failed on the cluster, or a chunk file did not read back as written; the finished chunks are
+    kept), else 0."""
     from ..sweep import load_sweep, run_sweep
 
     backend = args.backend
@@ -116,14 +122,23 @@ def _flags(df) -> list[str]:
             out.append(f"{bad} rows violate their balance laws (column `quality`)")
     if "converged" in df:
         ok = df["status"] == "ok"
-        unset = int((ok & ~df["converged"].astype(bool)).sum())
+        # detuned rows have no certificate (steady_state "aperiodic forcing"): not unsettled
+        aper = df["steady_state"] == "aperiodic forcing" if "steady_state" in df else False
+        unset = int((ok & ~df["converged"].astype(bool) & ~aper).sum())
         if unset:
             out.append(f"{unset} rows had not settled (column `converged`; steady = true in "
                        "[system] runs each task until steady)")
+        n_aper = int((ok & aper).sum()) if "steady_state" in df else 0
+        if n_aper:
+            out.append(f"{n_aper} rows have detuned sleighs: no steady-state certificate "
+                       "(steady_state `aperiodic forcing`)")
     return out
 
 
 def run_info(args: argparse.Namespace) -> int:
+    """``sleighsync sweep-info``: verify the store ``args.dir`` and print its spec, progress,
+    verification, runs, counts by status and the first ``--rows`` rows; returns 0. A chunk file
+    that fails verification is an error (a ``StoreError``) unless ``--verified-only``."""
     from ..sweep import SweepStore
 
     if args.rows < 0:

@@ -86,6 +86,7 @@ from .layout import (
 )
 from .model import (
     LANES,
+    _rhs_one,
     invariants,
     make_rhs_lanes,
     n_state,
@@ -338,7 +339,7 @@ def _finish_lane(l, n, Y, sl, il, summ, final, status, sr, el, ef):
     status[k] = il[IL_STATUS, l]
 
 
-@njit(cache=True, inline="always")  # runs on every accepted step: inlined (measured)
+@njit(cache=True)  # runs on every accepted step (LLVM inlines it)
 def _record_invariants(l, y1, yn1, p, n, work1, sl):
     """After an accepted step: the momentum balance (total momentum plus the springs' impulse
     is conserved), the power balance (energy minus the work done and dissipated) and the
@@ -358,7 +359,7 @@ def _record_invariants(l, y1, yn1, p, n, work1, sl):
         sl[SL_RES_CON, l] = max(sl[SL_RES_CON, l], abs(yn1[qs + N_SLEIGH_Q * i + Q_SLIP]))
 
 
-@njit(cache=True, inline="always")  # runs on every accepted step: inlined (measured)
+@njit(cache=True)  # runs on every accepted step (LLVM inlines it)
 def _record_extrema(l, k, h, y1, yn1, K, n, sl, summ):
     """Inside the averaging window: the largest platform displacement and each sleigh's speed
     extremes over the accepted step, from Hermite interpolants of the step's end values and
@@ -567,7 +568,9 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
                 for r in range(s + 1):
                     for j in range(ny):
                         K1[r, j] = K[r, j, l]
-                have_ext = False
+                # a runtime False, not the literal: a literal argument would make Numba
+                # compile dense_eval a second time (Literal[bool](False)), ~1-2 s of cold start
+                have_ext = isamp < 0
                 while isamp < nsamp and sample_t[isamp] <= tnew:
                     x = (sample_t[isamp] - t) / h
                     have_ext = dense_eval(tab, t, h, y1, yn1, K1, x, p, n, yout, ytmp1, work1,
@@ -621,7 +624,9 @@ def make_runner(lanes: int):
     """
     name = f"run_lanes_{lanes}"
     env = dict(_run_lanes.__globals__)
-    step = rk_step_lanes if lanes == LANES else make_lane_stepper(make_rhs_lanes(lanes), lanes)
+    # one lane: the field of model.rhs itself (one dispatcher, one compile for both)
+    field = {LANES: rhs_lanes, 1: _rhs_one}.get(lanes) or make_rhs_lanes(lanes)
+    step = rk_step_lanes if lanes == LANES else make_lane_stepper(field, lanes)
     env.update(_L=lanes, _STEP=step)
     f = FunctionType(_run_lanes.__code__, env, name)
     f.__qualname__ = name

@@ -58,7 +58,12 @@ from .tableaux import TABLEAUX
 # few hundred. Far beyond that the model is not solving its equations (m = 1e12: momentum off
 # by 47 %; I = 1e-12: the contact points slip at 1.8e-4 m/s).
 QUALITY_FACTORS = {"momentum": 1e4, "power": 1e4, "constraint": 1e3}
+"""A run is flagged when a balance law's residual exceeds this many times ``max(rtol, atol)``:
+momentum and power (relative residuals) 1e4, constraint (slip velocity, m/s) 1e3, far above
+the largest seen on the Fig. 5 sweep at the defaults (38, 0.7 and 1e-5 times the tolerance)."""
 BALANCED_MODELS = ("consistent", "fixed")  # the printed sets break the balances by design
+"""The equation sets whose runs are held to the balance laws (the printed sets break them by
+design: their quality is ``n/a``)."""
 
 @dataclass
 class _Group:
@@ -186,8 +191,10 @@ class EnsembleResult:
             d["res_momentum"] = math.nan
             d["res_momentum_abs"] = math.nan
         cls = int(d["steady_class"])
-        if d["status"] != "ok":
-            d["steady_state"] = "failed"
+        if d["status"] != "ok" or sysk.detuned:
+            # detuned: the certificate compares states one reference period apart, which
+            # says nothing when the forcing has no common period
+            d["steady_state"] = "failed" if d["status"] != "ok" else APERIODIC
             for key in ("steady_residual", "decay_rate", "drift_per_period"):
                 d[key] = math.nan
         else:
@@ -235,7 +242,11 @@ class EnsembleResult:
         return {"failed": sum(r["status"] != "ok" for r in rows),
                 "quality": sum(r["quality"] not in ("ok", "n/a") for r in rows),
                 "not converged": sum(r["status"] == "ok" and not r["converged"]
-                                     for r in rows)}
+                                     and r["steady_state"] != APERIODIC for r in rows)}
+
+
+APERIODIC = "aperiodic forcing"
+"""``steady_state`` of a row whose sleighs are detuned: no certificate applies."""
 
 
 def quality(row: dict, model: str, tol: float) -> str:
@@ -280,6 +291,10 @@ def average_periods_for(system: System, t_end: float, average_periods: int | Non
     protocol), at least one."""
     if average_periods is not None:
         return average_periods
+    if t_end < system.period * (1 - 1e-12):
+        raise ValueError(f"`t_end` = {t_end:g} s is shorter than one forcing period "
+                         f"({system.period:.6g} s), the shortest averaging window; allowed: "
+                         f"`t_end` >= {system.period:.6g} s")
     fit = int(math.floor(0.5 * t_end / system.period * (1 + 1e-12)))
     return max(1, min(DEFAULT_AVERAGE_PERIODS, fit))
 
@@ -439,6 +454,8 @@ def run_ensemble(
     if not systems:
         raise ValueError("`systems` must hold at least one System")
     if steady:
+        for s in systems:
+            s.require_periodic_forcing("`steady` (run until the certificate holds)")
         if t_end is not None:
             raise ValueError("with `steady` the run length is set by `t_max` (and the "
                              "certificate), not `t_end`")

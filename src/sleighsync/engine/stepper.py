@@ -25,13 +25,21 @@ from .tableaux import DENSE_POLYNOMIAL
 # method and every caller (the batch runner, the variational flow). Numba freezes these module
 # constants into the compiled code.
 SAFETY = 0.9  # fraction of the optimal step factor actually taken
+"""The fraction of the optimal step factor actually taken."""
 MIN_FACTOR = 0.2  # minimum allowed decrease in a step size
+"""The smallest factor by which one step may shrink the step size."""
 MAX_FACTOR = 10.0  # maximum allowed increase in a step size
+"""The largest factor by which one step may grow the step size."""
 PI_BETA = 0.04  # weight of the previous error; the current one has 1/q - 0.75 PI_BETA
+"""The PI controller's weight of the previous error (the current one has ``1/q - 0.75 PI_BETA``)."""
 ERR_FLOOR = 1e-4  # the previous error is taken as at least this (and as this before step one)
+"""The previous error is taken as at least this (and as this before the first step)."""
 NONFINITE_ERR = 1e10  # error given to a trial step whose estimate is NaN or inf: shrink hard
+"""The error given to a trial step whose estimate is NaN or inf, so that it shrinks hard."""
 LANDING_SLACK = 1.0000001  # a step that ends within this factor of a target lands on it
+"""A step that would end within this factor of a target time lands on it."""
 MIN_STEP_REL = 1e-13  # a step smaller than this times max(1, |t|) is an underflow
+"""A step smaller than this times ``max(1, |t|)`` is an underflow (the run stops)."""
 
 
 @njit(cache=True)
@@ -59,7 +67,7 @@ def pi_control(err, err_prev, h, rejected_before, error_order):
     return False, h * fac
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def landing(t, h, target):
     """``(step, lands)``: the step to try from ``t`` towards ``target``. A step that would end
     within ``LANDING_SLACK`` of the target is stretched or cut to land on it exactly.
@@ -71,7 +79,7 @@ def landing(t, h, target):
     return h, False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def trial_error(err):
     """The error norm to control with: ``NONFINITE_ERR`` when the estimate is NaN or inf."""
     if not (err == err) or err == np.inf:
@@ -79,13 +87,13 @@ def trial_error(err):
     return err
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def step_underflow(h, t):
     """True when the step ``h`` has shrunk below ``MIN_STEP_REL * max(1, |t|)`` (or is NaN)."""
     return not (h >= MIN_STEP_REL * max(1.0, abs(t)))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def next_err_prev(err):
     """The previous-error memory of the controller after an accepted step."""
     return max(err, ERR_FLOOR)
@@ -291,7 +299,7 @@ def make_lane_stepper(fun, lanes: int):
     L = lanes
     vzero, vfma, vaxpy = make_vector_ops(L)
 
-    @njit(cache=True, inline="always")
+    @njit(cache=True)
     def combine(dst, y, h, K, A, i, rows, ny):
         """``dst = y + h * sum_{k < i} A[i, k] K[k]`` over the first ``rows`` components, every
         lane at once: vector operations on rows of L contiguous values, bit-for-bit the scalar

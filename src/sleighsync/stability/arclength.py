@@ -72,6 +72,7 @@ class Point:
 
     @property
     def lam(self) -> float:
+        """The parameter value of the point (the last component of ``x``)."""
         return float(self.x[-1])
 
     @property
@@ -81,6 +82,7 @@ class Point:
 
     @property
     def drift(self) -> float:
+        """The orbit's heading drift per period [rad] (0 on the symmetric branches)."""
         return float(self.orbit.alpha[0])
 
 
@@ -139,6 +141,7 @@ class Problem:
 
     # -- packing ---------------------------------------------------------------------------
     def system_at(self, lam: float) -> tuple[System, np.ndarray]:
+        """The system at the parameter value ``lam`` and its packed parameters (cached)."""
         key = float(lam)
         hit = self._cache.get(key)
         if hit is None:
@@ -150,6 +153,7 @@ class Problem:
         return hit
 
     def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """``x`` -> (reduced state with the held headings put back, drift angles, parameter)."""
         r = np.zeros(self.nr)
         r[self.act_idx] = x[:-1]
         a = np.array([x[j] for j in self.pos])
@@ -158,16 +162,20 @@ class Problem:
         return r, a, float(x[-1])
 
     def pack(self, r: np.ndarray, a: np.ndarray, lam: float) -> np.ndarray:
+        """(reduced state, drift angles, parameter) -> the unknowns ``x`` (inverse of
+        :meth:`unpack`)."""
         z = np.asarray(r, dtype=float)[self.act_idx].copy()
         for k, j in enumerate(self.pos):
             z[j] = a[k]
         return np.concatenate([z, [float(lam)]])
 
     def norm(self, v: np.ndarray) -> float:
+        """The weighted norm of a step in ``x`` (the arclength's metric)."""
         return float(math.sqrt(np.sum(self.w * v * v)))
 
     # -- the equations ---------------------------------------------------------------------
     def residual(self, x: np.ndarray) -> np.ndarray:
+        """``g_{-a} P(r) - r`` on the active components: zero on a relative periodic orbit."""
         r, a, lam = self.unpack(x)
         s, p = self.system_at(lam)
         rT = period_map(s, r, rtol=self.rtol, atol=self.atol, p=p)[0]
@@ -280,6 +288,7 @@ def on_branch(prob: Problem, new: np.ndarray, pred: np.ndarray, old: np.ndarray)
 
 
 def same_relation(a: Orbit, b: Orbit) -> bool:
+    """Whether two orbits are of one regime (opposed, aligned, drifting, other)."""
     return a.regime == b.regime
 
 

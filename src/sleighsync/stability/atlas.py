@@ -215,6 +215,7 @@ def _row_job(args: tuple) -> dict[str, Any]:
 
 
 def default_workers(n_jobs: int) -> int:
+    """Processes for ``n_jobs`` rows: one per core, at most one per row."""
     return max(1, min(n_jobs, os.cpu_count() or 1))
 
 
@@ -299,6 +300,7 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
         raise ValueError("an atlas maps synchronization through the platform; with model "
                          "'fixed' the sleighs do not interact (choose consistent, as-printed "
                          "or as-printed-signfix)")
+    system.require_periodic_forcing("`atlas` (branches of periodic orbits)")
     param = parameter(vary, system)
     if param.name == "dphi":
         raise ValueError("`vary` must be a parameter other than dphi (dphi is the atlas's "

@@ -65,6 +65,8 @@ class Boundary:
     theta_hold: np.ndarray | None = field(default=None, repr=False)  # its phase condition
 
     def to_dict(self) -> dict[str, Any]:
+        """The boundary as plain data (JSON): the fields, the critical multiplier as ``[re, im]``
+        and its modulus and angle [rad]."""
         z = self.critical_multiplier
         return {"branch": self.branch, "dphi": self.dphi, "value": self.value,
                 "parameter": self.parameter, "width": self.width,
@@ -88,7 +90,26 @@ class Continuation:
     parameter: str = "dphi"
     span: tuple[float, float] = (0.0, 2 * math.pi)
 
+    def __repr__(self) -> str:
+        n_branches = self.table["branch"].nunique() if len(self.table) else 0
+        at = ", ".join(f"{b.value:.4f}" for b in self.boundaries[:8])
+        more = ", ..." if len(self.boundaries) > 8 else ""
+        unit = " rad" if self.parameter == "dphi" else ""
+        return (f"<Continuation: {len(self.table)} orbits on {n_branches} branch(es), "
+                f"{len(self.boundaries)} boundaries"
+                + (f" at {self.parameter} = {at}{more}{unit}>" if at else ">"))
+
+    def _repr_html_(self) -> str:
+        import html
+
+        bt = self.boundaries_table()
+        return (f"<p>{html.escape(repr(self))}</p>"
+                + (bt.to_html(index=False) if len(bt) else "")
+                + self.table.head(10).to_html(index=False))
+
     def boundaries_table(self) -> pd.DataFrame:
+        """The boundaries as a DataFrame, one row of :meth:`Boundary.to_dict` each (no columns when
+        no boundary was found)."""
         return pd.DataFrame([b.to_dict() for b in self.boundaries])
 
     def stable_intervals(self) -> list[Interval]:
@@ -112,6 +133,7 @@ class Interval:
     hi_error: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
+        """The interval as plain data (JSON, a table row)."""
         return {"branch": self.branch, "regime": self.regime, "lo": self.lo, "hi": self.hi,
                 "lo_kind": self.lo_kind, "hi_kind": self.hi_kind, "lo_error": self.lo_error,
                 "hi_error": self.hi_error}
@@ -317,6 +339,7 @@ def continue_orbits(system: System | None = None, vary: str | Parameter = "dphi"
     system = build_system() if system is None else system
     if not isinstance(system, System):
         raise TypeError(f"`system` must be a System, got {type(system).__name__}")
+    system.require_periodic_forcing("`continue` (branches of periodic orbits)")
     param = parameter(vary, system)
     if method not in METHODS:
         raise ValueError(f"`method` must be one of {', '.join(METHODS)}; got {method!r}")

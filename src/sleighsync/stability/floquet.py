@@ -111,6 +111,7 @@ def period_map(system: System, r: np.ndarray, *, periods: int = 1, columns: int 
     ``columns``: 0 (state only), ``nr`` (monodromy ``dP/dr``) or ``nr + 1`` (also ``dP/dd``,
     the derivative with respect to a shift of ``dphi``).
     """
+    system.require_periodic_forcing("the period map")
     n = system.n
     nr = n_reduced(n)
     p = pack_params(system) if p is None else p
@@ -169,8 +170,27 @@ class Orbit:
     jacobian: str = "variational"
     extra: dict = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        ub = ", ".join(f"{u:.6g}" for u in self.ubar)
+        state = ("stable" if self.stable else "unstable") if self.converged else "NOT converged"
+        return (f"<Orbit: {self.system.model}, dphi = {self.system.dphi:.6g} rad, {state} "
+                f"(max |multiplier| {self.max_modulus:.6g}), {self.heading_relation} headings, "
+                f"ubar = ({ub}) m/s, rotation per period {float(self.alpha[0]):.3g} rad>")
+
+    def _repr_html_(self) -> str:
+        import html
+
+        sym = set(self.symmetry_indices)
+        rows = "".join(f"<tr><td>{j + 1}</td><td>{m.real:.8g}</td><td>{m.imag:.8g}</td>"
+                       f"<td>{abs(m):.8g}</td><td>{'symmetry' if j in sym else ''}</td></tr>"
+                       for j, m in enumerate(self.multipliers))
+        return (f"<p>{html.escape(repr(self))}</p><table><tr><th>multiplier</th><th>re</th>"
+                f"<th>im</th><th>|mu|</th><th></th></tr>{rows}</table>")
+
     @property
     def symmetry_index(self) -> int:
+        """The index in ``multipliers`` of the (first) symmetry multiplier, the one equal to 1 that
+        the rotation symmetry gives."""
         return self.symmetry_indices[0]
 
     @property
@@ -202,9 +222,15 @@ class Orbit:
 
     @property
     def stable(self) -> bool:
+        """Whether the orbit converged and every non-symmetry multiplier lies inside the unit circle
+        (``max_modulus < 1``)."""
         return bool(self.converged and self.max_modulus < 1.0)
 
     def to_dict(self) -> dict[str, Any]:
+        """The orbit as plain data (JSON, ``sleighsync orbit --json``): system identity, period,
+        drift ``alpha``, multipliers as ``[re, im]`` and moduli, the symmetry multipliers and how
+        far they are from 1, stability, heading relation, averages, Newton residuals and the
+        state. The monodromy matrix is left out."""
         return {
             "model": self.system.model, "n_sleighs": self.system.n, "dphi": self.system.dphi,
             "period": self.period, "alpha": [float(a) for a in self.alpha],
@@ -228,6 +254,7 @@ class Orbit:
 def guess_from_simulation(system: System, t_end: float = 1000.0, *, rtol: float = 1e-10,
                           atol: float = 1e-12) -> np.ndarray:
     """Reduced state after a long run, taken at a whole number of forcing periods."""
+    system.require_periodic_forcing("an orbit guess")
     k = max(1, math.ceil(t_end / system.period))
     res = run_ensemble([system], k * system.period, average_periods=1, rtol=rtol, atol=atol,
                        threads=1, errors="ignore")  # a guess: checked below, refined by Newton
@@ -402,6 +429,7 @@ def find_orbit(system: System, guess: np.ndarray | None = None, *, alpha: Sequen
     """
     if not isinstance(system, System):
         raise ValueError(f"`system` must be a System, got {type(system).__name__}")  # noqa: TRY004
+    system.require_periodic_forcing("`orbit` (a periodic orbit)")
     if jacobian not in ("variational", "fd"):
         raise ValueError(f"`jacobian` must be 'variational' or 'fd', got {jacobian!r}")
     if isinstance(periods, bool) or int(periods) != periods or periods < 1:

@@ -23,8 +23,10 @@ PLATFORM_NAMES = ("M", "K")
 FORCING_NAMES = ("beta", "Omega")
 NAMES = ("dphi",) + FORCING_NAMES + PLATFORM_NAMES + SLEIGH_NAMES
 """Every name :func:`parameter` accepts (per-sleigh ones also with an index)."""
+DETUNING = ("dOmega",)
+"""Per-sleigh forcing detuning: a continuation needs periodic forcing, so it is not varied."""
 INITIAL_VALUES = tuple(k for k in (*SLEIGH_PARAMS, *PLATFORM_PARAMS)
-                       if k not in SLEIGH_NAMES + PLATFORM_NAMES)
+                       if k not in SLEIGH_NAMES + PLATFORM_NAMES + DETUNING)
 
 _PATTERN = re.compile(r"^\s*([A-Za-z_][A-Za-z_0-9]*)\s*(?:\[\s*([^\]]*)\s*\])?\s*$")
 
@@ -44,6 +46,7 @@ class Parameter:
 
     @property
     def unit(self) -> str:
+        """The unit of the parameter (``rad`` for dphi; ``""`` for beta, which has none)."""
         if self.name == "dphi":
             return "rad"
         decl = {**SLEIGH_PARAMS, **PLATFORM_PARAMS, **FORCING_PARAMS}[self.name]
@@ -86,6 +89,7 @@ class Parameter:
 
 
 def allowed_text() -> str:
+    """The names :func:`parameter` accepts, as one line for messages and ``--help``."""
     return (", ".join(NAMES) + " (per-sleigh ones, " + ", ".join(SLEIGH_NAMES)
             + ", also with a 1-based sleigh index, e.g. B[2])")
 
@@ -107,6 +111,10 @@ def parameter(text: str | Parameter, system: System | None = None) -> Parameter:
         if m is None:
             raise ValueError(f"unknown parameter {short_repr(text)}; allowed: {allowed_text()}")
         name, idx = m.group(1), m.group(2)
+        if name in DETUNING:
+            raise ValueError(f"`{name}` detunes the sleighs' forcing, and orbits and their "
+                             "continuation need periodic forcing (one frequency); vary "
+                             f"`Omega` instead; allowed: {allowed_text()}")
         if name in INITIAL_VALUES:
             raise ValueError(f"`{name}` is an initial value: it selects an orbit and does not "
                              f"change one, so it cannot be varied; allowed: {allowed_text()}")

@@ -81,6 +81,7 @@ class SymmetricOrbit:
 
     @property
     def stable(self) -> bool:
+        """Converged, and every half-period multiplier inside the unit circle."""
         return bool(self.converged and np.all(np.abs(self.half_multipliers) < 1.0))
 
 

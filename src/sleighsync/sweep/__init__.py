@@ -29,11 +29,14 @@ from .tasks import Tasks
 class Progress(Protocol):
     """What :func:`run_sweep` reports to (the CLI shows a bar or plain lines)."""
 
-    def start(self, total: int, done: int) -> None: ...
+    def start(self, total: int, done: int) -> None:
+        """The sweep has ``total`` tasks, ``done`` of them already stored (on resume)."""
 
-    def advance(self, n: int) -> None: ...
+    def advance(self, n: int) -> None:
+        """``n`` more tasks are done (a chunk was stored)."""
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """The sweep has ended (also after an error)."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +50,16 @@ class SweepRun:
     resumed: bool
     wall_seconds: float
     backend: dict[str, Any]
+
+    def __str__(self) -> str:
+        how = ", ".join(f"{k} {v}" for k, v in self.backend.items())
+        done = ("resumed: " if self.resumed else "") + \
+            f"{self.computed_chunks} of {self.n_chunks} chunks computed"
+        return (f"{self.n_tasks:,} tasks into {self.path} ({done}) in "
+                f"{self.wall_seconds:.3g} s on {how}")
+
+    def __repr__(self) -> str:
+        return f"<SweepRun: {self}>"
 
 
 def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike, *,

@@ -20,6 +20,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -58,7 +59,10 @@ GRID_KEYS = ("kind", "start", "stop", "num", "endpoint", "values")
 RANDOM_KEYS = ("kind", "uniform", "samples", "seed")
 RUN_KEYS = ("combine", "chunk_size")
 DEFAULT_CHUNK_SIZE = 256
+"""Tasks per chunk file when the spec's ``run.chunk_size`` is not given."""
 MAX_SPEC_BYTES = 2**20  # a spec file is a few hundred bytes; 1 MiB is a mistake
+"""A spec file larger than this [bytes] is refused (a spec is a few hundred bytes; 1 MiB is a
+mistake)."""
 # memory of one task while its chunk is computed (its System, packed arrays, summary row and
 # table row): measured 4.0-4.3 kB with tracemalloc for two sleighs (chunks of 256 and 2048)
 CHUNK_BYTES_PER_TASK = 3000
@@ -91,8 +95,19 @@ def _int(value: Any, key: str, low: int) -> int:
     return int(value)
 
 
+def sleigh_axis(name: str) -> tuple[str, int] | None:
+    """``(parameter, sleigh number)`` for the name of an axis that varies one sleigh's value
+    of a per-sleigh parameter (``dOmega_2``: sleigh 2's detuning), else ``None``."""
+    m = re.fullmatch(r"(.+)_([1-9][0-9]*)", name)
+    if m and m.group(1) in SLEIGH_PARAMS:
+        return m.group(1), int(m.group(2))
+    return None
+
+
 def _check_param(name: str, value: float, key: str) -> float:
     """Check ``value`` against the bounds declared for parameter ``name``."""
+    if name not in ALL_PARAMS and (sa := sleigh_axis(name)) is not None:
+        name = sa[0]
     if name in ALL_PARAMS:
         try:
             return ALL_PARAMS[name].check(value)
@@ -201,6 +216,9 @@ class SystemSpec:
         object.__setattr__(self, "params", out)
 
     def to_dict(self) -> dict[str, Any]:
+        """The canonical plain form (part of the spec's digest): the run settings and the sorted
+        params; a steady sweep has ``steady``, ``steady_tol`` and ``t_max`` instead of ``t_end``
+        (a fixed-length one has none of them, so its digest does not change)."""
         d = {"n_sleighs": self.n_sleighs, "model": self.model, "t_end": self.t_end,
              "average_periods": self.average_periods, "rtol": self.rtol, "atol": self.atol,
              "method": self.method, "max_steps": self.max_steps}
@@ -213,8 +231,13 @@ class SystemSpec:
 
 
 def _axis_kind(name: str) -> str:
-    if name not in AXIS_NAMES:
-        raise SpecError(f"`axes.{name}`: unknown parameter; allowed: {', '.join(AXIS_NAMES)}")
+    if re.fullmatch(r"(Omega|beta)_[0-9]+", name):
+        raise SpecError(f"`axes.{name}`: the forcing frequency is one number; vary a sleigh's "
+                        f"own frequency by its detuning, axes.dOmega_{name.split('_')[1]} "
+                        "(Omega_i = Omega + dOmega_i)")
+    if name not in AXIS_NAMES and sleigh_axis(name) is None:
+        raise SpecError(f"`axes.{name}`: unknown parameter; allowed: {', '.join(AXIS_NAMES)}, "
+                        "or NAME_i for sleigh i's value of a per-sleigh NAME (e.g. dOmega_2)")
     return name
 
 
@@ -302,6 +325,8 @@ class GridAxis:
         return self.num if self.values is None else len(self.values)
 
     def to_dict(self) -> dict[str, Any]:
+        """The canonical plain form: ``kind = "grid"`` with ``values``, or with ``start``, ``stop``,
+        ``num`` and ``endpoint``."""
         if self.values is not None:
             return {"kind": "grid",
                     "values": [list(v) if isinstance(v, tuple) else v for v in self.values]}
@@ -348,6 +373,7 @@ class RandomAxis:
 
     @property
     def per_sleigh(self) -> bool:
+        """Whether the parameter is per sleigh (one value per sleigh in every draw)."""
         return self.name in SLEIGH_PARAMS
 
     def width(self, n_max: int) -> int:
@@ -404,6 +430,7 @@ class RandomAxis:
         return self.samples
 
     def to_dict(self) -> dict[str, Any]:
+        """The canonical plain form: ``kind = "random"``, ``uniform``, ``samples``, ``seed``."""
         return {"kind": "random", "uniform": list(self.uniform), "samples": self.samples,
                 "seed": self.seed}
 
@@ -458,6 +485,14 @@ class SweepSpec:
             if a.name in self.system.params:
                 raise SpecError(f"`axes.{a.name}` is also set in [system.params]; give one")
         have = set(names) | set(self.system.params)
+        for a in axes:
+            sa = sleigh_axis(a.name)
+            if sa is not None and sa[0] in names:
+                raise SpecError(f"`axes.{a.name}`: axes.{sa[0]} sets every sleigh's {sa[0]} "
+                                "already; give one of them")
+            if sa is not None and sa[0] == "phi" and "dphi" in have:
+                raise SpecError(f"`axes.{a.name}`: dphi sets every phase; give either dphi or "
+                                "phi values")
         if "dphi" in have and "phi" in have:
             raise SpecError("`axes.dphi`: give either dphi or phi (as an axis or in "
                             "[system.params]), not both")
@@ -476,6 +511,11 @@ class SweepSpec:
             if a.name == "n_sleighs":
                 n_values = list(a.resolved())
         object.__setattr__(self, "n_max", max(n_values))
+        for a in axes:
+            sa = sleigh_axis(a.name)
+            if sa is not None and sa[1] > self.n_max:
+                raise SpecError(f"`axes.{a.name}` addresses sleigh {sa[1]}, but the sweep has "
+                                f"at most {self.n_max} sleighs")
         for a in axes:
             if isinstance(a, RandomAxis):
                 a.check_draws(self.n_max)  # bounds of every draw, without drawing them all
@@ -584,6 +624,8 @@ class SweepSpec:
 
     @property
     def n_tasks(self) -> int:
+        """The number of trajectories: the product of the axis lengths (``combine = "product"``),
+        the common length (``"zip"``), or 1 without axes."""
         if not self.axes:
             return 1
         if self.combine == "zip":
@@ -592,6 +634,7 @@ class SweepSpec:
 
     @property
     def n_chunks(self) -> int:
+        """The number of chunks (``n_tasks / chunk_size``, rounded up)."""
         return -(-self.n_tasks // self.chunk_size)
 
     def check_size(self, max_tasks: int = MAX_TASKS) -> None:

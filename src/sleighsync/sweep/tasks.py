@@ -17,8 +17,8 @@ import pyarrow as pa
 
 from ..engine.ensemble import average_window_start
 from ..engine.layout import GLOBAL_FIELDS, INT_FIELDS, SLEIGH_FIELDS
-from ..params import SLEIGH_PARAMS, System, build_system
-from .spec import GridAxis, RandomAxis, SpecError, SweepSpec
+from ..params import SLEIGH_PARAMS, System, build_system, default_theta0
+from .spec import GridAxis, RandomAxis, SpecError, SweepSpec, sleigh_axis
 
 DRAW_BLOCK = 4096  # random draws are made (and kept) this many rows at a time
 REPRESENTATIVE_ALL = 1000  # validation builds every value of an axis this long or shorter
@@ -56,9 +56,17 @@ class Tasks:
 
     @property
     def n_chunks(self) -> int:
+        """The number of chunks of the sweep."""
         return self.spec.n_chunks
 
     def chunk_range(self, chunk: int) -> range:
+        """The task indices of ``chunk``.
+
+        Raises
+        ------
+        ValueError
+            If ``chunk`` is not in ``[0, n_chunks)``.
+        """
         if not 0 <= chunk < self.n_chunks:
             raise ValueError(f"`chunk` must be in [0, {self.n_chunks}), got {chunk}")
         cs = self.spec.chunk_size
@@ -97,6 +105,23 @@ class Tasks:
         cols: dict[str, Any] = {}
         for axis, v, i in picked:
             name = axis.name
+            sa = sleigh_axis(name)
+            if sa is not None:  # one sleigh's value: the others keep the base system's
+                base_name, j = sa
+                if j > n:
+                    raise ValueError(f"`axes.{name}` addresses sleigh {j}, but the task has "
+                                     f"{n} sleighs")
+                base = kwargs.get(base_name)
+                if base is None:
+                    base = default_theta0(n) if base_name == "theta0" else \
+                        SLEIGH_PARAMS[base_name].default
+                per = list(base) if isinstance(base, list) else [base] * n
+                per[j - 1] = float(v)
+                kwargs[base_name] = per
+                cols[name] = float(v)
+                if isinstance(axis, RandomAxis):
+                    cols[f"{name}_draw"] = i
+                continue
             if isinstance(axis, RandomAxis) and axis.per_sleigh:
                 value: Any = [float(x) for x in v[:n]]
             elif isinstance(axis, RandomAxis):
@@ -115,12 +140,15 @@ class Tasks:
         return n, model, kwargs, cols
 
     def system(self, k: int) -> System:
+        """The :class:`~sleighsync.params.System` of task ``k``: the spec's system with the task's
+        axis values (validated by :func:`~sleighsync.params.build_system`)."""
         n, model, kwargs, _ = self._assignment(k)
         dphi = kwargs.pop("dphi", None)
         return build_system(n_sleighs=n, model=model, dphi=dphi, **kwargs)
 
     # -- one chunk -----------------------------------------------------------------------
     def systems(self, chunk: int) -> list[System]:
+        """The systems of every task of ``chunk``, in task order."""
         return [self.system(k) for k in self.chunk_range(chunk)]
 
     def inputs(self, chunk: int) -> pd.DataFrame:
@@ -228,6 +256,8 @@ class Tasks:
                 dphi = kwargs.pop("dphi", None)
                 s = build_system(n_sleighs=n, model=model, dphi=dphi, **kwargs)
                 average_window_start(s, sysspec.run_length, sysspec.average_periods)
+                if sysspec.steady:
+                    s.require_periodic_forcing("`system.steady` = true")
             except ValueError as exc:
                 where = label or ", ".join(f"{a.name}[{i}]" for a, i in
                                            zip(self.spec.axes, self.axis_indices(k), strict=True))
