@@ -52,6 +52,7 @@ CLASS_GROUPS = {"none": "none", "opposed": "opposed only", "aligned": "aligned o
 """The four colours of the picture (and none): opposed only, aligned only, drifting (only),
 bistable (two or more)."""
 OVERLAY_CLASSES = ("opposed", "aligned", "drifting", "other", "failed")
+"""Codes of the overlay's runs: the state a run from random initial headings ended in."""
 DEFAULT_SPAN = (0.0, 2 * math.pi)
 
 
@@ -114,7 +115,7 @@ class Atlas:
     interval (``value``, ``regime``, ``branch``, ``lo``, ``hi`` in dphi and their kinds).
     ``branches``: every continued orbit (the continuation tables, with ``value``). ``curves``:
     the traced boundary curves (:mod:`.curves`), ``overlay``: the brute-force ensemble
-    (:func:`overlay`), each ``None`` when not computed.
+    (:func:`~sleighsync.stability.atlas.overlay`), each ``None`` when not computed.
     """
 
     parameter: str
@@ -132,7 +133,7 @@ class Atlas:
         return self.boundaries
 
     def stable_at(self, value: float, dphi: float) -> set[str]:
-        """The regimes stable at ``(dphi, value)`` (``value`` one of :attr:`values`)."""
+        """The regimes stable at ``(dphi, value)`` (``value`` one of ``values``)."""
         iv = self.intervals
         rows = iv[np.isclose(iv["value"], value, rtol=0, atol=1e-12)]
         d = float(np.remainder(dphi, 2 * math.pi)) if dphi != 2 * math.pi else dphi
