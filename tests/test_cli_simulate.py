@@ -175,11 +175,15 @@ def test_written_files_get_the_usual_mode(tmp_path):
     assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask
 
 
-@pytest.mark.parametrize("args", [["orbit", "--rtol", "1e-9"], ["continue", "--dphi", "1"],
-                                  ["basins", "--theta0", "1", "2"]])
-def test_options_a_command_would_ignore_are_refused(args, capsys):
+@pytest.mark.parametrize("args,words", [
+    (["orbit", "--rtol", "1e-9"], "unrecognized arguments"),
+    # continue takes --dphi when it varies another parameter; in dphi it is the axis
+    (["continue", "--dphi", "1"], "--dphi is the continuation parameter"),
+    (["basins", "--theta0", "1", "2"], "unrecognized arguments")])
+def test_options_a_command_would_ignore_are_refused(args, words, capsys):
     assert main(args) == 2
-    assert "unrecognized arguments" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert words in err and len(err.strip().splitlines()) == 1
 
 
 def test_params_json_lists_every_parameter_with_a_usable_default(capsys):

@@ -36,6 +36,18 @@ DEFAULT_ORBIT_ATOL = 1e-14
 """The absolute tolerance of the integrations behind a periodic orbit."""
 DEFAULT_STARTS = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)  # continuation seeds, dphi [rad]
 """The dphi values [rad] a continuation seeds its branches at: 0, pi/2, pi, 3pi/2."""
+CONTINUATION_METHODS = ("arclength", "natural")
+"""How a continuation steps: pseudo-arclength (the default: around folds) or natural-parameter
+steps (they stop at a fold)."""
+DEFAULT_BOUNDARY_WIDTH = 1e-7
+"""A continuation locates each stability boundary until its bracket is this narrow [in the
+varied parameter's units]."""
+DEFAULT_OVERLAY_DRAWS = 4
+"""The atlas's brute-force overlay: random initial heading pairs per cell. With
+:data:`DEFAULT_OVERLAY_DPHI` (a 10 degree grid) ``atlas --vary beta=0.5:3:26`` takes 79-93 s on
+the shared 2 cores; 4 x 72 took 255 s, 8 x 72 264 s (``docs/stability.md``)."""
+DEFAULT_OVERLAY_DPHI = 36
+"""The atlas's brute-force overlay: dphi values per row (36: a 10 degree grid)."""
 
 # --- the paper reproduction
 PAPER_MODELS = ("consistent", "as-printed", "as-printed-signfix")
