@@ -75,24 +75,8 @@ class FrameRenderer(SceneGeometry):
     ----------
     system
         The simulated :class:`~sleighsync.params.System` (sizes ``b`` and the title).
-    trajectory
-        A trajectory Dataset as from :func:`sleighsync.simulate` (variables X, Y, x, y, theta,
-        u, omega over ``time`` and ``sleigh``); it must cover the frame times and should be
-        sampled at the frame interval or finer (trails and cycles use its samples).
-    times
-        Simulation times of the frames (see :func:`frame_times`).
-    trail
-        Length of the fading trail of each centre of mass [s of simulation]; 0: none.
-    fixed_view
-        Show the whole platform with its springs and walls, fixed; default: a view of constant
-        size that follows the sleighs' centroid averaged over one forcing period (so the view
-        glides while the sleighs wiggle) and fits every sleigh over the window.
-    view_size
-        Half-width [m] of the following view; default: fit every sleigh over the window.
-    platform_gain
-        Draw the platform displacement ``(X, Y)`` this many times larger (its true amplitude is
-        millimetres for the paper's parameters) and carry the sleighs with it, so that their
-        positions relative to the platform stay true. 1: true scale.
+    trajectory, times, trail, fixed_view, view_size, platform_gain
+        As for :class:`~sleighsync.animate.geometry.SceneGeometry`, which places the scene.
     size
         Frame size ``(width, height)`` in pixels.
     """

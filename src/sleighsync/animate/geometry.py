@@ -101,9 +101,10 @@ class SceneGeometry:
     view_size
         Half-width [m] of the following view; default: fit every sleigh over the window.
     platform_gain
-        Draw the platform displacement ``(X, Y)`` this many times larger (its true amplitude is
-        millimetres for the paper's parameters) and carry the sleighs with it, so that their
-        positions relative to the platform stay true. 1: true scale.
+        Draw the platform displacement ``(X, Y)`` this many times larger (with the paper's
+        parameters it comes to rest at Δφ = 0 and moves by about 5 cm at Δφ = π, against
+        sleighs 2 m long) and carry the sleighs with it, so that their positions relative to
+        the platform stay true. 1: true scale.
     """
 
     def __init__(self, system: System, trajectory: xr.Dataset, times: np.ndarray, *,

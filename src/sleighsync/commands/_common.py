@@ -36,6 +36,15 @@ def number(text: str) -> float:
     return v
 
 
+def require_positive(args: argparse.Namespace, *names: str) -> None:
+    """One line for the first option among ``names`` (attribute names of ``args``) whose value
+    is given and not > 0: ``--t-end must be > 0, got -1``."""
+    for name in names:
+        v = getattr(args, name)
+        if v is not None and not v > 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be > 0, got {v:g}")
+
+
 def positive_int(text: str) -> int:
     try:
         v = int(text)

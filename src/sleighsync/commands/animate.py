@@ -8,7 +8,7 @@ import time
 from .._io import check_writable
 from ..defaults import DEFAULT_FPS, DEFAULT_SIZE, DEFAULT_T_END, DEFAULT_TRAIL, DEFAULT_WINDOW
 from ..progress import Progress
-from ._common import add_system_options, number, system_from_args
+from ._common import add_system_options, number, require_positive, system_from_args
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -68,18 +68,10 @@ def run(args: argparse.Namespace) -> int:
 
     system = system_from_args(args)
     check_writable(args.out, "--out")
-    if args.t_end <= 0:
-        raise ValueError(f"--t-end must be > 0, got {args.t_end:g}")
-    if args.fps <= 0:
-        raise ValueError(f"--fps must be > 0, got {args.fps:g}")
-    if args.speed <= 0:
-        raise ValueError(f"--speed must be > 0, got {args.speed:g}")
+    require_positive(args, "t_end", "fps", "speed")
     if args.trail < 0:
         raise ValueError(f"--trail must be >= 0, got {args.trail:g}")
-    if args.platform_gain <= 0:
-        raise ValueError(f"--platform-gain must be > 0, got {args.platform_gain:g}")
-    if args.view_size is not None and args.view_size <= 0:
-        raise ValueError(f"--view-size must be > 0, got {args.view_size:g}")
+    require_positive(args, "platform_gain", "view_size")
     t0, t1 = args.window if args.window else (max(0.0, args.t_end - DEFAULT_WINDOW), args.t_end)
     check_window(t0, t1, args.t_end)
     start = time.perf_counter()

@@ -9,7 +9,14 @@ import sys
 import time
 
 from ..defaults import DEFAULT_ORBIT_ATOL, DEFAULT_ORBIT_RTOL
-from ._common import add_system_options, dump_json, number, positive_int, system_from_args
+from ._common import (
+    add_system_options,
+    dump_json,
+    number,
+    positive_int,
+    require_positive,
+    system_from_args,
+)
 
 LYAP_T_END = 2000.0  # s; the API's default (stability.lyapunov.DEFAULT_LYAP_T_END)
 
@@ -52,12 +59,7 @@ def run(args: argparse.Namespace) -> int:
     from ..stability.lyapunov import largest_lyapunov
 
     system = system_from_args(args)
-    for name in ("lyap_rtol", "lyap_atol"):
-        v = getattr(args, name)
-        if not v > 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be > 0, got {v:g}")
-    if not args.t_end > 0:
-        raise ValueError(f"--t-end must be > 0, got {args.t_end:g}")
+    require_positive(args, "lyap_rtol", "lyap_atol", "t_end")
     if not args.json and sys.stderr.isatty():
         print("following the tangent vectors ...", file=sys.stderr)
     t0 = time.perf_counter()

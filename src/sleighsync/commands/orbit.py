@@ -9,7 +9,14 @@ import time
 
 from ..defaults import DEFAULT_ORBIT_ATOL as DEFAULT_ATOL
 from ..defaults import DEFAULT_ORBIT_RTOL as DEFAULT_RTOL
-from ._common import add_system_options, dump_json, number, positive_int, system_from_args
+from ._common import (
+    add_system_options,
+    dump_json,
+    number,
+    positive_int,
+    require_positive,
+    system_from_args,
+)
 
 
 def register(sub) -> None:
@@ -51,12 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from ..stability.floquet import convergence_orders, find_orbit
 
     system = system_from_args(args)
-    for name in ("tol", "shoot_rtol", "shoot_atol"):
-        v = getattr(args, name)
-        if not v > 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be > 0, got {v:g}")
-    if not args.t_end > 0:
-        raise ValueError(f"--t-end must be > 0, got {args.t_end:g}")
+    require_positive(args, "tol", "shoot_rtol", "shoot_atol", "t_end")
     if not args.json and sys.stderr.isatty():
         print("finding the orbit ...", file=sys.stderr)
     t0 = time.perf_counter()

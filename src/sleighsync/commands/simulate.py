@@ -14,6 +14,7 @@ from ._common import (
     dump_json,
     number,
     positive_int,
+    require_positive,
     system_from_args,
     write_atomic,
 )
@@ -91,10 +92,7 @@ def run(args: argparse.Namespace) -> int:
     for flag in ("steady", "stroboscopic"):
         if getattr(args, flag):
             system.require_periodic_forcing(f"--{flag}")
-    for name in ("t_max", "steady_tol"):
-        if not getattr(args, name) > 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be > 0, got "
-                             f"{getattr(args, name):g}")
+    require_positive(args, "t_max", "steady_tol")
     t0 = time.perf_counter()
     t_end = None if args.steady else (1000.0 if args.t_end is None else args.t_end)
     res = simulate(system, t_end, average_periods=args.average_periods, rtol=args.rtol,
