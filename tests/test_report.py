@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from sleighsync.paper import bands as B
 from sleighsync.paper import claims as C
 from sleighsync.paper import report as R
 from sleighsync.paper.reproduce import Config, ModelData, compute
@@ -219,8 +220,8 @@ def test_without_continuation_only_the_sweep_decides(locked):
 
 
 def test_real_continuation_agrees_with_the_sweep_and_the_symmetry(data):
-    lo = C.sync_band(data.branches, data.boundaries, "low")
-    hi = C.sync_band(data.branches, data.boundaries, "high")
+    lo = B.sync_band(data.branches, data.boundaries, "low")
+    hi = B.sync_band(data.branches, data.boundaries, "high")
     assert lo.found and hi.found
     # the heading relation the orbits have at 0 is the one every sweep run ends in
     hd0 = np.abs(data.sweep.loc[_at(data, 0.0), "heading_difference"].to_numpy(float))

@@ -202,12 +202,12 @@ def compute_bistable(model: str, config: Config, branches: pd.DataFrame,
 
     From the continuation: at each end of [0, 2 pi] the band between where a branch with another
     heading relation becomes stable and where the branch stable at the end loses stability
-    (:func:`sleighsync.paper.claims.sync_band`). At the band's middle, basins on a
+    (:func:`sleighsync.paper.bands.sync_band`). At the band's middle, basins on a
     ``basins_n_theta`` x ``basins_n_theta`` grid of initial headings (``t_end`` runs) give the
     share of initial conditions that end in each state. One row per band (none without one).
     """
     from ..stability.basins import CLASSES, basins
-    from .claims import sync_band
+    from .bands import sync_band
 
     th = initial_headings(config)[0]
     rows = []

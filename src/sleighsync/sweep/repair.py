@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
+from .canonical import spec_difference
 from .chunks import (
     DAMAGED,
     UNEXPLAINED,
@@ -30,7 +31,7 @@ from .chunks import (
     spec_from_chunks,
     write_chunk_file,
 )
-from .spec import SweepSpec, spec_difference
+from .spec import SweepSpec
 from .store import (
     FORMAT,
     LEGACY,

@@ -30,6 +30,7 @@ import pandas as pd
 import pyarrow as pa
 
 from .._io import PROBE_PREFIX, TMP_PREFIX, write_atomic
+from .canonical import spec_difference
 from .chunks import (
     CHUNK_RE,
     DAMAGED,
@@ -45,7 +46,7 @@ from .chunks import (
     table_rows,
     write_chunk_file,
 )
-from .spec import SpecError, SweepSpec, spec_difference
+from .spec import SpecError, SweepSpec
 from .tasks import Tasks
 
 FORMAT = "sleighsync-sweep/2"
