@@ -45,6 +45,32 @@ def require_positive(args: argparse.Namespace, *names: str) -> None:
             raise ValueError(f"--{name.replace('_', '-')} must be > 0, got {v:g}")
 
 
+def check_outputs(args: argparse.Namespace, output: tuple[str, ...],
+                  plot: tuple[str, ...] = (".png", ".pdf", ".svg")) -> None:
+    """``--output`` and ``--plot`` (when given) name files of the allowed kinds in folders that
+    exist and can be written: one line for the first that does not."""
+    from .._io import check_writable
+
+    for opt, path, kinds in (("--output", args.output, output), ("--plot", args.plot, plot)):
+        if path and not path.endswith(kinds):
+            names = ", ".join(kinds[:-1]) + f" or {kinds[-1]}" if len(kinds) > 1 else kinds[0]
+            raise ValueError(f"{opt} must name a {names} file, got {path!r}")
+    for opt, path in (("--output", args.output), ("--plot", args.plot)):
+        if path:
+            check_writable(path, opt)
+
+
+def count(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {short_repr(text)}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
+
+
 def positive_int(text: str) -> int:
     try:
         v = int(text)

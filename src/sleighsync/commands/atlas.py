@@ -10,7 +10,6 @@ import os
 import sys
 import time
 
-from .._io import check_writable
 from ..defaults import (
     DEFAULT_BOUNDARY_WIDTH,
     DEFAULT_OVERLAY_DPHI,
@@ -22,24 +21,17 @@ from ..progress import Progress
 from ..stability.parameter import NAMES
 from ._common import (
     add_system_options,
+    check_outputs,
+    count,
     dump_json,
     number,
     positive_int,
+    require_positive,
     system_from_args,
     write_atomic,
 )
 
 DEFAULT_STEP = 2 * math.pi / 64
-
-
-def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
-    return v
 
 
 def register(sub) -> None:
@@ -81,7 +73,7 @@ def register(sub) -> None:
                         f"{DEFAULT_BOUNDARY_WIDTH:g})")
     g.add_argument("--no-curves", action="store_true",
                    help="do not trace the boundaries as curves between the rows")
-    g.add_argument("--overlay-draws", type=_count, default=DEFAULT_OVERLAY_DRAWS, metavar="N",
+    g.add_argument("--overlay-draws", type=count, default=DEFAULT_OVERLAY_DRAWS, metavar="N",
                    help=f"random initial heading pairs per overlay cell (default "
                         f"{DEFAULT_OVERLAY_DRAWS}; 0: no overlay)")
     g.add_argument("--overlay-dphi", type=positive_int, default=DEFAULT_OVERLAY_DPHI,
@@ -172,19 +164,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--vary: dphi is the atlas's first axis; vary another parameter")
     for v in values:
         param.set(system, float(v))
-    for opt, v in (("--step", args.step), ("--width", args.width),
-                   ("--overlay-t-max", args.overlay_t_max), ("--t-end", args.t_end)):
-        if not v > 0:
-            raise ValueError(f"{opt} must be > 0, got {v:g}")
+    require_positive(args, "step", "width", "overlay_t_max", "t_end")
     if args.overlay_draws and args.overlay_dphi < 2:
         raise ValueError(f"--overlay-dphi must be >= 2 for an overlay, got {args.overlay_dphi}")
-    if args.output and not args.output.endswith((".nc", ".csv")):
-        raise ValueError(f"--output must name a .nc or .csv file, got {args.output!r}")
-    if args.plot and not args.plot.endswith((".png", ".pdf", ".svg")):
-        raise ValueError(f"--plot must name a .png, .pdf or .svg file, got {args.plot!r}")
-    for opt, path in (("--output", args.output), ("--plot", args.plot)):
-        if path:
-            check_writable(path, opt)
+    check_outputs(args, (".nc", ".csv"))
     check_size(len(values), args.step, args.overlay_draws * args.overlay_dphi * len(values),
                args.max_tasks)
     stages = _Stages(args.quiet or args.json)

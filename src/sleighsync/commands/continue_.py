@@ -8,7 +8,6 @@ import math
 import sys
 import time
 
-from .._io import check_writable
 from ..defaults import CONTINUATION_METHODS as METHODS
 from ..defaults import DEFAULT_BOUNDARY_WIDTH as DEFAULT_WIDTH
 from ..defaults import DEFAULT_STARTS
@@ -17,9 +16,11 @@ from ..progress import Progress
 from ..stability.parameter import allowed_text, parameter
 from ._common import (
     add_system_options,
+    check_outputs,
     dump_json,
     number,
     positive_int,
+    require_positive,
     system_from_args,
     write_atomic,
 )
@@ -103,15 +104,8 @@ def run(args: argparse.Namespace) -> int:
     for d in starts:
         if not lo <= d <= hi:
             raise ValueError(f"--starts: {d:g} lies outside --span [{lo:g}, {hi:g}]")
-    if not args.t_end > 0:
-        raise ValueError(f"--t-end must be > 0, got {args.t_end:g}")
-    if args.output and not args.output.endswith((".csv", ".parquet")):
-        raise ValueError(f"--output must name a .csv or .parquet file, got {args.output!r}")
-    if args.plot and not args.plot.endswith((".png", ".pdf", ".svg")):
-        raise ValueError(f"--plot must name a .png, .pdf or .svg file, got {args.plot!r}")
-    for opt, path in (("--output", args.output), ("--plot", args.plot)):
-        if path:
-            check_writable(path, opt)
+    require_positive(args, "t_end")
+    check_outputs(args, (".csv", ".parquet"))
     total = check_size(len(starts), (lo, hi), step, args.max_tasks, param.unit or "units")
     prog = Progress("continuation", total, unit="orbits (estimate)", quiet=args.quiet or args.json)
     t0 = time.perf_counter()
