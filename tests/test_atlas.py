@@ -164,7 +164,11 @@ def test_the_atlas_figure_draws_what_was_computed(two_betas, tmp_path):
         assert GROUPS[int(arr[0, int(0.2 / (2 * math.pi / 360))])] == "bistable"
         assert GROUPS[int(arr[1, 180])] == "aligned only"
         assert len(ax.lines) >= 2 * two_betas.curves["curve"].nunique()
-        assert len(ax.collections) == 2  # the map and the overlay markers
+        # the map, the overlay markers, and one marker set per kind of non-periodic cell
+        from sleighsync.stability.atlas import nonperiodic_cells
+
+        kinds = len(set(nonperiodic_cells(two_betas).ravel().tolist()) - {-1})
+        assert len(ax.collections) == 2 + kinds
     finally:
         plt.close(fig)
     own = plot_atlas(two_betas, tmp_path / "atlas.png")
@@ -192,6 +196,8 @@ def test_the_atlas_figure_draws_what_was_computed(two_betas, tmp_path):
     (["--vary", "beta=0.5:3:4", "--step", "0"], "--step"),
     (["--vary", "beta=0.5:3:4", "--workers", "0"], "--workers"),
     (["--vary", "beta=0.5:3:4", "--overlay-draws", "-1"], "--overlay-draws"),
+    (["--vary", "beta=0.5:3:4", "--lyapunov-t-end", "-1"], "--lyapunov-t-end"),
+    (["--vary", "beta=0.5:3:4", "--lyapunov-t-end", "10"], "forcing periods"),
     (["--vary", "beta=0.5:3:4", "--n-sleighs", "1"], "two sleighs"),
     (["--vary", "B=0.8:1:2", "--model", "fixed", "--n-sleighs", "2"], "--model fixed"),
     (["--vary", "beta=0.8:1:2", "--param", "dOmega=0,0.1"], "periodic forcing"),
@@ -261,3 +267,113 @@ def test_atlas_csv_is_the_boundary_table(tmp_path, capsys):
     opp = t[(t["value"] == 1.5) & (t["regime"] == "opposed")]["dphi"]
     assert np.min(np.abs(opp - 1.600174)) < 1e-5
     assert "1.60017" in printed
+
+
+# --- what is not periodic -----------------------------------------------------------------
+@pytest.fixture(scope="module")
+def printed_beta2():
+    """The as-printed set at beta = 1.9 and 2, where most of the circle has no stable periodic
+    orbit (docs/stability.md): a small overlay, 3000 s runs, Lyapunov exponents of the rest."""
+    return atlas(build_system(model="as-printed"), "beta", [1.9, 2.0], overlay_draws=2,
+                 overlay_n_dphi=8, overlay_t_max=3000.0)
+
+
+@pytest.mark.slow
+def test_the_atlas_marks_quasi_periodic_motion_where_no_orbit_is_stable(printed_beta2):
+    """Exactly the overlay runs that ended without a certificate are examined. Their runs are
+    quasi-periodic (reduced exponent 0 within its error, a rotation number) in every cell where
+    the continuation has no stable periodic orbit, and never in a cell inside a stable band;
+    examined runs beside a stable orbit are 'periodic' (a slow decay). Independently of the
+    exponent: a quasi-periodic run continued 3000 s more with the ensemble engine still has no
+    certificate, and its window-mean speed keeps moving."""
+    from sleighsync.stability.atlas import LYAPUNOV_CLASSES, nonperiodic_cells
+
+    at = printed_beta2
+    ov = at.overlay
+    lc = ov["lyapunov_class"].values
+    conv = ov["converged"].values.astype(bool)
+    assert ((lc >= 0) == ~conv).all()  # no run failed here; every unconverged one examined
+    assert np.isnan(ov["lyapunov_reduced"].values[conv]).all()
+    cells = nonperiodic_cells(at)
+    dphi = ov["dphi"].values
+    qp = LYAPUNOV_CLASSES.index("quasi-periodic")
+    for i, v in enumerate(at.values):
+        for j, d in enumerate(dphi):
+            stable = at.stable_at(v, d)
+            if not stable:
+                assert cells[i, j] == 1, (v, d)  # quasi-periodic
+                assert (lc[i, j] == qp).any()
+            else:
+                assert cells[i, j] == -1, (v, d, stable)
+                assert set(lc[i, j][lc[i, j] >= 0].tolist()) <= \
+                    {LYAPUNOV_CLASSES.index("periodic")}
+    red, err = ov["lyapunov_reduced"].values, ov["lyapunov_reduced_error"].values
+    q = lc == qp
+    assert np.all(np.abs(red[q]) <= np.maximum(3 * err[q], 1e-3))
+    assert np.isfinite(ov["rotation_number"].values[q]).all()
+    s = at.agreement()
+    assert s["nonperiodic_cells"]["quasi-periodic"] == \
+        s["nonperiodic_cells_without_stable_orbit"]["quasi-periodic"] > 0
+    assert s["nonperiodic_cells_beside_stable_orbit"] == 0
+    assert s["nonperiodic_runs"]["chaotic"] == 0
+    # the second way: longer runs of the engine from the same headings still do not settle
+    i, j, k = (int(x[0]) for x in np.nonzero(q))
+    base = build_system(model="as-printed", beta=float(at.values[i]), dphi=float(dphi[j]),
+                        theta0=[float(ov["theta0_1"][k]), float(ov["theta0_2"][k])])
+    r1 = run_ensemble([base], 3000.0).row(0)
+    r2 = run_ensemble([base], 6000.0).row(0)
+    assert not r1["converged"] and not r2["converged"]
+    assert abs(r2["ubar_1"] - r1["ubar_1"]) > 1e-6
+
+
+@pytest.mark.slow
+def test_an_atlas_file_reads_back_whole(printed_beta2, tmp_path):
+    """Atlas.save / load_atlas: the tables, the map, the overlay with its exponents, the system
+    and the checks come back equal; a file that is not an atlas is refused by name."""
+    import xarray as xr
+
+    from sleighsync.stability.atlas import load_atlas
+    from sleighsync.stability.plots import plot_atlas
+
+    at = printed_beta2
+    back = load_atlas(at.save(str(tmp_path / "a.nc")))
+    assert back.system == at.system and back.parameter == "beta"
+    assert np.array_equal(back.values, at.values)
+    for name in ("boundaries", "intervals", "curves"):
+        x, y = getattr(at, name), getattr(back, name)
+        assert list(x.columns) == list(y.columns) and len(x) == len(y)
+        for c in x.columns:
+            if x[c].dtype.kind in "fcib":
+                assert np.array_equal(x[c].to_numpy(float), y[c].to_numpy(float),
+                                      equal_nan=True), (name, c)
+            else:
+                assert [None if v is None else str(v) for v in x[c]] == list(y[c]), (name, c)
+    d = np.linspace(0, 2 * math.pi, 97)
+    assert np.array_equal(back.class_map(d), at.class_map(d))
+    assert back.overlay.equals(at.overlay)
+    a, b = at.agreement(), back.agreement()
+    assert {k: v for k, v in a.items() if k != "boundaries"} == \
+        {k: v for k, v in b.items() if k != "boundaries"}
+    fig = plot_atlas(back)
+    assert fig.axes
+    other = tmp_path / "other.nc"
+    xr.Dataset({"x": ("t", [1.0])}).to_netcdf(other, engine="h5netcdf")
+    with pytest.raises(ValueError, match="not a sleighsync atlas"):
+        load_atlas(str(other))
+    (tmp_path / "junk.nc").write_bytes(b"not netcdf")
+    with pytest.raises(ValueError, match="junk.nc"):
+        load_atlas(str(tmp_path / "junk.nc"))
+
+
+def test_lyapunov_of_rows_in_two_processes_equals_one():
+    """The rows' exponents do not depend on how many processes compute them (to the bit)."""
+    from sleighsync.stability.lyapunov import lyapunov_of_rows
+
+    systems = [build_system(model="as-printed", beta=2.0, dphi=d) for d in (0.5, 2.5, 3.0)]
+    res = run_ensemble(systems, 600.0)
+    rows = [0, 1, 2]
+    one = lyapunov_of_rows(res, rows, t_end=400.0)
+    two = lyapunov_of_rows(res, rows, t_end=400.0, workers=2)
+    assert one.equals(two)
+    with pytest.raises(ValueError, match="workers"):
+        lyapunov_of_rows(res, rows, workers=0)

@@ -48,6 +48,9 @@ DEFAULT_OVERLAY_DRAWS = 4
 the shared 2 cores; 4 x 72 took 255 s, 8 x 72 264 s (``docs/stability.md``)."""
 DEFAULT_OVERLAY_DPHI = 36
 """The atlas's brute-force overlay: dphi values per row (36: a 10 degree grid)."""
+DEFAULT_LYAP_T_END = 2000.0
+"""Length [s] of a largest-Lyapunov-exponent run (``sleighsync lyapunov``, and each overlay run
+of an atlas that did not converge): an error of about 1e-3 per second on the test problems."""
 
 # --- the paper reproduction
 PAPER_MODELS = ("consistent", "as-printed", "as-printed-signfix")

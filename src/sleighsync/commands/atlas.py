@@ -12,6 +12,7 @@ import time
 
 from ..defaults import (
     DEFAULT_BOUNDARY_WIDTH,
+    DEFAULT_LYAP_T_END,
     DEFAULT_OVERLAY_DPHI,
     DEFAULT_OVERLAY_DRAWS,
     DEFAULT_T_MAX,
@@ -83,6 +84,12 @@ def register(sub) -> None:
     g.add_argument("--overlay-t-max", type=number, default=DEFAULT_T_MAX, metavar="S",
                    help=f"each overlay run lasts until steady or this long [s] (default "
                         f"{DEFAULT_T_MAX:g})")
+    g.add_argument("--lyapunov-t-end", type=number, default=DEFAULT_LYAP_T_END, metavar="S",
+                   help=f"each overlay run that did not converge is continued this long [s] "
+                        f"for its largest Lyapunov exponent and rotation number, which mark it "
+                        f"quasi-periodic (a torus: drift that never locks), chaotic, or "
+                        f"periodic (a slow decay) on the map (default {DEFAULT_LYAP_T_END:g}; "
+                        f"0: not examined)")
     g.add_argument("--seed", type=int, default=2021,
                    help="seed of the overlay's random headings (default 2021)")
     g.add_argument("--workers", type=positive_int, default=None, metavar="N",
@@ -165,6 +172,9 @@ def run(args: argparse.Namespace) -> int:
     for v in values:
         param.set(system, float(v))
     require_positive(args, "step", "width", "overlay_t_max", "t_end")
+    if args.lyapunov_t_end < 0:
+        raise ValueError(f"--lyapunov-t-end must be >= 0 (0: no Lyapunov exponents), got "
+                         f"{args.lyapunov_t_end:g}")
     if args.overlay_draws and args.overlay_dphi < 2:
         raise ValueError(f"--overlay-dphi must be >= 2 for an overlay, got {args.overlay_dphi}")
     check_outputs(args, (".nc", ".csv"))
@@ -176,7 +186,8 @@ def run(args: argparse.Namespace) -> int:
         at = atlas(system, param, values, step=args.step, width=args.width,
                    guess_time=args.t_end, trace=not args.no_curves,
                    overlay_draws=args.overlay_draws, overlay_n_dphi=args.overlay_dphi,
-                   overlay_t_max=args.overlay_t_max, seed=args.seed, workers=args.workers,
+                   overlay_t_max=args.overlay_t_max, lyapunov_t_end=args.lyapunov_t_end,
+                   seed=args.seed, workers=args.workers,
                    progress=stages, max_tasks=args.max_tasks)
     finally:
         stages.close()
@@ -185,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
         if args.output.endswith(".csv"):
             write_atomic(args.output, lambda p: at.boundaries.to_csv(p, index=False))
         else:
-            write_atomic(args.output, lambda p: at.to_xarray().to_netcdf(p))
+            at.save(args.output)
     if args.plot:
         from ..stability.plots import plot_atlas
 
@@ -221,6 +232,11 @@ def _checks(at) -> tuple[dict, object]:
                                              "losses_within_one_step",
                                              "unseen_next_to_another_state")}
         out["overlay"]["disagreements"] = ag["disagreements"][:20]
+        if "examined_runs" in ag:
+            out["nonperiodic"] = {k: ag[k] for k in (
+                "examined_runs", "nonperiodic_runs", "nonperiodic_cells",
+                "nonperiodic_cells_without_stable_orbit", "nonperiodic_cells_beside_stable_orbit",
+                "nonperiodic_beside")}
         verdicts = ag["boundaries"]
     return out, verdicts
 
@@ -250,4 +266,15 @@ def _print_summary(at, checks: dict, wall: float) -> None:
               f"state within one step ({o['grid_step']:.4f} rad), {o['boundaries_agreeing']} "
               f"agree both ways ({o['unseen_next_to_another_state']} not seen appearing next "
               "to another stable state)")
+    if "nonperiodic" in checks:
+        n = checks["nonperiodic"]
+        runs, cells, gone = (n["nonperiodic_runs"], n["nonperiodic_cells"],
+                             n["nonperiodic_cells_without_stable_orbit"])
+        print(f"not converged: {n['examined_runs']} overlay runs, by their Lyapunov exponent "
+              f"{runs['quasi-periodic']} quasi-periodic, {runs['chaotic']} chaotic, "
+              f"{runs['periodic']} periodic (slow decay); cells marked quasi-periodic "
+              f"{cells['quasi-periodic']} ({gone['quasi-periodic']} with no stable periodic "
+              f"orbit), chaotic {cells['chaotic']} ({gone['chaotic']}); "
+              f"{n['nonperiodic_cells_beside_stable_orbit']} beside a stable orbit away from "
+              f"the boundaries")
     sys.stdout.flush()

@@ -37,6 +37,7 @@ from ..engine.ensemble import run_ensemble
 from ..limits import MAX_TASKS, check_tasks
 from ..params import System, build_system
 from .continuation import DEFAULT_STARTS, DEFAULT_WIDTH, continue_dphi
+from .lyapunov import DEFAULT_LYAP_T_END, N_BLOCKS
 from .parameter import Parameter, parameter
 
 REGIMES = ("opposed", "aligned", "drifting")
@@ -53,6 +54,11 @@ CLASS_GROUPS = {"none": "none", "opposed": "opposed only", "aligned": "aligned o
 bistable (two or more)."""
 OVERLAY_CLASSES = ("opposed", "aligned", "drifting", "other", "failed")
 """Codes of the overlay's runs: the state a run from random initial headings ended in."""
+LYAPUNOV_CLASSES = ("chaotic", "quasi-periodic", "periodic")
+"""Codes of the overlay's ``lyapunov_class``: what a run that did not converge is (from its
+largest Lyapunov exponent modulo the rotation, :mod:`.lyapunov`; -1: not examined)."""
+NONPERIODIC = ("chaotic", "quasi-periodic")
+"""The classes the atlas marks as regions of motion that is not periodic."""
 DEFAULT_SPAN = (0.0, 2 * math.pi)
 
 
@@ -153,10 +159,13 @@ class Atlas:
         return out
 
     def to_xarray(self, n_dphi: int = 720) -> xr.Dataset:
-        """The map on a ``dphi`` grid of ``n_dphi`` points over [0, 2 pi): ``klass`` (codes of
-        :data:`CLASSES`) and ``stable_<regime>`` over ``(parameter, dphi)``; the boundaries
-        along ``boundary``; the overlay's classes (when computed) over
-        ``(parameter, overlay_dphi, draw)``. The attributes hold the system and the names."""
+        """Everything as one Dataset, which :func:`load_atlas` reads back: the map on a
+        ``dphi`` grid of ``n_dphi`` points over [0, 2 pi) (``klass``, codes of
+        :data:`CLASSES`, and ``stable_<regime>`` over ``(parameter, dphi)``); the tables as
+        ``boundary_*`` (along ``boundary``), ``interval_*`` (along ``interval``), ``curve_*``
+        (along ``curve_point``) and ``branch_*`` (along ``orbit``) variables; the overlay's
+        variables (when computed) as ``overlay_*`` over ``(parameter, overlay_dphi, draw)``.
+        The attributes hold the system (``system_*``), the names and the timings."""
         dphi = np.arange(n_dphi) * (2 * math.pi / n_dphi)
         klass = self.class_map(dphi)
         name = self.parameter
@@ -166,32 +175,108 @@ class Atlas:
             ds[f"stable_{r}"] = ((name, "dphi"),
                                  np.isin(klass, [i for i, c in enumerate(CLASSES)
                                                  if r in c.split("+")]))
-        b = self.boundaries
-        ds = ds.assign_coords(boundary=np.arange(len(b)))
-        for col in ("value", "dphi", "width", "branch"):
-            if col in b:
-                ds[f"boundary_{col}"] = ("boundary", b[col].to_numpy(float))
-        for col in ("kind", "regime", "heading_relation", "stable_side"):
-            if col in b:
-                ds[f"boundary_{col}"] = ("boundary", b[col].astype(str).to_numpy())
+        for prefix, dim, tab in (("boundary", "boundary", self.boundaries),
+                                 ("interval", "interval", self.intervals),
+                                 ("curve", "curve_point", self.curves),
+                                 ("branch", "orbit", self.branches)):
+            if tab is None:
+                continue
+            ds = ds.assign_coords({dim: np.arange(len(tab))})
+            for col in tab.columns:
+                ds[f"{prefix}_{col}"] = (dim, _column_values(tab[col]))
+            ds.attrs[f"{prefix}_columns"] = ",".join(map(str, tab.columns))
         if self.overlay is not None:
             ov = self.overlay.rename({"dphi": "overlay_dphi", "value": name})
             for k in ov.data_vars:
                 ds[f"overlay_{k}"] = ov[k]
+            for k, v in self.overlay.attrs.items():
+                ds.attrs[f"overlay_attr_{k}"] = v
         ds.attrs.update({"parameter": name, "classes": ",".join(CLASSES),
-                         "model": self.system.model})
+                         "model": self.system.model, "system_holds": self.system.holds})
         for k, v in self.system.to_dict().items():
             ds.attrs[f"system_{k}"] = np.asarray(v) if isinstance(v, list) else v
         for k, v in self.info.items():
-            if isinstance(v, (int, float, str)):
+            if isinstance(v, (int, float, str)) and not isinstance(v, bool):
                 ds.attrs[k] = v
         return ds
+
+    def save(self, path: str) -> str:
+        """Write :meth:`to_xarray` to ``path`` (netCDF, atomically); :func:`load_atlas` reads
+        it back. Returns ``path``."""
+        from .._io import write_atomic
+
+        ds = self.to_xarray()
+        write_atomic(path, lambda p: ds.to_netcdf(p, engine="h5netcdf"))
+        return path
 
     def agreement(self) -> dict[str, Any]:
         """How the overlay agrees with the continuation (see :func:`compare_overlay`)."""
         if self.overlay is None:
             raise ValueError("this atlas has no overlay (computed with overlay_draws = 0)")
         return compare_overlay(self)
+
+
+def _column_values(col: pd.Series) -> np.ndarray:
+    """A table column as an array netCDF can hold: numbers and flags as they are, anything
+    else as text (``None`` / NaN as the empty string)."""
+    if pd.api.types.is_bool_dtype(col) or pd.api.types.is_numeric_dtype(col):
+        return col.to_numpy()
+    return np.array(["" if (x is None or (isinstance(x, float) and math.isnan(x))) else str(x)
+                     for x in col], dtype=str)
+
+
+def _table(ds: xr.Dataset, prefix: str) -> pd.DataFrame | None:
+    cols = ds.attrs.get(f"{prefix}_columns")
+    if cols is None:
+        return None
+    names = [c for c in str(cols).split(",") if c]
+    out = {}
+    for c in names:
+        v = ds[f"{prefix}_{c}"].to_numpy()
+        out[c] = [None if x == "" else x for x in v.astype(str)] if v.dtype.kind in "USO" \
+            else v
+    return pd.DataFrame(out, columns=names)
+
+
+def load_atlas(path: str) -> Atlas:
+    """The :class:`Atlas` that :meth:`Atlas.save` (or ``sleighsync atlas --output x.nc``)
+    wrote: its tables, overlay, system and timings, ready for :func:`~.plots.plot_atlas`,
+    :meth:`Atlas.stable_at` and :meth:`Atlas.agreement`. ``ValueError`` naming the file when
+    it is not an atlas."""
+    try:
+        with xr.open_dataset(path, engine="h5netcdf") as f:
+            ds = f.load()
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a netCDF file this version can read ({exc})") from None
+    name = ds.attrs.get("parameter")
+    if name is None or name not in ds.coords or "interval_columns" not in ds.attrs:
+        raise ValueError(f"{path}: not a sleighsync atlas (no parameter axis or stable "
+                         f"intervals; written by `sleighsync atlas --output` or Atlas.save)")
+    kw: dict[str, Any] = {}
+    for k, v in ds.attrs.items():
+        if k.startswith("system_") and k not in ("system_holds",):
+            key = k[len("system_"):]
+            kw[key] = v.tolist() if isinstance(v, np.ndarray) else v
+    holds = ds.attrs.get("system_holds", "beta")
+    kw.pop("Omega" if holds == "beta" else "beta", None)
+    system = build_system(**kw)
+    overlay_ds = None
+    ov_vars = [k for k in ds.data_vars if k.startswith("overlay_")]
+    if ov_vars:
+        overlay_ds = xr.Dataset({k[len("overlay_"):]: ds[k] for k in ov_vars})
+        overlay_ds = overlay_ds.rename({"overlay_dphi": "dphi", name: "value"})
+        overlay_ds = overlay_ds.drop_vars([c for c in overlay_ds.coords
+                                           if c not in ("value", "dphi", "draw")])
+        overlay_ds.attrs = {k[len("overlay_attr_"):]: v for k, v in ds.attrs.items()
+                            if k.startswith("overlay_attr_")}
+    info = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in ds.attrs.items()
+            if k in ("continuation_seconds", "curve_seconds", "overlay_seconds", "wall_time",
+                     "workers", "parameter_unit", "step", "width")}
+    empty = pd.DataFrame()
+    return Atlas(name, ds[name].to_numpy().astype(float), system,
+                 _table(ds, "boundary") if "boundary_columns" in ds.attrs else empty,
+                 _table(ds, "interval"), _table(ds, "branch") if "branch_columns" in ds.attrs
+                 else empty, curves=_table(ds, "curve"), overlay=overlay_ds, info=info)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -264,7 +349,8 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
           width: float = DEFAULT_WIDTH, guess_time: float = 1000.0,
           trace: bool = True, overlay_draws: int = DEFAULT_OVERLAY_DRAWS,
           overlay_n_dphi: int = DEFAULT_OVERLAY_DPHI,
-          overlay_t_max: float = 20_000.0, seed: int = 2021, workers: int | None = None,
+          overlay_t_max: float = 20_000.0, lyapunov_t_end: float = DEFAULT_LYAP_T_END,
+          seed: int = 2021, workers: int | None = None,
           progress: Callable[[str, int, int], None] | None = None,
           max_tasks: int = MAX_TASKS) -> Atlas:
     """The stability atlas of ``system`` over ``dphi`` in [0, 2 pi] and ``vary`` at ``values``.
@@ -283,6 +369,10 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
         The brute-force overlay (:func:`overlay`): ``overlay_draws`` random initial heading
         pairs at each of ``overlay_n_dphi`` dphi values per row, each run until steady or
         ``overlay_t_max`` s (0 draws: none).
+    lyapunov_t_end
+        Each overlay run that did not converge is continued this long [s] for its largest
+        Lyapunov exponent and rotation number, which tell a quasi-periodic torus and chaos
+        from a slow decay (:func:`overlay`; 0: not examined).
     workers
         Processes for the rows (default: one per core, at most one per row).
     progress
@@ -312,10 +402,19 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"`values` of {param.label} must be finite")
     for v in vals:
-        param.set(system, float(v))  # out of the parameter's bounds: ValueError naming it
+        sv = param.set(system, float(v))  # out of the parameter's bounds: ValueError naming it
+        if overlay_draws and 0 < lyapunov_t_end < 2 * N_BLOCKS * sv.period:
+            raise ValueError(f"`lyapunov_t_end` = {lyapunov_t_end:g} s is shorter than the "
+                             f"{2 * N_BLOCKS} forcing periods an exponent needs "
+                             f"({2 * N_BLOCKS * sv.period:.4g} s at {param.label} = {v:g}); "
+                             f"give more, or 0 for none")
     for name, v in (("overlay_draws", overlay_draws), ("overlay_n_dphi", overlay_n_dphi)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise ValueError(f"`{name}` must be an integer >= 0, got {v!r}")
+    if not (isinstance(lyapunov_t_end, (int, float)) and not isinstance(lyapunov_t_end, bool)
+            and math.isfinite(lyapunov_t_end) and lyapunov_t_end >= 0):
+        raise ValueError(f"`lyapunov_t_end` must be a number >= 0 (0: no Lyapunov "
+                         f"exponents), got {lyapunov_t_end!r}")
     if overlay_draws and overlay_n_dphi < 2:
         raise ValueError("`overlay_n_dphi` must be >= 2 for an overlay")
     if workers is not None and (isinstance(workers, bool) or not isinstance(
@@ -359,7 +458,8 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
     if overlay_draws:
         t1 = time.perf_counter()
         out.overlay = overlay(system, param, vals, draws=overlay_draws, n_dphi=overlay_n_dphi,
-                              t_max=overlay_t_max, seed=seed, threads=workers, progress=say)
+                              t_max=overlay_t_max, seed=seed, threads=workers,
+                              lyapunov_t_end=lyapunov_t_end, progress=say)
         out.info["overlay_seconds"] = time.perf_counter() - t1
     out.info["wall_time"] = time.perf_counter() - t0
     return out
@@ -390,7 +490,7 @@ def classify_run(row: dict, heading_tol: float = 1e-3, drift_tol: float = 1e-6) 
 def overlay(system: System, vary: str | Parameter, values: Sequence[float], *,
             draws: int = DEFAULT_OVERLAY_DRAWS, n_dphi: int = DEFAULT_OVERLAY_DPHI,
             t_max: float = 20_000.0, seed: int = 2021,
-            threads: int | None = None,
+            threads: int | None = None, lyapunov_t_end: float = DEFAULT_LYAP_T_END,
             progress: Callable[[str, int, int], None] | None = None) -> xr.Dataset:
     """The brute-force check: ``draws`` random initial heading pairs (uniform on [0, 2 pi)^2,
     the same for every cell) at each of ``n_dphi`` dphi values in [0, 2 pi) and each value,
@@ -402,10 +502,19 @@ def overlay(system: System, vary: str | Parameter, values: Sequence[float], *,
     1000 s most runs between the boundaries are still drifting by 1e-3 rad/s; by 5000 s they
     have settled on the orbit the continuation calls stable).
 
+    *What is not periodic.* Every run that ended without its certificate (``converged`` False,
+    not failed) is continued from where it stopped for ``lyapunov_t_end`` s more through
+    :func:`~sleighsync.stability.lyapunov.lyapunov_of_rows` (the largest exponent modulo the
+    rotation, and the rotation number), in ``threads`` processes: ``chaotic``,
+    ``quasi-periodic`` (a torus: drift that never locks) or ``periodic`` (a decay too slow for
+    ``t_max``). ``lyapunov_t_end`` 0: not examined.
+
     Returns a Dataset over ``(value, dphi, draw)``: ``klass`` (index into
     :data:`OVERLAY_CLASSES`), ``converged`` (the run's steady-state certificate),
-    ``omegabar_1``, ``heading_difference``, ``decay_rate``, ``steady_class``, and the initial
-    headings ``theta0_1``, ``theta0_2`` over ``draw``.
+    ``omegabar_1``, ``heading_difference``, ``decay_rate``, ``t_reached``; ``lyapunov_class``
+    (index into :data:`LYAPUNOV_CLASSES`, -1 for a run not examined), ``lyapunov_reduced``,
+    ``lyapunov_reduced_error`` [1/s] and ``rotation_number`` (NaN where not examined); and the
+    initial headings ``theta0_1``, ``theta0_2`` over ``draw``.
     """
     param = parameter(vary, system)
     vals = np.asarray(values, dtype=float)
@@ -434,17 +543,41 @@ def overlay(system: System, vary: str | Parameter, values: Sequence[float], *,
     def col(name: str, dtype=float) -> np.ndarray:
         return np.array([r[name] for r in rows], dtype=dtype).reshape(shape)
 
-    ds = xr.Dataset({"klass": (("value", "dphi", "draw"), klass.astype(np.int8)),
+    lyap = {"lyapunov_class": np.full(len(rows), -1, dtype=np.int8),
+            "lyapunov_reduced": np.full(len(rows), np.nan),
+            "lyapunov_reduced_error": np.full(len(rows), np.nan),
+            "rotation_number": np.full(len(rows), np.nan)}
+    todo = [k for k, r in enumerate(rows) if r["status"] == "ok" and not r["converged"]]
+    if lyapunov_t_end and todo:
+        from .lyapunov import lyapunov_of_rows
+
+        if progress:
+            progress(f"overlay: Lyapunov exponents of the {len(todo):,} runs that did not "
+                     f"converge ({lyapunov_t_end:g} s each)", 0, len(todo))
+        tab = lyapunov_of_rows(res, todo, t_end=lyapunov_t_end,
+                               workers=threads or os.cpu_count() or 1)
+        if progress:
+            progress(f"overlay: Lyapunov exponents of the {len(todo):,} runs that did not "
+                     f"converge ({lyapunov_t_end:g} s each)", len(todo), len(todo))
+        idx = tab["row"].to_numpy(int)
+        lyap["lyapunov_class"][idx] = [LYAPUNOV_CLASSES.index(c) for c in tab["classification"]]
+        lyap["lyapunov_reduced"][idx] = tab["reduced"].to_numpy(float)
+        lyap["lyapunov_reduced_error"][idx] = tab["reduced_error"].to_numpy(float)
+        lyap["rotation_number"][idx] = tab["rotation_number"].to_numpy(float)
+    dims = ("value", "dphi", "draw")
+    ds = xr.Dataset({"klass": (dims, klass.astype(np.int8)),
                      "converged": (("value", "dphi", "draw"), col("converged", bool)),
                      "omegabar_1": (("value", "dphi", "draw"), col("omegabar_1")),
                      "heading_difference": (("value", "dphi", "draw"),
                                             col("heading_difference")),
                      "decay_rate": (("value", "dphi", "draw"), col("decay_rate")),
                      "t_reached": (("value", "dphi", "draw"), col("t_reached")),
+                     **{k: (dims, v.reshape(shape)) for k, v in lyap.items()},
                      "theta0_1": ("draw", heads[:, 0]), "theta0_2": ("draw", heads[:, 1])},
                     coords={"value": vals, "dphi": dphi, "draw": np.arange(draws)})
     ds.attrs.update(classes=",".join(OVERLAY_CLASSES), t_max=float(t_max), seed=int(seed),
-                    parameter=param.label)
+                    parameter=param.label, lyapunov_classes=",".join(LYAPUNOV_CLASSES),
+                    lyapunov_t_end=float(lyapunov_t_end))
     return ds
 
 
@@ -517,6 +650,7 @@ def compare_overlay(at: Atlas) -> dict[str, Any]:
                      "kind": r.kind, "loss_steps": loss_steps, "seen_steps": seen_steps,
                      "bistable": bool(others),
                      "agrees": bool(loss_steps <= 1 + 1e-9 and seen_steps <= 1 + 1e-9)})
+    np_sum = nonperiodic_summary(at)
     tab = pd.DataFrame(rows, columns=["value", "dphi", "regime", "kind", "loss_steps",
                                       "seen_steps", "bistable", "agrees"])
     return {"cells_judged": judged, "cells_disagreeing": len(bad), "disagreements": bad,
@@ -526,4 +660,63 @@ def compare_overlay(at: Atlas) -> dict[str, Any]:
             "losses_within_one_step": int((tab["loss_steps"] <= 1 + 1e-9).sum())
             if len(tab) else 0,
             "unseen_next_to_another_state": int((~tab["agrees"] & tab["bistable"]).sum())
-            if len(tab) else 0}
+            if len(tab) else 0, **np_sum}
+
+
+def nonperiodic_cells(at: Atlas) -> np.ndarray:
+    """Over the overlay's ``(value, dphi)`` cells: the index into :data:`NONPERIODIC` of what
+    its runs that did not converge are (``chaotic`` where any is, else ``quasi-periodic``
+    where any is; -1: none, or no Lyapunov exponents computed)."""
+    ov = at.overlay
+    if ov is None or "lyapunov_class" not in ov:
+        raise ValueError("this atlas has no overlay with Lyapunov exponents")
+    lc = ov["lyapunov_class"].to_numpy()
+    out = np.full(lc.shape[:2], -1, dtype=np.int8)
+    for k in reversed(range(len(NONPERIODIC))):  # chaotic, the first, wins
+        out[np.any(lc == LYAPUNOV_CLASSES.index(NONPERIODIC[k]), axis=-1)] = k
+    return out
+
+
+def nonperiodic_summary(at: Atlas) -> dict[str, Any]:
+    """What the overlay's runs that did not converge are, and where: ``nonperiodic_runs``
+    (count per :data:`LYAPUNOV_CLASSES`, of ``examined_runs``), ``nonperiodic_cells`` (cells
+    with a chaotic or quasi-periodic run, per class), and how many of those cells have no
+    stable periodic orbit in the continuation (``..._without_stable_orbit``: the regions the
+    atlas leaves grey, now explained) and how many lie more than one grid step from every
+    boundary of their row while a periodic state is stable there (``..._beside_stable_orbit``:
+    a torus or chaos coexisting with a stable orbit, or a misclassification to look at)."""
+    ov = at.overlay
+    if ov is None or "lyapunov_class" not in ov:
+        return {}
+    lc = ov["lyapunov_class"].to_numpy()
+    cells = nonperiodic_cells(at)
+    dphi = ov["dphi"].to_numpy().astype(float)
+    step = float(dphi[1] - dphi[0]) if len(dphi) > 1 else math.inf
+    b = at.boundaries
+    per_class = {c: 0 for c in NONPERIODIC}
+    without = {c: 0 for c in NONPERIODIC}
+    beside: list[dict] = []
+    for i, v in enumerate(at.values):
+        row_b = b[np.isclose(b["value"], v, rtol=0, atol=1e-12)]["dphi"].to_numpy(float) \
+            if len(b) else np.array([])
+        for j, d in enumerate(dphi):
+            if cells[i, j] < 0:
+                continue
+            c = NONPERIODIC[cells[i, j]]
+            per_class[c] += 1
+            stable = at.stable_at(float(v), float(d))
+            if not stable:
+                without[c] += 1
+                continue
+            dist = float(np.min(np.abs(np.angle(np.exp(1j * (row_b - d)))))) if row_b.size \
+                else math.inf
+            if dist > step:
+                beside.append({"value": float(v), "dphi": float(d), "class": c,
+                               "stable": sorted(stable)})
+    return {"examined_runs": int((lc >= 0).sum()),
+            "nonperiodic_runs": {c: int((lc == i).sum()) for i, c in
+                                 enumerate(LYAPUNOV_CLASSES)},
+            "nonperiodic_cells": per_class,
+            "nonperiodic_cells_without_stable_orbit": without,
+            "nonperiodic_cells_beside_stable_orbit": len(beside),
+            "nonperiodic_beside": beside[:20]}

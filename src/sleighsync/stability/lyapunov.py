@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from ..defaults import DEFAULT_ORBIT_ATOL, DEFAULT_ORBIT_RTOL
+from ..defaults import DEFAULT_LYAP_T_END, DEFAULT_ORBIT_ATOL, DEFAULT_ORBIT_RTOL
 from ..params import System
 
 N_BLOCKS = 8
@@ -47,8 +47,6 @@ ZERO_SIGMAS = 3.0
 DEFAULT_ZERO_TOL = 1e-3
 """1/s: an exponent within this of 0 always counts as zero (the slowest decays measured on the
 sleighs' orbits are ~1e-2 per second; chaos here is ~1e-1)."""
-DEFAULT_LYAP_T_END = 2000.0
-"""Default length of the run [s]: an error of about 1e-3 per second on the test problems."""
 CLASSES = ("chaotic", "quasi-periodic", "periodic", "forced quasi-periodic", "neutral",
            "stable")
 """Classifications: for a sleigh system ``chaotic`` (reduced exponent positive),
@@ -306,35 +304,56 @@ def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
                           float(t_transient), float(t_end), float(interval), k)
 
 
+def _row_exponent(args: tuple) -> LyapunovResult:
+    """One row of :func:`lyapunov_of_rows` (top level, so worker processes can run it)."""
+    system, start, t0, t_end, kw = args
+    return largest_lyapunov(system, t_end=t_end, start=start, t0=t0, **kw)
+
+
 def lyapunov_of_rows(result: Any, rows: Any = None, *, t_end: float = DEFAULT_LYAP_T_END,
-                     **kw: Any):
+                     workers: int = 1, **kw: Any):
     """Classify the rows of a batch whose steady-state certificate does not hold.
 
     ``result`` is an :class:`~sleighsync.engine.ensemble.EnsembleResult`; ``rows`` the row
     indices to examine (default: every row that ran to its end, ``status`` ok, but is not
     ``converged``, detuned rows included). Each row's run is continued from its final state at
     its ``t_reached`` through :func:`largest_lyapunov` (``t_end`` seconds more; ``t_transient``
-    0 unless given in ``kw``). Returns a DataFrame with ``row``, ``value``, ``error``,
-    ``reduced``, ``reduced_error``, ``drift_per_period``, ``rotation_number`` and
-    ``classification``.
+    0 unless given in ``kw``), in ``workers`` processes (forked where the platform can).
+    Returns a DataFrame with ``row``, ``value``, ``error``, ``reduced``, ``reduced_error``,
+    ``drift_per_period``, ``rotation_number`` and ``classification``.
     """
     import pandas as pd
 
     from ..engine.model import n_state
     from ..engine.variational import reduced_from_full
 
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ValueError(f"`workers` must be an integer >= 1, got {workers!r}")
     if rows is None:
         rows = [k for k in range(len(result.systems))
                 if (r := result.row(k))["status"] == "ok" and not r["converged"]]
+    rows = [int(k) for k in rows]
     kw.setdefault("t_transient", 0.0)
-    out = []
+    jobs = []
     for k in rows:
         row = result.row(k)
         if row["status"] != "ok":
             raise ValueError(f"`rows`: row {k} stopped early (status {row['status']!r})")
         s = result.systems[k]
         start = reduced_from_full(result.final[k][:n_state(s.n)], s.n)
-        res = largest_lyapunov(s, t_end=t_end, start=start, t0=row["t_reached"], **kw)
+        jobs.append((s, start, float(row["t_reached"]), t_end, kw))
+    if workers > 1 and len(jobs) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+            results = list(pool.map(_row_exponent, jobs, chunksize=max(1, len(jobs) //
+                                                                       (8 * workers))))
+    else:
+        results = [_row_exponent(j) for j in jobs]
+    out = []
+    for k, res in zip(rows, results, strict=True):
         d = {"row": k}
         d.update({f: getattr(res, f) for f in ("value", "error", "reduced", "reduced_error",
                                                "drift_per_period", "classification")})

@@ -23,6 +23,14 @@ MARKER_COLORS = {"none": "#909090", "opposed only": "#d62728", "aligned only": "
                  "drifting": "#2ca02c", "bistable": "#9467bd"}
 """The overlay's markers: the map's hues, darker (a marker whose hue differs from the map's
 under it is a disagreement)."""
+NONPERIODIC_MARKERS = ({"marker": "x", "c": "k", "facecolors": "k", "linewidths": 1.0},
+                       {"marker": "^", "facecolors": "none", "edgecolors": "k",
+                        "linewidths": 0.8})
+"""Markers of the overlay cells whose runs did not converge and are chaotic (a cross) or
+quasi-periodic (an open triangle), in the order of
+:data:`sleighsync.stability.atlas.NONPERIODIC`."""
+NONPERIODIC_LABELS = {"chaotic": "not periodic: chaotic\n(Lyapunov exponent > 0)",
+                      "quasi-periodic": "not periodic: quasi-periodic\n(Lyapunov exponent 0)"}
 
 
 def _own_figure(figsize):
@@ -127,7 +135,8 @@ def plot_atlas(at: Any, path: str | None = None, *, ax: Any = None, n_dphi: int 
     located boundaries (black dots) and the traced boundary curves (black lines, dashed where
     the curve does not bound a stable state); the brute-force overlay (when computed) as
     markers coloured by the states its random starts reached (:data:`MARKER_COLORS`: the map's
-    hues, darker).
+    hues, darker), and where its runs did not converge and their Lyapunov exponent says the
+    motion is not periodic, a cross (chaotic) or an open triangle (quasi-periodic).
 
     ``ax``: one axes to draw on; else a new figure. Written to ``path`` if given. Returns the
     figure.
@@ -180,6 +189,19 @@ def plot_atlas(at: Any, path: str | None = None, *, ax: Any = None, n_dphi: int 
                    edgecolors="k", linewidths=0.3, zorder=3)
         handles.append(Line2D([], [], color="0.5", marker="o", markeredgecolor="k", ls="",
                               label="ensemble: states reached\n(random starts; map hues)"))
+        if "lyapunov_class" in ov:
+            from .atlas import NONPERIODIC, nonperiodic_cells
+
+            cells = nonperiodic_cells(at)
+            for k, (name, mk) in enumerate(zip(NONPERIODIC, NONPERIODIC_MARKERS, strict=True)):
+                I, J = np.nonzero(cells == k)
+                if I.size:
+                    ax.scatter(od[J], ovals[I], s=22, zorder=4, **mk)
+                    handles.append(Line2D([], [], ls="", label=NONPERIODIC_LABELS[name],
+                                          **{"marker": mk["marker"],
+                                             "markerfacecolor": mk["facecolors"],
+                                             "markeredgecolor": mk.get("edgecolors", "k"),
+                                             "color": mk.get("c", "k")}))
     ax.set_xlim(0, 2 * math.pi)
     ax.set_ylim(v_edges[0], v_edges[-1])
     ax.set_xticks(np.arange(5) * math.pi / 2, ["0", "π/2", "π", "3π/2", "2π"])
