@@ -12,7 +12,7 @@ from sleighsync.style import sleigh_color
 
 TINY = Config(n_dphi=8, n_draws=2, t_end=120.0, betas=(2.0,), n_beta_draws=1, traj_t_end=120.0,
               samples_per_period=32, average_periods=4, floquet_step=2 * math.pi / 8,
-              name="tiny")
+              name="tiny", atlas_beta=None)
 
 
 @pytest.fixture(scope="module")

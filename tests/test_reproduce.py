@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
@@ -45,7 +46,9 @@ def test_report_has_every_claim_for_every_set(quick_out):
     # the Fig. 5a claim carries the continuation's eps next to the sweep's, for every set
     assert md.count("continuation: eps = pi/2 - band end") == len(PAPER_MODELS)
     html = open(os.path.join(quick_out, "report.html"), encoding="utf-8").read()
-    assert html.count("data:image/png;base64,") == len(FIGURES) * len(PAPER_MODELS)
+    # the five figures and the beta atlas of each set, the mass atlas of those that have one
+    assert html.count("data:image/png;base64,") == (len(FIGURES) + 1) * len(PAPER_MODELS) + \
+        len(QUICK.atlas_mass_models)
     assert html.count("data:image/gif;base64,") == 2 * len(PAPER_MODELS)  # animate clips
     assert "src='fig" not in html  # self-contained: no links to files
 
@@ -108,3 +111,46 @@ def test_rerun_with_one_set_leaves_only_its_files(quick_out, tmp_path):
         path = os.path.join(out, f"{FIGURES[0]}{suffix(m)}.png")
         assert os.path.exists(path) == (m == "as-printed"), path
     assert open(foreign).read() == "mine"  # a file no manifest listed is never touched
+
+
+def test_the_report_answers_the_beta_claim_with_the_atlas(quick_out):
+    """Each set's atlases are written (data and figures) and read back; the report's atlas
+    sections hold, for every set, the states at the quarters that the saved atlas gives at
+    each tabulated beta, and the beta claim has one atlas check per row in [0.8, 2] besides
+    beta = 1, passing exactly where that row's states at the quarters equal beta = 1's."""
+    from sleighsync.paper.atlases import TABLE_BETAS, has_value, quarter_states, states_text
+    from sleighsync.paper.claims import claim_beta
+
+    md = open(os.path.join(quick_out, "report.md"), encoding="utf-8").read()
+    html = open(os.path.join(quick_out, "report.html"), encoding="utf-8").read()
+    assert "## The beta claim: the stability atlas over beta in [1, 2]" in md
+    assert "## A second atlas: the platform mass M" in md
+    assert "The beta claim: the stability atlas" in html
+    for m in PAPER_MODELS:
+        names = ("atlas-beta", "atlas-M") if m in QUICK.atlas_mass_models else ("atlas-beta",)
+        for name in names:
+            assert os.path.getsize(os.path.join(quick_out, f"{name}{suffix(m)}.png")) > 10_000
+            assert os.path.exists(os.path.join(quick_out, "data", f"{name}{suffix(m)}.nc"))
+            assert f"]({name}{suffix(m)}.png)" in md
+        has_mass = os.path.exists(os.path.join(quick_out, f"atlas-M{suffix(m)}.png"))
+        assert has_mass == (m in QUICK.atlas_mass_models)
+        d = load_data(quick_out, m)
+        at = d.atlas
+        assert (d.atlas_mass is not None) == (m in QUICK.atlas_mass_models)
+        if d.atlas_mass is not None:
+            assert d.atlas_mass.parameter == "M" and np.allclose(d.atlas_mass.values, [1, 2])
+        assert np.allclose(at.values, np.linspace(*QUICK.atlas_beta[:2], QUICK.atlas_beta[2]))
+        section = md.split(f"### {m}\n", 1)[1]
+        for b in TABLE_BETAS:
+            if not has_value(at, b):
+                continue
+            row = "| " + f"{b:g} | " + " | ".join(states_text(s) for s in
+                                                  quarter_states(at, b)) + " |"
+            assert row in section, (m, b)
+        ms = claim_beta(d)
+        atlas_checks = {k: v for k, v in ms.checks.items() if k.startswith("atlas:")}
+        ref = quarter_states(at, 1.0)
+        expect = {f"atlas: beta = {v:g}, states at the quarters as at beta = 1":
+                  quarter_states(at, float(v)) == ref
+                  for v in at.values if 0.8 <= v <= 2.0 and v != 1.0}
+        assert atlas_checks == expect and len(expect) == 2

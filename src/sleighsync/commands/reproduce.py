@@ -19,13 +19,20 @@ def register(sub) -> None:
         description="Compute the data behind the paper's Figures 3-7 for one or all equation "
                     "sets, write the figures (PNG, PDF), the data (DIR/data: Parquet, netCDF) "
                     "and report.md / report.html with a verdict per claim computed from the "
-                    "data. Example: sleighsync reproduce --out results --model all",
+                    "data. The report answers the paper's beta claim with the stability atlas "
+                    "over (dphi, beta in [0.5, 3]) of each set, and adds a second atlas over "
+                    "the platform mass M at Omega = 1 (figures atlas-beta*.png, atlas-M*.png; "
+                    "data DIR/data/atlas-*.nc, read by sleighsync.stability.atlas.load_atlas). "
+                    "Example: sleighsync reproduce --out results --model all",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--model", choices=(*PAPER_MODELS, "all"), default="all",
                    help="equation set (default: all three)")
     p.add_argument("--quick", action="store_true",
                    help="coarse smoke run: 15 degree grid, 4 initial conditions, 300 s runs")
+    p.add_argument("--no-atlas", action="store_true",
+                   help="skip the stability atlases (the larger part of the run; the beta "
+                        "claim is then judged by the ensemble beta check alone)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=run)
 
@@ -42,7 +49,12 @@ def run(args: argparse.Namespace) -> int:
             os.path.exists(os.path.join(args.out, f)) for f in ("report.md", "data")):
         raise ValueError(f"--out {args.out!r} exists, is not empty and holds no earlier "
                          "reproduction; choose an empty or new folder")
-    res = reproduce(args.out, models, config=QUICK if args.quick else FULL, quiet=args.quiet)
+    config = QUICK if args.quick else FULL
+    if args.no_atlas:
+        from dataclasses import replace
+
+        config = replace(config, atlas_beta=None, atlas_mass=None)
+    res = reproduce(args.out, models, config=config, quiet=args.quiet)
     if not args.quiet:
         width = max(len(k) for k in res["verdicts"])
         print(f"{'claim':<{width}}  " + "  ".join(f"{m:<18}" for m in models))

@@ -492,7 +492,18 @@ def claim_beta(data) -> Measurement:
     """The results do not change for beta in [0.8, 2]: for each beta of the data's beta sweep, the
     qualitative features at the four quarter values of dphi (headings, speeds, mean heading,
     platform amplitude; the same tolerances) are the same yes/no as in the main sweep at beta =
-    1. One check per beta."""
+    1; and, when the data has the stability atlas over beta, for each of its rows in [0.8, 2]
+    the states stable at the four quarters (opposed, aligned, drifting; from the continuation)
+    are those at beta = 1. One check per beta of each source."""
+    from .atlases import (
+        CLAIM_RANGE,
+        QUARTER_LABELS,
+        has_value,
+        picture_changes,
+        quarter_states,
+        states_text,
+    )
+
     ref = _fingerprint(data.sweep)
     vals, checks = {}, {}
     for b, g in data.beta.groupby("beta", sort=True):
@@ -502,6 +513,24 @@ def claim_beta(data) -> Measurement:
             f"{k} ({'yes' if fp[k] else 'no'})" for k in diff)
         checks[f"beta = {b:g} as at beta = 1"] = not diff
     vals["features compared"] = "; ".join(ref)
+    at = getattr(data, "atlas", None)
+    if at is not None and has_value(at, 1.0):
+        lo, hi = CLAIM_RANGE
+        ref_q = quarter_states(at, 1.0)
+        vals["atlas: stable at 0, pi/2, pi, 3pi/2 at beta = 1"] = "; ".join(
+            states_text(x) for x in ref_q)
+        changed = {round(c["value"], 9): c for c in picture_changes(at, 1.0, lo, hi)}
+        rows = [float(v) for v in at.values if lo - 1e-9 <= v <= hi + 1e-9]
+        for v in rows:
+            if abs(v - 1.0) <= 1e-9:
+                continue  # the reference row itself
+            c = changed.get(round(v, 9))
+            checks[f"atlas: beta = {v:g}, states at the quarters as at beta = 1"] = c is None
+        vals[f"atlas: rows in [{lo:g}, {hi:g}] with another picture at the quarters"] = (
+            f"{len(changed)} of {len(rows) - 1} besides beta = 1" + (": " + "; ".join(
+                f"beta = {c['value']:g} at {', '.join(c['quarters'])} ("
+                + ", ".join(f"{QUARTER_LABELS[i]}: {c['states'][i]}" for i in range(4)) + ")"
+                for c in changed.values()) if changed else ""))
     return Measurement(vals, checks)
 
 
@@ -568,8 +597,13 @@ CLAIMS: tuple[Claim, ...] = (
           "3pi/2, smaller at pi", "median over draws of max|(X, Y)| over the averaging window",
           f"negligible = below {NEGLIGIBLE:g} x the largest of the four", claim_fig7),
     Claim("beta", "the results do not change for beta in [0.8, 2]",
-          "the qualitative results at the four quarter dphi (listed) for each beta",
-          "each feature (same tolerances as above) must be the same yes/no as at beta = 1",
+          "the qualitative results at the four quarter dphi (listed) for each beta of the "
+          "beta check (ensembles); the states stable at the four quarters for each row of the "
+          "stability atlas over beta in [0.8, 2] (continuation)",
+          "each feature (same tolerances as above) must be the same yes/no as at beta = 1; "
+          "each atlas row must have the same stable states at 0, pi/2, pi, 3pi/2 as the row "
+          "at beta = 1 (where the boundaries move between the quarters, the picture counts as "
+          "unchanged: see the atlas section for where they sit)",
           claim_beta),
     Claim("figure8", "the limit cycles are figure-8 shaped in (u, omega)",
           "self-intersections of one period of (u_i, omega_i) and the orientation of its loops",

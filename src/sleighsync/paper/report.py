@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import analysis as A
+from .atlases import report_sections
 from .claims import CLAIMS, FAILS, HOLDS, PARTLY, SCORE, Measurement, _fmt
 
 
@@ -21,7 +22,8 @@ class Report:
     """Evaluated claims: ``results[claim key][model] = Measurement`` on the converged data (the
     sweep run until steady, where it was computed), ``fixed[claim key][model]`` on the paper's
     fixed-length protocol (only where the steady sweep exists), ``convergence[model]``: how
-    the two sweeps differ."""
+    the two sweeps differ; ``atlases``: the stability atlases' sections
+    (:func:`sleighsync.paper.atlases.report_sections`)."""
 
     models: list[str]
     results: dict[str, dict[str, Measurement]]
@@ -29,6 +31,7 @@ class Report:
     info: dict = field(default_factory=dict)
     fixed: dict[str, dict[str, Measurement]] = field(default_factory=dict)
     convergence: dict[str, dict[str, str]] = field(default_factory=dict)
+    atlases: list[dict] = field(default_factory=list)
 
     def verdict(self, key: str, model: str) -> str:
         """The verdict of claim ``key`` on the equation set ``model`` (from ``results``)."""
@@ -134,10 +137,12 @@ def build(datas: dict, *, config=None, wall_time: float | None = None) -> Report
     t_end = getattr(config, "t_end", 1000.0)
     if config is not None:
         info.update(n_dphi=config.n_dphi, n_draws=config.n_draws, t_end=config.t_end,
-                    betas=list(config.betas), seed=config.seed)
+                    betas=list(config.betas), seed=config.seed,
+                    atlas_beta=getattr(config, "atlas_beta", None),
+                    atlas_mass=getattr(config, "atlas_mass", None))
     conv = {m: convergence_lines(d, t_end) for m, d in datas.items()}
     return Report(models, results, {m: _equation_checks(d) for m, d in datas.items()}, info,
-                  fixed, {m: c for m, c in conv.items() if c})
+                  fixed, {m: c for m, c in conv.items() if c}, report_sections(datas))
 
 
 def verdict_table(rep: Report) -> dict[str, dict[str, str]]:
@@ -199,7 +204,8 @@ def to_markdown(rep: Report, images: dict[str, dict[str, str]] | None = None,
     if i.get("config"):
         out.append(f"Run: {i['config']} ({i.get('n_dphi')} dphi x {i.get('n_draws')} initial "
                    f"conditions, t_end = {i.get('t_end'):g} s, beta check at "
-                   f"{', '.join(f'{b:g}' for b in i.get('betas', []))}, seed {i.get('seed')})"
+                   f"{', '.join(f'{b:g}' for b in i.get('betas', []))}, seed {i.get('seed')}"
+                   + _atlas_run_text(i) + ")"
                    + (f", computed in {i['wall_time']:.0f} s." if i.get("wall_time") else "."))
         out.append("")
     out += ["## Summary", ""] + [f"- {x}" for x in summary_lines(rep)] + [""]
@@ -221,6 +227,7 @@ def to_markdown(rep: Report, images: dict[str, dict[str, str]] | None = None,
         for k in keys:
             out.append(f"| {_md_cell(k)} | " + " | ".join(
                 _md_cell(rep.convergence[m].get(k, "")) for m in rep.convergence) + " |")
+    out += _atlas_markdown(rep, images, base)
     out += ["", "## Claims in detail", ""]
     for c in CLAIMS:
         out += [f"### {c.key}: {c.claim}", "", f"- Quantity: {c.quantity}",
@@ -244,10 +251,78 @@ def to_markdown(rep: Report, images: dict[str, dict[str, str]] | None = None,
         out += ["## Figures", ""]
         for m, figs in images.items():
             for name, path in figs.items():
+                if name in ATLAS_IMAGES:
+                    continue  # shown in their own sections
                 rel = os.path.relpath(path, base)
                 out.append(f"![{name} ({m})]({rel})")
             out.append("")
     return "\n".join(out)
+
+
+ATLAS_IMAGES = ("atlas-beta", "atlas-M")
+
+
+def _atlas_run_text(info: dict) -> str:
+    parts = []
+    for key, name, extra in (("atlas_beta", "beta", ""), ("atlas_mass", "M", " at Omega = 1")):
+        r = info.get(key)
+        if r is not None:
+            parts.append(f"{name} = {r[0]:g}..{r[1]:g} ({r[2]} values){extra}")
+    return ("; stability atlases over " + " and ".join(parts)) if parts else ""
+
+
+def _table_md(rows: list[dict[str, str]]) -> list[str]:
+    if not rows:
+        return ["(no rows)"]
+    keys = list(rows[0])
+    return (["| " + " | ".join(_md_cell(k) for k in keys) + " |", "|" + "---|" * len(keys)]
+            + ["| " + " | ".join(_md_cell(str(r.get(k, ""))) for k in keys) + " |"
+               for r in rows])
+
+
+def _atlas_markdown(rep: Report, images: dict[str, dict[str, str]] | None,
+                    base: str) -> list[str]:
+    out: list[str] = []
+    for sec in rep.atlases:
+        out += ["", f"## {sec['title']}", "", sec["intro"]]
+        for m, block in sec["blocks"].items():
+            out += ["", f"### {m}", ""]
+            path = (images or {}).get(m, {}).get(sec["image"])
+            if path:
+                out += [f"![{sec['image']} ({m})]({os.path.relpath(path, base)})", ""]
+            for caption, rows in block["tables"]:
+                out += [f"{caption}:", ""] + _table_md(rows) + [""]
+            out += [f"- {x}" for x in block["lines"]]
+    return out
+
+
+def _table_html(rows: list[dict[str, str]]) -> str:
+    esc = html.escape
+    if not rows:
+        return "<p>(no rows)</p>"
+    keys = list(rows[0])
+    return ("<table><tr>" + "".join(f"<th>{esc(k)}</th>" for k in keys) + "</tr>"
+            + "".join("<tr>" + "".join(f"<td>{esc(str(r.get(k, '')))}</td>" for k in keys)
+                      + "</tr>" for r in rows) + "</table>")
+
+
+def _atlas_html(rep: Report, images: dict[str, dict[str, str]] | None) -> list[str]:
+    esc = html.escape
+    h: list[str] = []
+    for sec in rep.atlases:
+        h.append(f"<h2>{esc(sec['title'])}</h2><p>{esc(sec['intro'])}</p>")
+        for m, block in sec["blocks"].items():
+            h.append(f"<h3>{esc(m)}</h3>")
+            path = (images or {}).get(m, {}).get(sec["image"])
+            if path:
+                with open(path, "rb") as fh:
+                    b64 = base64.b64encode(fh.read()).decode()
+                h.append(f"<figure><img src='data:image/png;base64,{b64}' "
+                         f"alt='{esc(sec['image'])} ({esc(m)})'></figure>")
+            for caption, rows in block["tables"]:
+                h.append(f"<p>{esc(caption)}:</p>" + _table_html(rows))
+            h.append("<ul>" + "".join(f"<li>{esc(x)}</li>" for x in block["lines"]) + "</ul>")
+    return h
 
 
 def to_html(rep: Report, images: dict[str, dict[str, str]] | None = None,
@@ -286,6 +361,7 @@ def to_html(rep: Report, images: dict[str, dict[str, str]] | None = None,
                 f"<td>{esc(rep.convergence[m].get(k, ''))}</td>" for m in rep.convergence)
                 + "</tr>")
         h.append("</table>")
+    h += _atlas_html(rep, images)
     h.append("<h2>Claims in detail</h2>")
     for c in CLAIMS:
         h.append(f"<h3>{esc(c.key)}: {esc(c.claim)}</h3><p>Quantity: {esc(c.quantity)}<br>"
@@ -318,6 +394,8 @@ def to_html(rep: Report, images: dict[str, dict[str, str]] | None = None,
         h.append("<h2>Figures</h2>")
         for m, figs in images.items():
             for name, path in figs.items():
+                if name in ATLAS_IMAGES:
+                    continue  # shown in their own sections
                 with open(path, "rb") as fh:
                     b64 = base64.b64encode(fh.read()).decode()
                 h.append(f"<figure><img src='data:image/png;base64,{b64}' alt='{name}'>"

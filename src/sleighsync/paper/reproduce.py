@@ -17,6 +17,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -54,6 +55,13 @@ class Config:
     steady_t_max: float = 20_000.0  # the sweep run until steady: longest run [s]
     steady_tol: float = 1e-8  # ... and its bound on |ubar - limit| [m/s]
     basins_n_theta: int = 12  # basins in each bistable band: n x n initial headings
+    atlas_beta: tuple[float, float, int] | None = (0.5, 3.0, 26)  # START, STOP, NUM
+    atlas_mass: tuple[float, float, int] | None = (0.25, 4.0, 16)  # M at Omega = 1 ...
+    atlas_mass_models: tuple[str, ...] = ("consistent",)  # ... for these sets
+    atlas_step: float = 2.0 * math.pi / 64  # the atlas rows' largest step in dphi [rad]
+    atlas_overlay_draws: int = 4  # the atlas overlay: random starts per cell ...
+    atlas_overlay_dphi: int = 36  # ... on this many dphi per row
+    atlas_t_max: float = 20_000.0  # ... each run until steady or this long [s]
     name: str = "full"
 
     def grid(self) -> np.ndarray:
@@ -70,9 +78,12 @@ FULL = Config()
 QUICK = Config(n_dphi=24, n_draws=4, t_end=300.0, betas=(0.8, 2.0), n_beta_draws=2,
                traj_t_end=300.0, samples_per_period=64, average_periods=10, clip_seconds=2.0,
                clip_fps=6.0, clip_size=(320, 200), floquet_step=2.0 * math.pi / 16,
-               steady_t_max=3000.0, basins_n_theta=6, name="quick")
+               steady_t_max=3000.0, basins_n_theta=6, atlas_beta=(1.0, 2.0, 3),
+               atlas_mass=(1.0, 2.0, 2), atlas_step=2.0 * math.pi / 16, atlas_overlay_draws=2,
+               atlas_overlay_dphi=8, atlas_t_max=2000.0, name="quick")
 """A coarse smoke run (``sleighsync reproduce --quick``): 24 values of dphi (15 degrees apart), 4
-draws, 300 s runs."""
+draws, 300 s runs; atlases over 3 values of beta (1, 1.5, 2) and 2 of M, coarse steps and
+overlay."""
 
 
 @dataclass
@@ -88,6 +99,8 @@ class ModelData:
     ``steady_tol``) or ``steady_t_max``; ``sweep`` is the paper's fixed protocol. ``bistable``:
     the bands in dphi where two heading relations are stable and the shares of initial
     headings that reach each state at the band's middle (:func:`compute_bistable`).
+    ``atlas`` / ``atlas_mass``: the stability atlases over (dphi, beta) and (dphi, M at Omega =
+    1) (:func:`sleighsync.paper.atlases.compute_atlases`), ``None`` when not computed.
     """
 
     model: str
@@ -99,6 +112,8 @@ class ModelData:
     boundaries: pd.DataFrame | None = None
     sweep_steady: pd.DataFrame | None = None
     bistable: pd.DataFrame | None = None
+    atlas: Any = None
+    atlas_mass: Any = None
 
     @property
     def period(self) -> float:
@@ -252,12 +267,17 @@ def compute(model: str, config: Config, progress: Callable[[str], None] | None =
     branches, boundaries = compute_stability(model, config)
     say(f"{model}: basins in the bistable bands")
     bistable = compute_bistable(model, config, branches, boundaries)
+    at_beta = at_mass = None
+    if config.atlas_beta is not None:
+        from .atlases import compute_atlases
+
+        at_beta, at_mass = compute_atlases(model, config, say)
     meta = {"config": config.name, "wall_time": time.perf_counter() - t0,
             "n_runs": len(sweep) + len(sweep_steady) + len(beta) + traj.sizes["dphi"],
             "n_orbits": len(branches), "sweep_seconds": t2 - t1,
             "steady_sweep_seconds": t3 - t2}
     return ModelData(model, sweep, beta, traj, meta, branches, boundaries, sweep_steady,
-                     bistable)
+                     bistable, at_beta, at_mass)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -268,11 +288,16 @@ def suffix(model: str) -> str:
 
 
 OPTIONAL_TABLES = ("branches", "boundaries", "sweep_steady", "bistable")
+ATLAS_FILES = {"atlas": "atlas-beta", "atlas_mass": "atlas-M"}
+"""The atlases of :class:`ModelData` and their file names (``DIR/data/NAME{suffix}.nc``, and
+the figures ``DIR/NAME{suffix}.png``)."""
 
 
 def save_data(data: ModelData, out: str) -> list[str]:
     """Write ``out/data/{sweep,beta}{suffix}.parquet``, ``traj{suffix}.nc`` and, when computed,
-    ``{branches,boundaries,sweep-steady,bistable}{suffix}.parquet``."""
+    ``{branches,boundaries,sweep-steady,bistable}{suffix}.parquet`` and the atlases
+    ``{atlas-beta,atlas-M}{suffix}.nc`` (:func:`sleighsync.stability.atlas.load_atlas`
+    reads them)."""
     d = os.path.join(out, "data")
     os.makedirs(d, exist_ok=True)
     sfx = suffix(data.model)
@@ -286,6 +311,10 @@ def save_data(data: ModelData, out: str) -> list[str]:
         if tab is not None:
             paths.append(os.path.join(d, f"{name.replace('_', '-')}{sfx}.parquet"))
             write_atomic(paths[-1], lambda p, t=tab: t.to_parquet(p, index=False))
+    for name, fname in ATLAS_FILES.items():
+        at = getattr(data, name)
+        if at is not None:
+            paths.append(at.save(os.path.join(d, f"{fname}{sfx}.nc")))
     return paths
 
 
@@ -299,13 +328,20 @@ def load_data(out: str, model: str) -> ModelData:
     for name in OPTIONAL_TABLES:  # absent in data written by older versions
         path = os.path.join(d, f"{name.replace('_', '-')}{sfx}.parquet")
         extra[name] = pd.read_parquet(path) if os.path.exists(path) else None
+    for name, fname in ATLAS_FILES.items():
+        path = os.path.join(d, f"{fname}{sfx}.nc")
+        if os.path.exists(path):
+            from ..stability.atlas import load_atlas
+
+            extra[name] = load_atlas(path)
     return ModelData(model, pd.read_parquet(os.path.join(d, f"sweep{sfx}.parquet")),
                      pd.read_parquet(os.path.join(d, f"beta{sfx}.parquet")), traj, **extra)
 
 
 def save_figures(data: ModelData, out: str) -> dict[str, str]:
-    """Draw fig3-fig7 for one set as PNG and PDF; returns {figure name: PNG path}. (The
-    figures are not pyplot's: no backend is chosen, nothing to close.)"""
+    """Draw fig3-fig7 (and the atlases, when computed) for one set as PNG and PDF; returns
+    {figure name: PNG path}. (The figures are not pyplot's: no backend is chosen, nothing to
+    close.)"""
     from . import figures
 
     pngs = {}
@@ -317,6 +353,21 @@ def save_figures(data: ModelData, out: str) -> dict[str, str]:
             write_atomic(path, lambda p, e=ext, f=fig: f.savefig(p, format=e, dpi=110))
             if ext == "png":
                 pngs[name] = path
+    for name, fname in ATLAS_FILES.items():
+        at = getattr(data, name)
+        if at is None:
+            continue
+        from ..stability.plots import plot_atlas
+
+        fig = plot_atlas(at)
+        fig.suptitle(f"stability atlas over (dphi, {at.parameter}), {data.model} equations"
+                     + (" at Omega = 1 rad/s" if at.parameter == "M" else ""), fontsize=10)
+        for ext in ("png", "pdf"):
+            path = os.path.join(out, f"{fname}{sfx}.{ext}")
+            write_atomic(path, lambda p, e=ext, f=fig: f.savefig(p, format=e, dpi=110,
+                                                                 bbox_inches="tight"))
+            if ext == "png":
+                pngs[fname] = path
     return pngs
 
 
