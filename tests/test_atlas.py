@@ -307,15 +307,19 @@ def test_the_atlas_marks_quasi_periodic_motion_where_no_orbit_is_stable(printed_
                 assert cells[i, j] == -1, (v, d, stable)
                 assert set(lc[i, j][lc[i, j] >= 0].tolist()) <= \
                     {LYAPUNOV_CLASSES.index("periodic")}
-    red, err = ov["lyapunov_reduced"].values, ov["lyapunov_reduced_error"].values
     q = lc == qp
-    assert np.all(np.abs(red[q]) <= np.maximum(3 * err[q], 1e-3))
+    # a second criterion than the exponent: no quasi-periodic run's rotation-invariant state
+    # comes back within 12 forcing periods, while every converged-looking periodic one does
+    assert (ov["period_multiple"].values[q] == 0).all()
+    per = lc == LYAPUNOV_CLASSES.index("periodic")
+    assert (ov["period_multiple"].values[per] >= 1).all()
     assert np.isfinite(ov["rotation_number"].values[q]).all()
     s = at.agreement()
     assert s["nonperiodic_cells"]["quasi-periodic"] == \
         s["nonperiodic_cells_without_stable_orbit"]["quasi-periodic"] > 0
     assert s["nonperiodic_cells_beside_stable_orbit"] == 0
     assert s["nonperiodic_runs"]["chaotic"] == 0
+    assert s["unconverged_runs"] == s["examined_runs"] == int((~conv).sum())
     # the second way: longer runs of the engine from the same headings still do not settle
     i, j, k = (int(x[0]) for x in np.nonzero(q))
     base = build_system(model="as-printed", beta=float(at.values[i]), dphi=float(dphi[j]),
@@ -324,6 +328,10 @@ def test_the_atlas_marks_quasi_periodic_motion_where_no_orbit_is_stable(printed_
     r2 = run_ensemble([base], 6000.0).row(0)
     assert not r1["converged"] and not r2["converged"]
     assert abs(r2["ubar_1"] - r1["ubar_1"]) > 1e-6
+
+
+def _missing(v):
+    return None if v is None or (isinstance(v, float) and math.isnan(v)) else v
 
 
 @pytest.mark.slow
@@ -336,18 +344,28 @@ def test_an_atlas_file_reads_back_whole(printed_beta2, tmp_path):
     from sleighsync.stability.plots import plot_atlas
 
     at = printed_beta2
+    # awkward cells: a flag column with a missing value, a list column, text with None and an
+    # empty string; an empty table
+    at.boundaries = at.boundaries.assign(
+        flag=[True, None] + [False] * (len(at.boundaries) - 2),
+        pair=[[1, 2]] * len(at.boundaries),
+        note=[None, ""] + ["x"] * (len(at.boundaries) - 2))
+    at.curves = at.curves.iloc[:0]
     back = load_atlas(at.save(str(tmp_path / "a.nc")))
+    assert list(back.boundaries["flag"][:3]) == [True, None, False]
+    assert list(back.boundaries["pair"][:1]) == [[1, 2]]
+    assert list(back.boundaries["note"][:3]) == [None, "", "x"]
     assert back.system == at.system and back.parameter == "beta"
     assert np.array_equal(back.values, at.values)
-    for name in ("boundaries", "intervals", "curves"):
+    for name in ("boundaries", "intervals", "curves", "branches"):
         x, y = getattr(at, name), getattr(back, name)
         assert list(x.columns) == list(y.columns) and len(x) == len(y)
         for c in x.columns:
             if x[c].dtype.kind in "fcib":
                 assert np.array_equal(x[c].to_numpy(float), y[c].to_numpy(float),
                                       equal_nan=True), (name, c)
-            else:
-                assert [None if v is None else str(v) for v in x[c]] == list(y[c]), (name, c)
+            else:  # a missing value may be None or NaN in a pandas object column
+                assert [_missing(v) for v in x[c]] == [_missing(v) for v in y[c]], (name, c)
     d = np.linspace(0, 2 * math.pi, 97)
     assert np.array_equal(back.class_map(d), at.class_map(d))
     assert back.overlay.equals(at.overlay)
@@ -363,6 +381,8 @@ def test_an_atlas_file_reads_back_whole(printed_beta2, tmp_path):
     (tmp_path / "junk.nc").write_bytes(b"not netcdf")
     with pytest.raises(ValueError, match="junk.nc"):
         load_atlas(str(tmp_path / "junk.nc"))
+    with pytest.raises(ValueError, match="no such file"):
+        load_atlas(str(tmp_path / "missing.nc"))
 
 
 def test_lyapunov_of_rows_in_two_processes_equals_one():
@@ -377,3 +397,26 @@ def test_lyapunov_of_rows_in_two_processes_equals_one():
     assert one.equals(two)
     with pytest.raises(ValueError, match="workers"):
         lyapunov_of_rows(res, rows, workers=0)
+    with pytest.raises(ValueError, match="row indices"):
+        lyapunov_of_rows(res, [-1])
+
+
+@pytest.mark.slow
+def test_a_period_3_orbit_is_found_as_a_subharmonic():
+    """As printed, beta = 2.2, dphi = 2.27: the continuation has no stable T-periodic orbit
+    there, and the runs settle (reduced exponent < 0) on an orbit that repeats only every third
+    forcing period. lyapunov_of_rows after a 20,000 s run says period 3; the engine's own
+    stroboscopic samples (a sampled run, no variational field) repeat after 3 periods to 1e-7
+    and not after 1 or 2."""
+    from sleighsync import simulate
+    from sleighsync.stability.lyapunov import lyapunov_of_rows
+
+    s = build_system(model="as-printed", beta=2.2, dphi=2.2689280275926285,
+                     theta0=[5.28, 4.09])
+    res = run_ensemble([s], steady=True, t_max=20_000.0)
+    row = lyapunov_of_rows(res, [0]).iloc[0]
+    assert row["classification"] == "periodic" and row["period_multiple"] == 3
+    r = simulate(s, t_end=20_000.0, sample_interval=s.period)
+    u = r.trajectory["u"].values[-120:]
+    gap = [float(np.max(np.abs(u[k:] - u[:-k]))) for k in (1, 2, 3)]
+    assert gap[2] < 1e-7 and min(gap[:2]) > 1e-2, gap

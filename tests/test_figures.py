@@ -12,7 +12,8 @@ from sleighsync.style import sleigh_color
 
 TINY = Config(n_dphi=8, n_draws=2, t_end=120.0, betas=(2.0,), n_beta_draws=1, traj_t_end=120.0,
               samples_per_period=32, average_periods=4, floquet_step=2 * math.pi / 8,
-              name="tiny", atlas_beta=None)
+              name="tiny", atlas_beta=None,
+               atlas_mass=None)
 
 
 @pytest.fixture(scope="module")

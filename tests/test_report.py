@@ -16,7 +16,8 @@ from sleighsync.paper.reproduce import Config, ModelData, compute
 
 SMALL = Config(n_dphi=8, n_draws=3, t_end=400.0, betas=(1.6,), n_beta_draws=2,
                traj_t_end=400.0, samples_per_period=32, average_periods=10,
-               floquet_step=2 * math.pi / 16, name="small", atlas_beta=None)
+               floquet_step=2 * math.pi / 16, name="small", atlas_beta=None,
+               atlas_mass=None)
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from sleighsync import cli
 from sleighsync.paper import report
 from sleighsync.paper.reproduce import FIGURES, PAPER_MODELS, QUICK, load_data, suffix
 
-pytestmark = pytest.mark.slow  # the quick reproduction takes half a minute
+pytestmark = pytest.mark.slow  # the quick reproduction (with its atlases) takes 1-2 minutes
 
 
 @pytest.fixture(scope="session")
@@ -120,6 +120,7 @@ def test_the_report_answers_the_beta_claim_with_the_atlas(quick_out):
     beta = 1, passing exactly where that row's states at the quarters equal beta = 1's."""
     from sleighsync.paper.atlases import TABLE_BETAS, has_value, quarter_states, states_text
     from sleighsync.paper.claims import claim_beta
+    from sleighsync.stability.atlas import CLASSES
 
     md = open(os.path.join(quick_out, "report.md"), encoding="utf-8").read()
     html = open(os.path.join(quick_out, "report.html"), encoding="utf-8").read()
@@ -140,13 +141,20 @@ def test_the_report_answers_the_beta_claim_with_the_atlas(quick_out):
         if d.atlas_mass is not None:
             assert d.atlas_mass.parameter == "M" and np.allclose(d.atlas_mass.values, [1, 2])
         assert np.allclose(at.values, np.linspace(*QUICK.atlas_beta[:2], QUICK.atlas_beta[2]))
-        section = md.split(f"### {m}\n", 1)[1]
+        section = md.split("## The beta claim", 1)[1].split(f"### {m}\n", 1)[1]
+        section = section.split("\n### ", 1)[0].split("\n## ", 1)[0]
+        quarters = np.array([0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi])
         for b in TABLE_BETAS:
             if not has_value(at, b):
                 continue
-            row = "| " + f"{b:g} | " + " | ".join(states_text(s) for s in
-                                                  quarter_states(at, b)) + " |"
-            assert row in section, (m, b)
+            # the map's own colours at the quarters (class_map), not the report's helper
+            k = int(np.argmin(np.abs(at.values - b)))
+            codes = at.class_map(quarters)[k]
+            words = [" or ".join(r for r in ("opposed", "aligned", "drifting")
+                                 if r in CLASSES[c].split("+")) or "none" for c in codes]
+            row = "| " + f"{b:g} | " + " | ".join(words) + " |"
+            assert row in section, (m, b, row)
+            assert [states_text(x) for x in quarter_states(at, b)] == words
         ms = claim_beta(d)
         atlas_checks = {k: v for k, v in ms.checks.items() if k.startswith("atlas:")}
         ref = quarter_states(at, 1.0)

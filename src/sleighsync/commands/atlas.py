@@ -86,10 +86,11 @@ def register(sub) -> None:
                         f"{DEFAULT_T_MAX:g})")
     g.add_argument("--lyapunov-t-end", type=number, default=DEFAULT_LYAP_T_END, metavar="S",
                    help=f"each overlay run that did not converge is continued this long [s] "
-                        f"for its largest Lyapunov exponent and rotation number, which mark it "
-                        f"quasi-periodic (a torus: drift that never locks), chaotic, or "
-                        f"periodic (a slow decay) on the map (default {DEFAULT_LYAP_T_END:g}; "
-                        f"0: not examined)")
+                        f"for its largest Lyapunov exponent, its rotation number and after how "
+                        f"many forcing periods it repeats; the map marks chaotic, "
+                        f"quasi-periodic (a torus: drift that never locks) and subharmonic "
+                        f"cells, and the summary counts T-periodic runs where the continuation "
+                        f"has no stable orbit (default {DEFAULT_LYAP_T_END:g}; 0: not examined)")
     g.add_argument("--seed", type=int, default=2021,
                    help="seed of the overlay's random headings (default 2021)")
     g.add_argument("--workers", type=positive_int, default=None, metavar="N",
@@ -234,9 +235,10 @@ def _checks(at) -> tuple[dict, object]:
         out["overlay"]["disagreements"] = ag["disagreements"][:20]
         if "examined_runs" in ag:
             out["nonperiodic"] = {k: ag[k] for k in (
-                "examined_runs", "nonperiodic_runs", "nonperiodic_cells",
+                "unconverged_runs", "lyapunov_t_end", "examined_runs", "nonperiodic_runs",
+                "subharmonic_periods", "nonperiodic_cells",
                 "nonperiodic_cells_without_stable_orbit", "nonperiodic_cells_beside_stable_orbit",
-                "nonperiodic_beside")}
+                "nonperiodic_beside", "periodic_cells_unmapped", "periodic_unmapped")}
         verdicts = ag["boundaries"]
     return out, verdicts
 
@@ -267,14 +269,8 @@ def _print_summary(at, checks: dict, wall: float) -> None:
               f"agree both ways ({o['unseen_next_to_another_state']} not seen appearing next "
               "to another stable state)")
     if "nonperiodic" in checks:
-        n = checks["nonperiodic"]
-        runs, cells, gone = (n["nonperiodic_runs"], n["nonperiodic_cells"],
-                             n["nonperiodic_cells_without_stable_orbit"])
-        print(f"not converged: {n['examined_runs']} overlay runs, by their Lyapunov exponent "
-              f"{runs['quasi-periodic']} quasi-periodic, {runs['chaotic']} chaotic, "
-              f"{runs['periodic']} periodic (slow decay); cells marked quasi-periodic "
-              f"{cells['quasi-periodic']} ({gone['quasi-periodic']} with no stable periodic "
-              f"orbit), chaotic {cells['chaotic']} ({gone['chaotic']}); "
-              f"{n['nonperiodic_cells_beside_stable_orbit']} beside a stable orbit away from "
-              f"the boundaries")
+        from ..stability.atlas import nonperiodic_text
+
+        print(nonperiodic_text(checks["nonperiodic"]))
     sys.stdout.flush()
+

@@ -27,6 +27,9 @@ CLAIM_RANGE = (0.8, 2.0)
 """The range of beta over which the paper says nothing changes."""
 VALUE_TOL = 1e-9
 """Two values of the atlas parameter are the same within this (linspace rounding)."""
+ZERO_WIDTH = 1e-9
+"""Stable intervals narrower than this [rad] are points, not shown (as the atlas's
+:data:`~sleighsync.stability.atlas.ZERO_WIDTH`)."""
 
 
 def compute_atlases(model: str, config: Any,
@@ -45,11 +48,13 @@ def compute_atlases(model: str, config: Any,
     say = progress or (lambda msg: None)
     kw = dict(step=config.atlas_step, overlay_draws=config.atlas_overlay_draws,
               overlay_n_dphi=config.atlas_overlay_dphi, overlay_t_max=config.atlas_t_max,
-              seed=config.seed)
-    start, stop, num = config.atlas_beta
-    say(f"{model}: stability atlas over beta = {start:g}..{stop:g} ({num} values)")
-    beta = atlas(build_system(model=model), "beta", grid_values(start, stop, num, "beta"), **kw)
-    second = None
+              lyapunov_t_end=config.atlas_lyapunov_t_end, seed=config.seed)
+    beta = second = None
+    if config.atlas_beta is not None:
+        start, stop, num = config.atlas_beta
+        say(f"{model}: stability atlas over beta = {start:g}..{stop:g} ({num} values)")
+        beta = atlas(build_system(model=model), "beta", grid_values(start, stop, num, "beta"),
+                     **kw)
     if config.atlas_mass is not None and model in config.atlas_mass_models:
         start, stop, num = config.atlas_mass
         say(f"{model}: stability atlas over M = {start:g}..{stop:g} ({num} values) at Omega = 1")
@@ -78,9 +83,10 @@ def _value(at: Any, value: float) -> float:
 
 
 def quarter_states(at: Any, value: float) -> tuple[frozenset[str], ...]:
-    """The regimes stable at dphi = 0, pi/2, pi, 3pi/2 in the atlas's row at ``value``."""
+    """The states (of opposed, aligned, drifting) stable at dphi = 0, pi/2, pi, 3pi/2 in the
+    atlas's row at ``value``, as the map colours them (:meth:`Atlas.regimes_at`)."""
     v = _value(at, value)
-    return tuple(frozenset(at.stable_at(v, q)) for q in QUARTERS)
+    return tuple(at.regimes_at(v, q) for q in QUARTERS)
 
 
 def states_text(states: frozenset[str]) -> str:
@@ -111,16 +117,24 @@ def _intervals_text(at: Any, v: float, regime: str) -> str:
     rows = rows.sort_values("lo")
     parts = []
     for r in rows.itertuples():
-        if r.lo >= math.pi + 1e-9:  # the mirror image 2 pi - dphi of an interval below pi
-            continue
+        if r.hi - r.lo <= ZERO_WIDTH or 0.5 * (r.lo + r.hi) > math.pi + 1e-6:
+            continue  # a point, or the mirror image 2 pi - dphi of an interval below pi
         parts.append(f"[{r.lo:.4f}, {r.hi:.4f}]")
     return ", ".join(parts) or "none"
 
 
+def _kind_word(kind: str) -> str:
+    k = str(kind)
+    if k.startswith("branch ends"):
+        return "branch end"
+    return k.split(" (")[0]
+
+
 def boundary_table(at: Any, values: Sequence[float]) -> list[dict[str, str]]:
     """For each of ``values`` (those the atlas has): where each regime is stable (the
-    intervals that start in [0, pi]; the map is symmetric under dphi -> 2 pi - dphi) and the
-    located boundaries in [0, pi] with their kinds."""
+    intervals centred in [0, pi]; the map is symmetric under dphi -> 2 pi - dphi) and every
+    located boundary in [0, pi] with its kind (``pitchfork``, ``torus``, ``fold``,
+    ``period-doubling``, ``branch end``; one entry per location to 1e-6 rad)."""
     out = []
     b = at.boundaries
     for value in values:
@@ -130,17 +144,16 @@ def boundary_table(at: Any, values: Sequence[float]) -> list[dict[str, str]]:
         row = {at.parameter: f"{v:g}"}
         for r in ("opposed", "aligned", "drifting"):
             row[f"{r} stable"] = _intervals_text(at, v, r)
+        found: dict[float, set[str]] = {}
         if len(b):
             here = b[np.isclose(b["value"], v, rtol=0, atol=VALUE_TOL) &
-                     (b["dphi"] <= math.pi + 1e-9)].sort_values("dphi")
-            change = here["stability_change"].astype(bool) if "stability_change" in here \
-                else np.ones(len(here), bool)
-            kinds = {str(k).split(" (")[0] for k in here["kind"][change]}
-            row["boundaries in [0, pi]"] = ", ".join(f"{d:.6f}" for d in
-                                                    here["dphi"].drop_duplicates()) or "none"
-            row["kinds"] = "; ".join(sorted(kinds)) or "-"
-        else:
-            row["boundaries in [0, pi]"], row["kinds"] = "none", "-"
+                     (b["dphi"] <= math.pi + 1e-6)].sort_values("dphi")
+            for d, k in zip(here["dphi"], here["kind"], strict=True):
+                key = next((x for x in found if abs(x - d) <= 1e-6), float(d))
+                found.setdefault(key, set()).add(_kind_word(k))
+        row["boundaries in [0, pi] (kind)"] = ", ".join(
+            f"{d:.6f} ({', '.join(sorted(k - {'branch end'}) or ['branch end'])})"
+            for d, k in sorted(found.items())) or "none"
         out.append(row)
     return out
 
@@ -181,17 +194,10 @@ def check_lines(at: Any) -> list[str]:
                      f"({ag['unseen_next_to_another_state']} of the others border another "
                      f"stable state).")
         if "examined_runs" in ag:
-            runs, cells = ag["nonperiodic_runs"], ag["nonperiodic_cells"]
-            gone = ag["nonperiodic_cells_without_stable_orbit"]
-            lines.append(f"Runs that did not converge: {ag['examined_runs']}; by their "
-                         f"largest Lyapunov exponent (modulo the rotation) "
-                         f"{runs['quasi-periodic']} quasi-periodic, {runs['chaotic']} chaotic, "
-                         f"{runs['periodic']} periodic (a slow decay). Cells marked "
-                         f"quasi-periodic: {cells['quasi-periodic']} "
-                         f"({gone['quasi-periodic']} where no periodic orbit is stable), "
-                         f"chaotic: {cells['chaotic']} ({gone['chaotic']}); "
-                         f"{ag['nonperiodic_cells_beside_stable_orbit']} beside a stable orbit "
-                         f"more than one grid step from every boundary.")
+            from ..stability.atlas import nonperiodic_text
+
+            text = nonperiodic_text(ag)
+            lines.append(text[0].upper() + text[1:] + ".")
     t = at.info
     if "wall_time" in t:
         parts = [f"{k.split('_')[0]} {t[k]:.1f} s" for k in
@@ -211,9 +217,10 @@ BETA_INTRO = ("The paper says the results do not change for beta in [0.8, 2]. Th
               "curves between the rows; a brute-force ensemble from random starts over it; "
               "the runs that do not settle classified by their Lyapunov exponent. Colours: "
               "red opposed only, blue aligned only, green drifting, purple bistable (two or "
-              "more states stable), grey no stable periodic orbit; triangles mark "
-              "quasi-periodic runs, crosses chaotic ones.")
-MASS_INTRO = ("The platform mass M against each sleigh's m = 1 (the mass ratio m/M from "
+              "more states stable), grey no stable periodic orbit; open triangles mark cells "
+              "with quasi-periodic runs, open diamonds subharmonic ones (periodic after 2 or "
+              "more forcing periods), crosses chaotic ones.")
+MASS_INTRO = ("The platform mass M against each sleigh's m = {m:g} (the mass ratio m/M from "
               "{r_hi:g} to {r_lo:g}) with the forcing frequency held at Omega = 1 rad/s, its "
               "value at the paper's point, so that only the platform's inertia (and with it "
               "its natural frequency sqrt(2K/M)) changes.")
@@ -262,13 +269,20 @@ def _same_picture(at: Any, reference: float) -> tuple[list[float], list[bool]]:
 def beta_block(at: Any) -> dict[str, Any]:
     """The beta atlas of one set for the report: tables and sentences, from the atlas alone."""
     lo, hi = CLAIM_RANGE
-    vals, same = _same_picture(at, 1.0)
-    inside = [(v, s) for v, s in zip(vals, same, strict=True) if lo - 1e-9 <= v <= hi + 1e-9]
-    lines = [f"The states at the four quarters are those of beta = 1 at beta = "
-             f"{_runs_text(vals, same)} (of the {len(vals)} rows over "
-             f"[{vals[0]:g}, {vals[-1]:g}]); within the paper's [{lo:g}, {hi:g}] at "
-             f"{sum(s for _, s in inside)} of {len(inside)} rows, so the picture "
-             + ("does not change there." if all(s for _, s in inside) else "changes there.")]
+    if has_value(at, 1.0):
+        vals, same = _same_picture(at, 1.0)
+        inside = [(v, s) for v, s in zip(vals, same, strict=True)
+                  if lo - 1e-9 <= v <= hi + 1e-9 and abs(v - 1.0) > 1e-9]
+        lines = [f"The states at the four quarters are those of beta = 1 at beta = "
+                 f"{_runs_text(vals, same)} (of the {len(vals)} rows over "
+                 f"[{vals[0]:g}, {vals[-1]:g}]); within the paper's [{lo:g}, {hi:g}] at "
+                 f"{sum(s for _, s in inside)} of the {len(inside)} other rows, so the "
+                 f"picture at the quarters "
+                 + ("does not change there." if all(s for _, s in inside) else
+                    "changes there.")]
+    else:
+        lines = ["The atlas has no row at beta = 1, so its picture is not compared with the "
+                 "paper's point (give a beta grid through 1)."]
     lines += check_lines(at)
     return {"tables": [("Stable states at the quarters and how much of the circle each colour "
                         "covers", _quarter_rows(at, TABLE_BETAS)),
@@ -288,7 +302,8 @@ def mass_block(at: Any) -> dict[str, Any]:
         lines.append(f"The states at the four quarters are those of the paper's M = 1 at M = "
                      f"{_runs_text(vals, same)} (of {len(vals)} rows over "
                      f"[{vals[0]:g}, {vals[-1]:g}]).")
-    rows = _quarter_rows(at, vals, extra=lambda v: {"m/M": f"{1.0 / v:.3g}"})
+    m = at.system.sleighs[0].m
+    rows = _quarter_rows(at, vals, extra=lambda v: {"m/M": f"{m / v:.3g}"})
     lines += check_lines(at)
     return {"tables": [("Every row: stable states at the quarters and the colours' shares",
                         rows)], "lines": lines}
@@ -312,8 +327,9 @@ def report_sections(datas: dict[str, Any]) -> list[dict[str, Any]]:
         first = next(iter(mass.values()))
         out.append({"title": "A second atlas: the platform mass M at a fixed forcing "
                              "frequency Omega = 1 rad/s",
-                    "intro": MASS_INTRO.format(r_hi=1.0 / first.values[0],
-                                               r_lo=1.0 / first.values[-1]),
+                    "intro": MASS_INTRO.format(m=first.system.sleighs[0].m,
+                                               r_hi=first.system.sleighs[0].m / first.values[0],
+                                               r_lo=first.system.sleighs[0].m / first.values[-1]),
                     "image": "atlas-M",
                     "blocks": {m: mass_block(at) for m, at in mass.items()}})
     return out

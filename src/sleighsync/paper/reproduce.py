@@ -24,7 +24,13 @@ import pandas as pd
 import xarray as xr
 
 from .._io import write_atomic
-from ..defaults import PAPER_MODELS  # noqa: F401 - (declared with every default)
+from ..defaults import (
+    DEFAULT_LYAP_T_END,
+    DEFAULT_OVERLAY_DPHI,
+    DEFAULT_OVERLAY_DRAWS,
+    DEFAULT_T_MAX,
+    PAPER_MODELS,  # noqa: F401 - (declared with every default)
+)
 from ..engine.ensemble import run_ensemble
 from ..params import build_system
 from ..progress import Progress
@@ -59,9 +65,10 @@ class Config:
     atlas_mass: tuple[float, float, int] | None = (0.25, 4.0, 16)  # M at Omega = 1 ...
     atlas_mass_models: tuple[str, ...] = ("consistent",)  # ... for these sets
     atlas_step: float = 2.0 * math.pi / 64  # the atlas rows' largest step in dphi [rad]
-    atlas_overlay_draws: int = 4  # the atlas overlay: random starts per cell ...
-    atlas_overlay_dphi: int = 36  # ... on this many dphi per row
-    atlas_t_max: float = 20_000.0  # ... each run until steady or this long [s]
+    atlas_overlay_draws: int = DEFAULT_OVERLAY_DRAWS  # the atlas overlay: starts per cell ...
+    atlas_overlay_dphi: int = DEFAULT_OVERLAY_DPHI  # ... on this many dphi per row
+    atlas_t_max: float = DEFAULT_T_MAX  # ... each run until steady or this long [s]
+    atlas_lyapunov_t_end: float = DEFAULT_LYAP_T_END  # ... the unsettled ones' exponents [s]
     name: str = "full"
 
     def grid(self) -> np.ndarray:
@@ -268,7 +275,7 @@ def compute(model: str, config: Config, progress: Callable[[str], None] | None =
     say(f"{model}: basins in the bistable bands")
     bistable = compute_bistable(model, config, branches, boundaries)
     at_beta = at_mass = None
-    if config.atlas_beta is not None:
+    if config.atlas_beta is not None or config.atlas_mass is not None:
         from .atlases import compute_atlases
 
         at_beta, at_mass = compute_atlases(model, config, say)

@@ -57,8 +57,13 @@ OVERLAY_CLASSES = ("opposed", "aligned", "drifting", "other", "failed")
 LYAPUNOV_CLASSES = ("chaotic", "quasi-periodic", "periodic")
 """Codes of the overlay's ``lyapunov_class``: what a run that did not converge is (from its
 largest Lyapunov exponent modulo the rotation, :mod:`.lyapunov`; -1: not examined)."""
-NONPERIODIC = ("chaotic", "quasi-periodic")
-"""The classes the atlas marks as regions of motion that is not periodic."""
+NONPERIODIC = ("chaotic", "quasi-periodic", "subharmonic")
+"""What the atlas marks where overlay runs settle on no T-periodic orbit: chaos, a
+quasi-periodic torus, or a subharmonic (a periodic orbit of 2 or more forcing periods, which the
+continuation of T-periodic orbits does not follow)."""
+ZERO_WIDTH = 1e-9
+"""A stable interval narrower than this [rad] is a point (a branch end on a pitchfork), not a
+stable state: :meth:`Atlas.regimes_at` leaves it out."""
 DEFAULT_SPAN = (0.0, 2 * math.pi)
 
 
@@ -145,6 +150,17 @@ class Atlas:
         d = float(np.remainder(dphi, 2 * math.pi)) if dphi != 2 * math.pi else dphi
         return {r.regime for r in rows.itertuples() if r.lo <= d <= r.hi}
 
+    def regimes_at(self, value: float, dphi: float) -> frozenset[str]:
+        """The states of :data:`REGIMES` stable at ``(dphi, value)``, as the map colours them:
+        :meth:`stable_at` without other heading relations and without intervals narrower than
+        :data:`ZERO_WIDTH`."""
+        iv = self.intervals
+        rows = iv[np.isclose(iv["value"], value, rtol=0, atol=1e-12)]
+        d = float(np.remainder(dphi, 2 * math.pi)) if dphi != 2 * math.pi else dphi
+        return frozenset(r.regime for r in rows.itertuples()
+                         if r.regime in REGIMES and r.hi - r.lo > ZERO_WIDTH
+                         and r.lo <= d <= r.hi)
+
     def class_map(self, dphi: np.ndarray) -> np.ndarray:
         """Codes (:data:`CLASSES`) over ``(values, dphi)``."""
         out = np.zeros((len(self.values), len(dphi)), dtype=np.int8)
@@ -182,9 +198,13 @@ class Atlas:
             if tab is None:
                 continue
             ds = ds.assign_coords({dim: np.arange(len(tab))})
+            kinds = []
             for col in tab.columns:
-                ds[f"{prefix}_{col}"] = (dim, _column_values(tab[col]))
+                values, kind = _column_values(tab[col])
+                ds[f"{prefix}_{col}"] = (dim, values)
+                kinds.append(kind)
             ds.attrs[f"{prefix}_columns"] = ",".join(map(str, tab.columns))
+            ds.attrs[f"{prefix}_kinds"] = ",".join(kinds)
         if self.overlay is not None:
             ov = self.overlay.rename({"dphi": "overlay_dphi", "value": name})
             for k in ov.data_vars:
@@ -216,25 +236,61 @@ class Atlas:
         return compare_overlay(self)
 
 
-def _column_values(col: pd.Series) -> np.ndarray:
-    """A table column as an array netCDF can hold: numbers and flags as they are, anything
-    else as text (``None`` / NaN as the empty string)."""
-    if pd.api.types.is_bool_dtype(col) or pd.api.types.is_numeric_dtype(col):
-        return col.to_numpy()
-    return np.array(["" if (x is None or (isinstance(x, float) and math.isnan(x))) else str(x)
-                     for x in col], dtype=str)
+def _json_value(x: Any) -> Any:
+    if x is None or x is pd.NA or (isinstance(x, float) and math.isnan(x)):
+        return None
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (list, tuple)):
+        return [_json_value(v) for v in x]
+    if isinstance(x, dict):
+        return {str(k): _json_value(v) for k, v in x.items()}
+    if isinstance(x, (str, int, float, bool)):
+        return x
+    raise TypeError(f"a table cell of type {type(x).__name__} cannot be saved: {x!r}")
+
+
+def _column_values(col: pd.Series) -> tuple[np.ndarray, str]:
+    """A table column as an array netCDF can hold, and its kind for :func:`_table`: ``n``
+    numbers and ``b`` flags as they are; ``B`` flags with missing values (1, 0, -1 for
+    missing); ``j`` anything else (text, missing values, lists) one JSON text per cell."""
+    import json
+
+    if pd.api.types.is_bool_dtype(col) and not col.isna().any():
+        return col.to_numpy(bool), "b"
+    if pd.api.types.is_numeric_dtype(col) and not pd.api.types.is_bool_dtype(col):
+        return col.to_numpy(), "n"
+    vals = [_json_value(x) for x in col]
+    if vals and all(v is None or isinstance(v, bool) for v in vals) and \
+            any(isinstance(v, bool) for v in vals):
+        return np.array([-1 if v is None else int(v) for v in vals], dtype=np.int8), "B"
+    return np.array([json.dumps(v) for v in vals], dtype=str), "j"
 
 
 def _table(ds: xr.Dataset, prefix: str) -> pd.DataFrame | None:
+    import json
+
     cols = ds.attrs.get(f"{prefix}_columns")
     if cols is None:
         return None
     names = [c for c in str(cols).split(",") if c]
+    kinds = str(ds.attrs.get(f"{prefix}_kinds", "")).split(",")
     out = {}
-    for c in names:
-        v = ds[f"{prefix}_{c}"].to_numpy()
-        out[c] = [None if x == "" else x for x in v.astype(str)] if v.dtype.kind in "USO" \
-            else v
+    for k, c in enumerate(names):
+        v = ds[f"{prefix}_{c}"].to_numpy() if f"{prefix}_{c}" in ds else np.array([])
+        kind = kinds[k] if k < len(kinds) else ""
+        if kind == "j":
+            out[c] = pd.Series([json.loads(x) for x in v.astype(str)], dtype=object)
+        elif kind == "B":
+            out[c] = pd.Series([None if x < 0 else bool(x) for x in v], dtype=object)
+        elif kind == "b":
+            out[c] = v.astype(bool)
+        elif v.dtype.kind in "USO":  # a file without kinds (written before they were kept)
+            out[c] = [None if x == "" else x for x in v.astype(str)]
+        else:
+            out[c] = v
     return pd.DataFrame(out, columns=names)
 
 
@@ -243,15 +299,20 @@ def load_atlas(path: str) -> Atlas:
     wrote: its tables, overlay, system and timings, ready for :func:`~.plots.plot_atlas`,
     :meth:`Atlas.stable_at` and :meth:`Atlas.agreement`. ``ValueError`` naming the file when
     it is not an atlas."""
+    if not os.path.isfile(path):
+        raise ValueError(f"{path}: no such file")
     try:
         with xr.open_dataset(path, engine="h5netcdf") as f:
             ds = f.load()
     except (OSError, ValueError) as exc:
         raise ValueError(f"{path}: not a netCDF file this version can read ({exc})") from None
     name = ds.attrs.get("parameter")
-    if name is None or name not in ds.coords or "interval_columns" not in ds.attrs:
-        raise ValueError(f"{path}: not a sleighsync atlas (no parameter axis or stable "
-                         f"intervals; written by `sleighsync atlas --output` or Atlas.save)")
+    if name is None or name not in ds.coords or "classes" not in ds.attrs:
+        raise ValueError(f"{path}: not a sleighsync atlas (no parameter axis; atlases are "
+                         f"written by `sleighsync atlas --output FILE.nc` or Atlas.save)")
+    if "interval_columns" not in ds.attrs:
+        raise ValueError(f"{path}: an atlas written by an older version of sleighsync, "
+                         f"without its stable intervals; compute it again")
     kw: dict[str, Any] = {}
     for k, v in ds.attrs.items():
         if k.startswith("system_") and k not in ("system_holds",):
@@ -401,20 +462,14 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
         raise ValueError(f"`values` of {param.label} is empty: give at least one value")
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"`values` of {param.label} must be finite")
-    for v in vals:
-        sv = param.set(system, float(v))  # out of the parameter's bounds: ValueError naming it
-        if overlay_draws and 0 < lyapunov_t_end < 2 * N_BLOCKS * sv.period:
-            raise ValueError(f"`lyapunov_t_end` = {lyapunov_t_end:g} s is shorter than the "
-                             f"{2 * N_BLOCKS} forcing periods an exponent needs "
-                             f"({2 * N_BLOCKS * sv.period:.4g} s at {param.label} = {v:g}); "
-                             f"give more, or 0 for none")
     for name, v in (("overlay_draws", overlay_draws), ("overlay_n_dphi", overlay_n_dphi)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise ValueError(f"`{name}` must be an integer >= 0, got {v!r}")
-    if not (isinstance(lyapunov_t_end, (int, float)) and not isinstance(lyapunov_t_end, bool)
-            and math.isfinite(lyapunov_t_end) and lyapunov_t_end >= 0):
-        raise ValueError(f"`lyapunov_t_end` must be a number >= 0 (0: no Lyapunov "
-                         f"exponents), got {lyapunov_t_end!r}")
+    _check_lyapunov_t_end(lyapunov_t_end)
+    for v in vals:
+        sv = param.set(system, float(v))  # out of the parameter's bounds: ValueError naming it
+        if overlay_draws:
+            _check_lyapunov_t_end(lyapunov_t_end, sv, f" at {param.label} = {v:g}")
     if overlay_draws and overlay_n_dphi < 2:
         raise ValueError("`overlay_n_dphi` must be >= 2 for an overlay")
     if workers is not None and (isinstance(workers, bool) or not isinstance(
@@ -465,6 +520,19 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
     return out
 
 
+def _check_lyapunov_t_end(t: Any, system: System | None = None, where: str = "") -> None:
+    """``ValueError`` unless ``t`` is 0 or a number of at least the 16 forcing periods an
+    exponent's error estimate needs."""
+    if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)) or \
+            not math.isfinite(t) or t < 0:
+        raise ValueError(f"`lyapunov_t_end` must be a number >= 0 (0: no Lyapunov "
+                         f"exponents), got {t!r}")
+    if system is not None and 0 < t < 2 * N_BLOCKS * system.period:
+        raise ValueError(f"`lyapunov_t_end` = {t:g} s is shorter than the {2 * N_BLOCKS} "
+                         f"forcing periods an exponent needs ({2 * N_BLOCKS * system.period:.4g}"
+                         f" s{where}); give more, or 0 for none")
+
+
 def _tidy_boundaries(b: pd.DataFrame) -> pd.DataFrame:
     """Columns in a readable order, the critical multiplier split (tables have no complex)."""
     z = np.array(b.pop("critical_multiplier").tolist(), dtype=float).reshape(-1, 2)
@@ -513,11 +581,21 @@ def overlay(system: System, vary: str | Parameter, values: Sequence[float], *,
     :data:`OVERLAY_CLASSES`), ``converged`` (the run's steady-state certificate),
     ``omegabar_1``, ``heading_difference``, ``decay_rate``, ``t_reached``; ``lyapunov_class``
     (index into :data:`LYAPUNOV_CLASSES`, -1 for a run not examined), ``lyapunov_reduced``,
-    ``lyapunov_reduced_error`` [1/s] and ``rotation_number`` (NaN where not examined); and the
-    initial headings ``theta0_1``, ``theta0_2`` over ``draw``.
+    ``lyapunov_reduced_error`` [1/s] and ``rotation_number`` (NaN where not examined),
+    ``period_multiple`` (after how many forcing periods the state of a periodic run repeats:
+    1 a T-periodic orbit, 2 or more a subharmonic, 0 none or not examined); and the initial
+    headings ``theta0_1``, ``theta0_2`` over ``draw``.
     """
+    if not isinstance(system, System):
+        raise TypeError(f"`system` must be a System, got {type(system).__name__}")
+    system.require_periodic_forcing("`overlay` (its runs are classified against periodic "
+                                    "orbits)")
     param = parameter(vary, system)
     vals = np.asarray(values, dtype=float)
+    _check_lyapunov_t_end(lyapunov_t_end)
+    for v in vals:
+        _check_lyapunov_t_end(lyapunov_t_end, param.set(system, float(v)),
+                              f" at {param.label} = {v:g}")
     rng = np.random.default_rng(seed)
     heads = rng.uniform(0.0, 2 * math.pi, (draws, 2))
     dphi = np.arange(n_dphi) * (2 * math.pi / n_dphi)
@@ -546,24 +624,28 @@ def overlay(system: System, vary: str | Parameter, values: Sequence[float], *,
     lyap = {"lyapunov_class": np.full(len(rows), -1, dtype=np.int8),
             "lyapunov_reduced": np.full(len(rows), np.nan),
             "lyapunov_reduced_error": np.full(len(rows), np.nan),
-            "rotation_number": np.full(len(rows), np.nan)}
+            "rotation_number": np.full(len(rows), np.nan),
+            "period_multiple": np.zeros(len(rows), dtype=np.int8)}
     todo = [k for k, r in enumerate(rows) if r["status"] == "ok" and not r["converged"]]
     if lyapunov_t_end and todo:
+        from ..engine.ensemble import default_threads
         from .lyapunov import lyapunov_of_rows
 
-        if progress:
-            progress(f"overlay: Lyapunov exponents of the {len(todo):,} runs that did not "
-                     f"converge ({lyapunov_t_end:g} s each)", 0, len(todo))
+        lstage = (f"overlay: Lyapunov exponents of the {len(todo):,} runs that did not "
+                  f"converge ({lyapunov_t_end:g} s each)")
         tab = lyapunov_of_rows(res, todo, t_end=lyapunov_t_end,
-                               workers=threads or os.cpu_count() or 1)
-        if progress:
-            progress(f"overlay: Lyapunov exponents of the {len(todo):,} runs that did not "
-                     f"converge ({lyapunov_t_end:g} s each)", len(todo), len(todo))
+                               workers=threads or default_threads(),
+                               progress=(lambda d, n: progress(lstage, d, n)) if progress
+                               else None)
         idx = tab["row"].to_numpy(int)
+        unknown = set(tab["classification"]) - set(LYAPUNOV_CLASSES)
+        if unknown:  # periodic forcing is required above: only these three can occur
+            raise RuntimeError(f"unexpected Lyapunov classes {sorted(unknown)}")
         lyap["lyapunov_class"][idx] = [LYAPUNOV_CLASSES.index(c) for c in tab["classification"]]
         lyap["lyapunov_reduced"][idx] = tab["reduced"].to_numpy(float)
         lyap["lyapunov_reduced_error"][idx] = tab["reduced_error"].to_numpy(float)
         lyap["rotation_number"][idx] = tab["rotation_number"].to_numpy(float)
+        lyap["period_multiple"][idx] = tab["period_multiple"].to_numpy(int)
     dims = ("value", "dphi", "draw")
     ds = xr.Dataset({"klass": (dims, klass.astype(np.int8)),
                      "converged": (("value", "dphi", "draw"), col("converged", bool)),
@@ -663,32 +745,56 @@ def compare_overlay(at: Atlas) -> dict[str, Any]:
             if len(tab) else 0, **np_sum}
 
 
+def run_kinds(ov: xr.Dataset) -> np.ndarray:
+    """Per overlay run, the index into :data:`NONPERIODIC` of what it is (-1: a run that
+    converged, was not examined, or is a T-periodic orbit still decaying): ``chaotic`` and
+    ``quasi-periodic`` from the Lyapunov class, ``subharmonic`` for a periodic run whose state
+    repeats only after 2 or more forcing periods."""
+    lc = ov["lyapunov_class"].to_numpy()
+    out = np.full(lc.shape, -1, dtype=np.int8)
+    out[lc == LYAPUNOV_CLASSES.index("chaotic")] = NONPERIODIC.index("chaotic")
+    out[lc == LYAPUNOV_CLASSES.index("quasi-periodic")] = NONPERIODIC.index("quasi-periodic")
+    if "period_multiple" in ov:
+        sub = (lc == LYAPUNOV_CLASSES.index("periodic")) & (ov["period_multiple"].to_numpy() > 1)
+        out[sub] = NONPERIODIC.index("subharmonic")
+    return out
+
+
 def nonperiodic_cells(at: Atlas) -> np.ndarray:
     """Over the overlay's ``(value, dphi)`` cells: the index into :data:`NONPERIODIC` of what
-    its runs that did not converge are (``chaotic`` where any is, else ``quasi-periodic``
-    where any is; -1: none, or no Lyapunov exponents computed)."""
+    its runs that did not converge are, the first of :data:`NONPERIODIC` that any run is
+    (chaotic before quasi-periodic before subharmonic; -1: none, or no Lyapunov exponents
+    computed)."""
     ov = at.overlay
     if ov is None or "lyapunov_class" not in ov:
         raise ValueError("this atlas has no overlay with Lyapunov exponents")
-    lc = ov["lyapunov_class"].to_numpy()
-    out = np.full(lc.shape[:2], -1, dtype=np.int8)
-    for k in reversed(range(len(NONPERIODIC))):  # chaotic, the first, wins
-        out[np.any(lc == LYAPUNOV_CLASSES.index(NONPERIODIC[k]), axis=-1)] = k
+    kinds = run_kinds(ov)
+    out = np.full(kinds.shape[:2], -1, dtype=np.int8)
+    for k in reversed(range(len(NONPERIODIC))):  # the first listed wins
+        out[np.any(kinds == k, axis=-1)] = k
     return out
 
 
 def nonperiodic_summary(at: Atlas) -> dict[str, Any]:
-    """What the overlay's runs that did not converge are, and where: ``nonperiodic_runs``
-    (count per :data:`LYAPUNOV_CLASSES`, of ``examined_runs``), ``nonperiodic_cells`` (cells
-    with a chaotic or quasi-periodic run, per class), and how many of those cells have no
-    stable periodic orbit in the continuation (``..._without_stable_orbit``: the regions the
-    atlas leaves grey, now explained) and how many lie more than one grid step from every
-    boundary of their row while a periodic state is stable there (``..._beside_stable_orbit``:
-    a torus or chaos coexisting with a stable orbit, or a misclassification to look at)."""
+    """What the overlay's runs that did not converge are, and where: ``unconverged_runs``
+    (ran to their end without a certificate), ``examined_runs`` (of those, with a Lyapunov
+    exponent; ``lyapunov_t_end`` 0: none), ``nonperiodic_runs`` (count per
+    :data:`LYAPUNOV_CLASSES`, plus ``subharmonic``: periodic runs whose state repeats only
+    after ``k`` >= 2 forcing periods, counted per ``k`` in ``subharmonic_periods``),
+    ``nonperiodic_cells`` (cells marked, per :data:`NONPERIODIC`), how many of those have no
+    stable T-periodic orbit in the continuation (``..._without_stable_orbit``: the regions the
+    map leaves grey, explained) and how many lie more than one grid step from every boundary
+    of their row while a T-periodic state is stable there (``..._beside_stable_orbit``: a torus
+    or chaos beside a stable orbit, or a decay too slow to tell). ``periodic_cells_unmapped``:
+    cells where a run settles on a T-periodic orbit (``periodic``, repeating every period) but
+    the continuation has none stable there: an orbit the continuation missed, to look at."""
     ov = at.overlay
     if ov is None or "lyapunov_class" not in ov:
         return {}
     lc = ov["lyapunov_class"].to_numpy()
+    conv = ov["converged"].to_numpy().astype(bool)
+    failed = ov["klass"].to_numpy() == OVERLAY_CLASSES.index("failed")
+    kinds = run_kinds(ov)
     cells = nonperiodic_cells(at)
     dphi = ov["dphi"].to_numpy().astype(float)
     step = float(dphi[1] - dphi[0]) if len(dphi) > 1 else math.inf
@@ -696,15 +802,21 @@ def nonperiodic_summary(at: Atlas) -> dict[str, Any]:
     per_class = {c: 0 for c in NONPERIODIC}
     without = {c: 0 for c in NONPERIODIC}
     beside: list[dict] = []
+    unmapped: list[dict] = []
+    pm = ov["period_multiple"].to_numpy() if "period_multiple" in ov else np.zeros(lc.shape)
+    t_periodic = (lc == LYAPUNOV_CLASSES.index("periodic")) & (pm == 1)
     for i, v in enumerate(at.values):
         row_b = b[np.isclose(b["value"], v, rtol=0, atol=1e-12)]["dphi"].to_numpy(float) \
             if len(b) else np.array([])
         for j, d in enumerate(dphi):
+            stable = at.stable_at(float(v), float(d))
+            if t_periodic[i, j].any() and not stable:
+                unmapped.append({"value": float(v), "dphi": float(d),
+                                 "runs": int(t_periodic[i, j].sum())})
             if cells[i, j] < 0:
                 continue
             c = NONPERIODIC[cells[i, j]]
             per_class[c] += 1
-            stable = at.stable_at(float(v), float(d))
             if not stable:
                 without[c] += 1
                 continue
@@ -713,10 +825,40 @@ def nonperiodic_summary(at: Atlas) -> dict[str, Any]:
             if dist > step:
                 beside.append({"value": float(v), "dphi": float(d), "class": c,
                                "stable": sorted(stable)})
-    return {"examined_runs": int((lc >= 0).sum()),
-            "nonperiodic_runs": {c: int((lc == i).sum()) for i, c in
-                                 enumerate(LYAPUNOV_CLASSES)},
+    runs = {c: int((lc == i).sum()) for i, c in enumerate(LYAPUNOV_CLASSES)}
+    runs["subharmonic"] = int((kinds == NONPERIODIC.index("subharmonic")).sum())
+    sub_k = pm[kinds == NONPERIODIC.index("subharmonic")]
+    return {"unconverged_runs": int((~conv & ~failed).sum()),
+            "lyapunov_t_end": float(ov.attrs.get("lyapunov_t_end", math.nan)),
+            "examined_runs": int((lc >= 0).sum()),
+            "nonperiodic_runs": runs,
+            "subharmonic_periods": {int(k): int((sub_k == k).sum()) for k in np.unique(sub_k)},
             "nonperiodic_cells": per_class,
             "nonperiodic_cells_without_stable_orbit": without,
             "nonperiodic_cells_beside_stable_orbit": len(beside),
-            "nonperiodic_beside": beside[:20]}
+            "nonperiodic_beside": beside[:20],
+            "periodic_cells_unmapped": len(unmapped),
+            "periodic_unmapped": unmapped[:20]}
+
+
+def nonperiodic_text(n: dict) -> str:
+    """One paragraph on the overlay runs that did not converge, from
+    :func:`nonperiodic_summary` (the atlas command's summary, the report's line)."""
+    if not n["unconverged_runs"]:
+        return "not converged: no overlay run"
+    if not n["examined_runs"]:
+        return (f"not converged: {n['unconverged_runs']} overlay runs, not examined "
+                f"(--lyapunov-t-end 0)")
+    runs, cells = n["nonperiodic_runs"], n["nonperiodic_cells"]
+    gone = n["nonperiodic_cells_without_stable_orbit"]
+    sub = ", ".join(f"{c} of period {k}T" for k, c in n["subharmonic_periods"].items())
+    return (f"not converged: {n['unconverged_runs']} overlay runs; by their largest Lyapunov "
+            f"exponent (modulo the rotation, {n['lyapunov_t_end']:g} s more each) "
+            f"{runs['quasi-periodic']} quasi-periodic, {runs['chaotic']} chaotic, "
+            f"{runs['periodic']} periodic ({runs['subharmonic']} of them subharmonic"
+            + (f": {sub}" if sub else "") + "). Cells marked: "
+            + ", ".join(f"{c} {cells[c]} ({gone[c]} where no T-periodic orbit is stable)"
+                        for c in cells)
+            + f"; {n['nonperiodic_cells_beside_stable_orbit']} beside a stable orbit more than "
+            f"one grid step from every boundary; {n['periodic_cells_unmapped']} cells where a "
+            f"run settles on a T-periodic orbit the continuation does not have stable")

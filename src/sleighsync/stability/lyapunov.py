@@ -40,6 +40,10 @@ import numpy as np
 from ..defaults import DEFAULT_LYAP_T_END, DEFAULT_ORBIT_ATOL, DEFAULT_ORBIT_RTOL
 from ..params import System
 
+MAX_PERIOD_MULTIPLE = 12
+"""The longest subharmonic :func:`largest_lyapunov` looks for, in forcing periods."""
+REPEAT_TOL = 1e-6
+"""A sampled invariant state repeats when it comes back within this (max norm)."""
 N_BLOCKS = 8
 """Blocks the run is cut into for the error estimate (the spread of the blocks' exponents)."""
 ZERO_SIGMAS = 3.0
@@ -69,7 +73,12 @@ class LyapunovResult:
     :data:`CLASSES`; ``drift_per_period`` / ``drift_error`` [rad]: the mean change of sleigh
     1's heading per forcing period and its convergence estimate (the rotation number is
     ``drift_per_period / (2 pi)``; ``None`` for a generic field); ``t_transient``,
-    ``t_end``, ``interval``, ``renormalizations``: the protocol.
+    ``t_end``, ``interval``, ``renormalizations``: the protocol; ``period_multiple`` (sleigh
+    systems): the smallest ``k`` <= :data:`MAX_PERIOD_MULTIPLE` such that the rotation-invariant
+    state (each sleigh's u and omega, the heading differences) sampled once per forcing period
+    repeats every ``k`` periods to :data:`REPEAT_TOL` over the second half of the run (1: a
+    T-periodic orbit; 3: a period-3 subharmonic), ``None`` when none does (quasi-periodic,
+    chaotic, or not settled).
     """
 
     value: float
@@ -83,6 +92,7 @@ class LyapunovResult:
     t_end: float
     interval: float
     renormalizations: int
+    period_multiple: int | None = None
 
     @property
     def rotation_number(self) -> float | None:
@@ -278,6 +288,7 @@ def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
     logs = np.empty((2, k))
     theta = np.empty(k + 1)
     theta[0] = r[th1]
+    inv = np.empty((k, 3 * n - 1))  # rotation-invariant samples: u_i, omega_i, theta_i - theta_1
     t = t0 + t_transient
     y = np.concatenate([r, v, w])
     for j in range(k):
@@ -285,6 +296,7 @@ def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
         t += interval
         r = y[:nr]
         theta[j + 1] = r[th1]
+        inv[j] = _invariants(r, n)
         y[2 * nr:] = _project_out(y[2 * nr:], generators(system, r))
         for c in (1, 2):
             seg = slice(nr * c, nr * (c + 1))
@@ -301,7 +313,35 @@ def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
     else:
         cls = "forced quasi-periodic" if system.detuned else "periodic"
     return LyapunovResult(value, error, cls, reduced, reduced_error, drift, drift_error,
-                          float(t_transient), float(t_end), float(interval), k)
+                          float(t_transient), float(t_end), float(interval), k,
+                          _period_multiple(inv, periods, n - 1))
+
+
+def _invariants(r: np.ndarray, n: int) -> np.ndarray:
+    """Each sleigh's u and omega and the heading differences theta_i - theta_1 (wrapped): the
+    reduced state's part that the rotation symmetry leaves alone."""
+    from ..engine.layout import N_SLEIGH_R, R_SLEIGH, S_TH, S_U, S_W
+
+    base = R_SLEIGH + N_SLEIGH_R * np.arange(n)
+    th = r[base + S_TH]
+    dth = np.angle(np.exp(1j * (th[1:] - th[0])))
+    return np.concatenate([r[base + S_U], r[base + S_W], dth])
+
+
+def _period_multiple(inv: np.ndarray, periods: int, n_angles: int) -> int | None:
+    """The smallest ``m`` (a multiple of ``periods``, at most :data:`MAX_PERIOD_MULTIPLE`
+    forcing periods) with ``inv`` (its last ``n_angles`` columns angles) repeating every
+    ``m / periods`` samples over the second half of the run, or None."""
+    half = inv[len(inv) // 2:]
+    for m in range(1, MAX_PERIOD_MULTIPLE // periods + 1):
+        if len(half) <= 2 * m:
+            break
+        d = half[m:] - half[:-m]
+        if n_angles:
+            d[:, -n_angles:] = np.angle(np.exp(1j * d[:, -n_angles:]))
+        if float(np.max(np.abs(d))) <= REPEAT_TOL:
+            return m * periods
+    return None
 
 
 def _row_exponent(args: tuple) -> LyapunovResult:
@@ -311,16 +351,19 @@ def _row_exponent(args: tuple) -> LyapunovResult:
 
 
 def lyapunov_of_rows(result: Any, rows: Any = None, *, t_end: float = DEFAULT_LYAP_T_END,
-                     workers: int = 1, **kw: Any):
+                     workers: int = 1, progress: Callable[[int, int], None] | None = None,
+                     **kw: Any):
     """Classify the rows of a batch whose steady-state certificate does not hold.
 
     ``result`` is an :class:`~sleighsync.engine.ensemble.EnsembleResult`; ``rows`` the row
     indices to examine (default: every row that ran to its end, ``status`` ok, but is not
     ``converged``, detuned rows included). Each row's run is continued from its final state at
     its ``t_reached`` through :func:`largest_lyapunov` (``t_end`` seconds more; ``t_transient``
-    0 unless given in ``kw``), in ``workers`` processes (forked where the platform can).
+    0 unless given in ``kw``), in ``workers`` processes (forked where the platform can);
+    ``progress(done, total)`` is called as rows finish.
     Returns a DataFrame with ``row``, ``value``, ``error``, ``reduced``, ``reduced_error``,
-    ``drift_per_period``, ``rotation_number`` and ``classification``.
+    ``drift_per_period``, ``rotation_number``, ``classification`` and ``period_multiple`` (0:
+    none found).
     """
     import pandas as pd
 
@@ -333,6 +376,10 @@ def lyapunov_of_rows(result: Any, rows: Any = None, *, t_end: float = DEFAULT_LY
         rows = [k for k in range(len(result.systems))
                 if (r := result.row(k))["status"] == "ok" and not r["converged"]]
     rows = [int(k) for k in rows]
+    bad = [k for k in rows if not 0 <= k < len(result.systems)]
+    if bad:
+        raise ValueError(f"`rows` must be row indices in [0, {len(result.systems)}), got "
+                         f"{bad[:5]}")
     kw.setdefault("t_transient", 0.0)
     jobs = []
     for k in rows:
@@ -347,18 +394,27 @@ def lyapunov_of_rows(result: Any, rows: Any = None, *, t_end: float = DEFAULT_LY
         from concurrent.futures import ProcessPoolExecutor
 
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        results = []
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
-            results = list(pool.map(_row_exponent, jobs, chunksize=max(1, len(jobs) //
-                                                                       (8 * workers))))
+            for r in pool.map(_row_exponent, jobs,
+                              chunksize=max(1, min(16, len(jobs) // (8 * workers)))):
+                results.append(r)
+                if progress:
+                    progress(len(results), len(jobs))
     else:
-        results = [_row_exponent(j) for j in jobs]
+        results = []
+        for j in jobs:
+            results.append(_row_exponent(j))
+            if progress:
+                progress(len(results), len(jobs))
     out = []
     for k, res in zip(rows, results, strict=True):
         d = {"row": k}
         d.update({f: getattr(res, f) for f in ("value", "error", "reduced", "reduced_error",
                                                "drift_per_period", "classification")})
         d["rotation_number"] = res.rotation_number
+        d["period_multiple"] = res.period_multiple or 0
         out.append(d)
     return pd.DataFrame(out, columns=["row", "value", "error", "reduced", "reduced_error",
                                       "drift_per_period", "classification",
-                                      "rotation_number"])
+                                      "rotation_number", "period_multiple"])

@@ -23,14 +23,15 @@ MARKER_COLORS = {"none": "#909090", "opposed only": "#d62728", "aligned only": "
                  "drifting": "#2ca02c", "bistable": "#9467bd"}
 """The overlay's markers: the map's hues, darker (a marker whose hue differs from the map's
 under it is a disagreement)."""
-NONPERIODIC_MARKERS = ({"marker": "x", "c": "k", "facecolors": "k", "linewidths": 1.0},
-                       {"marker": "^", "facecolors": "none", "edgecolors": "k",
-                        "linewidths": 0.8})
-"""Markers of the overlay cells whose runs did not converge and are chaotic (a cross) or
-quasi-periodic (an open triangle), in the order of
-:data:`sleighsync.stability.atlas.NONPERIODIC`."""
+NONPERIODIC_MARKERS = ({"marker": "x", "filled": True},
+                       {"marker": "^", "filled": False},
+                       {"marker": "D", "filled": False})
+"""Markers of the overlay cells whose runs settle on no T-periodic orbit, in the order of
+:data:`sleighsync.stability.atlas.NONPERIODIC`: chaotic (a cross), quasi-periodic (an open
+triangle), subharmonic (an open diamond)."""
 NONPERIODIC_LABELS = {"chaotic": "not periodic: chaotic\n(Lyapunov exponent > 0)",
-                      "quasi-periodic": "not periodic: quasi-periodic\n(Lyapunov exponent 0)"}
+                      "quasi-periodic": "not periodic: quasi-periodic\n(Lyapunov exponent 0)",
+                      "subharmonic": "subharmonic: periodic after\n2 or more forcing periods"}
 
 
 def _own_figure(figsize):
@@ -136,7 +137,8 @@ def plot_atlas(at: Any, path: str | None = None, *, ax: Any = None, n_dphi: int 
     the curve does not bound a stable state); the brute-force overlay (when computed) as
     markers coloured by the states its random starts reached (:data:`MARKER_COLORS`: the map's
     hues, darker), and where its runs did not converge and their Lyapunov exponent says the
-    motion is not periodic, a cross (chaotic) or an open triangle (quasi-periodic).
+    motion is not T-periodic, a cross (chaotic), an open triangle (quasi-periodic) or an open
+    diamond (a subharmonic: periodic after 2 or more forcing periods).
 
     ``ax``: one axes to draw on; else a new figure. Written to ``path`` if given. Returns the
     figure.
@@ -196,12 +198,14 @@ def plot_atlas(at: Any, path: str | None = None, *, ax: Any = None, n_dphi: int 
             for k, (name, mk) in enumerate(zip(NONPERIODIC, NONPERIODIC_MARKERS, strict=True)):
                 I, J = np.nonzero(cells == k)
                 if I.size:
-                    ax.scatter(od[J], ovals[I], s=22, zorder=4, **mk)
+                    face = "k" if mk["filled"] else "none"
+                    ax.scatter(od[J], ovals[I], s=22 if name != "subharmonic" else 16,
+                               zorder=4, marker=mk["marker"], linewidths=0.8,
+                               **({"c": "k"} if mk["filled"] else
+                                  {"facecolors": "none", "edgecolors": "k"}))
                     handles.append(Line2D([], [], ls="", label=NONPERIODIC_LABELS[name],
-                                          **{"marker": mk["marker"],
-                                             "markerfacecolor": mk["facecolors"],
-                                             "markeredgecolor": mk.get("edgecolors", "k"),
-                                             "color": mk.get("c", "k")}))
+                                          marker=mk["marker"], color="k",
+                                          markerfacecolor=face, markeredgecolor="k"))
     ax.set_xlim(0, 2 * math.pi)
     ax.set_ylim(v_edges[0], v_edges[-1])
     ax.set_xticks(np.arange(5) * math.pi / 2, ["0", "π/2", "π", "3π/2", "2π"])
