@@ -13,6 +13,7 @@ from types import FunctionType
 import numpy as np
 
 from ._jitcache import njit  # numba.njit, the cache stamped with the sources
+from ._simd import borrowed
 from .layout import (
     G_INT_X,
     G_INT_Y,
@@ -519,8 +520,12 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
                 continue
             target = sl[SL_T_END, l] if il[IL_IN_WINDOW, l] == 1 else sl[SL_T_AVG, l]
             hh[l], land[l] = landing(sl[SL_T, l], sl[SL_H, l], target)
-        # the field reads only the dynamical states, so stages skip the quadratures
-        _STEP(tl, Y, hh, P, n, tab, K, Yt, Yn, work, ns, rtol, atol, ns, tt, err)
+        # the field reads only the dynamical states, so stages skip the quadratures; the arrays
+        # go in borrowed (no reference counting at the stepper's and the field's calls: 6 % of
+        # the sweep, 12 % of a single run; docs/performance.md)
+        _STEP(borrowed(tl), borrowed(Y), borrowed(hh), borrowed(P), n, borrowed(tab),
+              borrowed(K), borrowed(Yt), borrowed(Yn), borrowed(work), ns, rtol, atol, ns,
+              borrowed(tt), borrowed(err))
         for l in range(L):
             if not active[l]:
                 continue
@@ -549,13 +554,14 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
             k = il[IL_TRAJ, l]
             in_window = il[IL_IN_WINDOW, l] == 1
             tnew = (sl[SL_T_END, l] if in_window else sl[SL_T_AVG, l]) if land[l] else t + h
-            p = Pm[k]
+            p = borrowed(Pm)[k]  # a view without reference counting, as below
             for j in range(ny):
                 y1[j] = Y[j, l]
                 yn1[j] = Yn[j, l]
             for i in range(N_WORK_TRIG * n):
                 work1[i] = work[i, l]  # trig of the new point, from the FSAL evaluation
-            _record_invariants(l, y1, yn1, p, n, work1, sl)
+            _record_invariants(l, borrowed(y1), borrowed(yn1), p, n, borrowed(work1),
+                               borrowed(sl))
             # samples and stroboscopic samples in the step from the method's dense output
             # (never changes the step sequence). Written out here on purpose: as a function,
             # called or inlined, the samples block made the whole sweep 4-19 % slower
@@ -598,7 +604,8 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
                 if have_ext:
                     il[IL_NFEV, l] += tab.A_ext.shape[0]
             if in_window:
-                _record_extrema(l, k, h, y1, yn1, K, n, sl, summ)
+                _record_extrema(l, k, h, borrowed(y1), borrowed(yn1), borrowed(K), n,
+                                borrowed(sl), borrowed(summ))
             for j in range(ny):
                 Y[j, l] = yn1[j]
                 K[0, j, l] = K[s, j, l]

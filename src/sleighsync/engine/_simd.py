@@ -17,6 +17,15 @@ kernel): the caller guarantees ``W`` values from each offset, and ``len(h) >= W`
 * ``vzero(d, i)``: ``d.flat[i:i+W] = 0``;
 * ``vfma(d, i, a, s, j)``: ``d.flat[i:i+W] += a * s.flat[j:j+W]`` (``a`` a scalar);
 * ``vaxpy(d, i, y, j, h)``: ``d.flat[i:i+W] = y.flat[j:j+W] + h[:W] * d.flat[i:i+W]``.
+
+``borrowed(a)`` (any width) is the array ``a`` without its reference: the same data, shape and
+strides, a NULL meminfo. A compiled function increfs every array argument on entry and
+decrefs it on exit, each an atomic read-modify-write (a full fence), and Numba's reference-count
+pruning leaves those pairs in place in the large kernels (the lane field, the lane stepper):
+120 atomic operations per DOP853 step of the field alone. Passed a borrowed array they test
+for NULL and do nothing. The caller must keep the owning array alive for as long as the view
+is used, so the runner passes borrowed views only as call arguments, made at the call from
+arrays it still uses afterwards; a callee must not keep or return one.
 """
 
 from __future__ import annotations
@@ -97,3 +106,38 @@ def make_vector_ops(W: int):
         return types.void(d, i, y, j, h), codegen
 
     return vzero, vfma, vaxpy
+
+
+def _borrow(context, builder, ty, val):
+    if isinstance(ty, types.Array):
+        src = context.make_array(ty)(context, builder, val)
+        dst = context.make_array(ty)(context, builder)
+        for field in ("nitems", "itemsize", "data", "shape", "strides"):
+            setattr(dst, field, getattr(src, field))
+        dst.meminfo = ir.Constant(dst.meminfo.type, None)
+        dst.parent = ir.Constant(dst.parent.type, None)
+        return dst._getvalue()
+    if not isinstance(ty, types.BaseTuple):  # an integer of the tableau: as it is
+        return val
+    for k, t in enumerate(ty.types):  # a tuple (the tableau): its arrays borrowed
+        val = builder.insert_value(val, _borrow(context, builder, t,
+                                                builder.extract_value(val, k)), k)
+    return val
+
+
+def _borrowable(ty):
+    return isinstance(ty, types.Array) or (isinstance(ty, types.BaseTuple) and all(
+        _borrowable(t) or isinstance(t, types.Integer) for t in ty.types))
+
+
+@intrinsic
+def borrowed(typingctx, a):
+    """``a`` as a view that holds no reference to its memory (see the module docstring); of
+    a tuple (a :class:`~sleighsync.engine.tableaux.Tableau`), its arrays."""
+    if not _borrowable(a):
+        raise TypingError(f"borrowed needs an array or a tuple of arrays, got {a}")
+
+    def codegen(context, builder, sig, args):
+        return _borrow(context, builder, sig.args[0], args[0])
+
+    return a(a), codegen
