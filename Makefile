@@ -21,6 +21,8 @@ $(STAMP): pyproject.toml | $(PY)
 	  echo "warning: chromium not installed; the explorer's browser test will be skipped"; }
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e ".[dev]"
+	@# compile and cache the engine's kernels now, so that no first run waits for the compiler
+	$(VENV)/bin/sleighsync warm
 	touch $(STAMP)
 
 install: $(STAMP)
