@@ -198,6 +198,10 @@ def test_the_atlas_figure_draws_what_was_computed(two_betas, tmp_path):
     (["--vary", "beta=0.5:3:4", "--overlay-draws", "-1"], "--overlay-draws"),
     (["--vary", "beta=0.5:3:4", "--lyapunov-t-end", "-1"], "--lyapunov-t-end"),
     (["--vary", "beta=0.5:3:4", "--lyapunov-t-end", "10"], "forcing periods"),
+    (["--vary", "beta=0.5:3:4", "--lyapunov-t-end", "1e12"], "--lyapunov-t-end"),
+    (["--vary", "phi[2]=0:0.5:2"], "phases"),
+    (["--vary", "beta=0.5:3:4", "--output", ""], "empty path"),
+    (["--vary", "beta=0.5:3:4", "--plot", " "], "empty path"),
     (["--vary", "beta=0.5:3:4", "--n-sleighs", "1"], "two sleighs"),
     (["--vary", "B=0.8:1:2", "--model", "fixed", "--n-sleighs", "2"], "--model fixed"),
     (["--vary", "beta=0.8:1:2", "--param", "dOmega=0,0.1"], "periodic forcing"),
@@ -383,6 +387,33 @@ def test_an_atlas_file_reads_back_whole(printed_beta2, tmp_path):
         load_atlas(str(tmp_path / "junk.nc"))
     with pytest.raises(ValueError, match="no such file"):
         load_atlas(str(tmp_path / "missing.nc"))
+    # a file edited after it was written, or with flipped bytes, is refused, never returned
+    good = tmp_path / "a.nc"
+    with xr.open_dataset(good, engine="h5netcdf") as f:
+        ds = f.load()
+    for edit in (lambda d: d.drop_vars("interval_regime"),
+                 lambda d: d.assign_attrs(system_M=2.0),
+                 lambda d: d.assign(boundary_dphi=d["boundary_dphi"] + 1e-12)):
+        edited = tmp_path / "edited.nc"
+        edit(ds).to_netcdf(edited, engine="h5netcdf")
+        with pytest.raises(ValueError, match="checksum"):
+            load_atlas(str(edited))
+    raw = bytearray(good.read_bytes())
+    rng = np.random.default_rng(7)
+    refused = 0
+    for _ in range(12):
+        bad = bytearray(raw)
+        at_ = int(rng.integers(len(bad) // 4, len(bad) - 8))
+        for k in range(8):
+            bad[at_ + k] ^= 0xA5
+        (tmp_path / "flipped.nc").write_bytes(bytes(bad))
+        try:
+            load_atlas(str(tmp_path / "flipped.nc"))
+        except ValueError as exc:
+            assert "flipped.nc" in str(exc)
+            refused += 1
+        # a load that succeeds read bytes no variable uses (padding): the data is intact
+    assert refused >= 6
 
 
 def test_lyapunov_of_rows_in_two_processes_equals_one():
@@ -399,6 +430,11 @@ def test_lyapunov_of_rows_in_two_processes_equals_one():
         lyapunov_of_rows(res, rows, workers=0)
     with pytest.raises(ValueError, match="row indices"):
         lyapunov_of_rows(res, [-1])
+    for rows_ in ([0.5], [True], "12", 1):
+        with pytest.raises(TypeError, match="rows"):
+            lyapunov_of_rows(res, rows_)
+    with pytest.raises(TypeError, match="progress"):
+        lyapunov_of_rows(res, [0], progress=5)
 
 
 @pytest.mark.slow

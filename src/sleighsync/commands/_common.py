@@ -52,6 +52,8 @@ def check_outputs(args: argparse.Namespace, output: tuple[str, ...],
     from .._io import check_writable
 
     for opt, path, kinds in (("--output", args.output, output), ("--plot", args.plot, plot)):
+        if path is not None and not path.strip():
+            raise ValueError(f"{opt} must name a file, got an empty path")
         if path and not path.endswith(kinds):
             names = ", ".join(kinds[:-1]) + f" or {kinds[-1]}" if len(kinds) > 1 else kinds[0]
             raise ValueError(f"{opt} must name a {names} file, got {path!r}")

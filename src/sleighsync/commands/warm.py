@@ -76,12 +76,12 @@ def register(sub) -> None:
         "warm", help="compile and cache the engine's kernels now (make install runs it)",
         description="The engine's kernels are compiled by Numba the first time they run and "
                     "kept in its on-disk cache (the engine folder's __pycache__, or "
-                    "NUMBA_CACHE_DIR); an empty cache makes the first simulate, batch, steady "
-                    "run or orbit wait 10-20 s each. This command runs each once, tiny, so "
-                    "that none of them waits later. `make install` (and so `make test` and "
-                    "`make reproduce`) runs it; run it yourself after `pip install` or after "
-                    "an update of the engine. It prints each stage and its time, then the "
-                    "total. Example: sleighsync warm",
+                    "NUMBA_CACHE_DIR); an empty cache makes the first single run wait about "
+                    "15 s, the first batch and the first orbit a few seconds more. This "
+                    "command runs each once, tiny, so that none of them waits later. "
+                    "`make install` (and so `make test` and `make reproduce`) runs it; run "
+                    "it yourself after `pip install` or after an update of the engine. It "
+                    "prints each stage and its time, then the total. Example: sleighsync warm",
     )
     p.add_argument("--quiet", action="store_true", help="print nothing")
     p.set_defaults(func=run)
@@ -97,9 +97,16 @@ def run(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     times = warm(say)
+    where = cache_dir()
+    cached = where.is_dir() and any(where.glob("*.nbi"))
+    if not cached:  # Numba falls back elsewhere (or nowhere) when it cannot write there
+        print(f"sleighsync warm: warning: no kernel was written to {where} (not a writable "
+              f"folder?); Numba cached them elsewhere or not at all, so the next run may "
+              f"compile again", file=sys.stderr)
     if not args.quiet:
         for label, s in times:
             print(f"  {s:6.1f} s  {label}", file=sys.stderr)
-        print(f"warm: {time.perf_counter() - t0:.1f} s; kernels cached in {cache_dir()}",
-              file=sys.stderr)
+        if cached:
+            print(f"warm: {time.perf_counter() - t0:.1f} s; kernels cached in {where}",
+                  file=sys.stderr)
     return 0

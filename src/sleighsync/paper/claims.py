@@ -598,12 +598,13 @@ CLAIMS: tuple[Claim, ...] = (
           f"negligible = below {NEGLIGIBLE:g} x the largest of the four", claim_fig7),
     Claim("beta", "the results do not change for beta in [0.8, 2]",
           "the qualitative results at the four quarter dphi (listed) for each beta of the "
-          "beta check (ensembles); the states stable at the four quarters for each row of the "
-          "stability atlas over beta in [0.8, 2] (continuation)",
+          "beta check (ensembles); when the stability atlas was computed (not with "
+          "--no-atlas), the states stable at the four quarters for each of its rows in "
+          "[0.8, 2] (continuation)",
           "each feature (same tolerances as above) must be the same yes/no as at beta = 1; "
           "each atlas row must have the same stable states at 0, pi/2, pi, 3pi/2 as the row "
           "at beta = 1 (where the boundaries move between the quarters, the picture counts as "
-          "unchanged: see the atlas section for where they sit)",
+          "unchanged: the atlas section, when there is one, says where they sit)",
           claim_beta),
     Claim("figure8", "the limit cycles are figure-8 shaped in (u, omega)",
           "self-intersections of one period of (u_i, omega_i) and the orientation of its loops",

@@ -226,9 +226,16 @@ class Atlas:
     def save(self, path: str) -> str:
         """Write :meth:`to_xarray` to ``path`` (netCDF, atomically); :func:`load_atlas` reads
         it back. Returns ``path``."""
-        from .._io import write_atomic
+        from .._io import check_writable, write_atomic
 
+        if not isinstance(path, (str, os.PathLike)):
+            raise TypeError(f"`path` must be a file name, got {type(path).__name__}")
+        path = os.fspath(path)
+        if not path.endswith(".nc"):
+            raise ValueError(f"`path` must name a .nc file, got {path!r}")
+        check_writable(path, "`path`")
         ds = self.to_xarray()
+        ds.attrs["sha256"] = content_digest(ds)
         write_atomic(path, lambda p: ds.to_netcdf(p, engine="h5netcdf"))
         return path
 
@@ -302,17 +309,64 @@ def load_atlas(path: str) -> Atlas:
     wrote: its tables, overlay, system and timings, ready for :func:`~.plots.plot_atlas`,
     :meth:`Atlas.stable_at` and :meth:`Atlas.agreement`. ``ValueError`` naming the file when
     it is not an atlas."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"`path` must be a file name, got {type(path).__name__}")
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise ValueError(f"{path}: a directory, not an atlas file")
     if not os.path.isfile(path):
         raise ValueError(f"{path}: no such file")
     try:
         with xr.open_dataset(path, engine="h5netcdf") as f:
             ds = f.load()
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: not a netCDF file this version can read ({exc})") from None
+    except Exception as exc:  # h5py reports damaged bytes as OSError, KeyError, RuntimeError
+        raise ValueError(f"{path}: not a netCDF file this version can read "
+                         f"({type(exc).__name__}: {exc})") from None
+    try:
+        return _atlas_from(ds, path)
+    except ValueError:
+        raise
+    except Exception as exc:  # what a checksum-valid file cannot do; named, never a traceback
+        raise ValueError(f"{path}: not a readable atlas ({type(exc).__name__}: {exc})") \
+            from None
+
+
+def content_digest(ds: xr.Dataset) -> str:
+    """SHA-256 of an atlas Dataset's variables (names, dimensions, values) and attributes but
+    ``sha256`` itself, in a form that a netCDF round trip keeps (flags as 0/1, integers as
+    int64, floats as float64, text as text): :meth:`Atlas.save` stores it, :func:`load_atlas`
+    checks it."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in sorted(map(str, ds.variables)):
+        a = np.asarray(ds[name].values)
+        h.update(f"{name}\0{','.join(map(str, ds[name].dims))}\0{a.shape}\0".encode())
+        if a.dtype.kind in "USO":
+            h.update("\x1f".join(map(str, a.ravel().tolist())).encode())
+        elif a.dtype.kind == "b":
+            h.update(a.astype(np.int8).tobytes())
+        elif a.dtype.kind in "iu":
+            h.update(a.astype(np.int64).tobytes())
+        else:
+            h.update(a.astype(np.float64).tobytes())
+    for k in sorted(ds.attrs):
+        if k != "sha256":
+            h.update(f"{k}\0{np.asarray(ds.attrs[k]).tolist()}\0".encode())
+    return h.hexdigest()
+
+
+def _atlas_from(ds: xr.Dataset, path: str) -> Atlas:
     name = ds.attrs.get("parameter")
     if name is None or name not in ds.coords or "classes" not in ds.attrs:
         raise ValueError(f"{path}: not a sleighsync atlas (no parameter axis; atlases are "
                          f"written by `sleighsync atlas --output FILE.nc` or Atlas.save)")
+    if "sha256" not in ds.attrs:
+        raise ValueError(f"{path}: no checksum (not written by Atlas.save / `sleighsync atlas "
+                         f"--output` of this version); compute the atlas again")
+    if content_digest(ds) != str(ds.attrs["sha256"]):
+        raise ValueError(f"{path}: the contents do not match the file's checksum (damaged or "
+                         f"edited since it was written); compute the atlas again")
     if "interval_columns" not in ds.attrs:
         raise ValueError(f"{path}: an atlas written by an older version of sleighsync, "
                          f"without its stable intervals; compute it again")
@@ -460,6 +514,10 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
     if param.name == "dphi":
         raise ValueError("`vary` must be a parameter other than dphi (dphi is the atlas's "
                          "first axis)")
+    if param.name == "phi":
+        raise ValueError(f"`vary` = {param.label}: the sleighs' phases are set by dphi, the "
+                         f"atlas's first axis (phi_i = phi_1 + (i - 1) dphi); vary another "
+                         f"parameter")
     vals = np.asarray(values, dtype=float).ravel()
     if vals.size == 0:
         raise ValueError(f"`values` of {param.label} is empty: give at least one value")

@@ -44,6 +44,9 @@ MAX_PERIOD_MULTIPLE = 12
 """The longest subharmonic :func:`largest_lyapunov` looks for, in forcing periods."""
 REPEAT_TOL = 1e-6
 """A sampled invariant state repeats when it comes back within this (max norm)."""
+MAX_RENORMALIZATIONS = 1_000_000
+"""The longest exponent run, in renormalisation intervals (a million forcing periods: hours of
+computing, a few tens of MB of growth factors); longer runs are refused before they start."""
 N_BLOCKS = 8
 """Blocks the run is cut into for the error estimate (the spread of the blocks' exponents)."""
 ZERO_SIGMAS = 3.0
@@ -131,6 +134,11 @@ def _check_protocol(t_end: float, t_transient: float, interval: float) -> int:
     if t_transient < 0:
         raise ValueError(f"`t_transient` must be >= 0, got {t_transient:g}")
     k = int(round((t_end - t_transient) / interval))
+    if k > MAX_RENORMALIZATIONS:
+        raise ValueError(f"the measured time `t_end` - `t_transient` = "
+                         f"{t_end - t_transient:g} s holds {k:,} renormalisation intervals of "
+                         f"{interval:g} s; at most {MAX_RENORMALIZATIONS:,} are allowed "
+                         f"({MAX_RENORMALIZATIONS * interval:.4g} s here)")
     if k < 2 * N_BLOCKS:
         raise ValueError(f"the measured time `t_end` - `t_transient` = "
                          f"{t_end - t_transient:g} s must hold at least {2 * N_BLOCKS} "
@@ -372,9 +380,23 @@ def lyapunov_of_rows(result: Any, rows: Any = None, *, t_end: float = DEFAULT_LY
 
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise ValueError(f"`workers` must be an integer >= 1, got {workers!r}")
+    if progress is not None and not callable(progress):
+        raise TypeError(f"`progress` must be a callable progress(done, total), got "
+                        f"{type(progress).__name__}")
+    if not hasattr(result, "systems") or not hasattr(result, "row"):
+        raise TypeError(f"`result` must be an EnsembleResult, got {type(result).__name__}")
     if rows is None:
         rows = [k for k in range(len(result.systems))
                 if (r := result.row(k))["status"] == "ok" and not r["converged"]]
+    if isinstance(rows, (str, bytes, dict)) or not hasattr(rows, "__iter__"):
+        raise TypeError(f"`rows` must be a sequence of row indices, got "
+                        f"{type(rows).__name__}")
+    rows = list(np.asarray(rows, dtype=object).ravel()) if isinstance(rows, np.ndarray) \
+        else list(rows)
+    bad_type = [k for k in rows if isinstance(k, (bool, np.bool_)) or
+                not isinstance(k, (int, np.integer))]
+    if bad_type:
+        raise TypeError(f"`rows` must be integer row indices, got {bad_type[:5]!r}")
     rows = [int(k) for k in rows]
     bad = [k for k in rows if not 0 <= k < len(result.systems)]
     if bad:

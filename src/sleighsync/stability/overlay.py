@@ -17,7 +17,7 @@ import xarray as xr
 from ..defaults import DEFAULT_OVERLAY_DPHI, DEFAULT_OVERLAY_DRAWS
 from ..engine.ensemble import run_ensemble
 from ..params import System
-from .lyapunov import DEFAULT_LYAP_T_END, N_BLOCKS
+from .lyapunov import DEFAULT_LYAP_T_END, MAX_RENORMALIZATIONS, N_BLOCKS
 from .parameter import Parameter, parameter
 
 OVERLAY_CLASSES = ("opposed", "aligned", "drifting", "other", "failed")
@@ -42,6 +42,10 @@ def _check_lyapunov_t_end(t: Any, system: System | None = None, where: str = "")
         raise ValueError(f"`lyapunov_t_end` = {t:g} s is shorter than the {2 * N_BLOCKS} "
                          f"forcing periods an exponent needs ({2 * N_BLOCKS * system.period:.4g}"
                          f" s{where}); give more, or 0 for none")
+    if system is not None and t > MAX_RENORMALIZATIONS * system.period:
+        raise ValueError(f"`lyapunov_t_end` = {t:g} s is longer than the "
+                         f"{MAX_RENORMALIZATIONS:,} forcing periods an exponent may run "
+                         f"({MAX_RENORMALIZATIONS * system.period:.4g} s{where})")
 
 
 def classify_run(row: dict, heading_tol: float = 1e-3, drift_tol: float = 1e-6) -> str:
