@@ -158,36 +158,24 @@ def _boundary_records(at, verdicts=None) -> list[dict]:
 def run(args: argparse.Namespace) -> int:
     """Compute the atlas over ``--vary``, print its rows, boundaries and checks (or ``--json``),
     write ``--output`` / ``--plot`` if given. Returns 0."""
-    from ..stability.atlas import atlas, check_size, parse_range
-    from ..stability.parameter import parameter
+    from ..stability.atlas import atlas, parse_range
 
     name, values = parse_range(args.vary)
     system = system_from_args(args)
-    if system.n < 2:
-        raise ValueError("an atlas needs at least two sleighs (dphi is their phase difference)")
     if system.model == "fixed":
         raise ValueError("--model fixed: the sleighs do not interact on fixed ground, so there "
                          "is no synchronization to map; choose consistent, as-printed or "
                          "as-printed-signfix")
-    system.require_periodic_forcing("`atlas` (branches of periodic orbits)")
-    param = parameter(name, system)  # unknown name, index out of range: one line
-    if param.name == "dphi":
-        raise ValueError("--vary: dphi is the atlas's first axis; vary another parameter")
-    for v in values:
-        param.set(system, float(v))
     require_positive(args, "step", "width", "overlay_t_max", "t_end")
-    if args.lyapunov_t_end < 0:
-        raise ValueError(f"--lyapunov-t-end must be >= 0 (0: no Lyapunov exponents), got "
-                         f"{args.lyapunov_t_end:g}")
     if args.overlay_draws and args.overlay_dphi < 2:
         raise ValueError(f"--overlay-dphi must be >= 2 for an overlay, got {args.overlay_dphi}")
     check_outputs(args, (".nc", ".csv"))
-    check_size(len(values), args.step, args.overlay_draws * args.overlay_dphi * len(values),
-               args.max_tasks)
     stages = _Stages(args.quiet or args.json)
     t0 = time.perf_counter()
     try:
-        at = atlas(system, param, values, step=args.step, width=args.width,
+        # atlas() checks the rest (sleighs, forcing, --vary and its values, --lyapunov-t-end,
+        # the size) before it computes anything
+        at = atlas(system, name, values, step=args.step, width=args.width,
                    guess_time=args.t_end, trace=not args.no_curves,
                    overlay_draws=args.overlay_draws, overlay_n_dphi=args.overlay_dphi,
                    overlay_t_max=args.overlay_t_max, lyapunov_t_end=args.lyapunov_t_end,
