@@ -20,6 +20,7 @@ from sleighsync.engine._runner import rk_step, rk_step_lanes
 from sleighsync.engine.ensemble import DEFAULT_ATOL, DEFAULT_RTOL
 from sleighsync.engine.model import (
     LANES,
+    feed_rows,
     initial_state,
     n_state,
     n_work_lanes,
@@ -84,11 +85,12 @@ def _loop_step_lanes(P, Y, n, reps, tab, rtol, atol):
     err = np.zeros(LANES)
     rhs_lanes(t, Y, P, n, K, 0, work)
     ns = n_state(n)
+    feed = feed_rows(n)
     acc = 0.0
     for i in range(reps):
         for lane in range(LANES):
             t[lane] = 0.001 * i
-        rk_step_lanes(t, Y, h, P, n, tab, K, Yt, Yn, work, ns, rtol, atol, ns, tt, err)
+        rk_step_lanes(t, Y, h, P, n, tab, K, Yt, Yn, work, ns, rtol, atol, feed, tt, err)
         acc += err[0]
     return acc
 

@@ -11,8 +11,7 @@ import pytest
 
 from sleighsync import build_system, run_ensemble, simulate
 from sleighsync.cli import main
-from sleighsync.engine.layout import WB_TAU
-from sleighsync.engine.model import n_total, n_work_lanes, pack_params, rhs, rhs_lanes
+from sleighsync.engine.model import n_total, n_work_lanes, pack_params, rhs, rhs_lanes, work_rows
 from sleighsync.engine.variational import field, n_reduced, rhs_var
 from sleighsync.errors import NotSteadyWarning
 from sleighsync.stability.basins import basins
@@ -32,7 +31,8 @@ def test_torques_follow_each_sleighs_own_frequency():
         rhs(t, y, pack_params(s), 3, np.zeros_like(y), work)
         ref = [sl.B * math.sin(om * t + sl.phi) for sl, om in zip(s.sleighs, s.Omegas,
                                                                    strict=True)]
-        np.testing.assert_allclose(work[WB_TAU * 3:WB_TAU * 3 + 3], ref, rtol=0, atol=1e-14)
+        wt = work_rows(3)[3]
+        np.testing.assert_allclose(work[wt:wt + 3], ref, rtol=0, atol=1e-14)
     # the variational field's own torque formula agrees with the engine's field
     nr = n_reduced(3)
     r = np.linspace(-0.4, 0.9, nr)

@@ -17,10 +17,11 @@ from numba import njit
 
 from sleighsync import build_system, run_ensemble
 from sleighsync.engine._runner import rk_step, rk_step_lanes
-from sleighsync.engine._simd import make_vector_ops
+from sleighsync.engine._simd import make_vector_ops, make_vsincos
 from sleighsync.engine.layout import GF_NFEV, N_SF
 from sleighsync.engine.model import (
     LANES,
+    feed_rows,
     initial_state,
     n_state,
     n_total,
@@ -28,6 +29,7 @@ from sleighsync.engine.model import (
     pack_params,
     rhs,
     rhs_lanes,
+    work_rows,
 )
 from sleighsync.engine.tableaux import TABLEAUX
 from sleighsync.engine.trig import REDUCTION_LIMIT, in_range, sincos_reduced
@@ -62,6 +64,35 @@ def test_sincos_within_one_ulp_of_libm():
     assert _ulps(out[:, 1], np.cos(xs)).max() <= 1.0
 
 
+@pytest.mark.parametrize("W", [1, 4])
+def test_vector_sincos_is_the_scalar_sincos(W):
+    """``_simd.make_vsincos``: every element bit-for-bit ``sincos_reduced``, in place too; an
+    argument outside the range (or NaN) gives sin 0, cos 1 instead of undefined values."""
+    vsincos = make_vsincos(W)
+
+    @njit
+    def many(xs, s, c):
+        for k in range(0, xs.shape[0], W):
+            vsincos(xs, k, s, k, c, k)
+
+    rng = np.random.default_rng(3)
+    k = np.arange(-20000, 20000)
+    xs = np.concatenate([rng.uniform(-4, 4, 200_000),
+                         rng.uniform(-REDUCTION_LIMIT, REDUCTION_LIMIT, 200_000),
+                         k * (np.pi / 2), k * (np.pi / 2) + rng.normal(0, 1e-9, k.size)])
+    ref = np.empty((xs.size, 2))
+    _sincos_many(xs, ref)
+    s, c = np.empty_like(xs), np.empty_like(xs)
+    many(xs, s, c)
+    assert np.array_equal(s, ref[:, 0]) and np.array_equal(c, ref[:, 1])
+    inplace = xs.copy()
+    many(inplace, inplace, c)  # sines written over their arguments
+    assert np.array_equal(inplace, ref[:, 0])
+    bad = np.array([REDUCTION_LIMIT, np.nan, -np.inf, 1e300] * W)[: 4 * W]
+    many(bad, s[: bad.size], c[: bad.size])
+    assert (s[: bad.size] == 0.0).all() and (c[: bad.size] == 1.0).all()
+
+
 def test_field_takes_libm_outside_the_reduction_range():
     """Headings and forcing phases beyond |x| = 1e5 (and NaN) take libm's sin and cos."""
     for x in (REDUCTION_LIMIT, -REDUCTION_LIMIT, 3.7e5, 1e22, -1e300, np.inf, -np.inf, np.nan):
@@ -77,9 +108,10 @@ def test_field_takes_libm_outside_the_reduction_range():
         rhs(t, y, p, n, np.zeros_like(y), work)
         with np.errstate(invalid="ignore"):
             ref = np.cos(th), np.sin(th)
-        np.testing.assert_array_equal(work[[0, n]], ref)  # heading of sleigh 1: libm's
-        ph = sys.Omega * t  # rows 4n + 8, 4n + 9: sin and cos of the forcing phase
-        np.testing.assert_array_equal(work[4 * n + 8: 4 * n + 10], [math.sin(ph), math.cos(ph)])
+        wc, ws = work_rows(n)[:2]
+        np.testing.assert_array_equal(work[[wc, ws]], ref)  # heading of sleigh 1: libm's
+        ph = sys.Omega * t  # row n of the trig blocks: sin and cos of the forcing phase
+        np.testing.assert_array_equal(work[[ws + n, wc + n]], [math.sin(ph), math.cos(ph)])
 
 
 @pytest.mark.parametrize("W", [1, 4, 8])
@@ -144,9 +176,12 @@ def test_lane_field_is_the_scalar_field_in_every_lane(model, n):
         w1 = np.zeros(n_work_lanes(n))
         rhs(t[lane], Y[:, lane].copy(), P[:, lane].copy(), n, dy, w1)
         assert np.array_equal(K[1, :, lane], dy), lane
-        # what invariants() and the constraint diagnostics read: trig and lam
-        assert np.array_equal(work[: 2 * n, lane], w1[: 2 * n])
-        assert np.array_equal(work[3 * n: 4 * n, lane], w1[3 * n: 4 * n])
+        # what invariants() and the constraint diagnostics read: trig (with the forcing
+        # phase's, row n) and lam
+        wc, ws, _, _, wl, _ = work_rows(n)
+        for r in (wc, ws):
+            assert np.array_equal(work[r: r + n + 1, lane], w1[r: r + n + 1])
+        assert np.array_equal(work[wl: wl + n, lane], w1[wl: wl + n])
     assert np.isnan(K[0]).all() and np.isnan(K[2]).all()  # only row si is written
 
 
@@ -167,7 +202,7 @@ def test_lane_step_is_the_scalar_step_in_every_lane(method):
     Yt, Yn = np.zeros((ny, LANES)), np.zeros((ny, LANES))
     tt, err = np.zeros(LANES), np.zeros(LANES)
     rk_step_lanes(t, Y, h, P, n, tab, K, Yt, Yn, work, ns,
-                  1e-8, 1e-8, ns, tt, err)
+                  1e-8, 1e-8, feed_rows(n), tt, err)
     for lane in range(LANES):
         y = Y[:, lane].copy()
         p = P[:, lane].copy()
@@ -367,7 +402,7 @@ def test_non_finite_derivative_at_the_step_end_rejects_the_step_in_every_lane():
     err = np.zeros(LANES)
     Yn = np.zeros((ny, LANES))
     step(t, np.zeros((ny, LANES)), h, np.zeros((1, LANES)), 1, tab, K, np.zeros((ny, LANES)),
-         Yn, np.zeros((1, LANES)), ny, 1e-8, 1e-8, ny, np.zeros(LANES), err)
+         Yn, np.zeros((1, LANES)), ny, 1e-8, 1e-8, np.arange(ny), np.zeros(LANES), err)
     assert np.isfinite(Yn).all()  # the new state itself is fine
     for lane in range(LANES):
         assert np.isnan(err[lane]) == (lane % 2 == 0), (lane, err)

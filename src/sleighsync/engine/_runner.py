@@ -88,10 +88,12 @@ from .layout import (
 from .model import (
     LANES,
     _rhs_one,
+    feed_rows,
     invariants,
     make_rhs_lanes,
     n_state,
     n_total,
+    n_trig,
     n_work_lanes,
     rhs,
     rhs_lanes,
@@ -454,6 +456,7 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
     Yt = np.zeros((ny, L))
     K = np.zeros((s + 1, ny, L))
     work = np.zeros((n_work_lanes(n), L))
+    feed = feed_rows(n)  # the rows the field reads: the only ones formed at the stages
     tt = np.zeros(L)
     err = np.zeros(L)
     hh = np.zeros(L)
@@ -520,12 +523,13 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
                 continue
             target = sl[SL_T_END, l] if il[IL_IN_WINDOW, l] == 1 else sl[SL_T_AVG, l]
             hh[l], land[l] = landing(sl[SL_T, l], sl[SL_H, l], target)
-        # the field reads only the dynamical states, so stages skip the quadratures; the arrays
+        # the field reads only the platform and u, omega, theta, so the stages form only those
+        # (not the positions nor the quadratures); the arrays
         # go in borrowed (no reference counting at the stepper's and the field's calls: 6 % of
         # the sweep, 12 % of a single run; docs/performance.md)
         _STEP(borrowed(tl), borrowed(Y), borrowed(hh), borrowed(P), n, borrowed(tab),
-              borrowed(K), borrowed(Yt), borrowed(Yn), borrowed(work), ns, rtol, atol, ns,
-              borrowed(tt), borrowed(err))
+              borrowed(K), borrowed(Yt), borrowed(Yn), borrowed(work), ns, rtol, atol,
+              borrowed(feed), borrowed(tt), borrowed(err))
         for l in range(L):
             if not active[l]:
                 continue
@@ -558,7 +562,7 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
             for j in range(ny):
                 y1[j] = Y[j, l]
                 yn1[j] = Yn[j, l]
-            for i in range(N_WORK_TRIG * n):
+            for i in range(N_WORK_TRIG * n_trig(n)):
                 work1[i] = work[i, l]  # trig of the new point, from the FSAL evaluation
             _record_invariants(l, borrowed(y1), borrowed(yn1), p, n, borrowed(work1),
                                borrowed(sl))

@@ -68,13 +68,18 @@ N_DERIVED_P = 8
 D_ALPHA, D_INV_I, D_C_OVER_M, D_INV_M, D_INV_J, D_B_COS, D_B_SIN, D_OMEGA = range(N_DERIVED_P)
 
 # ---------------------------------------------------------------------------- field scratch
-# ``work`` of the lane field: four blocks of n rows, then the global rows
-WB_COS, WB_SIN, WB_TAU, WB_LAM = 0, 1, 2, 3  # block k holds row k n + i for sleigh i
-N_WORK_BLOCKS = 4
-N_WORK_TRIG = 2  # the first two blocks, cos and sin of the headings (what invariants reads)
-# global rows, after the blocks: the platform's 2x2 system, its solution, power, sin/cos(Omega t)
-W_A11, W_A12, W_A22, W_R1, W_R2, W_AX, W_AY, W_POWER, W_SIN_WT, W_COS_WT = range(10)
-N_WORK_GLOBAL = 10
+# ``work`` of the lane field: three trig blocks of ``n_trig(n)`` rows (the n headings, then the
+# forcing phase Omega t, then padding to a multiple of the vector width), then two blocks of n
+# rows, then the global rows. The trig blocks hold the arguments, their cosines and sines.
+WB_COS, WB_SIN, WB_ARG = 0, 1, 2  # trig block k starts at row k n_trig(n); row n is Omega t's
+N_WORK_TRIG = 2  # the first two blocks, cos and sin (what invariants reads)
+N_TRIG_BLOCKS = 3
+WB_TAU, WB_LAM = 0, 1  # block k of n rows starts at row N_TRIG_BLOCKS n_trig(n) + k n
+N_WORK_BLOCKS = 2
+# global rows, after the blocks: the platform's 2x2 system, its solution, power
+W_A11, W_A12, W_A22, W_R1, W_R2, W_AX, W_AY, W_POWER = range(8)
+N_WORK_GLOBAL = 8
+TRIG_WIDTH = 4  # the vector sine and cosine take this many values at once
 
 # ``work`` of the variational field: blocks of n values
 VW_COS, VW_SIN, VW_TAU, VW_BETA, VW_DTAU, VW_ALPHA, VW_DBETA_DU, VW_DBETA_DW = range(8)
@@ -128,7 +133,7 @@ def _check() -> None:
     assert [SLEIGH_FIELDS.index(f) for f in ("ubar", "omegabar", "thetabar", "u2bar",
                                              "omega2bar")] == [Q_U, Q_W, Q_TH, Q_U2, Q_W2]
     assert N_WINDOW_Q == Q_SLIP and GLOBAL_FIELDS[GF_T_REACHED] == "t_reached"
-    assert {WB_COS, WB_SIN} == set(range(N_WORK_TRIG))
+    assert {WB_COS, WB_SIN} == set(range(N_WORK_TRIG)) and WB_ARG == N_TRIG_BLOCKS - 1
     assert all(f in GLOBAL_FIELDS for f in INT_FIELDS)
 
 

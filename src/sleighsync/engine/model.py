@@ -38,6 +38,7 @@ import numpy as np
 
 from ..params import System
 from ._jitcache import njit  # numba.njit, the cache stamped with the sources
+from ._simd import make_vsincos
 from .layout import (
     AS_PRINTED,
     CONSISTENT,
@@ -60,6 +61,7 @@ from .layout import (
     N_SLEIGH_P,
     N_SLEIGH_Q,
     N_SLEIGH_Y,
+    N_TRIG_BLOCKS,
     N_WORK_BLOCKS,
     N_WORK_GLOBAL,
     P_DETUNED,
@@ -85,16 +87,16 @@ from .layout import (
     SP_CR,
     SP_I,
     SP_M,
+    TRIG_WIDTH,
     W_A11,
     W_A12,
     W_A22,
     W_AX,
     W_AY,
-    W_COS_WT,
     W_POWER,
     W_R1,
     W_R2,
-    W_SIN_WT,
+    WB_ARG,
     WB_COS,
     WB_LAM,
     WB_SIN,
@@ -106,6 +108,8 @@ from .layout import (
     Y_YD,
 )
 from .trig import in_range, sincos_reduced
+
+vsincos = make_vsincos(TRIG_WIDTH)
 
 
 @njit(cache=True)
@@ -185,9 +189,41 @@ LANES = 4  # trajectories advanced together by the engine (``rhs_lanes``); see i
 
 
 @njit(cache=True)
+def feed_rows(n):
+    """The state rows the field reads (the platform, then ``u``, ``omega``, ``theta`` of each
+    sleigh): the only ones the stepper forms at the intermediate stages. Positions and
+    quadratures are written by the field but never read by it."""
+    rows = np.empty(Y_SLEIGH + 3 * n, dtype=np.int64)
+    for j in range(Y_SLEIGH):
+        rows[j] = j
+    for i in range(n):
+        k = Y_SLEIGH + N_SLEIGH_Y * i
+        rows[Y_SLEIGH + 3 * i] = k + S_U
+        rows[Y_SLEIGH + 3 * i + 1] = k + S_W
+        rows[Y_SLEIGH + 3 * i + 2] = k + S_TH
+    return rows
+
+
+@njit(cache=True)
+def n_trig(n):
+    """Rows of each trig block of ``work``: the ``n`` headings and the forcing phase, padded to
+    a multiple of ``TRIG_WIDTH`` (so that one lane's arguments fill whole vectors)."""
+    return (n + TRIG_WIDTH) // TRIG_WIDTH * TRIG_WIDTH
+
+
+@njit(cache=True)
+def work_rows(n):
+    """``(cos, sin, arg, tau, lam, globals)``: the first rows of the blocks of ``work``."""
+    nt = n_trig(n)
+    b = N_TRIG_BLOCKS * nt
+    return (WB_COS * nt, WB_SIN * nt, WB_ARG * nt, b + WB_TAU * n, b + WB_LAM * n,
+            b + N_WORK_BLOCKS * n)
+
+
+@njit(cache=True)
 def n_work_lanes(n):
     """Rows of the scratch array ``work`` that :func:`rhs_lanes` needs."""
-    return N_WORK_BLOCKS * n + N_WORK_GLOBAL
+    return N_TRIG_BLOCKS * n_trig(n) + N_WORK_BLOCKS * n + N_WORK_GLOBAL
 
 
 def make_rhs_lanes(lanes: int):
@@ -209,44 +245,35 @@ def make_rhs_lanes(lanes: int):
         engine faster per trajectory than one trajectory at a time (``docs/performance.md``).
         ``tests/test_lanes.py`` holds four lanes equal to four one-lane calls, to the bit.
 
-        Afterwards the blocks ``WB_COS``, ``WB_SIN`` of ``work`` hold ``cos``/``sin theta_i``,
-        ``WB_TAU`` the torques and ``WB_LAM`` the constraint forces, for :func:`invariants`.
+        Afterwards the trig blocks ``WB_COS``, ``WB_SIN`` of ``work`` (:func:`work_rows`) hold
+        ``cos``/``sin theta_i`` in their first ``n`` rows, ``WB_TAU`` the torques and ``WB_LAM``
+        the constraint forces, for :func:`invariants`.
         """
         model = int(p[P_MODEL, 0])
         qs = Y_SLEIGH + N_SLEIGH_Y * n  # first quadrature
-        wc = WB_COS * n  # rows of the work blocks
-        ws = WB_SIN * n
-        wt = WB_TAU * n
-        wl = WB_LAM * n
-        a0 = N_WORK_BLOCKS * n  # first global row of work
+        wc, ws, wa, wt, wl, a0 = work_rows(n)  # first rows of the blocks of work
         d0 = N_GLOBAL_P + N_SLEIGH_P * n  # first derived-constant block
         dy = K[si]
-        # (an argument outside the range is replaced by 0 here, so that no NaN or huge value
-        # reaches the float-to-int conversion; the loop below puts libm's values in its place)
-        for l in range(L):
-            ph = p[P_OMEGA, l] * t[l]
-            sf, cf = sincos_reduced(ph if in_range(ph) else 0.0)
-            work[a0 + W_SIN_WT, l] = sf
-            work[a0 + W_COS_WT, l] = cf
+        # sin and cos of the headings and of the forcing phase (row n of the trig blocks), all
+        # lanes' and sleighs' arguments side by side, TRIG_WIDTH at a time (``vsincos``, the
+        # same bits as ``sincos_reduced`` of each); an argument outside the reduction's range
+        # gets libm's values below
         for i in range(n):
             k = Y_SLEIGH + N_SLEIGH_Y * i
             for l in range(L):
-                th = y[k + S_TH, l]
-                st, ct = sincos_reduced(th if in_range(th) else 0.0)
-                work[wc + i, l] = ct
-                work[ws + i, l] = st
-        # libm where the reduction does not apply (huge or non-finite arguments): a branch that is
-        # practically never taken, kept out of the loops above so that they stay straight-line
+                work[wa + i, l] = y[k + S_TH, l]
         for l in range(L):
-            ph = p[P_OMEGA, l] * t[l]
-            if not in_range(ph):
-                work[a0 + W_SIN_WT, l] = math.sin(ph)
-                work[a0 + W_COS_WT, l] = math.cos(ph)
-            for i in range(n):
-                th = y[Y_SLEIGH + N_SLEIGH_Y * i + S_TH, l]
-                if not in_range(th):
-                    work[wc + i, l] = math.cos(th)
-                    work[ws + i, l] = math.sin(th)
+            work[wa + n, l] = p[P_OMEGA, l] * t[l]
+        for c in range(0, (n + 1) * L, TRIG_WIDTH):  # padding rows: whatever they hold
+            vsincos(work, wa * L + c, work, ws * L + c, work, wc * L + c)
+        # libm where the reduction does not apply (huge or non-finite arguments): a branch that is
+        # practically never taken, kept out of the loop above so that it stays straight-line
+        for i in range(n + 1):
+            for l in range(L):
+                x = work[wa + i, l]
+                if not in_range(x):
+                    work[wc + i, l] = math.cos(x)
+                    work[ws + i, l] = math.sin(x)
         # the torques, B sin(Omega_i t + phi) = B cos(phi) sin(Omega_i t) + B sin(phi) cos(...):
         # with one frequency (the default) one sincos(Omega t) serves every sleigh; detuned
         # sleighs (in any lane) take their own, and an undetuned lane among them gets the same
@@ -270,8 +297,8 @@ def make_rhs_lanes(lanes: int):
             for i in range(n):
                 d = d0 + N_DERIVED_P * i
                 for l in range(L):
-                    work[wt + i, l] = (p[d + D_B_COS, l] * work[a0 + W_SIN_WT, l]
-                                       + p[d + D_B_SIN, l] * work[a0 + W_COS_WT, l])
+                    work[wt + i, l] = (p[d + D_B_COS, l] * work[ws + n, l]
+                                       + p[d + D_B_SIN, l] * work[wc + n, l])
         if model == FIXED:
             for i in range(n):
                 o = N_GLOBAL_P + N_SLEIGH_P * i
@@ -428,7 +455,7 @@ def rhs(t, y, p, n, dy, work):
     stage = n - n  # stage 0 as a runtime int: the literal 0 would compile the field again
     _rhs_one(tt, y.reshape((y.shape[0], 1)), p.reshape((p.shape[0], 1)), n,
              dy.reshape((1, dy.shape[0], 1)), stage, work.reshape((work.shape[0], 1)))
-    a0 = N_WORK_BLOCKS * n
+    a0 = work_rows(n)[5]
     return work[a0 + W_AX], work[a0 + W_AY]
 
 
@@ -451,6 +478,7 @@ def invariants(y, p, n, work):
     Px = M * VX
     Py = M * VY
     scale = M * (abs(VX) + abs(VY))
+    nt = n_trig(n)
     E = 0.5 * M * (VX * VX + VY * VY) + K * (y[Y_X] * y[Y_X] + y[Y_Y] * y[Y_Y])
     for i in range(n):
         o = N_GLOBAL_P + N_SLEIGH_P * i
@@ -460,8 +488,8 @@ def invariants(y, p, n, work):
         k = Y_SLEIGH + N_SLEIGH_Y * i
         u = y[k + S_U]
         w = y[k + S_W]
-        ct = work[WB_COS * n + i]
-        st = work[WB_SIN * n + i]
+        ct = work[WB_COS * nt + i]
+        st = work[WB_SIN * nt + i]
         vx = VX + u * ct - b * w * st
         vy = VY + u * st + b * w * ct
         v2 = vx * vx + vy * vy
@@ -496,4 +524,5 @@ def constraint_forces(system: System, t: float, y: np.ndarray) -> tuple[np.ndarr
     full[: n_state(n)] = y[: n_state(n)]
     work = np.zeros(n_work_lanes(n))
     AX, AY = rhs(float(t), full, pack_params(system), n, np.zeros_like(full), work)
-    return work[WB_LAM * n: (WB_LAM + 1) * n].copy(), np.array([AX, AY])
+    wl = work_rows(n)[4]
+    return work[wl: wl + n].copy(), np.array([AX, AY])

@@ -314,17 +314,36 @@ def make_lane_stepper(fun, lanes: int):
         for j in range(rows):
             vaxpy(dst, j * L, y, j * L, h)
 
+    @njit(cache=True)
+    def combine_rows(dst, y, h, K, A, i, feed, ny):
+        """:func:`combine` over the components listed in ``feed`` only (the others of ``dst``
+        are left as they are): the same operations on each of them."""
+        nf = feed.shape[0]
+        for jj in range(nf):
+            vzero(dst, feed[jj] * L)
+        for k in range(i):
+            a = A[i, k]
+            if a != 0.0:
+                for jj in range(nf):
+                    j = feed[jj]
+                    vfma(dst, j * L, a, K, (k * ny + j) * L)
+        for jj in range(nf):
+            j = feed[jj]
+            vaxpy(dst, j * L, y, j * L, h)
+
     @njit(cache=True, fastmath={"contract"})
-    def rk_step_lanes(t, y, h, p, n, tab, K, ytmp, ynew, work, n_err, rtol, atol, n_feed, tt,
+    def rk_step_lanes(t, y, h, p, n, tab, K, ytmp, ynew, work, n_err, rtol, atol, feed, tt,
                       err):
         """One step per lane from ``(t[l], y[:, l])`` of size ``h[l]`` by the method ``tab``;
         ``K[0]`` must hold ``f(t, y)``. Fills ``K`` (row s is the FSAL stage), ``ynew`` and the
-        error norms ``err`` (the same formula as ``rk_step``)."""
+        error norms ``err`` (the same formula as ``rk_step``). The stage values are formed only
+        for the components in ``feed`` (an integer array: those the field reads); the others
+        of ``ytmp`` are left as they are and must not be read by the field."""
         A, B, C, E, E3 = tab.A, tab.B, tab.C, tab.E, tab.E3
         s = B.shape[0]
         ny = y.shape[0]
         for i in range(1, s):
-            combine(ytmp, y, h, K, A, i, n_feed, ny)
+            combine_rows(ytmp, y, h, K, A, i, feed, ny)
             for l in range(L):
                 tt[l] = t[l] + C[i] * h[l]
             fun(tt, ytmp, p, n, K, i, work)

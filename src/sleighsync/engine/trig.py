@@ -19,6 +19,11 @@ straight-line code. The caller takes ``math.sin``/``math.cos`` where ``in_range`
 (huge, infinite or NaN arguments), as ``model.make_rhs_lanes`` does in a separate loop.
 ``tests/test_lanes.py`` checks it against libm on a million arguments: never more than 1 ulp
 apart.
+
+The field itself calls the same algorithm written as ``<4 x double>`` operations
+(:func:`sleighsync.engine._simd.make_vsincos`): four arguments at once, each result bit-for-bit
+this function's (tested), which takes the constants from here. The scalar form serves the
+detuned sleighs' own phases and the tests.
 """
 
 from __future__ import annotations
