@@ -76,9 +76,9 @@ N_WORK_TRIG = 2  # the first two blocks, cos and sin (what invariants reads)
 N_TRIG_BLOCKS = 3
 WB_TAU, WB_LAM = 0, 1  # block k of n rows starts at row N_TRIG_BLOCKS n_trig(n) + k n
 N_WORK_BLOCKS = 2
-# global rows, after the blocks: the platform's 2x2 system, its solution, power
-W_A11, W_A12, W_A22, W_R1, W_R2, W_AX, W_AY, W_POWER = range(8)
-N_WORK_GLOBAL = 8
+# global rows, after the blocks: the platform's acceleration (AX, AY) and the power balance
+W_AX, W_AY, W_POWER = range(3)
+N_WORK_GLOBAL = 3
 TRIG_WIDTH = 4  # the vector sine and cosine take this many values at once
 
 # ``work`` of the variational field: blocks of n values

@@ -39,6 +39,7 @@ import numpy as np
 from ..params import System
 from ._jitcache import njit  # numba.njit, the cache stamped with the sources
 from ._simd import make_vsincos
+from ._vec import lane_ops
 from .layout import (
     AS_PRINTED,
     CONSISTENT,
@@ -88,14 +89,9 @@ from .layout import (
     SP_I,
     SP_M,
     TRIG_WIDTH,
-    W_A11,
-    W_A12,
-    W_A22,
     W_AX,
     W_AY,
     W_POWER,
-    W_R1,
-    W_R2,
     WB_ARG,
     WB_COS,
     WB_LAM,
@@ -231,6 +227,7 @@ def make_rhs_lanes(lanes: int):
     ``lanes`` trajectories at once, the count bound at compile time: loops of a known length
     are what lets the processor overlap the lanes. :func:`rhs` is its one-lane form."""
     L = lanes
+    ld, st, splat = lane_ops(L)[:3]
 
     @njit(cache=True, fastmath={"contract"})  # FMA only: no reassociation, no finite-math
     def rhs_lanes(t, y, p, n, K, si, work):
@@ -299,134 +296,121 @@ def make_rhs_lanes(lanes: int):
                 for l in range(L):
                     work[wt + i, l] = (p[d + D_B_COS, l] * work[ws + n, l]
                                        + p[d + D_B_SIN, l] * work[wc + n, l])
+        # the rest with one variable per quantity of all lanes (``_vec``: an f64x4 with four
+        # lanes, a float with one), so the values stay in registers; the same operations in
+        # the same order in every lane
         if model == FIXED:
             for i in range(n):
-                o = N_GLOBAL_P + N_SLEIGH_P * i
-                d = d0 + N_DERIVED_P * i
-                k = Y_SLEIGH + N_SLEIGH_Y * i
-                for l in range(L):
-                    m = p[o + SP_M, l]
-                    b = p[o + SP_B, l]
-                    cr = p[o + SP_CR, l]
-                    tau = work[wt + i, l]
-                    u = y[k + S_U, l]
-                    w = y[k + S_W, l]
-                    ct = work[wc + i, l]
-                    st = work[ws + i, l]
-                    du = b * w * w - p[d + D_C_OVER_M, l] * u
-                    dw = (-m * b * u * w - cr * w + tau) * p[d + D_INV_J, l]
-                    work[wl + i, l] = m * (u * w + b * dw)
-                    dy[k + S_U, l] = du
-                    dy[k + S_W, l] = dw
-                    dy[k + S_TH, l] = w
-                    dy[k + S_X, l] = u * ct - b * w * st
-                    dy[k + S_Y, l] = u * st + b * w * ct
-            for l in range(L):
-                dy[Y_X, l] = 0.0
-                dy[Y_Y, l] = 0.0
-                dy[Y_XD, l] = 0.0
-                dy[Y_YD, l] = 0.0
-                work[a0 + W_AX, l] = 0.0
-                work[a0 + W_AY, l] = 0.0
+                o = (N_GLOBAL_P + N_SLEIGH_P * i) * L
+                d = (d0 + N_DERIVED_P * i) * L
+                k = (Y_SLEIGH + N_SLEIGH_Y * i) * L
+                m = ld(p, o + SP_M * L)
+                b = ld(p, o + SP_B * L)
+                cr = ld(p, o + SP_CR * L)
+                tau = ld(work, (wt + i) * L)
+                u = ld(y, k + S_U * L)
+                w = ld(y, k + S_W * L)
+                ct = ld(work, (wc + i) * L)
+                sn = ld(work, (ws + i) * L)
+                du = b * w * w - ld(p, d + D_C_OVER_M * L) * u
+                dw = (-m * b * u * w - cr * w + tau) * ld(p, d + D_INV_J * L)
+                st(work, (wl + i) * L, m * (u * w + b * dw))
+                st(dy, k + S_U * L, du)
+                st(dy, k + S_W * L, dw)
+                st(dy, k + S_TH * L, w)
+                st(dy, k + S_X * L, u * ct - b * w * sn)
+                st(dy, k + S_Y * L, u * sn + b * w * ct)
+            AX = splat(0.0)
+            AY = splat(0.0)
+            st(dy, Y_X * L, AX)
+            st(dy, Y_Y * L, AX)
+            st(dy, Y_XD * L, AX)
+            st(dy, Y_YD * L, AX)
         else:
             g = 1.0 if model == CONSISTENT else 2.0  # the printed factor 2 on A and on lam
-            for l in range(L):
-                work[a0 + W_A11, l] = p[P_M, l]
-                work[a0 + W_A12, l] = 0.0
-                work[a0 + W_A22, l] = p[P_M, l]
-                work[a0 + W_R1, l] = -2.0 * p[P_K, l] * y[Y_X, l]
-                work[a0 + W_R2, l] = -2.0 * p[P_K, l] * y[Y_Y, l]
+            a11 = ld(p, P_M * L)
+            a12 = splat(0.0)
+            a22 = ld(p, P_M * L)
+            r1 = -2.0 * ld(p, P_K * L) * ld(y, Y_X * L)
+            r2 = -2.0 * ld(p, P_K * L) * ld(y, Y_Y * L)
             for i in range(n):
-                o = N_GLOBAL_P + N_SLEIGH_P * i
-                d = d0 + N_DERIVED_P * i
-                k = Y_SLEIGH + N_SLEIGH_Y * i
-                for l in range(L):
-                    b = p[o + SP_B, l]
-                    c = p[o + SP_C, l]
-                    cr = p[o + SP_CR, l]
-                    tau = work[wt + i, l]
-                    u = y[k + S_U, l]
-                    w = y[k + S_W, l]
-                    ct = work[wc + i, l]
-                    st = work[ws + i, l]
-                    alpha = p[d + D_ALPHA, l]
-                    s = -1.0 if model == AS_PRINTED else b
-                    beta = alpha * (u * w + s * (tau - cr * w) * p[d + D_INV_I, l])
-                    work[wl + i, l] = beta
-                    ga = g * g * alpha
-                    work[a0 + W_A11, l] += ga * st * st
-                    work[a0 + W_A12, l] -= ga * st * ct
-                    work[a0 + W_A22, l] += ga * ct * ct
-                    work[a0 + W_R1, l] += c * u * ct + g * beta * st
-                    work[a0 + W_R2, l] += c * u * st - g * beta * ct
-            for l in range(L):
-                a11 = work[a0 + W_A11, l]
-                a12 = work[a0 + W_A12, l]
-                a22 = work[a0 + W_A22, l]
-                r1 = work[a0 + W_R1, l]
-                r2 = work[a0 + W_R2, l]
-                inv_det = 1.0 / (a11 * a22 - a12 * a12)
-                AX = (a22 * r1 - a12 * r2) * inv_det
-                AY = (a11 * r2 - a12 * r1) * inv_det
-                work[a0 + W_AX, l] = AX
-                work[a0 + W_AY, l] = AY
-                dy[Y_X, l] = y[Y_XD, l]
-                dy[Y_Y, l] = y[Y_YD, l]
-                dy[Y_XD, l] = AX
-                dy[Y_YD, l] = AY
+                o = (N_GLOBAL_P + N_SLEIGH_P * i) * L
+                d = (d0 + N_DERIVED_P * i) * L
+                k = (Y_SLEIGH + N_SLEIGH_Y * i) * L
+                b = ld(p, o + SP_B * L)
+                c = ld(p, o + SP_C * L)
+                cr = ld(p, o + SP_CR * L)
+                tau = ld(work, (wt + i) * L)
+                u = ld(y, k + S_U * L)
+                w = ld(y, k + S_W * L)
+                ct = ld(work, (wc + i) * L)
+                sn = ld(work, (ws + i) * L)
+                alpha = ld(p, d + D_ALPHA * L)
+                s = splat(-1.0) if model == AS_PRINTED else b
+                beta = alpha * (u * w + s * (tau - cr * w) * ld(p, d + D_INV_I * L))
+                st(work, (wl + i) * L, beta)
+                ga = g * g * alpha
+                a11 += ga * sn * sn
+                a12 -= ga * sn * ct
+                a22 += ga * ct * ct
+                r1 += c * u * ct + g * beta * sn
+                r2 += c * u * sn - g * beta * ct
+            inv_det = 1.0 / (a11 * a22 - a12 * a12)
+            AX = (a22 * r1 - a12 * r2) * inv_det
+            AY = (a11 * r2 - a12 * r1) * inv_det
+            st(dy, Y_X * L, ld(y, Y_XD * L))
+            st(dy, Y_Y * L, ld(y, Y_YD * L))
+            st(dy, Y_XD * L, AX)
+            st(dy, Y_YD * L, AY)
             for i in range(n):
-                o = N_GLOBAL_P + N_SLEIGH_P * i
-                d = d0 + N_DERIVED_P * i
-                k = Y_SLEIGH + N_SLEIGH_Y * i
-                for l in range(L):
-                    b = p[o + SP_B, l]
-                    cr = p[o + SP_CR, l]
-                    ct = work[wc + i, l]
-                    st = work[ws + i, l]
-                    tau = work[wt + i, l]
-                    AX = work[a0 + W_AX, l]
-                    AY = work[a0 + W_AY, l]
-                    u = y[k + S_U, l]
-                    w = y[k + S_W, l]
-                    lam = p[d + D_ALPHA, l] * g * (-AX * st + AY * ct) + work[wl + i, l]
-                    work[wl + i, l] = lam
-                    dy[k + S_U, l] = b * w * w - p[d + D_C_OVER_M, l] * u - g * (AX * ct + AY * st)
-                    dy[k + S_W, l] = (-b * lam - cr * w + tau) * p[d + D_INV_I, l]
-                    dy[k + S_TH, l] = w
-                    dy[k + S_X, l] = y[Y_XD, l] + u * ct - b * w * st
-                    dy[k + S_Y, l] = y[Y_YD, l] + u * st + b * w * ct
+                o = (N_GLOBAL_P + N_SLEIGH_P * i) * L
+                d = (d0 + N_DERIVED_P * i) * L
+                k = (Y_SLEIGH + N_SLEIGH_Y * i) * L
+                b = ld(p, o + SP_B * L)
+                cr = ld(p, o + SP_CR * L)
+                ct = ld(work, (wc + i) * L)
+                sn = ld(work, (ws + i) * L)
+                tau = ld(work, (wt + i) * L)
+                u = ld(y, k + S_U * L)
+                w = ld(y, k + S_W * L)
+                lam = ld(p, d + D_ALPHA * L) * g * (-AX * sn + AY * ct) + ld(work, (wl + i) * L)
+                st(work, (wl + i) * L, lam)
+                st(dy, k + S_U * L, b * w * w - ld(p, d + D_C_OVER_M * L) * u
+                   - g * (AX * ct + AY * sn))
+                st(dy, k + S_W * L, (-b * lam - cr * w + tau) * ld(p, d + D_INV_I * L))
+                st(dy, k + S_TH * L, w)
+                st(dy, k + S_X * L, ld(y, Y_XD * L) + u * ct - b * w * sn)
+                st(dy, k + S_Y * L, ld(y, Y_YD * L) + u * sn + b * w * ct)
+        st(work, (a0 + W_AX) * L, AX)
+        st(work, (a0 + W_AY) * L, AY)
         # quadratures
-        for l in range(L):
-            work[a0 + W_POWER, l] = 0.0
+        power = splat(0.0)
         for i in range(n):
-            o = N_GLOBAL_P + N_SLEIGH_P * i
-            d = d0 + N_DERIVED_P * i
-            k = Y_SLEIGH + N_SLEIGH_Y * i
-            q = qs + N_SLEIGH_Q * i
-            for l in range(L):
-                b = p[o + SP_B, l]
-                c = p[o + SP_C, l]
-                cr = p[o + SP_CR, l]
-                u = y[k + S_U, l]
-                w = y[k + S_W, l]
-                dy[q + Q_U, l] = u
-                dy[q + Q_W, l] = w
-                dy[q + Q_TH, l] = y[k + S_TH, l]
-                dy[q + Q_U2, l] = u * u
-                dy[q + Q_W2, l] = w * w
-                ct = work[wc + i, l]
-                st = work[ws + i, l]
-                lam = work[wl + i, l]
-                AX = work[a0 + W_AX, l]
-                AY = work[a0 + W_AY, l]
-                dy[q + Q_SLIP, l] = (lam * p[d + D_INV_M, l] - (-AX * st + AY * ct) - u * w
-                                     - b * dy[k + S_W, l])
-                work[a0 + W_POWER, l] += work[wt + i, l] * w - c * u * u - cr * w * w
-        q = qs + N_SLEIGH_Q * n
-        for l in range(L):
-            dy[q + G_INT_X, l] = y[Y_X, l]
-            dy[q + G_INT_Y, l] = y[Y_Y, l]
-            dy[q + G_POWER, l] = work[a0 + W_POWER, l]
+            o = (N_GLOBAL_P + N_SLEIGH_P * i) * L
+            d = (d0 + N_DERIVED_P * i) * L
+            k = (Y_SLEIGH + N_SLEIGH_Y * i) * L
+            q = (qs + N_SLEIGH_Q * i) * L
+            b = ld(p, o + SP_B * L)
+            c = ld(p, o + SP_C * L)
+            cr = ld(p, o + SP_CR * L)
+            u = ld(y, k + S_U * L)
+            w = ld(y, k + S_W * L)
+            st(dy, q + Q_U * L, u)
+            st(dy, q + Q_W * L, w)
+            st(dy, q + Q_TH * L, ld(y, k + S_TH * L))
+            st(dy, q + Q_U2 * L, u * u)
+            st(dy, q + Q_W2 * L, w * w)
+            ct = ld(work, (wc + i) * L)
+            sn = ld(work, (ws + i) * L)
+            lam = ld(work, (wl + i) * L)
+            st(dy, q + Q_SLIP * L, lam * ld(p, d + D_INV_M * L) - (-AX * sn + AY * ct) - u * w
+               - b * ld(dy, k + S_W * L))
+            power += ld(work, (wt + i) * L) * w - c * u * u - cr * w * w
+        q = (qs + N_SLEIGH_Q * n) * L
+        st(dy, q + G_INT_X * L, ld(y, Y_X * L))
+        st(dy, q + G_INT_Y * L, ld(y, Y_Y * L))
+        st(dy, q + G_POWER * L, power)
+        st(work, (a0 + W_POWER) * L, power)
 
     return rhs_lanes
 

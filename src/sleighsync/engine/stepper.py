@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jitcache import njit  # numba.njit, the cache stamped with the sources
-from ._simd import make_vector_ops
+from ._vec import lane_ops
 from .tableaux import DENSE_POLYNOMIAL
 
 # ---------------------------------------------------------------------------------------------
@@ -297,39 +297,7 @@ def make_lane_stepper(fun, lanes: int):
     known length are what lets the processor overlap the lanes' dependency chains).
     """
     L = lanes
-    vzero, vfma, vaxpy = make_vector_ops(L)
-
-    @njit(cache=True)
-    def combine(dst, y, h, K, A, i, rows, ny):
-        """``dst = y + h * sum_{k < i} A[i, k] K[k]`` over the first ``rows`` components, every
-        lane at once: vector operations on rows of L contiguous values, bit-for-bit the scalar
-        sums (zero coefficients skipped, the order k = 0, 1, ... as in rk_step)."""
-        for j in range(rows):
-            vzero(dst, j * L)
-        for k in range(i):
-            a = A[i, k]
-            if a != 0.0:
-                for j in range(rows):
-                    vfma(dst, j * L, a, K, (k * ny + j) * L)
-        for j in range(rows):
-            vaxpy(dst, j * L, y, j * L, h)
-
-    @njit(cache=True)
-    def combine_rows(dst, y, h, K, A, i, feed, ny):
-        """:func:`combine` over the components listed in ``feed`` only (the others of ``dst``
-        are left as they are): the same operations on each of them."""
-        nf = feed.shape[0]
-        for jj in range(nf):
-            vzero(dst, feed[jj] * L)
-        for k in range(i):
-            a = A[i, k]
-            if a != 0.0:
-                for jj in range(nf):
-                    j = feed[jj]
-                    vfma(dst, j * L, a, K, (k * ny + j) * L)
-        for jj in range(nf):
-            j = feed[jj]
-            vaxpy(dst, j * L, y, j * L, h)
+    ld, st, splat, lane, vabs, vmax = lane_ops(L)
 
     @njit(cache=True, fastmath={"contract"})
     def rk_step_lanes(t, y, h, p, n, tab, K, ytmp, ynew, work, n_err, rtol, atol, feed, tt,
@@ -338,48 +306,63 @@ def make_lane_stepper(fun, lanes: int):
         ``K[0]`` must hold ``f(t, y)``. Fills ``K`` (row s is the FSAL stage), ``ynew`` and the
         error norms ``err`` (the same formula as ``rk_step``). The stage values are formed only
         for the components in ``feed`` (an integer array: those the field reads); the others
-        of ``ytmp`` are left as they are and must not be read by the field."""
+        of ``ytmp`` are left as they are and must not be read by the field.
+
+        Each sum is held in one variable for all lanes (``_vec``), in the order of ``rk_step``
+        (k = 0, 1, ...), zero coefficients skipped, so each lane gets the bits of ``rk_step``.
+        """
         A, B, C, E, E3 = tab.A, tab.B, tab.C, tab.E, tab.E3
         s = B.shape[0]
         ny = y.shape[0]
+        nf = feed.shape[0]
+        hv = ld(h, 0)
+        tv = ld(t, 0)
         for i in range(1, s):
-            combine_rows(ytmp, y, h, K, A, i, feed, ny)
-            for l in range(L):
-                tt[l] = t[l] + C[i] * h[l]
+            for jj in range(nf):
+                j = feed[jj]
+                acc = splat(0.0)
+                for k in range(i):
+                    a = A[i, k]
+                    if a != 0.0:
+                        acc += a * ld(K, (k * ny + j) * L)
+                st(ytmp, j * L, ld(y, j * L) + hv * acc)
+            st(tt, 0, tv + C[i] * hv)
             fun(tt, ytmp, p, n, K, i, work)
-        combine(ynew, y, h, K, A, s, ny, ny)  # the FSAL row of A is B
-        for l in range(L):
-            tt[l] = t[l] + h[l]
+        for j in range(ny):  # the FSAL row of A is B
+            acc = splat(0.0)
+            for k in range(s):
+                a = A[s, k]
+                if a != 0.0:
+                    acc += a * ld(K, (k * ny + j) * L)
+            st(ynew, j * L, ld(y, j * L) + hv * acc)
+        st(tt, 0, tv + hv)
         fun(tt, ynew, p, n, K, s, work)
         use3 = E3[0] != 0.0 or E3[s] != 0.0 or E3[s - 1] != 0.0
-        # error norms, lanes innermost; the stage scratch is free now: rows 0, 1 of ytmp hold
-        # a component's two error estimates, err and tt the lanes' sums of squares. Zero
-        # weights are skipped (adding 0 * K changes nothing for a finite K), except for the
-        # last stage: f at the new point feeds no other stage, and its 0 * inf = NaN is what
-        # makes rk_step reject a step whose end has a non-finite derivative.
-        for l in range(L):
-            err[l] = 0.0
-            tt[l] = 0.0
+        # error norms. Zero weights are skipped (adding 0 * K changes nothing for a finite K),
+        # except for the last stage: f at the new point feeds no other stage, and its
+        # 0 * inf = NaN is what makes rk_step reject a step whose end has a non-finite
+        # derivative.
+        e5v = splat(0.0)
+        e3v = splat(0.0)
         for j in range(n_err):
-            vzero(ytmp, 0)
-            vzero(ytmp, L)
+            a5 = splat(0.0)
+            a3 = splat(0.0)
             for k in range(s + 1):
                 ek = E[k]
                 if ek != 0.0 or k == s:
-                    vfma(ytmp, 0, ek, K, (k * ny + j) * L)
+                    a5 += ek * ld(K, (k * ny + j) * L)
                 if use3:
                     ek = E3[k]
                     if ek != 0.0 or k == s:
-                        vfma(ytmp, L, ek, K, (k * ny + j) * L)
-            for l in range(L):
-                sc = atol + rtol * max(abs(y[j, l]), abs(ynew[j, l]))
-                acc5 = ytmp[0, l] / sc
-                err[l] += acc5 * acc5
-                acc3 = ytmp[1, l] / sc
-                tt[l] += acc3 * acc3
+                        a3 += ek * ld(K, (k * ny + j) * L)
+            sc = atol + rtol * vmax(vabs(ld(y, j * L)), vabs(ld(ynew, j * L)))
+            acc5 = a5 / sc
+            e5v += acc5 * acc5
+            acc3 = a3 / sc
+            e3v += acc3 * acc3
         for l in range(L):
-            e5 = err[l]
-            e3 = tt[l]
+            e5 = lane(e5v, l)
+            e3 = lane(e3v, l)
             if use3:
                 if e5 == 0.0 and e3 == 0.0:
                     err[l] = 0.0
