@@ -52,3 +52,15 @@ def test_subpackages_are_attributes_after_import_sleighsync():
             "try:\n    sleighsync.no_such_thing\nexcept AttributeError:\n    pass\n"
             "else:\n    raise SystemExit('no AttributeError')\n")
     subprocess.run([sys.executable, "-c", code], check=True, cwd="/")
+
+
+def test_a_run_loads_no_table_library():
+    """run_ensemble and its summary array need the engine (Numba, which brings SciPy) but not
+    pandas, xarray or pyarrow (about 110 MB of the Fig. 5 sweep's peak memory, issue #17):
+    those load when a table or a Dataset is asked for."""
+    loaded = _loaded("import sleighsync\n"
+                     "r = sleighsync.run_ensemble([sleighsync.build_system()] * 4, 10.0, "
+                     "average_periods=1, errors='ignore')\n"
+                     "r.summary; r.flags()")
+    assert "numba" in loaded
+    assert not set(loaded) & {"pandas", "xarray", "pyarrow", "matplotlib", "dask", "h5py"}

@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
-import xarray as xr
 
 from .params import FORCING_PARAMS, PLATFORM_PARAMS, SLEIGH_PARAMS, System
+
+if TYPE_CHECKING:  # pandas and xarray load when a table or a Dataset is made, not on import
+    import pandas as pd
+    import xarray as xr
 
 CONVENTIONS = "CF-1.10"
 
@@ -103,6 +105,8 @@ def input_columns(systems: Sequence[System]) -> pd.DataFrame:
                                            for x in seq]
         else:
             cols[name] = [float(x) for x in seq]
+    import pandas as pd
+
     return pd.DataFrame(cols)
 
 
@@ -140,6 +144,8 @@ def summary_dataset(table: pd.DataFrame, inputs: Sequence[str], n_max: int) -> x
     a full grid (every combination once) the Dataset is N-d over them (``.sel(dphi=...)``),
     else it runs over ``run`` with the inputs as coordinates along it. Units, long names and
     flag meanings follow CF."""
+    import xarray as xr
+
     df = table.reset_index(drop=True)
     inputs = [c for c in inputs if c in df]
     grid = _independent(df, inputs)
@@ -210,6 +216,8 @@ def _independent(df: pd.DataFrame, inputs: Sequence[str]) -> list[str]:
 
 def sleigh_variables(system: System) -> dict[str, Any]:
     """The per-sleigh parameters of ``system`` as Dataset variables along ``sleigh``."""
+    import xarray as xr
+
     out = {}
     for name, decl in SLEIGH_PARAMS.items():
         out[name] = xr.Variable("sleigh", np.array(system.sleigh_values(name), dtype=float),

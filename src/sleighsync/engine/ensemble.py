@@ -18,12 +18,10 @@ import warnings
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
-import pandas as pd
-import xarray as xr
 
 from ..angles import wrap_angle
 from ..defaults import (  # noqa: F401 - the run defaults, re-exported
@@ -50,6 +48,10 @@ from .layout import GLOBAL_FIELDS, INT_FIELDS, N_GF, N_SF, SLEIGH_FIELDS, STATUS
 from .model import LANES, initial_state, n_state, pack_params
 from .steady import SC_GEOMETRIC, STEADY_CLASSES
 from .tableaux import TABLEAUX
+
+if TYPE_CHECKING:  # pandas and xarray load when a table is asked for (a run needs neither)
+    import pandas as pd
+    import xarray as xr
 
 # Quality: a balance law violated by more than this times max(rtol, atol) flags the run. The
 # residuals are integration error accumulated over thousands of steps: on the 7,200 runs of
@@ -209,6 +211,8 @@ class EnsembleResult:
         """One row per trajectory: the inputs that vary over the batch (``dphi``, the initial
         headings ``theta0_i`` and every parameter that differs between the systems,
         :func:`sleighsync.metadata.input_columns`), then the summary fields."""
+        import pandas as pd
+
         tab = pd.DataFrame([self.row(k) for k in range(len(self.systems))])
         if not inputs:
             return tab
@@ -238,11 +242,14 @@ class EnsembleResult:
 
     def flags(self) -> dict[str, int]:
         """How many rows failed, have a quality flag, and did not settle."""
-        rows = [self.row(k) for k in range(len(self.systems))]
-        return {"failed": sum(r["status"] != "ok" for r in rows),
-                "quality": sum(r["quality"] not in ("ok", "n/a") for r in rows),
-                "not converged": sum(r["status"] == "ok" and not r["converged"]
-                                     and r["steady_state"] != APERIODIC for r in rows)}
+        out = {"failed": 0, "quality": 0, "not converged": 0}
+        for k in range(len(self.systems)):  # one row at a time: no list of every row's dict
+            r = self.row(k)
+            out["failed"] += r["status"] != "ok"
+            out["quality"] += r["quality"] not in ("ok", "n/a")
+            out["not converged"] += (r["status"] == "ok" and not r["converged"]
+                                     and r["steady_state"] != APERIODIC)
+        return out
 
 
 APERIODIC = "aperiodic forcing"
