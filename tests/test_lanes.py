@@ -17,7 +17,8 @@ from numba import njit
 
 from sleighsync import build_system, run_ensemble
 from sleighsync.engine._runner import rk_step, rk_step_lanes
-from sleighsync.engine._simd import make_vector_ops, make_vsincos
+from sleighsync.engine._simd import make_vsincos
+from sleighsync.engine._vec import lane_ops
 from sleighsync.engine.layout import GF_NFEV, N_SF
 from sleighsync.engine.model import (
     LANES,
@@ -114,39 +115,54 @@ def test_field_takes_libm_outside_the_reduction_range():
         np.testing.assert_array_equal(work[[ws + n, wc + n]], [math.sin(ph), math.cos(ph)])
 
 
-@pytest.mark.parametrize("W", [1, 4, 8])
-def test_vector_ops_are_the_scalar_operations(W):
-    vzero, vfma, vaxpy = make_vector_ops(W)
+@pytest.mark.parametrize("L", [1, 4])
+def test_lane_values_are_the_scalar_operations(L):
+    """``_vec``: the f64x4 operations (and their one-lane forms) give each lane the bits of the
+    scalar code, fused multiply-adds, division, negation, abs and Python's max (NaN: as
+    ``max``, the second argument only when it is greater) included."""
+    ld, st, splat, lane, vabs, vmax = lane_ops(L)
 
     @njit(fastmath={"contract"})
-    def scalar(d, a, s, y, h):
-        for j in range(d.shape[0]):
-            for lane in range(W):
-                d[j, lane] += a * s[1, j, lane]
-        for j in range(d.shape[0]):
-            for lane in range(W):
-                d[j, lane] = y[j, lane] + h[lane] * d[j, lane]
-        for lane in range(W):
-            d[0, lane] = 0.0
+    def scalar(x, y, z, out):
+        for k in range(x.shape[0]):
+            a, b, c = x[k], y[k], z[k]
+            r = -a * b * c + 2.0 * a - b / c
+            r += a * b - c * c
+            r -= 0.5 * (a * c + b * b)
+            r *= c
+            r /= 1.0 + b * b
+            out[k, 0] = r
+            out[k, 1] = max(abs(a), abs(b))
+            out[k, 2] = max(b, a)
 
-    @njit
-    def vector(d, a, s, y, h):
-        ny = d.shape[0]
-        for j in range(ny):
-            vfma(d, j * W, a, s, (ny + j) * W)
-        for j in range(ny):
-            vaxpy(d, j * W, y, j * W, h)
-        vzero(d, 0)
+    @njit(fastmath={"contract"})
+    def lanes(x, y, z, out, read):
+        for k in range(0, x.shape[0], L):
+            a, b, c = ld(x, k), ld(y, k), ld(z, k)
+            r = -a * b * c + 2.0 * a - b / c
+            r += a * b - c * c
+            r -= 0.5 * (a * c + b * b)
+            r *= c
+            r /= 1.0 + b * b
+            st(out, k, r)
+            st(out, x.shape[0] + k, vmax(vabs(a), vabs(b)))
+            st(out, 2 * x.shape[0] + k, vmax(b, a))
+            for m in range(L):  # lane() reads what st() stored
+                read[k + m] = lane(r, m)
+        read[-1] = lane(splat(0.25), L - 1)
 
-    rng = np.random.default_rng(W)
-    d = rng.normal(size=(7, W))
-    s = rng.normal(size=(2, 7, W))
-    y = rng.normal(size=(7, W))
-    h = rng.uniform(0.1, 1.0, W)
-    d2 = d.copy()
-    scalar(d, 0.3183098861837907, s, y, h)
-    vector(d2, 0.3183098861837907, s, y, h)
-    assert np.array_equal(d, d2)
+    rng = np.random.default_rng(L)
+    x, y, z = (rng.normal(size=4000) * 10.0 ** rng.integers(-8, 8, 4000) for _ in range(3))
+    x[:8] = [np.nan, 1.0, -0.0, 0.0, np.inf, -np.inf, 3.0, np.nan]
+    y[:8] = [1.0, np.nan, 0.0, -0.0, 1.0, np.nan, -np.inf, np.nan]
+    ref = np.empty((x.size, 3))
+    scalar(x, y, z, ref)
+    got, read = np.empty(3 * x.size), np.empty(x.size + 1)
+    lanes(x, y, z, got, read)
+    np.testing.assert_array_equal(read, np.append(got[: x.size], 0.25))
+    got = got.reshape(3, x.size)
+    np.testing.assert_array_equal(got.T, ref)  # NaN where the scalar code has NaN
+    assert np.array_equal(np.signbit(got.T), np.signbit(ref))  # and the same signs of zero
 
 
 def _lane_inputs(model, n, seed):

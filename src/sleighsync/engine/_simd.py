@@ -1,22 +1,4 @@
-"""Fixed-width vector operations on contiguous float64 data, as Numba intrinsics.
-
-The lane stepper (:func:`sleighsync.engine.stepper.make_lane_stepper`) keeps ``LANES`` trajectories
-side by side in the last axis of its arrays. Numba does not vectorise those short loops by
-itself (it cannot rule out that the arrays overlap), so the stage sums, which are nothing but
-loads, fused multiply-adds and stores, are written here as explicit ``<W x double>``
-operations. Each is the elementwise scalar operation written the same way: a multiply and an
-add carrying LLVM's ``contract`` flag, as Numba's ``fastmath={"contract"}`` emits for
-``d + a * s``, so the backend fuses them into one FMA exactly where it fuses the scalar code
-(on every CPU with FMA; on one without, neither is fused) and the results are bit-for-bit
-those of the scalar code.
-
-``make_vector_ops(W)`` returns ``(vzero, vfma, vaxpy)`` for width ``W``; offsets are element
-offsets into C-contiguous arrays of any dimension. Nothing checks bounds (as in any Numba
-kernel): the caller guarantees ``W`` values from each offset, and ``len(h) >= W``.
-
-* ``vzero(d, i)``: ``d.flat[i:i+W] = 0``;
-* ``vfma(d, i, a, s, j)``: ``d.flat[i:i+W] += a * s.flat[j:j+W]`` (``a`` a scalar);
-* ``vaxpy(d, i, y, j, h)``: ``d.flat[i:i+W] = y.flat[j:j+W] + h[:W] * d.flat[i:i+W]``.
+"""Vector sine and cosine on contiguous float64 data, and borrowed arrays, as Numba intrinsics.
 
 ``make_vsincos(W)`` returns ``vsincos(x, i, s, j, c, k)``: the sine and cosine of ``W``
 values at once, :func:`sleighsync.engine.trig.sincos_reduced` written as vector operations
@@ -52,67 +34,6 @@ def _check(arrays, offsets=()):
     for o in offsets:
         if not isinstance(o, types.Integer):
             raise TypingError(f"vector op offsets must be integers, got {o}")
-
-
-@cache
-def make_vector_ops(W: int):
-    vty = ir.VectorType(ir.DoubleType(), W)
-    i32 = ir.IntType(32)
-
-    def ptr(context, builder, aty, aval, off):
-        ary = context.make_array(aty)(context, builder, aval)
-        return builder.bitcast(builder.gep(ary.data, [off]), vty.as_pointer())
-
-    def splat(builder, x):
-        v = builder.insert_element(ir.Constant(vty, ir.Undefined), x, ir.Constant(i32, 0))
-        return builder.shuffle_vector(v, ir.Constant(vty, ir.Undefined),
-                                      ir.Constant(ir.VectorType(i32, W), [0] * W))
-
-    def fma(builder, a, b, c):  # c + a * b, contractible like the scalar code
-        return builder.fadd(c, builder.fmul(a, b, flags=("contract",)), flags=("contract",))
-
-    @intrinsic
-    def vzero(typingctx, d, i):
-        _check((d,), (i,))
-
-        def codegen(context, builder, sig, args):
-            builder.store(ir.Constant(vty, [0.0] * W), ptr(context, builder, sig.args[0],
-                                                           args[0], args[1]), align=8)
-            return context.get_dummy_value()
-
-        return types.void(d, i), codegen
-
-    @intrinsic
-    def vfma(typingctx, d, i, a, s, j):
-        _check((d, s), (i, j))
-
-        def codegen(context, builder, sig, args):
-            dp = ptr(context, builder, sig.args[0], args[0], args[1])
-            sp = ptr(context, builder, sig.args[3], args[3], args[4])
-            av = context.cast(builder, args[2], sig.args[2], types.float64)
-            r = fma(builder, splat(builder, av), builder.load(sp, align=8),
-                    builder.load(dp, align=8))
-            builder.store(r, dp, align=8)
-            return context.get_dummy_value()
-
-        return types.void(d, i, a, s, j), codegen
-
-    @intrinsic
-    def vaxpy(typingctx, d, i, y, j, h):
-        _check((d, y, h), (i, j))
-
-        def codegen(context, builder, sig, args):
-            dp = ptr(context, builder, sig.args[0], args[0], args[1])
-            yp = ptr(context, builder, sig.args[2], args[2], args[3])
-            hp = ptr(context, builder, sig.args[4], args[4], ir.Constant(ir.IntType(64), 0))
-            r = fma(builder, builder.load(hp, align=8), builder.load(dp, align=8),
-                    builder.load(yp, align=8))
-            builder.store(r, dp, align=8)
-            return context.get_dummy_value()
-
-        return types.void(d, i, y, j, h), codegen
-
-    return vzero, vfma, vaxpy
 
 
 def _borrow(context, builder, ty, val):
