@@ -297,7 +297,73 @@ def make_lane_stepper(fun, lanes: int):
     known length are what lets the processor overlap the lanes' dependency chains).
     """
     L = lanes
+    G = 5
     ld, st, splat, lane, vabs, vmax = lane_ops(L)
+
+    # The sums are formed G rows at a time: G independent chains of multiply-adds, which the
+    # processor overlaps (one row at a time waits on each multiply-add's latency: 25 % slower
+    # steps, docs/performance.md). Each row's sum keeps the order k = 0, 1, ... of rk_step, zero
+    # coefficients skipped, so every lane gets rk_step's bits. A group that would run past the
+    # last row repeats the last row instead (the same value stored again).
+
+    @njit(cache=True, fastmath={"contract"})
+    def sums(K, A, i, ny, j0, j1, j2, j3, j4):
+        """``sum_{k < i} A[i, k] K[k, j]`` for the rows ``j0 .. j4`` (G = 5)."""
+        a0 = splat(0.0)
+        a1 = splat(0.0)
+        a2 = splat(0.0)
+        a3 = splat(0.0)
+        a4 = splat(0.0)
+        for k in range(i):
+            a = A[i, k]
+            if a != 0.0:
+                o = k * ny
+                a0 += a * ld(K, (o + j0) * L)
+                a1 += a * ld(K, (o + j1) * L)
+                a2 += a * ld(K, (o + j2) * L)
+                a3 += a * ld(K, (o + j3) * L)
+                a4 += a * ld(K, (o + j4) * L)
+        return a0, a1, a2, a3, a4
+
+    @njit(cache=True, fastmath={"contract"})
+    def error_sums(E, K, s, ny, j0, j1, j2, j3, j4):
+        """``sum_k E[k] K[k, j]`` over all ``s + 1`` stages for the rows ``j0 .. j4``. Zero
+        weights are skipped (adding 0 * K changes nothing for a finite K), except for the
+        last stage: f at the new point feeds no other stage, and its 0 * inf = NaN is what
+        makes rk_step reject a step whose end has a non-finite derivative."""
+        a0 = splat(0.0)
+        a1 = splat(0.0)
+        a2 = splat(0.0)
+        a3 = splat(0.0)
+        a4 = splat(0.0)
+        for k in range(s + 1):
+            e = E[k]
+            if e != 0.0 or k == s:
+                o = k * ny
+                a0 += e * ld(K, (o + j0) * L)
+                a1 += e * ld(K, (o + j1) * L)
+                a2 += e * ld(K, (o + j2) * L)
+                a3 += e * ld(K, (o + j3) * L)
+                a4 += e * ld(K, (o + j4) * L)
+        return a0, a1, a2, a3, a4
+
+    @njit(cache=True, fastmath={"contract"})
+    def combine(dst, y, hv, K, A, i, rows, nr, ny):
+        """``dst[j] = y[j] + h sum_{k < i} A[i, k] K[k, j]`` for ``j`` in ``rows[:nr]``, or for
+        every row ``0 .. nr - 1`` when ``rows`` is empty."""
+        for g in range(0, nr, G):
+            if rows.shape[0] == 0:
+                j0, j1, j2, j3, j4 = (g, min(g + 1, nr - 1), min(g + 2, nr - 1),
+                                      min(g + 3, nr - 1), min(g + 4, nr - 1))
+            else:
+                j0, j1, j2, j3, j4 = (rows[g], rows[min(g + 1, nr - 1)], rows[min(g + 2, nr - 1)],
+                                      rows[min(g + 3, nr - 1)], rows[min(g + 4, nr - 1)])
+            a0, a1, a2, a3, a4 = sums(K, A, i, ny, j0, j1, j2, j3, j4)
+            st(dst, j0 * L, ld(y, j0 * L) + hv * a0)
+            st(dst, j1 * L, ld(y, j1 * L) + hv * a1)
+            st(dst, j2 * L, ld(y, j2 * L) + hv * a2)
+            st(dst, j3 * L, ld(y, j3 * L) + hv * a3)
+            st(dst, j4 * L, ld(y, j4 * L) + hv * a4)
 
     @njit(cache=True, fastmath={"contract"})
     def rk_step_lanes(t, y, h, p, n, tab, K, ytmp, ynew, work, n_err, rtol, atol, feed, tt,
@@ -318,48 +384,34 @@ def make_lane_stepper(fun, lanes: int):
         hv = ld(h, 0)
         tv = ld(t, 0)
         for i in range(1, s):
-            for jj in range(nf):
-                j = feed[jj]
-                acc = splat(0.0)
-                for k in range(i):
-                    a = A[i, k]
-                    if a != 0.0:
-                        acc += a * ld(K, (k * ny + j) * L)
-                st(ytmp, j * L, ld(y, j * L) + hv * acc)
+            combine(ytmp, y, hv, K, A, i, feed, nf, ny)
             st(tt, 0, tv + C[i] * hv)
             fun(tt, ytmp, p, n, K, i, work)
-        for j in range(ny):  # the FSAL row of A is B
-            acc = splat(0.0)
-            for k in range(s):
-                a = A[s, k]
-                if a != 0.0:
-                    acc += a * ld(K, (k * ny + j) * L)
-            st(ynew, j * L, ld(y, j * L) + hv * acc)
+        combine(ynew, y, hv, K, A, s, feed[:0], ny, ny)  # every row; the FSAL row of A is B
         st(tt, 0, tv + hv)
         fun(tt, ynew, p, n, K, s, work)
         use3 = E3[0] != 0.0 or E3[s] != 0.0 or E3[s - 1] != 0.0
-        # error norms. Zero weights are skipped (adding 0 * K changes nothing for a finite K),
-        # except for the last stage: f at the new point feeds no other stage, and its
-        # 0 * inf = NaN is what makes rk_step reject a step whose end has a non-finite
-        # derivative.
         e5v = splat(0.0)
         e3v = splat(0.0)
-        for j in range(n_err):
-            a5 = splat(0.0)
-            a3 = splat(0.0)
-            for k in range(s + 1):
-                ek = E[k]
-                if ek != 0.0 or k == s:
-                    a5 += ek * ld(K, (k * ny + j) * L)
-                if use3:
-                    ek = E3[k]
-                    if ek != 0.0 or k == s:
-                        a3 += ek * ld(K, (k * ny + j) * L)
-            sc = atol + rtol * vmax(vabs(ld(y, j * L)), vabs(ld(ynew, j * L)))
-            acc5 = a5 / sc
-            e5v += acc5 * acc5
-            acc3 = a3 / sc
-            e3v += acc3 * acc3
+        for j in range(0, n_err, G):  # G rows at a time, each added to the norms in order
+            m = min(G, n_err - j)
+            j1 = j + min(1, m - 1)
+            j2 = j + min(2, m - 1)
+            j3 = j + min(3, m - 1)
+            j4 = j + min(4, m - 1)
+            b0, b1, b2, b3, b4 = error_sums(E, K, s, ny, j, j1, j2, j3, j4)
+            if use3:
+                c0, c1, c2, c3, c4 = error_sums(E3, K, s, ny, j, j1, j2, j3, j4)
+            else:
+                c0 = c1 = c2 = c3 = c4 = splat(0.0)
+            for r, jr, br, cr in ((0, j, b0, c0), (1, j1, b1, c1), (2, j2, b2, c2),
+                                  (3, j3, b3, c3), (4, j4, b4, c4)):
+                if r < m:
+                    sc = atol + rtol * vmax(vabs(ld(y, jr * L)), vabs(ld(ynew, jr * L)))
+                    acc5 = br / sc
+                    e5v += acc5 * acc5
+                    acc3 = cr / sc
+                    e3v += acc3 * acc3
         for l in range(L):
             e5 = lane(e5v, l)
             e3 = lane(e3v, l)
