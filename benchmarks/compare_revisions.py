@@ -82,6 +82,8 @@ def main() -> None:
     ap.add_argument("--one", type=int, default=20,
                     help="single 1000 s runs timed after each sweep (best of them; default 20)")
     a = ap.parse_args()
+    if a.one < 1 or a.repeats < 1:
+        ap.error("--one and --repeats must be at least 1")
     sizes = (36 if a.quick else 360, 20, a.one)
     sys.path.insert(0, HERE)
     from _common import machine

@@ -1,9 +1,10 @@
 """The lane engine's building blocks, each against the plain scalar code it replaces.
 
 The engine advances ``LANES`` trajectories side by side (``model.rhs_lanes``,
-``integrate.make_lane_stepper``, ``_simd`` vector ops, ``trig.sincos_reduced``). Each lane must do
-exactly what the scalar field and stepper do, whatever its neighbours hold: these tests demand
-bit-for-bit equality, and 1 ulp of libm for the sine and cosine.
+``stepper.make_lane_stepper``, the ``_vec`` lane values, ``_simd.make_vsincos``,
+``trig.sincos_reduced``). Each lane must do exactly what the scalar field and stepper do,
+whatever its neighbours hold: these tests demand bit-for-bit equality, and 1 ulp of libm for
+the sine and cosine.
 """
 
 from __future__ import annotations
@@ -89,7 +90,8 @@ def test_vector_sincos_is_the_scalar_sincos(W):
     inplace = xs.copy()
     many(inplace, inplace, c)  # sines written over their arguments
     assert np.array_equal(inplace, ref[:, 0])
-    bad = np.array([REDUCTION_LIMIT, np.nan, -np.inf, 1e300] * W)[: 4 * W]
+    bad = np.array([REDUCTION_LIMIT, np.nan, -np.inf, 1e300, -REDUCTION_LIMIT, np.inf, -np.nan,
+                    -1e300] * W)[: 8 * W]
     many(bad, s[: bad.size], c[: bad.size])
     assert (s[: bad.size] == 0.0).all() and (c[: bad.size] == 1.0).all()
 
@@ -122,7 +124,7 @@ def test_lane_values_are_the_scalar_operations(L):
     ``max``, the second argument only when it is greater) included."""
     ld, st, splat, lane, vabs, vmax = lane_ops(L)
 
-    @njit(fastmath={"contract"})
+    @njit(fastmath={"contract"}, error_model="numpy")  # IEEE division by zero
     def scalar(x, y, z, out):
         for k in range(x.shape[0]):
             a, b, c = x[k], y[k], z[k]
@@ -131,11 +133,12 @@ def test_lane_values_are_the_scalar_operations(L):
             r -= 0.5 * (a * c + b * b)
             r *= c
             r /= 1.0 + b * b
+            r = 3.0 - r / 7.0 + (a - 0.5) / b - 2.0 / (c - 1.5)
             out[k, 0] = r
             out[k, 1] = max(abs(a), abs(b))
             out[k, 2] = max(b, a)
 
-    @njit(fastmath={"contract"})
+    @njit(fastmath={"contract"}, error_model="numpy")  # IEEE division by zero
     def lanes(x, y, z, out, read):
         for k in range(0, x.shape[0], L):
             a, b, c = ld(x, k), ld(y, k), ld(z, k)
@@ -144,6 +147,7 @@ def test_lane_values_are_the_scalar_operations(L):
             r -= 0.5 * (a * c + b * b)
             r *= c
             r /= 1.0 + b * b
+            r = 3.0 - r / 7.0 + (a - 0.5) / b - 2.0 / (c - 1.5)
             st(out, k, r)
             st(out, x.shape[0] + k, vmax(vabs(a), vabs(b)))
             st(out, 2 * x.shape[0] + k, vmax(b, a))
@@ -201,11 +205,14 @@ def test_lane_field_is_the_scalar_field_in_every_lane(model, n):
     assert np.isnan(K[0]).all() and np.isnan(K[2]).all()  # only row si is written
 
 
-@pytest.mark.parametrize("method", ["dopri5", "dop853"])
-def test_lane_step_is_the_scalar_step_in_every_lane(method):
+@pytest.mark.parametrize(("method", "model", "n"), [
+    ("dopri5", "consistent", 2), ("dop853", "consistent", 2), ("dop853", "consistent", 1),
+    ("dop853", "as-printed", 3), ("dopri5", "fixed", 3)])
+def test_lane_step_is_the_scalar_step_in_every_lane(method, model, n):
+    """One step of the lane stepper (stage sums five rows at a time, the last group repeating
+    its last row for n = 1 and 3) against rk_step lane by lane."""
     tab = TABLEAUX[method]
-    n = 2
-    systems, P, Y, t = _lane_inputs("consistent", n, seed=7)
+    systems, P, Y, t = _lane_inputs(model, n, seed=7)
     ny = n_total(n)
     ns = n_state(n)
     Y[6, 0] = 1.0

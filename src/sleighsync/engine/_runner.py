@@ -625,7 +625,8 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
 
 
 def make_runner(lanes: int):
-    """``_run_lanes`` compiled for ``lanes`` lanes: its own field and stepper, its own name.
+    """``_run_lanes`` compiled for ``lanes`` lanes (1 or 4, as the lane values of
+    :mod:`._vec` allow): its own field and stepper, its own name.
 
     A module-level function with the lane count and the stepper in its globals, not a closure:
     Numba keys a cached closure on its pickled cells, and a compiled function pickles with a

@@ -224,8 +224,8 @@ def n_work_lanes(n):
 
 def make_rhs_lanes(lanes: int):
     """The vector field (the only implementation; equations in the module docstring) for
-    ``lanes`` trajectories at once, the count bound at compile time: loops of a known length
-    are what lets the processor overlap the lanes. :func:`rhs` is its one-lane form."""
+    ``lanes`` (1 or 4: :func:`sleighsync.engine._vec.lane_ops`) trajectories at once, the count
+    bound at compile time. :func:`rhs` is its one-lane form."""
     L = lanes
     ld, st, splat = lane_ops(L)[:3]
 
@@ -320,12 +320,10 @@ def make_rhs_lanes(lanes: int):
                 st(dy, k + S_TH * L, w)
                 st(dy, k + S_X * L, u * ct - b * w * sn)
                 st(dy, k + S_Y * L, u * sn + b * w * ct)
-            AX = splat(0.0)
+            AX = splat(0.0)  # fixed ground: the platform does not move
             AY = splat(0.0)
-            st(dy, Y_X * L, AX)
-            st(dy, Y_Y * L, AX)
-            st(dy, Y_XD * L, AX)
-            st(dy, Y_YD * L, AX)
+            for j in (Y_X, Y_Y, Y_XD, Y_YD):
+                st(dy, j * L, splat(0.0))
         else:
             g = 1.0 if model == CONSISTENT else 2.0  # the printed factor 2 on A and on lam
             a11 = ld(p, P_M * L)

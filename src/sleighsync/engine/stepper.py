@@ -288,7 +288,8 @@ def make_stepper(fun) -> Stepper:
 
 
 def make_lane_stepper(fun, lanes: int):
-    """:func:`make_stepper`'s ``rk_step`` for ``lanes`` trajectories at once, lanes innermost.
+    """:func:`make_stepper`'s ``rk_step`` for ``lanes`` (1 or 4) trajectories at once, lanes
+    innermost.
 
     ``fun(t, y, p, n, K, si, work)`` is a lane field (:func:`sleighsync.engine.model.rhs_lanes`):
     ``t`` ``(lanes,)``, ``y`` ``(ny, lanes)``, writes ``K[si]``. Each lane takes exactly the
