@@ -32,7 +32,7 @@ test: $(STAMP)
 
 # the inner loop: everything but the tests marked slow (under a minute on 2 cores, warm)
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -m "not slow" -n 2
 
 reproduce: $(STAMP)
 	$(VENV)/bin/sleighsync reproduce --out results --model all
