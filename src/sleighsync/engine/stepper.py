@@ -308,44 +308,23 @@ def make_lane_stepper(fun, lanes: int):
     # last row repeats the last row instead (the same value stored again).
 
     @njit(cache=True, fastmath={"contract"})
-    def sums(K, A, i, ny, j0, j1, j2, j3, j4):
-        """``sum_{k < i} A[i, k] K[k, j]`` for the rows ``j0 .. j4`` (G = 5)."""
+    def sums(w, nk, last, K, ny, j0, j1, j2, j3, j4):
+        """``sum_{k < nk} w[k] K[k, j]`` for the rows ``j0 .. j4`` (G = 5), zero weights
+        skipped, except for stage ``last`` (-1: none)."""
         a0 = splat(0.0)
         a1 = splat(0.0)
         a2 = splat(0.0)
         a3 = splat(0.0)
         a4 = splat(0.0)
-        for k in range(i):
-            a = A[i, k]
-            if a != 0.0:
+        for k in range(nk):
+            c = w[k]
+            if c != 0.0 or k == last:
                 o = k * ny
-                a0 += a * ld(K, (o + j0) * L)
-                a1 += a * ld(K, (o + j1) * L)
-                a2 += a * ld(K, (o + j2) * L)
-                a3 += a * ld(K, (o + j3) * L)
-                a4 += a * ld(K, (o + j4) * L)
-        return a0, a1, a2, a3, a4
-
-    @njit(cache=True, fastmath={"contract"})
-    def error_sums(E, K, s, ny, j0, j1, j2, j3, j4):
-        """``sum_k E[k] K[k, j]`` over all ``s + 1`` stages for the rows ``j0 .. j4``. Zero
-        weights are skipped (adding 0 * K changes nothing for a finite K), except for the
-        last stage: f at the new point feeds no other stage, and its 0 * inf = NaN is what
-        makes rk_step reject a step whose end has a non-finite derivative."""
-        a0 = splat(0.0)
-        a1 = splat(0.0)
-        a2 = splat(0.0)
-        a3 = splat(0.0)
-        a4 = splat(0.0)
-        for k in range(s + 1):
-            e = E[k]
-            if e != 0.0 or k == s:
-                o = k * ny
-                a0 += e * ld(K, (o + j0) * L)
-                a1 += e * ld(K, (o + j1) * L)
-                a2 += e * ld(K, (o + j2) * L)
-                a3 += e * ld(K, (o + j3) * L)
-                a4 += e * ld(K, (o + j4) * L)
+                a0 += c * ld(K, (o + j0) * L)
+                a1 += c * ld(K, (o + j1) * L)
+                a2 += c * ld(K, (o + j2) * L)
+                a3 += c * ld(K, (o + j3) * L)
+                a4 += c * ld(K, (o + j4) * L)
         return a0, a1, a2, a3, a4
 
     @njit(cache=True, fastmath={"contract"})
@@ -359,7 +338,7 @@ def make_lane_stepper(fun, lanes: int):
             else:
                 j0, j1, j2, j3, j4 = (rows[g], rows[min(g + 1, nr - 1)], rows[min(g + 2, nr - 1)],
                                       rows[min(g + 3, nr - 1)], rows[min(g + 4, nr - 1)])
-            a0, a1, a2, a3, a4 = sums(K, A, i, ny, j0, j1, j2, j3, j4)
+            a0, a1, a2, a3, a4 = sums(A[i], i, -1, K, ny, j0, j1, j2, j3, j4)
             st(dst, j0 * L, ld(y, j0 * L) + hv * a0)
             st(dst, j1 * L, ld(y, j1 * L) + hv * a1)
             st(dst, j2 * L, ld(y, j2 * L) + hv * a2)
@@ -400,9 +379,12 @@ def make_lane_stepper(fun, lanes: int):
             j2 = j + min(2, m - 1)
             j3 = j + min(3, m - 1)
             j4 = j + min(4, m - 1)
-            b0, b1, b2, b3, b4 = error_sums(E, K, s, ny, j, j1, j2, j3, j4)
+            # every stage: zero weights skipped except the last's. f at the new point feeds no
+            # other stage, and its 0 * inf = NaN is what makes rk_step reject a step whose end
+            # has a non-finite derivative
+            b0, b1, b2, b3, b4 = sums(E, s + 1, s, K, ny, j, j1, j2, j3, j4)
             if use3:
-                c0, c1, c2, c3, c4 = error_sums(E3, K, s, ny, j, j1, j2, j3, j4)
+                c0, c1, c2, c3, c4 = sums(E3, s + 1, s, K, ny, j, j1, j2, j3, j4)
             else:
                 c0 = c1 = c2 = c3 = c4 = splat(0.0)
             for r, jr, br, cr in ((0, j, b0, c0), (1, j1, b1, c1), (2, j2, b2, c2),
