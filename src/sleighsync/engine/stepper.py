@@ -307,7 +307,15 @@ def make_lane_stepper(fun, lanes: int):
     # coefficients skipped, so every lane gets rk_step's bits. A group that would run past the
     # last row repeats the last row instead (the same value stored again).
 
-    @njit(cache=True, fastmath={"contract"})
+    # One lane: the step, its sums and the field (model.make_rhs_lanes) are forceinline, LLVM's
+    # alwaysinline, so the one-lane runner is one function. A call passes every array as its
+    # struct fields on the stack (44 words for each field call, 12 calls a step), and one lane
+    # is latency-bound: inlined, a single run takes 0.79 of the time (docs/performance.md).
+    # Four lanes share each call's cost; inlining their field gained nothing and took 14 s more
+    # to compile, so they keep the calls.
+    inl = L == 1
+
+    @njit(cache=True, fastmath={"contract"}, forceinline=inl)
     def sums(w, nk, last, K, ny, j0, j1, j2, j3, j4):
         """``sum_{k < nk} w[k] K[k, j]`` for the rows ``j0 .. j4`` (G = 5), zero weights
         skipped, except for stage ``last`` (-1: none)."""
@@ -327,7 +335,7 @@ def make_lane_stepper(fun, lanes: int):
                 a4 += c * ld(K, (o + j4) * L)
         return a0, a1, a2, a3, a4
 
-    @njit(cache=True, fastmath={"contract"})
+    @njit(cache=True, fastmath={"contract"}, forceinline=inl)
     def combine(dst, y, hv, K, A, i, rows, nr, ny):
         """``dst[j] = y[j] + h sum_{k < i} A[i, k] K[k, j]`` for ``j`` in ``rows[:nr]``, or for
         every row ``0 .. nr - 1`` when ``rows`` is empty."""
@@ -345,7 +353,7 @@ def make_lane_stepper(fun, lanes: int):
             st(dst, j3 * L, ld(y, j3 * L) + hv * a3)
             st(dst, j4 * L, ld(y, j4 * L) + hv * a4)
 
-    @njit(cache=True, fastmath={"contract"})
+    @njit(cache=True, fastmath={"contract"}, forceinline=inl)
     def rk_step_lanes(t, y, h, p, n, tab, K, ytmp, ynew, work, n_err, rtol, atol, feed, tt,
                       err):
         """One step per lane from ``(t[l], y[:, l])`` of size ``h[l]`` by the method ``tab``;
@@ -363,13 +371,15 @@ def make_lane_stepper(fun, lanes: int):
         nf = feed.shape[0]
         hv = ld(h, 0)
         tv = ld(t, 0)
-        for i in range(1, s):
-            combine(ytmp, y, hv, K, A, i, feed, nf, ny)
+        for i in range(1, s + 1):  # one call of the field (which may be inlined once)
+            if i < s:
+                combine(ytmp, y, hv, K, A, i, feed, nf, ny)
+                src = ytmp
+            else:  # the new point, every row (the FSAL row of A is B); C[s] = 1 exactly
+                combine(ynew, y, hv, K, A, s, feed[:0], ny, ny)
+                src = ynew
             st(tt, 0, tv + C[i] * hv)
-            fun(tt, ytmp, p, n, K, i, work)
-        combine(ynew, y, hv, K, A, s, feed[:0], ny, ny)  # every row; the FSAL row of A is B
-        st(tt, 0, tv + hv)
-        fun(tt, ynew, p, n, K, s, work)
+            fun(tt, src, p, n, K, i, work)
         use3 = E3[0] != 0.0 or E3[s] != 0.0 or E3[s - 1] != 0.0
         e5v = splat(0.0)
         e3v = splat(0.0)
