@@ -307,15 +307,14 @@ def make_lane_stepper(fun, lanes: int):
     # coefficients skipped, so every lane gets rk_step's bits. A group that would run past the
     # last row repeats the last row instead (the same value stored again).
 
-    # One lane: the step, its sums and the field (model.make_rhs_lanes) are forceinline, LLVM's
-    # alwaysinline, so the one-lane runner is one function. A call passes every array as its
-    # struct fields on the stack (44 words for each field call, 12 calls a step), and one lane
-    # is latency-bound: inlined, a single run takes 0.79 of the time (docs/performance.md).
-    # Four lanes share each call's cost; inlining their field gained nothing and took 14 s more
-    # to compile, so they keep the calls.
-    inl = L == 1
+    # The step and its sums are forceinline (LLVM's alwaysinline), so the runner is one function
+    # with them: a call passes every array as its struct fields on the stack (44 words for each
+    # field call, 12 a step). With one lane the field is inlined too (model.make_rhs_lanes): one
+    # lane is latency-bound, and a single run takes 0.79 of the time. Four lanes share each
+    # field call's cost; inlining their field took 14 s more to compile and gained nothing, the
+    # step and sums 0.91-0.93 of the 720-run sweep (docs/performance.md).
 
-    @njit(cache=True, fastmath={"contract"}, forceinline=inl)
+    @njit(cache=True, fastmath={"contract"}, forceinline=True)
     def sums(w, nk, last, K, ny, j0, j1, j2, j3, j4):
         """``sum_{k < nk} w[k] K[k, j]`` for the rows ``j0 .. j4`` (G = 5), zero weights
         skipped, except for stage ``last`` (-1: none)."""
@@ -335,7 +334,7 @@ def make_lane_stepper(fun, lanes: int):
                 a4 += c * ld(K, (o + j4) * L)
         return a0, a1, a2, a3, a4
 
-    @njit(cache=True, fastmath={"contract"}, forceinline=inl)
+    @njit(cache=True, fastmath={"contract"}, forceinline=True)
     def combine(dst, y, hv, K, A, i, rows, nr, ny):
         """``dst[j] = y[j] + h sum_{k < i} A[i, k] K[k, j]`` for ``j`` in ``rows[:nr]``, or for
         every row ``0 .. nr - 1`` when ``rows`` is empty."""
@@ -353,7 +352,7 @@ def make_lane_stepper(fun, lanes: int):
             st(dst, j3 * L, ld(y, j3 * L) + hv * a3)
             st(dst, j4 * L, ld(y, j4 * L) + hv * a4)
 
-    @njit(cache=True, fastmath={"contract"}, forceinline=inl)
+    @njit(cache=True, fastmath={"contract"}, forceinline=True)
     def rk_step_lanes(t, y, h, p, n, tab, K, ytmp, ynew, work, n_err, rtol, atol, feed, tt,
                       err):
         """One step per lane from ``(t[l], y[:, l])`` of size ``h[l]`` by the method ``tab``;
