@@ -342,7 +342,7 @@ def _finish_lane(l, n, Y, sl, il, summ, final, status, sr, el, ef):
     status[k] = il[IL_STATUS, l]
 
 
-@njit(cache=True)  # runs on every accepted step (LLVM inlines it)
+@njit(cache=True, forceinline=True)  # every accepted step: inlined (LLVM did not on its own)
 def _record_invariants(l, y1, yn1, p, n, work1, sl):
     """After an accepted step: the momentum balance (total momentum plus the springs' impulse
     is conserved), the power balance (energy minus the work done and dissipated) and the
@@ -362,7 +362,7 @@ def _record_invariants(l, y1, yn1, p, n, work1, sl):
         sl[SL_RES_CON, l] = max(sl[SL_RES_CON, l], abs(yn1[qs + N_SLEIGH_Q * i + Q_SLIP]))
 
 
-@njit(cache=True)  # runs on every accepted step (LLVM inlines it)
+@njit(cache=True, forceinline=True)  # every accepted step: inlined (LLVM did not on its own)
 def _record_extrema(l, k, h, y1, yn1, K, n, sl, summ):
     """Inside the averaging window: the largest platform displacement and each sleigh's speed
     extremes over the accepted step, from Hermite interpolants of the step's end values and
