@@ -229,9 +229,9 @@ def make_rhs_lanes(lanes: int):
     L = lanes
     ld, st, splat = lane_ops(L)[:3]
 
-    # FMA only: no reassociation, no finite-math. One lane: inlined into its callers by LLVM
-    # (forceinline; the one-lane stepper, stepper.make_lane_stepper, explains why)
-    @njit(cache=True, fastmath={"contract"}, forceinline=L == 1)
+    # FMA only: no reassociation, no finite-math. Inlined into its callers by LLVM
+    # (forceinline: stepper.make_lane_stepper says why)
+    @njit(cache=True, fastmath={"contract"}, forceinline=True)
     def rhs_lanes(t, y, p, n, K, si, work):
         """The field for ``L`` trajectories at once, lanes innermost; writes ``K[si]``.
 

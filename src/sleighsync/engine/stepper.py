@@ -307,12 +307,11 @@ def make_lane_stepper(fun, lanes: int):
     # coefficients skipped, so every lane gets rk_step's bits. A group that would run past the
     # last row repeats the last row instead (the same value stored again).
 
-    # The step and its sums are forceinline (LLVM's alwaysinline), so the runner is one function
-    # with them: a call passes every array as its struct fields on the stack (44 words for each
-    # field call, 12 a step). With one lane the field is inlined too (model.make_rhs_lanes): one
-    # lane is latency-bound, and a single run takes 0.79 of the time. Four lanes share each
-    # field call's cost; inlining their field took 14 s more to compile and gained nothing, the
-    # step and sums 0.91-0.93 of the 720-run sweep (docs/performance.md).
+    # The step and its sums are forceinline (LLVM's alwaysinline), and so is the field
+    # (model.make_rhs_lanes): the runner is one function with them. A call passes every array
+    # as its struct fields on the stack (44 words for each field call, 12 a step), and LLVM's
+    # own heuristics inlined none of them. Measured (docs/performance.md): a single run 0.79,
+    # the 720-run sweep 0.91-0.93 for the step and sums and 0.88-0.90 more for the field.
 
     @njit(cache=True, fastmath={"contract"}, forceinline=True)
     def sums(w, nk, last, K, ny, j0, j1, j2, j3, j4):
