@@ -49,8 +49,16 @@ systems = [build_system(dphi=float(d), theta0=list(t))
 t1 = time.perf_counter()
 r = run_ensemble(systems, 1000.0)
 t2 = time.perf_counter()
+# peak memory of this process: VmHWM, the high-water mark of its own address space. Not
+# ru_maxrss: Linux carries that over exec from the forked copy of the parent, so a child of the
+# benchmark (itself over 300 MB by then) reported the parent's size
+try:
+    with open("/proc/self/status") as f:
+        peak = next(int(l.split()[1]) for l in f if l.startswith("VmHWM:")) / 1024
+except (OSError, StopIteration):
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 print(json.dumps({"import_and_build": t1 - t0, "run": t2 - t1, "total": t2 - t0,
-                  "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "maxrss_mb": peak,
                   "ubar": r.summary[:, [0, 7]].tolist()}))
 """
 
