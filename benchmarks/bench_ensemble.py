@@ -50,8 +50,8 @@ t1 = time.perf_counter()
 r = run_ensemble(systems, 1000.0)
 t2 = time.perf_counter()
 # peak memory of this process: VmHWM, the high-water mark of its own address space. Not
-# ru_maxrss: Linux carries that over exec from the forked copy of the parent, so a child of the
-# benchmark (itself over 300 MB by then) reported the parent's size
+# ru_maxrss: Linux keeps that across exec, and subprocess starts the child with vfork, so the
+# child shares the parent's address space until exec and reported the benchmark's own peak
 try:
     with open("/proc/self/status") as f:
         peak = next(int(l.split()[1]) for l in f if l.startswith("VmHWM:")) / 1024

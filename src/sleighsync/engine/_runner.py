@@ -150,7 +150,8 @@ def _quintic(y0, v0, a0, y1, v1, a1, h, x):
     return p, dp, ddp
 
 
-@njit(cache=True)
+# not inlined: Numba would hand on _record_extrema's forceinline, and this search is rare
+@njit(cache=True, forceinline=False)
 def _max_r2_quintic(X0, VX0, AX0, X1, VX1, AX1, Y0, VY0, AY0, Y1, VY1, AY1, h):
     """max over the step of X^2 + Y^2: best of 9 points, then Newton on d/dx = 0."""
     best = -1.0

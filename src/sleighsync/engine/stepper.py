@@ -309,9 +309,11 @@ def make_lane_stepper(fun, lanes: int):
 
     # The step and its sums are forceinline (LLVM's alwaysinline), and so is the field
     # (model.make_rhs_lanes): the runner is one function with them. A call passes every array
-    # as its struct fields on the stack (44 words for each field call, 12 a step), and LLVM's
-    # own heuristics inlined none of them. Measured (docs/performance.md): a single run 0.79,
-    # the 720-run sweep 0.91-0.93 for the step and sums and 0.88-0.90 more for the field.
+    # as its struct fields on the stack (44 words for each of the 12 field calls of a step),
+    # and LLVM's own heuristics inlined none of them. Numba hands the flag on to callees
+    # compiled first from such a caller; the rare ones say forceinline=False
+    # (_runner._max_r2_quintic). Measured (docs/performance.md): a single run 0.79, the
+    # 720-run sweep 0.91-0.93 for the step and sums and 0.88-0.90 more for the field.
 
     @njit(cache=True, fastmath={"contract"}, forceinline=True)
     def sums(w, nk, last, K, ny, j0, j1, j2, j3, j4):
@@ -373,10 +375,11 @@ def make_lane_stepper(fun, lanes: int):
             if i < s:
                 combine(ytmp, y, hv, K, A, i, feed, nf, ny)
                 src = ytmp
-            else:  # the new point, every row (the FSAL row of A is B); C[s] = 1 exactly
+            else:  # the new point, every row (the FSAL row of A is B)
                 combine(ynew, y, hv, K, A, s, feed[:0], ny, ny)
                 src = ynew
-            st(tt, 0, tv + C[i] * hv)
+            # t + h at the new point, as rk_step (the same bits as t + C[s] h: C[s] = 1)
+            st(tt, 0, tv + C[i] * hv if i < s else tv + hv)
             fun(tt, src, p, n, K, i, work)
         use3 = E3[0] != 0.0 or E3[s] != 0.0 or E3[s - 1] != 0.0
         e5v = splat(0.0)
