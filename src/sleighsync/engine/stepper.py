@@ -378,8 +378,10 @@ def make_lane_stepper(fun, lanes: int):
             else:  # the new point, every row (the FSAL row of A is B)
                 combine(ynew, y, hv, K, A, s, feed[:0], ny, ny)
                 src = ynew
-            # t + h at the new point, as rk_step (the same bits as t + C[s] h: C[s] = 1)
-            st(tt, 0, tv + C[i] * hv if i < s else tv + hv)
+            # at the new point t + C[s] h is rk_step's t + h to the bit: make_tableau checks
+            # C[s] = 1. (Not "... if i < s else tv + hv": LLVM turned that select of two sums
+            # into a sum of a select, which un-fused the stages' multiply-adds and changed bits)
+            st(tt, 0, tv + C[i] * hv)
             fun(tt, src, p, n, K, i, work)
         use3 = E3[0] != 0.0 or E3[s] != 0.0 or E3[s - 1] != 0.0
         e5v = splat(0.0)
