@@ -125,29 +125,28 @@ def test_lane_values_are_the_scalar_operations(L):
     ld, st, splat, lane, vabs, vmax = lane_ops(L)
 
     @njit(fastmath={"contract"}, error_model="numpy")  # IEEE division by zero
+    def expr(a, b, c):  # compiled once for floats and once for f64x4 values
+        r = -a * b * c + 2.0 * a - b / c
+        r += a * b - c * c
+        r -= 0.5 * (a * c + b * b)
+        r *= c
+        r /= 1.0 + b * b
+        return 3.0 - r / 7.0 + (a - 0.5) / b - 2.0 / (c - 1.5)
+
+    @njit(fastmath={"contract"}, error_model="numpy")
     def scalar(x, y, z, out):
         for k in range(x.shape[0]):
             a, b, c = x[k], y[k], z[k]
-            r = -a * b * c + 2.0 * a - b / c
-            r += a * b - c * c
-            r -= 0.5 * (a * c + b * b)
-            r *= c
-            r /= 1.0 + b * b
-            r = 3.0 - r / 7.0 + (a - 0.5) / b - 2.0 / (c - 1.5)
+            r = expr(a, b, c)
             out[k, 0] = r
             out[k, 1] = max(abs(a), abs(b))
             out[k, 2] = max(b, a)
 
-    @njit(fastmath={"contract"}, error_model="numpy")  # IEEE division by zero
+    @njit(fastmath={"contract"}, error_model="numpy")
     def lanes(x, y, z, out, read):
         for k in range(0, x.shape[0], L):
             a, b, c = ld(x, k), ld(y, k), ld(z, k)
-            r = -a * b * c + 2.0 * a - b / c
-            r += a * b - c * c
-            r -= 0.5 * (a * c + b * b)
-            r *= c
-            r /= 1.0 + b * b
-            r = 3.0 - r / 7.0 + (a - 0.5) / b - 2.0 / (c - 1.5)
+            r = expr(a, b, c)
             st(out, k, r)
             st(out, x.shape[0] + k, vmax(vabs(a), vabs(b)))
             st(out, 2 * x.shape[0] + k, vmax(b, a))

@@ -315,6 +315,11 @@ def make_lane_stepper(fun, lanes: int):
     # (_runner._max_r2_quintic). Measured (docs/performance.md): a single run 0.79, the
     # 720-run sweep 0.91-0.93 for the step and sums and 0.88-0.90 more for the field.
 
+    @njit(cache=True, forceinline=True)
+    def group(g, nr):
+        """The G = 5 rows ``g .. g + 4`` of one group, those past ``nr - 1`` as ``nr - 1``."""
+        return g, min(g + 1, nr - 1), min(g + 2, nr - 1), min(g + 3, nr - 1), min(g + 4, nr - 1)
+
     @njit(cache=True, fastmath={"contract"}, forceinline=True)
     def sums(w, nk, last, K, ny, j0, j1, j2, j3, j4):
         """``sum_{k < nk} w[k] K[k, j]`` for the rows ``j0 .. j4`` (G = 5), zero weights
@@ -340,12 +345,9 @@ def make_lane_stepper(fun, lanes: int):
         """``dst[j] = y[j] + h sum_{k < i} A[i, k] K[k, j]`` for ``j`` in ``rows[:nr]``, or for
         every row ``0 .. nr - 1`` when ``rows`` is empty."""
         for g in range(0, nr, G):
-            if rows.shape[0] == 0:
-                j0, j1, j2, j3, j4 = (g, min(g + 1, nr - 1), min(g + 2, nr - 1),
-                                      min(g + 3, nr - 1), min(g + 4, nr - 1))
-            else:
-                j0, j1, j2, j3, j4 = (rows[g], rows[min(g + 1, nr - 1)], rows[min(g + 2, nr - 1)],
-                                      rows[min(g + 3, nr - 1)], rows[min(g + 4, nr - 1)])
+            j0, j1, j2, j3, j4 = group(g, nr)
+            if rows.shape[0] != 0:
+                j0, j1, j2, j3, j4 = rows[j0], rows[j1], rows[j2], rows[j3], rows[j4]
             a0, a1, a2, a3, a4 = sums(A[i], i, -1, K, ny, j0, j1, j2, j3, j4)
             st(dst, j0 * L, ld(y, j0 * L) + hv * a0)
             st(dst, j1 * L, ld(y, j1 * L) + hv * a1)
@@ -388,10 +390,7 @@ def make_lane_stepper(fun, lanes: int):
         e3v = splat(0.0)
         for j in range(0, n_err, G):  # G rows at a time, each added to the norms in order
             m = min(G, n_err - j)
-            j1 = j + min(1, m - 1)
-            j2 = j + min(2, m - 1)
-            j3 = j + min(3, m - 1)
-            j4 = j + min(4, m - 1)
+            j, j1, j2, j3, j4 = group(j, n_err)
             # every stage: zero weights skipped except the last's. f at the new point feeds no
             # other stage, and its 0 * inf = NaN is what makes rk_step reject a step whose end
             # has a non-finite derivative
