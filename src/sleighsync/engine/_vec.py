@@ -66,16 +66,23 @@ def _vec(context, builder, ty, val):
 
 
 _BINOPS = {operator.add: "fadd", operator.sub: "fsub", operator.mul: "fmul",
-           operator.truediv: "fdiv", operator.iadd: "fadd", operator.isub: "fsub",
-           operator.imul: "fmul", operator.itruediv: "fdiv"}
+           operator.truediv: "fdiv"}
+_INPLACE = (operator.iadd, operator.isub, operator.imul, operator.itruediv)
+"""``a += b`` and the others: Numba types an in-place operator as itself, but lowers it, on an
+immutable type such as ``f64x4``, with its copying operator's implementation (``Lower.
+lower_expr``, ``expr.immutable_fn``); so they are typed here and lowered only by ``_BINOPS``."""
 _CASES = [signature(f64x4, f64x4, f64x4), signature(f64x4, types.float64, f64x4),
           signature(f64x4, f64x4, types.float64)]
 
 
-def _register_binop(op, name):
+def _register_typing(op):
     @infer_global(op)
     class _Typing(ConcreteTemplate):
         cases = _CASES
+
+
+def _register_binop(op, name):
+    _register_typing(op)
 
     def impl(context, builder, sig, args):
         a = _vec(context, builder, sig.args[0], args[0])
@@ -88,6 +95,8 @@ def _register_binop(op, name):
 
 for _op, _name in _BINOPS.items():
     _register_binop(_op, _name)
+for _op in _INPLACE:
+    _register_typing(_op)
 
 
 @infer_global(operator.neg)
