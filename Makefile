@@ -4,12 +4,12 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: test test-fast reproduce install bench lint docs clean
+.PHONY: test test-fast reproduce install aot bench lint docs clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
 
-$(STAMP): pyproject.toml | $(PY)
+$(STAMP): pyproject.toml setup.py | $(PY)
 	@# ffmpeg (Debian) writes .mp4 animations; everything else comes from PyPI
 	@command -v ffmpeg >/dev/null 2>&1 || { command -v apt-get >/dev/null 2>&1 && \
 	  (apt-get update -qq && apt-get install -y -qq ffmpeg >/dev/null) || \
@@ -27,6 +27,11 @@ $(STAMP): pyproject.toml | $(PY)
 
 install: $(STAMP)
 
+# after an edit of the engine: the one-lane runner compiled ahead of time for the new sources
+# (src/sleighsync/engine/aot.py; until then single runs compile it just in time, as before)
+aot: $(STAMP)
+	$(PY) -m sleighsync.engine.aot
+
 test: $(STAMP)
 	$(PY) -m pytest -q
 
@@ -43,7 +48,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_atlas.py
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/ruff check src tests benchmarks setup.py
 
 # the documentation site, into site/: API reference from the docstrings, the tutorial notebooks
 # executed; --strict makes a broken link, a missing reference or a failing cell an error

@@ -7,9 +7,9 @@ Jobs
   DOP853, (c) the engine on that one trajectory, on 256 copies (all cores);
 * the Fig. 5 sweep: 20 random heading pairs x 360 dphi = 7,200 trajectories, every ubar checked
   against the engine's DOP853 at rtol 1e-13 (itself checked against SciPy DOP853 at 1e-12);
-* cold and warm start (a fresh process with an empty / the warm compile cache; a single run
-  and a batch of four, which use different compiled runners) and the sweep's peak memory, each
-  in a subprocess.
+* cold and warm start (a fresh process with an empty / the warm compile cache; a single run,
+  with the one-lane runner compiled ahead of time and without it, and a batch of four, which
+  uses the four-lane runner) and the sweep's peak memory, each in a subprocess.
 
 Prints seconds per trajectory, right-hand-side evaluations, the ubar error against a SciPy
 DOP853 rtol 1e-12 reference and speed-up ratios against SciPy RK45. ``--quick`` shrinks the sweep.
@@ -153,17 +153,25 @@ def main() -> None:
 
     # cold / warm start and peak memory, each in a fresh process. The engine has two compiled
     # runners (one lane for batches smaller than four, four lanes otherwise): a first single
-    # run compiles the one, a first batch the other; each is timed with an empty cache.
+    # run takes the one (compiled ahead of time when the package was built, engine.aot, or
+    # just in time), a first batch the other; each is timed with an empty cache.
+    from sleighsync.engine import aot
+
     env = dict(os.environ)
-    with tempfile.TemporaryDirectory() as one, tempfile.TemporaryDirectory() as four:
+    with tempfile.TemporaryDirectory() as one, tempfile.TemporaryDirectory() as four, \
+            tempfile.TemporaryDirectory() as jit:
         env["NUMBA_CACHE_DIR"] = one
         cold = run_sub((1, 1), env)
+        cold_jit = run_sub((1, 1), dict(env, NUMBA_CACHE_DIR=jit, **{aot.ENV: "0"}))
         warm = run_sub((1, 1), env)
         env["NUMBA_CACHE_DIR"] = four
         cold4 = run_sub((1, 4), env)
         mem = run_sub((n_dphi, 20), env)
-    print(f"cold start (empty compile cache), import + compile + one 1000 s run: "
+    how = "the ahead-of-time runner" if aot.available() else "no ahead-of-time runner here"
+    print(f"cold start (empty compile cache), import + one 1000 s run ({how}): "
           f"{cold['total']:.1f} s")
+    print(f"cold start (empty compile cache), import + compile + one 1000 s run, JIT only "
+          f"({aot.ENV}=0): {cold_jit['total']:.1f} s")
     print(f"cold start (empty compile cache), import + compile + a batch of four 1000 s runs: "
           f"{cold4['total']:.1f} s")
     print(f"warm start (cache filled), import + one 1000 s run: {warm['total']:.1f} s")

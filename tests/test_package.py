@@ -1,6 +1,7 @@
 """The package as a user gets it: ``python -m build`` makes an sdist and a wheel that carry the
-license, the example specs and ``py.typed``, and the wheel installs into a fresh virtual
-environment where the command runs.
+license, the example specs and ``py.typed`` (and the wheel the one-lane runner compiled ahead of
+time, ``engine.aot``), and the wheel installs into a fresh virtual environment where the
+command runs, without compiling its runner, to the bits of this environment's JIT runner.
 
 The build runs without isolation (``--no-isolation``), from the setuptools, wheel and build of
 the dev extra. The fresh environment is made without ``--system-site-packages``, and the wheel
@@ -27,6 +28,7 @@ import pytest
 import sleighsync
 from sleighsync import examples
 from sleighsync.cli import main
+from sleighsync.engine import aot
 
 ROOT = Path(__file__).resolve().parents[1]
 VERSION = sleighsync.__version__
@@ -83,7 +85,7 @@ def test_sdist_carries_license_examples_types_and_docs(dist):
         assert name in names, name
     notebooks = {n for n in names if n.startswith("docs/tutorials/") and n.endswith(".ipynb")}
     assert len(notebooks) == 3
-    assert not any("__pycache__" in n or n.endswith(".pyc") for n in names)
+    assert not any("__pycache__" in n or n.endswith((".pyc", ".so")) for n in names)
 
 
 def test_wheel_metadata_declares_the_spdx_license_and_dependencies(dist):
@@ -102,6 +104,11 @@ def test_wheel_metadata_declares_the_spdx_license_and_dependencies(dist):
         pyproject["project"]["dependencies"])
     assert {"sleighsync/py.typed", "sleighsync/examples/fig5.toml",
             "sleighsync/examples/sweep-small.toml"} <= files
+    # the one-lane runner compiled ahead of time, named for these engine sources
+    so = [f for f in files if f.endswith(".so")]
+    if aot.buildable():
+        assert len(so) == 1 and so[0].startswith(f"sleighsync/engine/{aot.module_name()}."), so
+        assert wheel.name.endswith("-linux_x86_64.whl"), wheel.name  # not py3-none-any
 
 
 def test_the_installed_command_runs_in_a_fresh_environment(fresh, tmp_path, capsys):
@@ -122,10 +129,16 @@ def test_the_installed_command_runs_in_a_fresh_environment(fresh, tmp_path, caps
     listing = _run([exe, "example"], cwd=tmp_path, env=env).stdout.splitlines()
     assert [line.split()[0] for line in listing] == list(examples.names())
 
-    # the same run, in the fresh environment and in this one: the same numbers
+    # the same run, in the fresh environment (the wheel's ahead-of-time runner, an empty
+    # compile cache) and in this one (the JIT runner): the same numbers, and no runner compiled
+    cache = tmp_path / "numba-cache"
     got = json.loads(_run([exe, "simulate", "--json", "--t-end", "200"], cwd=tmp_path,
-                          env=env).stdout)
-    assert main(["simulate", "--json", "--t-end", "200"]) == 0
+                          env=dict(env, NUMBA_CACHE_DIR=str(cache))).stdout)
+    if aot.buildable() and aot.host_has_v3():
+        compiled = sorted(f.name for f in cache.rglob("*.nbi"))
+        assert not any("run_lanes" in name for name in compiled), compiled
+    with aot.disabled():
+        assert main(["simulate", "--json", "--t-end", "200"]) == 0
     ref = json.loads(capsys.readouterr().out)
     assert got["status"] == "ok" and got["t_reached"] == 200.0
     assert got["residuals"]["momentum"] < 1e-6 and got["residuals"]["power"] < 1e-6

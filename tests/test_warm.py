@@ -41,11 +41,12 @@ def test_after_warm_nothing_is_compiled(tmp_path):
                          text=True, timeout=600)
     assert use.returncode == 0, use.stderr
     assert _files(tmp_path) == cached  # every kernel came from the cache
-    # and the same uses in an empty cache do compile (the check above can fail)
+    # and the same uses in an empty cache do compile (the check above can fail); without the
+    # one-lane runner compiled ahead of time (engine.aot), which would compile nothing here
     empty = tmp_path / "empty"
     empty.mkdir()
-    env2 = dict(env, NUMBA_CACHE_DIR=str(empty))
+    env2 = dict(env, NUMBA_CACHE_DIR=str(empty), SLEIGHSYNC_AOT="0")
     subprocess.run([sys.executable, "-c", "import sleighsync as ss; ss.simulate("
                     "ss.build_system(), t_end=50.0)"], env=env2, check=True,
                    capture_output=True, timeout=600)
-    assert any(f.endswith(".nbc") for f in _files(empty))
+    assert any("run_lanes_1" in f for f in _files(empty))

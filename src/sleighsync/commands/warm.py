@@ -57,12 +57,17 @@ def warm(say=None) -> list[tuple[str, float]]:
     seconds)]``. ``say(text)`` is told each stage as it starts."""
     import warnings
 
+    from ..engine import aot
+
     out = []
     for label, name in STAGES:
         if say:
             say(label)
         t0 = time.perf_counter()
-        with warnings.catch_warnings():  # the tiny runs do not settle, and need not
+        # the tiny runs do not settle, and need not; and they run the JIT runners, which a
+        # threaded batch of fewer than four trajectories needs even where the one-lane
+        # runner compiled ahead of time (engine.aot) serves the single runs
+        with warnings.catch_warnings(), aot.disabled():
             warnings.simplefilter("ignore")
             STEPS[name]()
         out.append((label, time.perf_counter() - t0))
@@ -76,8 +81,12 @@ def register(sub) -> None:
         "warm", help="compile and cache the engine's kernels now (make install runs it)",
         description="The engine's kernels are compiled by Numba the first time they run and "
                     "kept in its on-disk cache (the engine folder's __pycache__, or "
-                    "NUMBA_CACHE_DIR); an empty cache makes the first single run wait about "
-                    "15 s, the first batch and the first orbit a few seconds more. This "
+                    "NUMBA_CACHE_DIR). A single run needs none of them where the package was "
+                    "built with its one-lane runner compiled ahead of time (x86-64 CPUs with "
+                    "AVX2 and FMA); otherwise an empty cache makes the first single run wait "
+                    "about 30 s; everywhere the first batch (of four or more runs, or of a "
+                    "few on several threads) waits about as long, the first orbit a few "
+                    "seconds. This "
                     "command runs each once, tiny, so that none of them waits later. "
                     "`make install` (and so `make test` and `make reproduce`) runs it; run "
                     "it yourself after `pip install` or after an update of the engine. It "

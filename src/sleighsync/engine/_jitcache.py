@@ -85,13 +85,19 @@ _DIGEST: str | None = None  # of the engine's sources, as this process read them
 _INSTALLED = False
 
 
+def digest() -> str:
+    """The digest of the engine's sources as this process read them at import (what its
+    kernels are stamped with, and what names the ahead-of-time runner of :mod:`.aot`)."""
+    return _DIGEST or folder_digest()
+
+
 def ensure_locator() -> None:
     """Install the engine's cache locator once (before the first engine kernel is declared)."""
     global _INSTALLED
     if _INSTALLED:
         return
     try:
-        install_locator(_HERE, _DIGEST or folder_digest())
+        install_locator(_HERE, digest())
     except (ImportError, AttributeError):  # a Numba without these locators: deletion only
         pass
     _INSTALLED = True

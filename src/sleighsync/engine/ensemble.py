@@ -14,6 +14,7 @@ import html
 import math
 import numbers
 import os
+import threading
 import warnings
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -43,6 +44,7 @@ from ..errors import (
 from ..metadata import input_columns, summary_dataset
 from ..params import System, short_repr
 from ..progress import as_progress
+from . import aot
 from ._runner import RUNNERS
 from .layout import GLOBAL_FIELDS, INT_FIELDS, N_GF, N_SF, SLEIGH_FIELDS, STATUS
 from .model import LANES, initial_state, n_state, pack_params
@@ -98,7 +100,7 @@ def _dealt(idx: list[int], n_chunks: int) -> list[int]:
 
 
 def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sample_t, threads,
-              advance=None):
+              advance=None, note=None):
     """``run_lanes`` over contiguous chunks of every group's rows on ``threads`` Python threads
     (the kernel releases the GIL). All chunks of all groups (:func:`chunk_count`) are handed
     out as threads become free, so a slower core, a costlier stretch of rows or many small
@@ -108,8 +110,12 @@ def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sam
     chunking and any order give the same numbers.
 
     Threads rather than a Numba ``prange``: the parallel wrapper made Numba generate the
-    runner's machine code a second time, which doubled the cold start. ``advance(rows)`` is
-    called from this (the calling) thread as each chunk finishes.
+    runner's machine code a second time, which doubled the cold start. Chunks run one after
+    another on the main thread (one chunk, or one thread) take the one-lane runner compiled
+    ahead of time where :func:`.aot.runner_for` allows: it holds the GIL, which there stops
+    no other work (a server or an explorer's jobs run the JIT runner). ``advance(rows)`` is
+    called from this (the calling) thread as each chunk finishes; ``note(text)``, before the
+    start, when a runner may have to be compiled first.
     """
     jobs = []
     for g in groups:
@@ -118,13 +124,27 @@ def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sam
         n_chunks = chunk_count(N, lanes, threads)
         jobs += [(g, RUNNERS[lanes], (N * c) // n_chunks, (N * (c + 1)) // n_chunks)
                  for c in range(n_chunks)]
+    serial = len(jobs) == 1 or threads == 1
+    main = threading.current_thread() is threading.main_thread()
+
+    def args(job):
+        g, _, lo, hi = job
+        return (g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, g.n_avg, steady, steady_tol, rtol,
+                atol, max_steps, tab, sample_t, g.traj, g.summ, g.final, g.status)
+
+    def runner(job):
+        run = job[1]
+        return (serial and main and run is RUNNERS[1] and aot.runner_for(args(job))) or run
+
+    if note is not None and not all(runner(job) is not job[1] or job[1].signatures
+                                    for job in jobs):
+        note("first run in this process: loading the compiled engine from its cache (about a "
+             "second), or compiling it once (tens of seconds)")
 
     def chunk(job):
-        g, run, lo, hi = job
-        run(g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, g.n_avg, steady, steady_tol, rtol, atol,
-            max_steps, tab, sample_t, g.traj, g.summ, g.final, g.status)
+        runner(job)(*args(job))
 
-    if len(jobs) == 1 or threads == 1:
+    if serial:
         for job in jobs:
             chunk(job)
             if advance is not None:
@@ -524,13 +544,11 @@ def run_ensemble(
     prog = as_progress(progress, "trajectories", "runs")
     if prog is not None:
         prog.start(ntraj)
-        if not all(RUNNERS[LANES if len(idx) >= LANES else 1].signatures for idx, _ in parts):
-            prog.note("first run in this process: loading the compiled engine from its cache "
-                      "(about a second), or compiling it once (tens of seconds)")
     try:
         run_batch([g for _, g in parts], float(t_run), bool(steady), float(steady_tol),
                   float(rtol), float(atol), int(max_steps), tab, sample_t, threads,
-                  advance=None if prog is None else prog.advance)
+                  advance=None if prog is None else prog.advance,
+                  note=None if prog is None else prog.note)
     finally:
         if prog is not None and progress is True:  # (a caller's Progress is theirs to close)
             prog.close()

@@ -1,0 +1,67 @@
+"""The one build step ``pyproject.toml`` cannot declare: the engine's one-lane runner compiled
+ahead of time (``src/sleighsync/engine/aot.py`` says why and how), as an optional extension.
+
+Numba compiles the runner for the ``x86-64-v3`` CPU level and links it with its module glue
+(``numba.pycc``, about 35 s), and the extension goes into the wheel (or, for ``pip install
+-e``, next to the sources). If any of it fails (no C compiler, no Python headers, no
+``numba.pycc``, not x86-64), the package is built without it, with a warning, and every run
+compiles just in time as before.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import shutil
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+from setuptools.errors import CompileError
+
+SRC = Path(__file__).resolve().parent / "src"
+sys.path.insert(0, str(SRC))  # the engine of these sources, not an installed one
+
+
+def aot_extensions() -> list[Extension]:
+    """The AOT runner's extension (named for the engine's sources), or none where it cannot
+    be made."""
+    try:
+        from sleighsync.engine import aot
+
+        if not aot.buildable():
+            return []
+        name = aot.module_name()
+    except Exception as exc:  # noqa: BLE001 - any failure: build without it, and say so
+        warnings.warn(f"sleighsync: building without the ahead-of-time runner ({exc}); the "
+                      f"first run will compile it", stacklevel=1)
+        return []
+    # optional: a failure to compile or link it warns instead of failing the build
+    return [Extension(f"sleighsync.engine.{name}", sources=[], optional=True)]
+
+
+class BuildExt(build_ext):
+    """setuptools' ``build_ext``; the AOT runner's extension is made by ``numba.pycc``."""
+
+    def build_extension(self, ext):
+        from sleighsync.engine import aot
+
+        if ext.name != f"sleighsync.engine.{aot.module_name()}":
+            return super().build_extension(ext)
+        path = Path(self.get_ext_fullpath(ext.name))
+        try:
+            cc = aot.make_cc(str(path.parent))
+            cc.output_file = path.name
+            cc.compile()
+        except Exception as exc:  # noqa: BLE001 - Numba's or the compiler's errors, for `optional`
+            raise CompileError(f"numba.pycc could not build {ext.name}: {exc}") from exc
+
+
+# an empty compile cache of its own: the build reads no kernel cached by another run (the
+# runner and every kernel it calls compile from these sources) and leaves none behind
+os.environ["NUMBA_CACHE_DIR"] = _cache = tempfile.mkdtemp(prefix="sleighsync-aot-")
+atexit.register(shutil.rmtree, _cache, ignore_errors=True)
+setup(ext_modules=aot_extensions(), cmdclass={"build_ext": BuildExt})

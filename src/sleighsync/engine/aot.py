@@ -1,0 +1,163 @@
+"""The one-lane runner compiled ahead of time, so that a first run does not wait for Numba.
+
+A single run (``simulate``, a steady run, one trajectory of a sweep on one thread) runs the
+one-lane runner of :mod:`._runner`. Compiled just in time into an empty cache it takes about
+30 s before the first step (Numba's typing and lowering of the runner, its field, stepper,
+dense output and certificate, then LLVM). So the package build compiles that same function
+once more with Numba's ahead-of-time compiler (``numba.pycc``) into an extension module that
+ships in the wheel (``setup.py`` does it, through :func:`make_cc`), and a run in a fresh
+environment starts at once, with an empty compile cache.
+
+What makes it safe to use in place of the JIT runner:
+
+* **The same source, the same bits.** The module is compiled from ``RUNNERS[1].py_func`` for
+  the ``x86-64-v3`` CPU level (AVX2 and FMA, like the JIT's code on such a machine), so the
+  backend fuses the same multiply-adds and every output is the JIT's to the bit
+  (``tests/test_aot.py``). The generic x86-64 level would not: without FMA the summaries
+  differ in the last digits. A CPU without the ``x86-64-v3`` features uses the JIT.
+* **Never stale.** The module's name carries the digest of the engine's sources
+  (:func:`._jitcache.digest`, the same one the JIT cache is stamped with), so after an edit of
+  any engine module the old extension is not found and the JIT runner runs.
+* **Never called with other types.** The exported function converts its arguments without
+  checking them, so :func:`runner_for` hands it out only when ``numba.typeof`` of every
+  argument is its signature: the default method's tableau (``DEFAULT_METHOD``), C-contiguous
+  float64 and int64 arrays. Anything else (``dopri5``, say) runs the JIT runner.
+* **Only on the main thread, one chunk after another.** ``pycc`` code holds the GIL (it has
+  no ``nogil``), so :func:`~.ensemble.run_batch` uses it only there; chunks on its thread pool,
+  and runs from other threads (the explorer's jobs, a Dask worker's tasks), take the JIT
+  runners, which let other Python threads run.
+
+``SLEIGHSYNC_AOT=0`` in the environment (or :func:`disabled`) turns it off; ``sleighsync warm``
+uses that to compile the JIT one-lane runner, which threaded batches of fewer than four
+trajectories run. Without a C compiler, Python's headers or ``numba.pycc``, the build leaves
+the module out with a warning and every run uses the JIT, as before.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import os
+import platform
+import sys
+
+from ..defaults import DEFAULT_METHOD
+from ._jitcache import digest
+
+PREFIX = "_aot_runner_"
+"""The extension module is ``sleighsync.engine._aot_runner_<first 16 hex digits of the digest>``."""
+EXPORT = "run_lanes_1"
+TARGET_CPU = "x86-64-v3"
+V3_FEATURES = ("sse4.2", "popcnt", "cx16", "avx", "avx2", "bmi", "bmi2", "f16c", "fma", "lzcnt",
+               "movbe", "xsave")
+"""The CPU features of the ``x86-64-v3`` level in LLVM's names: the host must have them all."""
+ENV = "SLEIGHSYNC_AOT"
+
+_off = False  # set by disabled()
+_cache: dict = {}  # "fn": the loaded function or None, "sig": the export's argument types
+
+
+def module_name(source_digest: str | None = None) -> str:
+    """The extension's module name for the engine sources with ``source_digest`` (default:
+    the sources this process runs)."""
+    return PREFIX + (source_digest or digest())[:16]
+
+
+def buildable() -> bool:
+    """Whether this machine's Python builds for x86-64 (the only target compiled)."""
+    return platform.machine().lower() in ("x86_64", "amd64") and sys.maxsize > 2**32
+
+
+def signature():
+    """The exported runner's Numba signature: ``_run_lanes``'s arguments as
+    :func:`~.ensemble.run_batch` passes them, for the ``DEFAULT_METHOD`` tableau."""
+    from numba import typeof, types
+
+    from .tableaux import TABLEAUX
+
+    f2, f1, i1 = types.float64[:, ::1], types.float64[::1], types.int64[::1]
+    i, f = types.int64, types.float64
+    return types.none(f2, f2, i, i, i, f, f1, i1, types.boolean, f, f, f, i,
+                      typeof(TABLEAUX[DEFAULT_METHOD]), f1, types.float64[:, :, ::1], f2, f2, i1)
+
+
+def make_cc(output_dir: str | None = None):
+    """A ``numba.pycc.CC`` that exports the one-lane runner as :data:`EXPORT` of
+    :func:`module_name` (``cc.compile()`` builds it into ``output_dir``;
+    ``cc.distutils_extension()`` gives setuptools the extension)."""
+    import warnings
+
+    with warnings.catch_warnings():  # pycc's pending deprecation: no replacement exists yet
+        warnings.simplefilter("ignore")
+        from numba.pycc import CC
+    from ._runner import RUNNERS
+
+    cc = CC(module_name(), source_module=__name__)
+    cc.target_cpu = TARGET_CPU
+    if output_dir is not None:
+        cc.output_dir = output_dir
+    cc.export(EXPORT, signature())(RUNNERS[1].py_func)
+    return cc
+
+
+def host_has_v3() -> bool:
+    """Whether this CPU has every feature of :data:`V3_FEATURES`."""
+    from llvmlite import binding
+
+    features = binding.get_host_cpu_features()
+    return all(features.get(f, False) for f in V3_FEATURES)
+
+
+def _load():
+    if "fn" not in _cache:
+        fn = None
+        if buildable() and host_has_v3():
+            try:
+                mod = importlib.import_module(f"{__package__}.{module_name()}")
+                fn = getattr(mod, EXPORT)
+            except (ImportError, AttributeError):
+                fn = None
+        _cache["fn"] = fn
+        _cache["sig"] = signature().args if fn is not None else None
+    return _cache["fn"]
+
+
+def available() -> bool:
+    """Whether the ahead-of-time runner is installed for these sources and usable here (and
+    not turned off)."""
+    return not _off and os.environ.get(ENV, "1") != "0" and _load() is not None
+
+
+def runner_for(args: tuple):
+    """The ahead-of-time runner if it is :func:`available` and ``args`` have exactly its
+    argument types, else ``None`` (run the JIT runner)."""
+    if not available():
+        return None
+    from numba import typeof
+
+    sig = _cache["sig"]
+    if len(args) != len(sig) or any(typeof(a) != t for a, t in zip(args, sig, strict=True)):
+        return None
+    return _cache["fn"]
+
+
+@contextlib.contextmanager
+def disabled():
+    """Within this, every run uses the JIT runners (``sleighsync warm`` compiles them so)."""
+    global _off
+    old, _off = _off, True
+    try:
+        yield
+    finally:
+        _off = old
+
+
+if __name__ == "__main__":  # python -m sleighsync.engine.aot [FOLDER]: build it by hand
+    from pathlib import Path
+
+    out = Path(sys.argv[1] if len(sys.argv) > 1 else os.path.dirname(__file__))
+    make_cc(str(out)).compile()
+    for old in out.glob(PREFIX + "*"):  # the extensions of other sources: never loaded
+        if not old.name.startswith(module_name() + "."):
+            old.unlink()
+    print(f"built {next(out.glob(module_name() + '.*'))}")

@@ -1,0 +1,166 @@
+"""The one-lane runner compiled ahead of time (``engine.aot``) is the JIT runner to the bit, is
+used only where it may be (its argument types, the calling thread, these sources), and a run
+with it in an empty compile cache compiles no runner.
+
+``make install`` builds the extension next to the sources (``setup.py``). After an edit of the
+engine its name no longer matches the sources; then the fixture builds one for them into a
+temporary folder (about 35 s), so these tests check the code as it is.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import subprocess
+import sys
+import threading
+
+import numpy as np
+import pytest
+from helpers import random_system
+
+import sleighsync.engine
+from sleighsync import build_system, run_ensemble
+from sleighsync.engine import aot, ensemble
+
+pytestmark = pytest.mark.skipif(not (aot.buildable() and aot.host_has_v3()),
+                                reason="the ahead-of-time runner is built for x86-64-v3 CPUs")
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
+    """The AOT runner for these sources: the installed one, or one built now."""
+    aot._cache.clear()
+    if not aot.available():
+        out = tmp_path_factory.mktemp("aot")
+        subprocess.run([sys.executable, "-m", "sleighsync.engine.aot", str(out)], check=True,
+                       capture_output=True, timeout=900)
+        sleighsync.engine.__path__.append(str(out))
+        importlib.invalidate_caches()
+        aot._cache.clear()
+    assert aot.available()
+    yield aot._load()
+    aot._cache.clear()
+
+
+def _spy(monkeypatch):
+    """Count the runs the AOT runner takes."""
+    used = []
+    real = aot.runner_for
+
+    def runner_for(args):
+        fn = real(args)
+        used.append(fn is not None)
+        return fn
+
+    monkeypatch.setattr(aot, "runner_for", runner_for)
+    return used
+
+
+def _arrays(res):
+    return [res.summary, res.final, res.status] + ([] if res.traj is None else [res.traj])
+
+
+CASES = [(model, n) for model in ("consistent", "as-printed", "as-printed-signfix", "fixed")
+         for n in (1, 2, 3)]
+
+
+@pytest.mark.parametrize("model,n", CASES)
+def test_aot_runner_gives_the_bits_of_the_jit_runner(installed, monkeypatch, model, n):
+    rng = np.random.default_rng(n + 10 * len(model))
+    system = random_system(rng, n, model=model)
+    kw = dict(t_end=300.0, sample_interval=0.7, threads=1, errors="ignore")
+    used = _spy(monkeypatch)
+    got = run_ensemble([system], **kw)
+    with aot.disabled():
+        ref = run_ensemble([system], **kw)
+    assert used == [True, False]  # the first run took it, the second did not
+    for a, b in zip(_arrays(got), _arrays(ref), strict=True):
+        assert a.tobytes() == b.tobytes()  # NaN padding included
+
+
+def test_steady_and_detuned_runs_take_it_with_the_same_bits(installed, monkeypatch):
+    used = _spy(monkeypatch)
+    for kw in (dict(steady=True, t_max=3000.0), dict(t_end=500.0)):
+        system = build_system(dphi=2.0, dOmega=0.0 if kw.get("steady") else 0.03)
+        got = run_ensemble([system], errors="ignore", **kw)
+        with aot.disabled():
+            ref = run_ensemble([system], errors="ignore", **kw)
+        for a, b in zip(_arrays(got), _arrays(ref), strict=True):
+            assert a.tobytes() == b.tobytes()
+    assert used == [True, False, True, False]
+
+
+def test_only_the_main_thread_takes_it_one_chunk_after_another(installed, monkeypatch):
+    """Three trajectories: one lane each. On one thread the chunk runs on the main thread (the
+    AOT runner, which holds the GIL); on two threads, in the pool, and a run started from
+    another thread (an explorer's job) take the JIT runner, which lets other threads run."""
+    systems = [build_system(dphi=0.5 * k) for k in range(3)]
+    used = _spy(monkeypatch)
+    one = run_ensemble(systems, 200.0, threads=1)
+    two = run_ensemble(systems, 200.0, threads=2)
+    alone = run_ensemble(systems[:1], 200.0)
+    out = {}
+    job = threading.Thread(target=lambda: out.update(res=run_ensemble(systems[:1], 200.0)))
+    job.start()
+    job.join()
+    assert used == [True, True]  # (the pool's chunks and the other thread never ask)
+    assert one.summary.tobytes() == two.summary.tobytes()
+    assert out["res"].summary.tobytes() == alone.summary.tobytes() == one.summary[:1].tobytes()
+
+
+def test_other_types_other_methods_and_off_run_the_jit_runner(installed, monkeypatch):
+    res = run_ensemble([build_system()], 50.0, method="dopri5", threads=1)  # another tableau
+    assert res.status[0] == 0
+    args = _runner_args()
+    assert aot.runner_for(args) is installed
+    for k, bad in ((0, args[0].astype(np.float32)), (14, np.zeros(4)[::2]),
+                   (4, 1.0), (8, 1), (13, ensemble.TABLEAUX["dopri5"])):
+        assert aot.runner_for(args[:k] + (bad,) + args[k + 1:]) is None, k
+    ro = args[0].copy()
+    ro.flags.writeable = False
+    assert aot.runner_for((ro,) + args[1:]) is None
+    with aot.disabled():
+        assert aot.runner_for(args) is None
+    monkeypatch.setenv(aot.ENV, "0")
+    assert aot.runner_for(args) is None
+
+
+def test_a_module_for_other_sources_is_not_loaded(installed, monkeypatch):
+    """After an edit of any engine module the digest changes, and with it the module's name:
+    the old extension (compiled from the old sources) is never found."""
+    monkeypatch.setattr(aot, "digest", lambda: "0" * 64)
+    aot._cache.clear()
+    try:
+        assert aot.module_name() == aot.PREFIX + "0" * 16 and not aot.available()
+        assert aot.runner_for(_runner_args()) is None
+    finally:
+        aot._cache.clear()
+
+
+def _runner_args(t_end=100.0):
+    """The arguments run_batch passes for one default system."""
+    s = build_system()
+    ns = ensemble.n_state(s.n)
+    g = ensemble._Group(s.n, ensemble.pack_params(s)[None], ensemble.initial_state(s)[None],
+                        np.array([t_end / 2]), np.array([3]), np.full((1, 0, ns), np.nan),
+                        np.full((1, ensemble.N_SF * s.n + ensemble.N_GF), np.nan),
+                        np.full((1, ns), np.nan), np.zeros(1, dtype=np.int64))
+    return (g.Pm, g.Y0, g.n, 0, 1, t_end, g.t_avg, g.n_avg, False, 1e-8, 1e-8, 1e-10, 10**7,
+            ensemble.TABLEAUX[ensemble.DEFAULT_METHOD], np.zeros(0), g.traj, g.summ, g.final,
+            g.status)
+
+
+def test_a_first_run_in_an_empty_cache_compiles_no_runner(installed, tmp_path):
+    """The cold start: with the AOT runner a first ``simulate`` in a fresh process with an empty
+    compile cache writes no runner into it (only two one-line helpers compile)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    extra = list(sleighsync.engine.__path__[1:])  # the fixture's build, if any
+    code = (f"import sleighsync, sleighsync.engine as e; e.__path__.extend({extra!r}); "
+            "from sleighsync.engine import aot; assert aot.available(); "
+            "sleighsync.simulate(sleighsync.build_system(), t_end=100.0)")
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True,
+                   timeout=300)
+    written = sorted(p.name for p in tmp_path.rglob("*.nbi"))
+    assert written and not any("run_lanes" in name or "_rhs" in name for name in written), \
+        written
