@@ -32,8 +32,9 @@ install: $(STAMP)
 aot: $(STAMP)
 	$(PY) -m sleighsync.engine.aot
 
+# both cores (pytest-xdist): the slow tests (the docs build, the wheel, a reproduction) overlap
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2
 
 # the inner loop: everything but the tests marked slow (under a minute on 2 cores, warm)
 test-fast: $(STAMP)
