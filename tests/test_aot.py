@@ -115,7 +115,8 @@ def test_other_types_other_methods_and_off_run_the_jit_runner(installed, monkeyp
     args = _runner_args()
     assert aot.runner_for(args) is installed
     for k, bad in ((0, args[0].astype(np.float32)), (14, np.zeros(4)[::2]),
-                   (4, 1.0), (8, 1), (13, ensemble.TABLEAUX["dopri5"])):
+                   (4, 1.0), (8, 1), (13, ensemble.TABLEAUX["dopri5"]), (5, np.float64(1.0)),
+                   (12, 2**63)):
         assert aot.runner_for(args[:k] + (bad,) + args[k + 1:]) is None, k
     ro = args[0].copy()
     ro.flags.writeable = False
@@ -124,6 +125,35 @@ def test_other_types_other_methods_and_off_run_the_jit_runner(installed, monkeyp
         assert aot.runner_for(args) is None
     monkeypatch.setenv(aot.ENV, "0")
     assert aot.runner_for(args) is None
+
+
+class _Sub(np.ndarray):
+    """An ndarray subclass (typeof may type it as an array; the checks refuse it)."""
+
+
+def test_its_quick_type_checks_imply_numba_typeof(installed):
+    """runner_for checks each argument in about a microsecond instead of calling typeof; what
+    a check accepts must have the signature's type exactly (a wrong type would be read as
+    another, unchecked), while refusing more is safe (those run the JIT runner)."""
+    from numba import typeof
+
+    base = np.zeros((3, 4))
+    candidates = [base, base[:, :2], base.T, np.zeros((3, 4), np.float32), np.zeros(4),
+                  np.zeros(0), np.zeros((2, 0, 3)), np.zeros(3, np.int64), np.zeros(3, np.int32),
+                  np.zeros(3, ">f8"), np.frombuffer(bytes(32)), np.zeros(5)[1::2], base.view(_Sub),
+                  np.ma.zeros(4), 0, 2**63, -(2**63), 1.5, True, np.float64(1.0), np.int64(3),
+                  np.bool_(True), None, [1.0], "x"]
+    accepted = 0
+    for ok, t in zip(aot._cache["checks"], aot._cache["sig"], strict=True):
+        if ok is None:  # the tableau: by identity
+            continue
+        for v in candidates:
+            if ok(v):
+                accepted += 1
+                assert typeof(v) == t, (t, v)
+    assert accepted >= 10
+    args = _runner_args()
+    assert all(ok is None or ok(a) for ok, a in zip(aot._cache["checks"], args, strict=True))
 
 
 def test_a_module_for_other_sources_is_not_loaded(installed, monkeypatch):

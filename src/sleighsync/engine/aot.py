@@ -19,9 +19,11 @@ What makes it safe to use in place of the JIT runner:
   (:func:`._jitcache.digest`, the same one the JIT cache is stamped with), so after an edit of
   any engine module the old extension is not found and the JIT runner runs.
 * **Never called with other types.** The exported function converts its arguments without
-  checking them, so :func:`runner_for` hands it out only when ``numba.typeof`` of every
-  argument is its signature: the default method's tableau (``DEFAULT_METHOD``), C-contiguous
-  float64 and int64 arrays. Anything else (``dopri5``, say) runs the JIT runner.
+  checking them, so :func:`runner_for` hands it out only when the tableau is the default
+  method's own (``TABLEAUX[DEFAULT_METHOD]``, by identity) and every other argument has its
+  signature's ``numba.typeof`` (writeable, aligned, C-contiguous float64 and int64 arrays,
+  Python ints, floats and bools; ``_run_lanes``'s parameters by name). Anything else
+  (``dopri5``, a float32 array, a NumPy scalar) runs the JIT runner.
 * **Only on the main thread, one chunk after another.** ``pycc`` code holds the GIL (it has
   no ``nogil``), so :func:`~.ensemble.run_batch` uses it only there; chunks on its thread pool,
   and runs from other threads (the explorer's jobs, a Dask worker's tasks), take the JIT
@@ -37,6 +39,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import inspect
 import os
 import platform
 import sys
@@ -47,14 +50,17 @@ from ._jitcache import digest
 PREFIX = "_aot_runner_"
 """The extension module is ``sleighsync.engine._aot_runner_<first 16 hex digits of the digest>``."""
 EXPORT = "run_lanes_1"
+"""The exported function's name in the extension module."""
 TARGET_CPU = "x86-64-v3"
+"""The CPU level it is compiled for (LLVM's name): x86-64 with AVX2 and FMA."""
 V3_FEATURES = ("sse4.2", "popcnt", "cx16", "avx", "avx2", "bmi", "bmi2", "f16c", "fma", "lzcnt",
                "movbe", "xsave")
 """The CPU features of the ``x86-64-v3`` level in LLVM's names: the host must have them all."""
 ENV = "SLEIGHSYNC_AOT"
+"""The environment variable that turns it off when ``0``."""
 
 _off = False  # set by disabled()
-_cache: dict = {}  # "fn": the loaded function or None, "sig": the export's argument types
+_cache: dict = {}  # "fn": the function or None; "sig", "checks", "tab": what runner_for checks
 
 
 def module_name(source_digest: str | None = None) -> str:
@@ -68,6 +74,13 @@ def buildable() -> bool:
     return platform.machine().lower() in ("x86_64", "amd64") and sys.maxsize > 2**32
 
 
+def parameters() -> list[str]:
+    """The names of ``_run_lanes``'s parameters, in order."""
+    from ._runner import _run_lanes
+
+    return list(inspect.signature(_run_lanes).parameters)
+
+
 def signature():
     """The exported runner's Numba signature: ``_run_lanes``'s arguments as
     :func:`~.ensemble.run_batch` passes them, for the ``DEFAULT_METHOD`` tableau."""
@@ -77,8 +90,11 @@ def signature():
 
     f2, f1, i1 = types.float64[:, ::1], types.float64[::1], types.int64[::1]
     i, f = types.int64, types.float64
-    return types.none(f2, f2, i, i, i, f, f1, i1, types.boolean, f, f, f, i,
-                      typeof(TABLEAUX[DEFAULT_METHOD]), f1, types.float64[:, :, ::1], f2, f2, i1)
+    by_name = dict(Pm=f2, Y0=f2, n=i, lo=i, hi=i, t_end=f, t_avg=f1, n_avg=i1,
+                   steady=types.boolean, steady_tol=f, rtol=f, atol=f, max_steps=i,
+                   tab=typeof(TABLEAUX[DEFAULT_METHOD]), sample_t=f1,
+                   traj=types.float64[:, :, ::1], summ=f2, final=f2, status=i1)
+    return types.none(*(by_name[name] for name in parameters()))
 
 
 def make_cc(output_dir: str | None = None):
@@ -118,8 +134,38 @@ def _load():
             except (ImportError, AttributeError):
                 fn = None
         _cache["fn"] = fn
-        _cache["sig"] = signature().args if fn is not None else None
+        if fn is not None:
+            _cache["sig"] = signature().args
+            _cache["tab"] = parameters().index("tab")
+            _cache["checks"] = [_check(t) for t in _cache["sig"]]
     return _cache["fn"]
+
+
+def _check(t):
+    """``accepts(value)`` for the Numba type ``t``: a test that implies ``numba.typeof(value)
+    == t`` (narrower where that is simpler: no NumPy scalars; those run the JIT runner), in
+    about 1 µs instead of typeof's 5-10 µs. ``None`` for the tableau (checked by identity)."""
+    import numpy as np
+    from numba import types
+
+    if isinstance(t, types.Array) and t.layout == "C" and t.mutable and t.aligned:
+        dtype, ndim = np.dtype(str(t.dtype)), t.ndim
+
+        def accepts(a):
+            return (type(a) is np.ndarray and a.dtype == dtype and a.ndim == ndim
+                    and a.flags.c_contiguous and a.flags.writeable and a.flags.aligned)
+    elif t == types.int64:
+        def accepts(a):
+            return type(a) is int and -(2**63) <= a < 2**63
+    elif t == types.float64:
+        def accepts(a):
+            return type(a) is float
+    elif t == types.boolean:
+        def accepts(a):
+            return type(a) is bool
+    else:  # the tableau
+        return None
+    return accepts
 
 
 def available() -> bool:
@@ -133,10 +179,12 @@ def runner_for(args: tuple):
     argument types, else ``None`` (run the JIT runner)."""
     if not available():
         return None
-    from numba import typeof
+    from .tableaux import TABLEAUX
 
-    sig = _cache["sig"]
-    if len(args) != len(sig) or any(typeof(a) != t for a, t in zip(args, sig, strict=True)):
+    checks, tab = _cache["checks"], _cache["tab"]
+    if len(args) != len(checks) or args[tab] is not TABLEAUX[DEFAULT_METHOD]:
+        return None  # (the tableau by identity: its typeof alone would take 0.1 ms)
+    if not all(k == tab or ok(a) for k, (a, ok) in enumerate(zip(args, checks, strict=True))):
         return None
     return _cache["fn"]
 
