@@ -20,7 +20,10 @@ $(STAMP): pyproject.toml setup.py | $(PY)
 	  (apt-get update -qq && apt-get install -y -qq chromium chromium-driver >/dev/null) || \
 	  echo "warning: chromium not installed; the explorer's browser test will be skipped"; }
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[dev]"
+	@# the build requirements (pyproject.toml) into .venv first, then the package without build
+	@# isolation: setup.py compiles the one-lane runner ahead of time with the Numba it runs with
+	$(PY) -m pip install -q $$($(PY) -c "import tomllib; print(' '.join(tomllib.load(open('pyproject.toml', 'rb'))['build-system']['requires']))")
+	$(PY) -m pip install -q --no-build-isolation -e ".[dev]"
 	@# compile and cache the engine's kernels now, so that no first run waits for the compiler
 	$(VENV)/bin/sleighsync warm
 	touch $(STAMP)

@@ -2,10 +2,10 @@
 ahead of time (``src/sleighsync/engine/aot.py`` says why and how), as an optional extension.
 
 Numba compiles the runner for the ``x86-64-v3`` CPU level and links it with its module glue
-(``numba.pycc``, about 35 s), and the extension goes into the wheel (or, for ``pip install
--e``, next to the sources). If any of it fails (no C compiler, no Python headers, no
+(``numba.pycc``, about 30 s), and the extension goes into the wheel (or, for ``pip install
+-e``, next to the sources). If any of it fails (no C or C++ compiler, no Python headers, no
 ``numba.pycc``, not x86-64), the package is built without it, with a warning, and every run
-compiles just in time as before.
+compiles just in time as before (``sleighsync warm`` says which).
 """
 
 from __future__ import annotations
@@ -26,6 +26,10 @@ SRC = Path(__file__).resolve().parent / "src"
 sys.path.insert(0, str(SRC))  # the engine of these sources, not an installed one
 
 
+def _first_line(exc: BaseException) -> str:
+    return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+
+
 def aot_extensions() -> list[Extension]:
     """The AOT runner's extension (named for the engine's sources), or none where it cannot
     be made."""
@@ -33,11 +37,11 @@ def aot_extensions() -> list[Extension]:
         from sleighsync.engine import aot
 
         if not aot.buildable():
-            return []
+            raise RuntimeError("it is compiled for x86-64 only")
         name = aot.module_name()
     except Exception as exc:  # noqa: BLE001 - any failure: build without it, and say so
-        warnings.warn(f"sleighsync: building without the ahead-of-time runner ({exc}); the "
-                      f"first run will compile it", stacklevel=1)
+        warnings.warn(f"sleighsync: building without the ahead-of-time runner "
+                      f"({_first_line(exc)}); the first run will compile it", stacklevel=1)
         return []
     # optional: a failure to compile or link it warns instead of failing the build
     return [Extension(f"sleighsync.engine.{name}", sources=[], optional=True)]
@@ -57,7 +61,8 @@ class BuildExt(build_ext):
             cc.output_file = path.name
             cc.compile()
         except Exception as exc:  # noqa: BLE001 - Numba's or the compiler's errors, for `optional`
-            raise CompileError(f"numba.pycc could not build {ext.name}: {exc}") from exc
+            raise CompileError(f"numba.pycc could not build {ext.name}: "
+                               f"{_first_line(exc)}") from exc
 
 
 # an empty compile cache of its own: the build reads no kernel cached by another run (the

@@ -18,6 +18,7 @@ DOP853 rtol 1e-12 reference and speed-up ratios against SciPy RK45. ``--quick`` 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -114,15 +115,26 @@ def main() -> None:
     rows.append(("SciPy DOP853, NumPy rhs, rtol 1e-8", t_d853, nfev_d853,
                  np.max(np.abs(d853 - ref))))
 
+    from sleighsync.engine import aot
+
     run_ensemble([sysp], 10.0, average_periods=1)  # compile outside the timings
-    best = math.inf
-    for _ in range(3 if args.quick else 5):
-        t0 = time.perf_counter()
-        one = run_ensemble([sysp], 1000.0, threads=1)
-        best = min(best, time.perf_counter() - t0)
+    with aot.disabled():
+        run_ensemble([sysp], 10.0, average_periods=1)
+    # a single run takes the one-lane runner compiled ahead of time where the package has it
+    # (engine.aot), else the JIT one: both, alternating, best of 20 each
+    best = {True: math.inf, False: math.inf}
+    for k in range(8 if args.quick else 40):
+        with aot.disabled() if k % 2 else contextlib.nullcontext():
+            t0 = time.perf_counter()
+            one = run_ensemble([sysp], 1000.0, threads=1)
+            best[not k % 2] = min(best[not k % 2], time.perf_counter() - t0)
     tab1 = one.table()
-    rows.append(("sleighsync, 1 trajectory, 1 thread", best, int(tab1.n_fev[0]),
-                 np.max(np.abs(tab1[["ubar_1", "ubar_2"]].to_numpy()[0] - ref))))
+    err1 = np.max(np.abs(tab1[["ubar_1", "ubar_2"]].to_numpy()[0] - ref))
+    if aot.available():
+        rows.append(("sleighsync, 1 trajectory, 1 thread (ahead-of-time runner)", best[True],
+                     int(tab1.n_fev[0]), err1))
+    rows.append(("sleighsync, 1 trajectory, 1 thread (JIT runner)", best[False],
+                 int(tab1.n_fev[0]), err1))
     t256 = math.inf
     for _ in range(2 if args.quick else 3):
         t0 = time.perf_counter()

@@ -38,8 +38,8 @@ def installed(tmp_path_factory):
         sleighsync.engine.__path__.append(str(out))
         importlib.invalidate_caches()
         aot._cache.clear()
-    assert aot.available()
-    yield aot._load()
+    assert aot.available(), aot.status()
+    yield aot._load()[0]
     aot._cache.clear()
 
 
@@ -144,7 +144,8 @@ def test_its_quick_type_checks_imply_numba_typeof(installed):
                   np.ma.zeros(4), 0, 2**63, -(2**63), 1.5, True, np.float64(1.0), np.int64(3),
                   np.bool_(True), None, [1.0], "x"]
     accepted = 0
-    for ok, t in zip(aot._cache["checks"], aot._cache["sig"], strict=True):
+    checks = aot._load()[2]
+    for ok, t in zip(checks, aot.signature().args, strict=True):
         if ok is None:  # the tableau: by identity
             continue
         for v in candidates:
@@ -153,19 +154,33 @@ def test_its_quick_type_checks_imply_numba_typeof(installed):
                 assert typeof(v) == t, (t, v)
     assert accepted >= 10
     args = _runner_args()
-    assert all(ok is None or ok(a) for ok, a in zip(aot._cache["checks"], args, strict=True))
+    assert all(ok is None or ok(a) for ok, a in zip(checks, args, strict=True))
 
 
-def test_a_module_for_other_sources_is_not_loaded(installed, monkeypatch):
-    """After an edit of any engine module the digest changes, and with it the module's name:
-    the old extension (compiled from the old sources) is never found."""
-    monkeypatch.setattr(aot, "digest", lambda: "0" * 64)
+def test_a_module_for_other_sources_methods_or_numba_is_not_loaded(installed, monkeypatch):
+    """The module's name is a hash of what decides its code: another engine source digest,
+    default method or Numba gives another name, so an extension built from the old ones is
+    never found (and the JIT runner runs); so does a Numba told to compile otherwise."""
+    import numba
+
+    name = aot.module_name()
+    assert aot.module_name(source_digest="0" * 64) != name
+    assert aot.module_name(method="dopri5") != name
+    monkeypatch.setattr(numba, "__version__", numba.__version__ + ".post1")
+    assert aot.module_name() != name
     aot._cache.clear()
-    try:
-        assert aot.module_name() == aot.PREFIX + "0" * 16 and not aot.available()
-        assert aot.runner_for(_runner_args()) is None
-    finally:
-        aot._cache.clear()
+    assert not aot.available() and aot.runner_for(_runner_args()) is None
+    assert "not installed for these sources" in aot.status()
+    monkeypatch.undo()
+    aot._cache.clear()
+    assert aot.module_name() == name and aot.available()
+    from numba.core import config
+
+    monkeypatch.setattr(config, "CPU_NAME", "generic")  # the JIT would compile without FMA
+    aot._cache.clear()
+    assert not aot.available() and "NUMBA_CPU_NAME" in aot.status()
+    monkeypatch.undo()
+    aot._cache.clear()
 
 
 def _runner_args(t_end=100.0):

@@ -113,8 +113,11 @@ def run(args: argparse.Namespace) -> int:
               f"folder?); Numba cached them elsewhere or not at all, so the next run may "
               f"compile again", file=sys.stderr)
     if not args.quiet:
+        from ..engine import aot
+
         for label, s in times:
             print(f"  {s:6.1f} s  {label}", file=sys.stderr)
+        print(f"warm: {aot.status()}", file=sys.stderr)
         if cached:
             print(f"warm: {time.perf_counter() - t0:.1f} s; kernels cached in {where}",
                   file=sys.stderr)

@@ -15,9 +15,11 @@ What makes it safe to use in place of the JIT runner:
   backend fuses the same multiply-adds and every output is the JIT's to the bit
   (``tests/test_aot.py``). The generic x86-64 level would not: without FMA the summaries
   differ in the last digits. A CPU without the ``x86-64-v3`` features uses the JIT.
-* **Never stale.** The module's name carries the digest of the engine's sources
-  (:func:`._jitcache.digest`, the same one the JIT cache is stamped with), so after an edit of
-  any engine module the old extension is not found and the JIT runner runs.
+* **Never stale.** The module's name carries a hash (:func:`build_key`) of the engine's
+  sources (:func:`._jitcache.digest`, the JIT cache's stamp), the default method, the
+  signature and the Numba and llvmlite versions, so after an edit of any engine module, or
+  under another Numba, the old extension is not found and the JIT runner runs; so it does
+  when Numba is told to compile otherwise (``NUMBA_CPU_NAME``, ``NUMBA_OPT``, ...).
 * **Never called with other types.** The exported function converts its arguments without
   checking them, so :func:`runner_for` hands it out only when the tableau is the default
   method's own (``TABLEAUX[DEFAULT_METHOD]``, by identity) and every other argument has its
@@ -31,24 +33,30 @@ What makes it safe to use in place of the JIT runner:
 
 ``SLEIGHSYNC_AOT=0`` in the environment (or :func:`disabled`) turns it off; ``sleighsync warm``
 uses that to compile the JIT one-lane runner, which threaded batches of fewer than four
-trajectories run. Without a C compiler, Python's headers or ``numba.pycc``, the build leaves
-the module out with a warning and every run uses the JIT, as before.
+trajectories run, and prints :func:`status`. Without C and C++ compilers, Python's headers or
+``numba.pycc``, the build leaves the module out with a warning and every run uses the JIT, as
+before. Measured (AMD EPYC, 2 cores): a first ``simulate`` in an empty cache 1.2-2.8 s instead
+of 24-32 s; a single run about 4 % slower than the JIT runner's (5.70 against 5.46 ms, best of
+60 alternating; generic ``x86-64-v3`` tuning instead of the host's), to the same bits. While it
+runs, no other Python thread does (a progress bar's refresh waits).
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import importlib
 import inspect
 import os
 import platform
 import sys
+import threading
 
 from ..defaults import DEFAULT_METHOD
 from ._jitcache import digest
 
 PREFIX = "_aot_runner_"
-"""The extension module is ``sleighsync.engine._aot_runner_<first 16 hex digits of the digest>``."""
+"""The extension module is ``sleighsync.engine._aot_runner_<16 hex digits of build_key()>``."""
 EXPORT = "run_lanes_1"
 """The exported function's name in the extension module."""
 TARGET_CPU = "x86-64-v3"
@@ -59,14 +67,28 @@ V3_FEATURES = ("sse4.2", "popcnt", "cx16", "avx", "avx2", "bmi", "bmi2", "f16c",
 ENV = "SLEIGHSYNC_AOT"
 """The environment variable that turns it off when ``0``."""
 
-_off = False  # set by disabled()
-_cache: dict = {}  # "fn": the function or None; "sig", "checks", "tab": what runner_for checks
+_off = [0]  # how many disabled() blocks are open
+_lock = threading.Lock()
+_cache: dict = {}  # "state": (function or None, why not, argument checks, the tableau's place)
 
 
-def module_name(source_digest: str | None = None) -> str:
-    """The extension's module name for the engine sources with ``source_digest`` (default:
-    the sources this process runs)."""
-    return PREFIX + (source_digest or digest())[:16]
+def build_key(source_digest: str | None = None, method: str | None = None) -> str:
+    """What decides the extension's code, hashed: the engine's sources (``source_digest``,
+    default: the digest of the sources this process runs), the default method (whose tableau
+    type is in the signature; ``method``, default ``DEFAULT_METHOD``), the signature itself,
+    and the Numba and llvmlite that compile it and the JIT runner (another LLVM may fuse
+    other multiply-adds)."""
+    import llvmlite
+    import numba
+
+    parts = (source_digest or digest(), method or DEFAULT_METHOD, str(signature(method)),
+             numba.__version__, llvmlite.__version__, TARGET_CPU)
+    return hashlib.sha256("\0".join(parts).encode()).hexdigest()
+
+
+def module_name(source_digest: str | None = None, method: str | None = None) -> str:
+    """The extension's module name (:func:`build_key`'s arguments)."""
+    return PREFIX + build_key(source_digest, method)[:16]
 
 
 def buildable() -> bool:
@@ -81,9 +103,10 @@ def parameters() -> list[str]:
     return list(inspect.signature(_run_lanes).parameters)
 
 
-def signature():
+def signature(method: str | None = None):
     """The exported runner's Numba signature: ``_run_lanes``'s arguments as
-    :func:`~.ensemble.run_batch` passes them, for the ``DEFAULT_METHOD`` tableau."""
+    :func:`~.ensemble.run_batch` passes them, for the tableau of ``method`` (default
+    ``DEFAULT_METHOD``)."""
     from numba import typeof, types
 
     from .tableaux import TABLEAUX
@@ -92,7 +115,7 @@ def signature():
     i, f = types.int64, types.float64
     by_name = dict(Pm=f2, Y0=f2, n=i, lo=i, hi=i, t_end=f, t_avg=f1, n_avg=i1,
                    steady=types.boolean, steady_tol=f, rtol=f, atol=f, max_steps=i,
-                   tab=typeof(TABLEAUX[DEFAULT_METHOD]), sample_t=f1,
+                   tab=typeof(TABLEAUX[method or DEFAULT_METHOD]), sample_t=f1,
                    traj=types.float64[:, :, ::1], summ=f2, final=f2, status=i1)
     return types.none(*(by_name[name] for name in parameters()))
 
@@ -124,21 +147,48 @@ def host_has_v3() -> bool:
     return all(features.get(f, False) for f in V3_FEATURES)
 
 
-def _load():
-    if "fn" not in _cache:
-        fn = None
-        if buildable() and host_has_v3():
+def _jit_settings_differ() -> str:
+    """Why the JIT runner would not be compiled as the extension was, or ``""``: Numba told
+    to compile for another CPU, at another optimisation level, with bounds checks, or not at
+    all (then the extension's bits or behaviour would not be the JIT's)."""
+    from numba.core import config
+
+    for name in ("CPU_NAME", "CPU_FEATURES", "BOUNDSCHECK"):
+        if getattr(config, name, None) is not None:
+            return f"NUMBA_{name} is set"
+    if getattr(config, "OPT", 3) != 3:
+        return "NUMBA_OPT is set"
+    if getattr(config, "DISABLE_JIT", 0):
+        return "NUMBA_DISABLE_JIT is set"
+    return ""
+
+
+def _load() -> tuple:
+    """``(function or None, why not, checks, tableau place)``, found once per process."""
+    state = _cache.get("state")
+    if state is None:
+        fn, why = None, ""
+        if not buildable():
+            why = "not built for this platform (x86-64 only)"
+        elif not host_has_v3():
+            why = f"this CPU lacks a feature of {TARGET_CPU} (AVX2, FMA, ...)"
+        else:
+            why = _jit_settings_differ()
+        if not why:
+            name = module_name()
             try:
-                mod = importlib.import_module(f"{__package__}.{module_name()}")
-                fn = getattr(mod, EXPORT)
-            except (ImportError, AttributeError):
-                fn = None
-        _cache["fn"] = fn
-        if fn is not None:
-            _cache["sig"] = signature().args
-            _cache["tab"] = parameters().index("tab")
-            _cache["checks"] = [_check(t) for t in _cache["sig"]]
-    return _cache["fn"]
+                fn = getattr(importlib.import_module(f"{__package__}.{name}"), EXPORT)
+            except ImportError:
+                why = f"not installed for these sources and this Numba ({name})"
+            except Exception as exc:  # noqa: BLE001 - a broken extension: the JIT runner
+                why = f"{name} does not load ({str(exc).splitlines()[0] if str(exc) else exc!r})"
+        if fn is None:
+            state = (None, why, None, None)
+        else:
+            sig = signature().args
+            state = (fn, "", [_check(t) for t in sig], parameters().index("tab"))
+        _cache["state"] = state  # one assignment: another thread sees all of it or nothing
+    return state
 
 
 def _check(t):
@@ -171,7 +221,17 @@ def _check(t):
 def available() -> bool:
     """Whether the ahead-of-time runner is installed for these sources and usable here (and
     not turned off)."""
-    return not _off and os.environ.get(ENV, "1") != "0" and _load() is not None
+    return not _off[0] and os.environ.get(ENV, "1") != "0" and _load()[0] is not None
+
+
+def status() -> str:
+    """One line: whether single runs take the ahead-of-time runner, and if not, why."""
+    if os.environ.get(ENV, "1") == "0":
+        return f"single runs compile their runner just in time ({ENV}=0)"
+    fn, why = _load()[:2]
+    if fn is None:
+        return f"single runs compile their runner just in time: no ahead-of-time runner ({why})"
+    return "single runs take the one-lane runner compiled ahead of time (engine/aot.py)"
 
 
 def runner_for(args: tuple):
@@ -181,23 +241,24 @@ def runner_for(args: tuple):
         return None
     from .tableaux import TABLEAUX
 
-    checks, tab = _cache["checks"], _cache["tab"]
+    fn, _, checks, tab = _load()
     if len(args) != len(checks) or args[tab] is not TABLEAUX[DEFAULT_METHOD]:
         return None  # (the tableau by identity: its typeof alone would take 0.1 ms)
     if not all(k == tab or ok(a) for k, (a, ok) in enumerate(zip(args, checks, strict=True))):
         return None
-    return _cache["fn"]
+    return fn
 
 
 @contextlib.contextmanager
 def disabled():
     """Within this, every run uses the JIT runners (``sleighsync warm`` compiles them so)."""
-    global _off
-    old, _off = _off, True
+    with _lock:
+        _off[0] += 1
     try:
         yield
     finally:
-        _off = old
+        with _lock:
+            _off[0] -= 1
 
 
 if __name__ == "__main__":  # python -m sleighsync.engine.aot [FOLDER]: build it by hand
