@@ -3,12 +3,15 @@ used only where it may be (its argument types, the calling thread, these sources
 with it in an empty compile cache compiles no runner.
 
 ``make install`` builds the extension next to the sources (``setup.py``). After an edit of the
-engine its name no longer matches the sources; then the fixture builds one for them into a
-temporary folder (about 35 s), so these tests check the code as it is.
+engine its name no longer matches the sources; then the fixture builds one for them (about
+35 s) as ``make aot`` does, into the engine folder (under a lock: with ``pytest -n 2`` one
+worker builds while the other waits), or a temporary one where that is not writable, so these
+tests check the code as it is.
 """
 
 from __future__ import annotations
 
+import fcntl
 import importlib
 import os
 import subprocess
@@ -32,10 +35,21 @@ def installed(tmp_path_factory):
     """The AOT runner for these sources: the installed one, or one built now."""
     aot._cache.clear()
     if not aot.available():
-        out = tmp_path_factory.mktemp("aot")
-        subprocess.run([sys.executable, "-m", "sleighsync.engine.aot", str(out)], check=True,
-                       capture_output=True, timeout=900)
-        sleighsync.engine.__path__.append(str(out))
+        shared = tmp_path_factory.getbasetemp().parent  # (the same for every xdist worker)
+        with open(shared / "sleighsync-aot.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            importlib.invalidate_caches()
+            aot._cache.clear()
+            if not aot.available():  # (else the other worker built it meanwhile)
+                build = [sys.executable, "-m", "sleighsync.engine.aot"]
+                try:
+                    subprocess.run([*build, os.path.dirname(aot.__file__)], check=True,
+                                   capture_output=True, timeout=900)
+                except subprocess.CalledProcessError:  # a read-only engine folder
+                    out = tmp_path_factory.mktemp("aot")
+                    subprocess.run([*build, str(out)], check=True, capture_output=True,
+                                   timeout=900)
+                    sleighsync.engine.__path__.append(str(out))
         importlib.invalidate_caches()
         aot._cache.clear()
     assert aot.available(), aot.status()
