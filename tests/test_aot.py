@@ -149,7 +149,7 @@ def test_its_quick_type_checks_imply_numba_typeof(installed):
     """runner_for checks each argument in about a microsecond instead of calling typeof; what
     a check accepts must have the signature's type exactly (a wrong type would be read as
     another, unchecked), while refusing more is safe (those run the JIT runner)."""
-    from numba import typeof
+    from numba import typeof, types
 
     base = np.zeros((3, 4))
     candidates = [base, base[:, :2], base.T, np.zeros((3, 4), np.float32), np.zeros(4),
@@ -167,6 +167,7 @@ def test_its_quick_type_checks_imply_numba_typeof(installed):
                 accepted += 1
                 assert typeof(v) == t, (t, v)
     assert accepted >= 10
+    assert not any(aot._check(types.int32)(v) for v in candidates)  # a type it does not know
     args = _runner_args()
     assert all(ok is None or ok(a) for ok, a in zip(checks, args, strict=True))
 

@@ -185,8 +185,9 @@ def _load() -> tuple:
         if fn is None:
             state = (None, why, None, None)
         else:
-            sig = signature().args
-            state = (fn, "", [_check(t) for t in sig], parameters().index("tab"))
+            tab = parameters().index("tab")
+            checks = [None if k == tab else _check(t) for k, t in enumerate(signature().args)]
+            state = (fn, "", checks, tab)
         _cache["state"] = state  # one assignment: another thread sees all of it or nothing
     return state
 
@@ -194,7 +195,8 @@ def _load() -> tuple:
 def _check(t):
     """``accepts(value)`` for the Numba type ``t``: a test that implies ``numba.typeof(value)
     == t`` (narrower where that is simpler: no NumPy scalars; those run the JIT runner), in
-    about 1 µs instead of typeof's 5-10 µs. ``None`` for the tableau (checked by identity)."""
+    about 1 µs instead of typeof's 5-10 µs; for a type it does not know, one that refuses
+    everything. (The tableau is checked by identity, not by this.)"""
     import numpy as np
     from numba import types
 
@@ -213,8 +215,9 @@ def _check(t):
     elif t == types.boolean:
         def accepts(a):
             return type(a) is bool
-    else:  # the tableau
-        return None
+    else:  # a parameter type added to the runner but not here: the JIT runner, always
+        def accepts(a):
+            return False
     return accepts
 
 
