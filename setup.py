@@ -57,12 +57,23 @@ class BuildExt(build_ext):
             return super().build_extension(ext)
         path = Path(self.get_ext_fullpath(ext.name))
         try:
-            cc = aot.make_cc(str(path.parent))
-            cc.output_file = path.name
-            cc.compile()
+            aot.build(str(path.parent), path.name)  # (and its checksum file next to it)
         except Exception as exc:  # noqa: BLE001 - Numba's or the compiler's errors, for `optional`
             raise CompileError(f"numba.pycc could not build {ext.name}: "
                                f"{_first_line(exc)}") from exc
+
+
+    def copy_extensions_to_source(self):
+        """For ``pip install -e``: the extensions into the sources, and the AOT runner's
+        checksum file with it (``engine.aot`` loads the extension only when they agree)."""
+        super().copy_extensions_to_source()
+        from sleighsync.engine import aot
+
+        for ext in self.extensions:
+            name = self.get_ext_filename(self.get_ext_fullname(ext.name))
+            built = aot.checksum_path(Path(self.build_lib) / name)
+            if built.exists():
+                shutil.copyfile(built, aot.checksum_path(Path(self.get_ext_fullpath(ext.name))))
 
 
 # an empty compile cache of its own: the build reads no kernel cached by another run (the

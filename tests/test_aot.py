@@ -14,9 +14,11 @@ from __future__ import annotations
 import fcntl
 import importlib
 import os
+import shutil
 import subprocess
 import sys
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -224,3 +226,39 @@ def test_a_first_run_in_an_empty_cache_compiles_no_runner(installed, tmp_path):
     written = sorted(p.name for p in tmp_path.rglob("*.nbi"))
     assert written and not any("run_lanes" in name or "_rhs" in name for name in written), \
         written
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage", "no checksum file", "empty"])
+def test_a_damaged_extension_is_not_loaded_and_the_run_takes_the_jit(installed, tmp_path,
+                                                                     damage):
+    """A truncated extension would crash the process in the dynamic loader (SIGBUS, found by a
+    fault-injection run), not raise ImportError: it is loaded only when its SHA-256 is the one
+    its build wrote next to it. A damaged copy found first on the package's path: the run
+    takes the JIT runner and says why, and exits 0."""
+    so = next(f for folder in sleighsync.engine.__path__
+              for f in Path(folder).glob(aot.module_name() + ".*.so"))
+    bad = tmp_path / so.name
+    data = so.read_bytes()
+    bad.write_bytes({"truncated": data[:100_000], "empty": b"",
+                     "garbage": data[:8192] + bytes(4096) + data[12288:]}.get(damage, data))
+    if damage != "no checksum file":
+        shutil.copyfile(aot.checksum_path(so), aot.checksum_path(bad))
+    code = (f"import sleighsync, sleighsync.engine as e; e.__path__.insert(0, {str(tmp_path)!r});"
+            "from sleighsync.engine import aot; import sleighsync.engine.ensemble; "
+            "print(aot.status()); r = sleighsync.simulate(sleighsync.build_system(), "
+            "t_end=100.0); print(repr(r.summary.ubar))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    status, ubar = out.stdout.strip().splitlines()[-2:]
+    assert "just in time" in status and "does not match" in status, status
+    assert ubar == repr(sleighsync.simulate(build_system(), t_end=100.0).summary.ubar)  # (AOT)
+
+
+@pytest.mark.parametrize("value,off", [("0", True), ("no", True), (" False ", True),
+                                       ("OFF", True), ("1", False), ("", False),
+                                       ("yes", False)])
+def test_the_environment_variable_turns_it_off(installed, monkeypatch, value, off):
+    monkeypatch.setenv(aot.ENV, value)
+    assert aot.available() is not off
+    assert ("just in time" in aot.status()) is off

@@ -13,6 +13,7 @@ package index this machine is configured with (about 30 s), so a dependency miss
 from __future__ import annotations
 
 import email
+import hashlib
 import json
 import os
 import subprocess
@@ -108,6 +109,9 @@ def test_wheel_metadata_declares_the_spdx_license_and_dependencies(dist):
     so = [f for f in files if f.endswith(".so")]
     if aot.buildable():
         assert len(so) == 1 and so[0].startswith(f"sleighsync/engine/{aot.module_name()}."), so
+        with zipfile.ZipFile(wheel) as zf:  # and its checksum, which the loader checks
+            assert zf.read(so[0] + ".sha256").decode().strip() == \
+                hashlib.sha256(zf.read(so[0])).hexdigest()
         assert wheel.name.endswith("-linux_x86_64.whl"), wheel.name  # not py3-none-any
 
 

@@ -31,11 +31,13 @@ What makes it safe to use in place of the JIT runner:
   and runs from other threads (the explorer's jobs, a Dask worker's tasks), take the JIT
   runners, which let other Python threads run.
 
-``SLEIGHSYNC_AOT=0`` in the environment (or :func:`disabled`) turns it off; ``sleighsync warm``
-uses that to compile the JIT one-lane runner, which threaded batches of fewer than four
-trajectories run, and prints :func:`status`. Without C and C++ compilers, Python's headers or
-``numba.pycc``, the build leaves the module out with a warning and every run uses the JIT, as
-before. Measured (AMD EPYC, 2 cores): a first ``simulate`` in an empty cache 1.2-2.8 s instead
+``SLEIGHSYNC_AOT=0`` (or ``no``, ``false``, ``off``) in the environment, or :func:`disabled`,
+turns it off; ``sleighsync warm`` uses that to compile the JIT one-lane runner, which threaded
+batches of fewer than four trajectories run, and prints :func:`status`. Without C and C++
+compilers, Python's headers or ``numba.pycc``, the build leaves the module out with a warning
+and every run uses the JIT, as before. The build writes the extension's SHA-256 next to it,
+and it is loaded only when they agree (a truncated extension would crash the process in the
+dynamic loader instead of failing to import). Measured (AMD EPYC, 2 cores): a first ``simulate`` in an empty cache 1.2-2.8 s instead
 of 24-32 s; a single run about 4 % slower than the JIT runner's (5.70 against 5.46 ms, best of
 60 alternating; generic ``x86-64-v3`` tuning instead of the host's), to the same bits. While it
 runs, no other Python thread does (a progress bar's refresh waits).
@@ -46,11 +48,13 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import importlib
+import importlib.util
 import inspect
 import os
 import platform
 import sys
 import threading
+from pathlib import Path
 
 from ..defaults import DEFAULT_METHOD
 from ._jitcache import digest
@@ -65,7 +69,7 @@ V3_FEATURES = ("sse4.2", "popcnt", "cx16", "avx", "avx2", "bmi", "bmi2", "f16c",
                "movbe", "xsave")
 """The CPU features of the ``x86-64-v3`` level in LLVM's names: the host must have them all."""
 ENV = "SLEIGHSYNC_AOT"
-"""The environment variable that turns it off when ``0``."""
+"""The environment variable that turns it off: ``0``, ``no``, ``false`` or ``off`` (any case)."""
 
 _off = [0]  # how many disabled() blocks are open
 _lock = threading.Lock()
@@ -122,8 +126,7 @@ def signature(method: str | None = None):
 
 def make_cc(output_dir: str | None = None):
     """A ``numba.pycc.CC`` that exports the one-lane runner as :data:`EXPORT` of
-    :func:`module_name` (``cc.compile()`` builds it into ``output_dir``;
-    ``cc.distutils_extension()`` gives setuptools the extension)."""
+    :func:`module_name` into ``output_dir`` (:func:`build` compiles it)."""
     import warnings
 
     with warnings.catch_warnings():  # pycc's pending deprecation: no replacement exists yet
@@ -137,6 +140,29 @@ def make_cc(output_dir: str | None = None):
         cc.output_dir = output_dir
     cc.export(EXPORT, signature())(RUNNERS[1].py_func)
     return cc
+
+
+def checksum_path(so: Path) -> Path:
+    """Where the SHA-256 of the extension ``so`` is kept: ``<so>.sha256`` next to it."""
+    return so.with_name(so.name + ".sha256")
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def build(output_dir: str, output_file: str | None = None) -> Path:
+    """Compile the extension into ``output_dir`` (as ``output_file``, default pycc's name for
+    :func:`module_name`) and write its SHA-256 next to it (:func:`checksum_path`); returns its
+    path. The loader imports it only when the two agree: a truncated extension would not raise
+    an ``ImportError`` but crash the process inside the dynamic loader (SIGBUS)."""
+    cc = make_cc(output_dir)
+    if output_file is not None:
+        cc.output_file = output_file
+    cc.compile()
+    so = Path(output_dir) / cc.output_file
+    checksum_path(so).write_text(_sha256(so) + "\n")
+    return so
 
 
 def host_has_v3() -> bool:
@@ -175,13 +201,7 @@ def _load() -> tuple:
         else:
             why = _jit_settings_differ()
         if not why:
-            name = module_name()
-            try:
-                fn = getattr(importlib.import_module(f"{__package__}.{name}"), EXPORT)
-            except ImportError:
-                why = f"not installed for these sources and this Numba ({name})"
-            except Exception as exc:  # noqa: BLE001 - a broken extension: the JIT runner
-                why = f"{name} does not load ({str(exc).splitlines()[0] if str(exc) else exc!r})"
+            fn, why = _import(module_name())
         if fn is None:
             state = (None, why, None, None)
         else:
@@ -190,6 +210,28 @@ def _load() -> tuple:
             state = (fn, "", checks, tab)
         _cache["state"] = state  # one assignment: another thread sees all of it or nothing
     return state
+
+
+def _import(name: str) -> tuple:
+    """``(the exported function, "")`` of the extension ``name`` of this package, or ``(None,
+    why not)``: not there, its checksum file missing or not its SHA-256, or it fails to load."""
+    full = f"{__package__}.{name}"
+    spec = importlib.util.find_spec(full)
+    if spec is None or not spec.origin:
+        return None, f"not installed for these sources and this Numba ({name})"
+    so = Path(spec.origin)
+    side = checksum_path(so)
+    try:
+        intact = side.read_text().strip() == _sha256(so)
+    except OSError:
+        intact = False
+    if not intact:
+        return None, f"{so.name} does not match {side.name} (damaged, or built by hand " \
+                     f"without it: make aot builds both)"
+    try:
+        return getattr(importlib.import_module(full), EXPORT), ""
+    except Exception as exc:  # noqa: BLE001 - a broken extension: the JIT runner
+        return None, f"{so.name} does not load ({(str(exc).splitlines() or [repr(exc)])[0]})"
 
 
 def _check(t):
@@ -224,13 +266,17 @@ def _check(t):
 def available() -> bool:
     """Whether the ahead-of-time runner is installed for these sources and usable here (and
     not turned off)."""
-    return not _off[0] and os.environ.get(ENV, "1") != "0" and _load()[0] is not None
+    return not _off[0] and not _env_off() and _load()[0] is not None
+
+
+def _env_off() -> bool:
+    return os.environ.get(ENV, "").strip().lower() in ("0", "no", "false", "off")
 
 
 def status() -> str:
     """One line: whether single runs take the ahead-of-time runner, and if not, why."""
-    if os.environ.get(ENV, "1") == "0":
-        return f"single runs compile their runner just in time ({ENV}=0)"
+    if _env_off():
+        return f"single runs compile their runner just in time ({ENV}={os.environ[ENV]})"
     fn, why = _load()[:2]
     if fn is None:
         return f"single runs compile their runner just in time: no ahead-of-time runner ({why})"
@@ -265,11 +311,9 @@ def disabled():
 
 
 if __name__ == "__main__":  # python -m sleighsync.engine.aot [FOLDER]: build it by hand
-    from pathlib import Path
-
     out = Path(sys.argv[1] if len(sys.argv) > 1 else os.path.dirname(__file__))
-    make_cc(str(out)).compile()
+    so = build(str(out))
     for old in out.glob(PREFIX + "*"):  # the extensions of other sources: never loaded
         if not old.name.startswith(module_name() + "."):
             old.unlink()
-    print(f"built {next(out.glob(module_name() + '.*'))}")
+    print(f"built {so}")
