@@ -102,6 +102,22 @@ def test_run_ensemble_checks_argument_types():
         run_ensemble(build_system())
     with pytest.raises(TypeError, match="sequence of System objects, got int"):
         run_ensemble(5)
+    # beyond int64 (the kernels' step counter): one line, not Numba's typing error
+    for big in (2**63, 2**70):
+        with pytest.raises(ValueError, match=r"^`max_steps` must be an integer from 1 to "
+                                             r"2\*\*63 - 1, got "):
+            run_ensemble([build_system()], 50.0, max_steps=big)
+
+
+def test_the_engine_refuses_to_run_uncompiled_in_one_line(monkeypatch):
+    """NUMBA_DISABLE_JIT: the vector intrinsics have no pure-Python form (a fault-injection
+    run found a NotImplementedError traceback)."""
+    import numba
+
+    monkeypatch.setattr(numba.config, "DISABLE_JIT", 1)
+    with pytest.raises(ValueError, match="^the engine needs its compiled kernels: unset "
+                                         "NUMBA_DISABLE_JIT$"):
+        run_ensemble([build_system()], 50.0)
 
 
 # ------------------------------------------------------------------------------ command line

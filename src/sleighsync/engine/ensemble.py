@@ -354,6 +354,10 @@ def _real(name: str, v: Any) -> float:
     return float(v)
 
 
+MAX_STEPS_LIMIT = 2**63 - 1
+"""The largest ``max_steps``: the kernels count steps in int64."""
+
+
 def check_run_options(t_end, rtol, atol, method, max_steps) -> tuple[float, float, float, int]:
     """Validate the run options; returns ``(t_end, rtol, atol, max_steps)`` as Python numbers
     (NumPy scalars are accepted)."""
@@ -368,8 +372,10 @@ def check_run_options(t_end, rtol, atol, method, max_steps) -> tuple[float, floa
     if method not in TABLEAUX:
         raise ValueError(f"`method` must be one of {', '.join(TABLEAUX)}; got {method!r}")
     if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, numbers.Real) \
-            or not math.isfinite(max_steps) or int(max_steps) != max_steps or max_steps < 1:
-        raise ValueError(f"`max_steps` must be an integer >= 1, got {short_repr(max_steps)}")
+            or not math.isfinite(max_steps) or int(max_steps) != max_steps or max_steps < 1 \
+            or max_steps > MAX_STEPS_LIMIT:
+        raise ValueError(f"`max_steps` must be an integer from 1 to 2**63 - 1, got "
+                         f"{short_repr(max_steps)}")
     return t_end, rtol, atol, int(max_steps)
 
 
@@ -477,6 +483,8 @@ def run_ensemble(
         columns ``status``, ``quality`` and ``converged`` still say it).
     """
     check_errors(errors)
+    if numba.config.DISABLE_JIT:  # (the vector intrinsics have no pure-Python form)
+        raise ValueError("the engine needs its compiled kernels: unset NUMBA_DISABLE_JIT")
     systems = check_systems(systems)
     if not systems:
         raise ValueError("`systems` must hold at least one System")
