@@ -37,8 +37,10 @@ batches of fewer than four trajectories run, and prints :func:`status`. Without 
 compilers, Python's headers or ``numba.pycc``, the build leaves the module out with a warning
 and every run uses the JIT, as before. The build writes the extension's SHA-256 next to it,
 and it is loaded only when they agree (a truncated extension would crash the process in the
-dynamic loader instead of failing to import). Measured (AMD EPYC, 2 cores): a first ``simulate`` in an empty cache 1.2-2.8 s instead
-of 24-32 s; a single run about 4 % slower than the JIT runner's (5.70 against 5.46 ms, best of
+dynamic loader instead of failing to import).
+
+Measured (AMD EPYC, 2 cores): a first ``simulate`` in an empty cache 1.2-2.8 s instead of
+24-32 s; a single run about 4 % slower than the JIT runner's (5.70 against 5.46 ms, best of
 60 alternating; generic ``x86-64-v3`` tuning instead of the host's), to the same bits. While it
 runs, no other Python thread does (a progress bar's refresh waits).
 """
