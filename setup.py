@@ -62,7 +62,6 @@ class BuildExt(build_ext):
             raise CompileError(f"numba.pycc could not build {ext.name}: "
                                f"{_first_line(exc)}") from exc
 
-
     def copy_extensions_to_source(self):
         """For ``pip install -e``: the extensions into the sources, and the AOT runner's
         checksum file with it (``engine.aot`` loads the extension only when they agree)."""

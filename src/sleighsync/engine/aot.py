@@ -5,7 +5,7 @@ one-lane runner of :mod:`._runner`. Compiled just in time into an empty cache it
 30 s before the first step (Numba's typing and lowering of the runner, its field, stepper,
 dense output and certificate, then LLVM). So the package build compiles that same function
 once more with Numba's ahead-of-time compiler (``numba.pycc``) into an extension module that
-ships in the wheel (``setup.py`` does it, through :func:`make_cc`), and a run in a fresh
+ships in the wheel (``setup.py`` does it, through :func:`build`), and a run in a fresh
 environment starts at once, with an empty compile cache.
 
 What makes it safe to use in place of the JIT runner:
@@ -73,7 +73,7 @@ V3_FEATURES = ("sse4.2", "popcnt", "cx16", "avx", "avx2", "bmi", "bmi2", "f16c",
 ENV = "SLEIGHSYNC_AOT"
 """The environment variable that turns it off: ``0``, ``no``, ``false`` or ``off`` (any case)."""
 
-_off = [0]  # how many disabled() blocks are open
+_off = 0  # how many disabled() blocks are open
 _lock = threading.Lock()
 _cache: dict = {}  # "state": (function or None, why not, argument checks, the tableau's place)
 
@@ -126,24 +126,6 @@ def signature(method: str | None = None):
     return types.none(*(by_name[name] for name in parameters()))
 
 
-def make_cc(output_dir: str | None = None):
-    """A ``numba.pycc.CC`` that exports the one-lane runner as :data:`EXPORT` of
-    :func:`module_name` into ``output_dir`` (:func:`build` compiles it)."""
-    import warnings
-
-    with warnings.catch_warnings():  # pycc's pending deprecation: no replacement exists yet
-        warnings.simplefilter("ignore")
-        from numba.pycc import CC
-    from ._runner import RUNNERS
-
-    cc = CC(module_name(), source_module=__name__)
-    cc.target_cpu = TARGET_CPU
-    if output_dir is not None:
-        cc.output_dir = output_dir
-    cc.export(EXPORT, signature())(RUNNERS[1].py_func)
-    return cc
-
-
 def checksum_path(so: Path) -> Path:
     """Where the SHA-256 of the extension ``so`` is kept: ``<so>.sha256`` next to it."""
     return so.with_name(so.name + ".sha256")
@@ -158,9 +140,19 @@ def build(output_dir: str, output_file: str | None = None) -> Path:
     :func:`module_name`) and write its SHA-256 next to it (:func:`checksum_path`); returns its
     path. The loader imports it only when the two agree: a truncated extension would not raise
     an ``ImportError`` but crash the process inside the dynamic loader (SIGBUS)."""
-    cc = make_cc(output_dir)
+    import warnings
+
+    with warnings.catch_warnings():  # pycc's pending deprecation: no replacement exists yet
+        warnings.simplefilter("ignore")
+        from numba.pycc import CC
+    from ._runner import RUNNERS
+
+    cc = CC(module_name(), source_module=__name__)
+    cc.target_cpu = TARGET_CPU
+    cc.output_dir = output_dir
     if output_file is not None:
         cc.output_file = output_file
+    cc.export(EXPORT, signature())(RUNNERS[1].py_func)
     cc.compile()
     so = Path(output_dir) / cc.output_file
     checksum_path(so).write_text(_sha256(so) + "\n")
@@ -268,7 +260,7 @@ def _check(t):
 def available() -> bool:
     """Whether the ahead-of-time runner is installed for these sources and usable here (and
     not turned off)."""
-    return not _off[0] and not _env_off() and _load()[0] is not None
+    return not _off and not _env_off() and _load()[0] is not None
 
 
 def _env_off() -> bool:
@@ -303,13 +295,14 @@ def runner_for(args: tuple):
 @contextlib.contextmanager
 def disabled():
     """Within this, every run uses the JIT runners (``sleighsync warm`` compiles them so)."""
+    global _off
     with _lock:
-        _off[0] += 1
+        _off += 1
     try:
         yield
     finally:
         with _lock:
-            _off[0] -= 1
+            _off -= 1
 
 
 if __name__ == "__main__":  # python -m sleighsync.engine.aot [FOLDER]: build it by hand

@@ -132,17 +132,20 @@ def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sam
         return (g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, g.n_avg, steady, steady_tol, rtol,
                 atol, max_steps, tab, sample_t, g.traj, g.summ, g.final, g.status)
 
-    def runner(job):
-        run = job[1]
-        return (serial and main and run is RUNNERS[1] and aot.runner_for(args(job))) or run
+    def resolved(job):  # the AOT runner in place of the JIT one-lane runner, where it may run
+        g, run, lo, hi = job
+        if serial and main and run is RUNNERS[1]:
+            run = aot.runner_for(args(job)) or run
+        return g, run, lo, hi
 
-    if note is not None and not all(runner(job) is not job[1] or job[1].signatures
-                                    for job in jobs):
+    jobs = [resolved(job) for job in jobs]
+    if note is not None and not all(run not in RUNNERS.values() or run.signatures
+                                    for _, run, _, _ in jobs):
         note("first run in this process: loading the compiled engine from its cache (about a "
              "second), or compiling it once (tens of seconds)")
 
     def chunk(job):
-        runner(job)(*args(job))
+        job[1](*args(job))
 
     if serial:
         for job in jobs:
