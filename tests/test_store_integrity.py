@@ -371,8 +371,9 @@ def paused(path, write, prefix=io.TMP_PREFIX):
     def w(tmp):
         write(tmp)
         if path.endswith(target):  # the file is written, not yet renamed: wait to be killed
-            with open(marker, "w") as fh:
+            with open(marker + ".part", "w") as fh:  # renamed: never read half-written
                 fh.write(tmp)
+            os.replace(marker + ".part", marker)
             time.sleep(600)
     return real(path, w, prefix)
 
