@@ -21,6 +21,20 @@ cores at the measured ~550 per second); raise it with ``--max-tasks``."""
 MAX_CHUNKS = 100_000
 """Largest number of chunk files of one sweep store (a larger ``run.chunk_size`` gives fewer)."""
 
+MAX_SLEIGHS = 256
+"""Largest number of sleighs of one system. The engine's cost per step grows linearly in N, but
+the checks of a start (which sleighs are identical) and the orbit solvers' Jacobians grow as N²
+and N³; 256 keeps each of them under a second."""
+
+MAX_LIST = 100_000
+"""Longest list a user may give where one value per item is expected (a per-sleigh parameter, a
+list of Δφ values, the points of a grid axis) before anything is built from it."""
+
+WORKERS_PER_CORE = 4
+"""At most this many worker processes per core (``--workers``, ``--dask-local``): more only
+multiply memory and start-up time, and a typo such as ``--workers 100000`` would fork until
+the machine runs out of memory."""
+
 
 def physical_memory() -> int | None:
     """This machine's memory [bytes], or None where the system does not say."""
@@ -54,6 +68,47 @@ def check_tasks(n: int, what: str, max_tasks: int = MAX_TASKS, advice: str = "",
         how = f"{advice}, or " if advice else ""
         raise ValueError(f"{what}: {n:,} {unit}, more than the limit of {max_tasks:,}; "
                          f"{how}give `max_tasks` {n} to run them anyway")
+
+
+def cores() -> int:
+    """The cores this process may run on (its CPU affinity where the system tells it)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def max_workers() -> int:
+    """The largest number of worker processes a command may start: :data:`WORKERS_PER_CORE` per
+    core."""
+    return WORKERS_PER_CORE * cores()
+
+
+def check_count(value: Any, name: str, limit: int, *, low: int = 1, what: str = "") -> int:
+    """``value`` as an int in ``[low, limit]``, else ``ValueError`` naming ``name`` and the range.
+
+    ``what`` says where ``limit`` comes from, for the message (e.g. ``"4 per core"``). Checked
+    before anything of that size is allocated, so ``10**30`` costs nothing.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or (isinstance(value, float) and not value.is_integer()):
+        raise ValueError(f"`{name}` must be an integer in [{low}, {limit:,}], got {value!r}")
+    if not low <= value <= limit:
+        why = f" ({what})" if what else ""
+        shown = f"{value:.3g}" if abs(value) >= 1e15 else f"{int(value):,}"
+        raise ValueError(f"`{name}` must be an integer in [{low}, {limit:,}]{why}, got {shown}")
+    return int(value)
+
+
+def check_n_sleighs(n: Any, name: str = "n_sleighs") -> int:
+    """The number of sleighs as an int in [1, :data:`MAX_SLEIGHS`]."""
+    return check_count(n, name, MAX_SLEIGHS, what="sleighsync.limits.MAX_SLEIGHS")
+
+
+def check_workers(n: Any, name: str = "workers") -> int:
+    """A number of worker processes in [1, :func:`max_workers`]."""
+    return check_count(n, name, max_workers(),
+                       what=f"{WORKERS_PER_CORE} per core of this machine's {cores()}")
 
 
 def check_memory(nbytes: float, what: str, advice: str) -> None:
