@@ -4,12 +4,12 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-dev
 
-.PHONY: test test-fast reproduce install aot bench lint docs clean
+.PHONY: test test-fast reproduce install bench lint docs clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
 
-$(STAMP): pyproject.toml setup.py | $(PY)
+$(STAMP): pyproject.toml | $(PY)
 	@# ffmpeg (Debian) writes .mp4 animations; everything else comes from PyPI
 	@command -v ffmpeg >/dev/null 2>&1 || { command -v apt-get >/dev/null 2>&1 && \
 	  (apt-get update -qq && apt-get install -y -qq ffmpeg >/dev/null) || \
@@ -20,20 +20,12 @@ $(STAMP): pyproject.toml setup.py | $(PY)
 	  (apt-get update -qq && apt-get install -y -qq chromium chromium-driver >/dev/null) || \
 	  echo "warning: chromium not installed; the explorer's browser test will be skipped"; }
 	$(PY) -m pip install -q --upgrade pip
-	@# the build requirements (pyproject.toml) into .venv first, then the package without build
-	@# isolation: setup.py compiles the one-lane runner ahead of time with the Numba it runs with
-	$(PY) -m pip install -q $$($(PY) -c "import tomllib; print(' '.join(tomllib.load(open('pyproject.toml', 'rb'))['build-system']['requires']))")
-	$(PY) -m pip install -q --no-build-isolation -e ".[dev]"
+	$(PY) -m pip install -q -e ".[dev]"
 	@# compile and cache the engine's kernels now, so that no first run waits for the compiler
 	$(VENV)/bin/sleighsync warm
 	touch $(STAMP)
 
 install: $(STAMP)
-
-# after an edit of the engine: the one-lane runner compiled ahead of time for the new sources
-# (src/sleighsync/engine/aot.py; until then single runs compile it just in time, as before)
-aot: $(STAMP)
-	$(PY) -m sleighsync.engine.aot
 
 # both cores (pytest-xdist): the slow tests (the docs build, the wheel, a reproduction) overlap
 test: $(STAMP)
@@ -52,7 +44,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_atlas.py
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks setup.py
+	$(VENV)/bin/ruff check src tests benchmarks
 
 # the documentation site, into site/: API reference from the docstrings, the tutorial notebooks
 # executed; --strict makes a broken link, a missing reference or a failing cell an error

@@ -8,8 +8,7 @@ Jobs
 * the Fig. 5 sweep: 20 random heading pairs x 360 dphi = 7,200 trajectories, every ubar checked
   against the engine's DOP853 at rtol 1e-13 (itself checked against SciPy DOP853 at 1e-12);
 * cold and warm start (a fresh process with an empty / the warm compile cache; a single run,
-  with the one-lane runner compiled ahead of time and without it, and a batch of four, which
-  uses the four-lane runner) and the sweep's peak memory, each in a subprocess.
+  which uses the one-lane runner, and a batch of four, which uses the four-lane runner) and the sweep's peak memory, each in a subprocess.
 
 Prints seconds per trajectory, right-hand-side evaluations, the ubar error against a SciPy
 DOP853 rtol 1e-12 reference and speed-up ratios against SciPy RK45. ``--quick`` shrinks the sweep.
@@ -18,7 +17,6 @@ DOP853 rtol 1e-12 reference and speed-up ratios against SciPy RK45. ``--quick`` 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
 import os
@@ -115,26 +113,15 @@ def main() -> None:
     rows.append(("SciPy DOP853, NumPy rhs, rtol 1e-8", t_d853, nfev_d853,
                  np.max(np.abs(d853 - ref))))
 
-    from sleighsync.engine import aot
-
     run_ensemble([sysp], 10.0, average_periods=1)  # compile outside the timings
-    with aot.disabled():
-        run_ensemble([sysp], 10.0, average_periods=1)
-    # a single run takes the one-lane runner compiled ahead of time where the package has it
-    # (engine.aot), else the JIT one: both, alternating, best of 20 each
-    best = {True: math.inf, False: math.inf}
-    for k in range(8 if args.quick else 40):
-        with aot.disabled() if k % 2 else contextlib.nullcontext():
-            t0 = time.perf_counter()
-            one = run_ensemble([sysp], 1000.0, threads=1)
-            best[not k % 2] = min(best[not k % 2], time.perf_counter() - t0)
+    best = math.inf
+    for _ in range(4 if args.quick else 20):
+        t0 = time.perf_counter()
+        one = run_ensemble([sysp], 1000.0, threads=1)
+        best = min(best, time.perf_counter() - t0)
     tab1 = one.table()
     err1 = np.max(np.abs(tab1[["ubar_1", "ubar_2"]].to_numpy()[0] - ref))
-    if aot.available():
-        rows.append(("sleighsync, 1 trajectory, 1 thread (ahead-of-time runner)", best[True],
-                     int(tab1.n_fev[0]), err1))
-    rows.append(("sleighsync, 1 trajectory, 1 thread (JIT runner)", best[False],
-                 int(tab1.n_fev[0]), err1))
+    rows.append(("sleighsync, 1 trajectory, 1 thread", best, int(tab1.n_fev[0]), err1))
     t256 = math.inf
     for _ in range(2 if args.quick else 3):
         t0 = time.perf_counter()
@@ -165,25 +152,17 @@ def main() -> None:
 
     # cold / warm start and peak memory, each in a fresh process. The engine has two compiled
     # runners (one lane for batches smaller than four, four lanes otherwise): a first single
-    # run takes the one (compiled ahead of time when the package was built, engine.aot, or
-    # just in time), a first batch the other; each is timed with an empty cache.
-    from sleighsync.engine import aot
-
+    # run compiles the one, a first batch the other; each is timed with an empty cache.
     env = dict(os.environ)
-    with tempfile.TemporaryDirectory() as one, tempfile.TemporaryDirectory() as four, \
-            tempfile.TemporaryDirectory() as jit:
+    with tempfile.TemporaryDirectory() as one, tempfile.TemporaryDirectory() as four:
         env["NUMBA_CACHE_DIR"] = one
         cold = run_sub((1, 1), env)
-        cold_jit = run_sub((1, 1), dict(env, NUMBA_CACHE_DIR=jit, **{aot.ENV: "0"}))
         warm = run_sub((1, 1), env)
         env["NUMBA_CACHE_DIR"] = four
         cold4 = run_sub((1, 4), env)
         mem = run_sub((n_dphi, 20), env)
-    how = "the ahead-of-time runner" if aot.available() else "no ahead-of-time runner here"
-    print(f"cold start (empty compile cache), import + one 1000 s run ({how}): "
+    print(f"cold start (empty compile cache), import + compile + one 1000 s run: "
           f"{cold['total']:.1f} s")
-    print(f"cold start (empty compile cache), import + compile + one 1000 s run, JIT only "
-          f"({aot.ENV}=0): {cold_jit['total']:.1f} s")
     print(f"cold start (empty compile cache), import + compile + a batch of four 1000 s runs: "
           f"{cold4['total']:.1f} s")
     print(f"warm start (cache filled), import + one 1000 s run: {warm['total']:.1f} s")

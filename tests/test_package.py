@@ -1,19 +1,19 @@
-"""The package as a user gets it: ``python -m build`` makes an sdist and a wheel that carry the
-license, the example specs and ``py.typed`` (and the wheel the one-lane runner compiled ahead of
-time, ``engine.aot``), and the wheel installs into a fresh virtual environment where the
-command runs, without compiling its runner, to the bits of this environment's JIT runner.
+"""The package as a user gets it: ``python -m build`` makes an sdist and a pure-Python
+(``py3-none-any``) wheel that carry the license, the example specs and ``py.typed``, and the
+wheel installs into a fresh virtual environment where the command runs, from an empty compile
+cache, to the bits of this environment.
 
 The build runs without isolation (``--no-isolation``), from the setuptools, wheel and build of
 the dev extra. The fresh environment is made without ``--system-site-packages``, and the wheel
 goes in as a user installs it: pip resolves and installs its declared dependencies from the
 package index this machine is configured with (about 30 s), so a dependency missing from
-``pyproject.toml`` fails here; ``pip check`` then says whether they are all met.
+``pyproject.toml`` fails here; ``pip check`` then says whether they are all met. That part
+reaches the package index: it is marked ``network``.
 """
 
 from __future__ import annotations
 
 import email
-import hashlib
 import json
 import os
 import subprocess
@@ -29,7 +29,6 @@ import pytest
 import sleighsync
 from sleighsync import examples
 from sleighsync.cli import main
-from sleighsync.engine import aot
 
 ROOT = Path(__file__).resolve().parents[1]
 VERSION = sleighsync.__version__
@@ -105,16 +104,15 @@ def test_wheel_metadata_declares_the_spdx_license_and_dependencies(dist):
         pyproject["project"]["dependencies"])
     assert {"sleighsync/py.typed", "sleighsync/examples/fig5.toml",
             "sleighsync/examples/sweep-small.toml"} <= files
-    # the one-lane runner compiled ahead of time, named for these engine sources
-    so = [f for f in files if f.endswith(".so")]
-    if aot.buildable():
-        assert len(so) == 1 and so[0].startswith(f"sleighsync/engine/{aot.module_name()}."), so
-        with zipfile.ZipFile(wheel) as zf:  # and its checksum, which the loader checks
-            assert zf.read(so[0] + ".sha256").decode().strip() == \
-                hashlib.sha256(zf.read(so[0])).hexdigest()
-        assert wheel.name.endswith("-linux_x86_64.whl"), wheel.name  # not py3-none-any
+    # pure Python: one wheel for every platform and Python 3 version, no compiled file
+    assert wheel.name == f"sleighsync-{VERSION}-py3-none-any.whl", wheel.name
+    assert not any(f.endswith((".so", ".pyd", ".nbi", ".nbc")) for f in files)
+    with zipfile.ZipFile(wheel) as zf:
+        assert "Root-Is-Purelib: true" in zf.read(
+            f"sleighsync-{VERSION}.dist-info/WHEEL").decode()
 
 
+@pytest.mark.network
 def test_the_installed_command_runs_in_a_fresh_environment(fresh, tmp_path, capsys):
     env = _clean_env()
     where = _run([str(fresh / "python"), "-c", "import sleighsync; print(sleighsync.__file__)"],
@@ -133,16 +131,14 @@ def test_the_installed_command_runs_in_a_fresh_environment(fresh, tmp_path, caps
     listing = _run([exe, "example"], cwd=tmp_path, env=env).stdout.splitlines()
     assert [line.split()[0] for line in listing] == list(examples.names())
 
-    # the same run, in the fresh environment (the wheel's ahead-of-time runner, an empty
-    # compile cache) and in this one (the JIT runner): the same numbers, and no runner compiled
+    # the same run, in the fresh environment (an empty compile cache: it compiles, and says
+    # so on stderr) and in this one: the same numbers
     cache = tmp_path / "numba-cache"
-    got = json.loads(_run([exe, "simulate", "--json", "--t-end", "200"], cwd=tmp_path,
-                          env=dict(env, NUMBA_CACHE_DIR=str(cache))).stdout)
-    if aot.buildable() and aot.host_has_v3():
-        compiled = sorted(f.name for f in cache.rglob("*.nbi"))
-        assert not any("run_lanes" in name for name in compiled), compiled
-    with aot.disabled():
-        assert main(["simulate", "--json", "--t-end", "200"]) == 0
+    first = _run([exe, "simulate", "--json", "--t-end", "200"], cwd=tmp_path,
+                 env=dict(env, NUMBA_CACHE_DIR=str(cache)))
+    got = json.loads(first.stdout)
+    assert any("run_lanes" in f.name for f in cache.rglob("*.nbi"))
+    assert main(["simulate", "--json", "--t-end", "200"]) == 0
     ref = json.loads(capsys.readouterr().out)
     assert got["status"] == "ok" and got["t_reached"] == 200.0
     assert got["residuals"]["momentum"] < 1e-6 and got["residuals"]["power"] < 1e-6

@@ -35,19 +35,16 @@ def test_after_warm_nothing_is_compiled(tmp_path):
     out = subprocess.run([*exe, "warm"], env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     assert "kernels cached in" in out.stderr and "warning" not in out.stderr
-    assert "single runs" in out.stderr  # what engine.aot says of the ahead-of-time runner
     cached = _files(tmp_path)
     assert any(f.endswith(".nbc") for f in cached)
-    # without the one-lane runner compiled ahead of time (engine.aot): the single runs take
-    # the JIT one that warm compiled (threaded small batches need it too)
-    use = subprocess.run([sys.executable, "-c", USES], env=dict(env, SLEIGHSYNC_AOT="0"),
+    use = subprocess.run([sys.executable, "-c", USES], env=env,
                          capture_output=True, text=True, timeout=600)
     assert use.returncode == 0, use.stderr
     assert _files(tmp_path) == cached  # every kernel came from the cache
     # and the same in an empty cache does compile (the check above can fail)
     empty = tmp_path / "empty"
     empty.mkdir()
-    env2 = dict(env, NUMBA_CACHE_DIR=str(empty), SLEIGHSYNC_AOT="0")
+    env2 = dict(env, NUMBA_CACHE_DIR=str(empty))
     subprocess.run([sys.executable, "-c", "import sleighsync as ss; ss.simulate("
                     "ss.build_system(), t_end=50.0)"], env=env2, check=True,
                    capture_output=True, timeout=600)

@@ -57,17 +57,12 @@ def warm(say=None) -> list[tuple[str, float]]:
     seconds)]``. ``say(text)`` is told each stage as it starts."""
     import warnings
 
-    from ..engine import aot
-
     out = []
     for label, name in STAGES:
         if say:
             say(label)
         t0 = time.perf_counter()
-        # the tiny runs do not settle, and need not; and they run the JIT runners, which a
-        # threaded batch of fewer than four trajectories needs even where the one-lane
-        # runner compiled ahead of time (engine.aot) serves the single runs
-        with warnings.catch_warnings(), aot.disabled():
+        with warnings.catch_warnings():  # the tiny runs do not settle, and need not
             warnings.simplefilter("ignore")
             STEPS[name]()
         out.append((label, time.perf_counter() - t0))
@@ -81,13 +76,11 @@ def register(sub) -> None:
         "warm", help="compile and cache the engine's kernels now (make install runs it)",
         description="The engine's kernels are compiled by Numba the first time they run and "
                     "kept in its on-disk cache (the engine folder's __pycache__, or "
-                    "NUMBA_CACHE_DIR). A single run needs none of them where the package was "
-                    "built with its one-lane runner compiled ahead of time (x86-64 CPUs with "
-                    "AVX2 and FMA); otherwise an empty cache makes the first single run wait "
-                    "about 30 s; everywhere the first batch (of four or more runs, or of a "
-                    "few on several threads) waits about as long, the first orbit a few "
-                    "seconds. This "
-                    "command runs each once, tiny, so that none of them waits later. "
+                    "NUMBA_CACHE_DIR). With an empty cache the first single run "
+                    "waits for the compiler (tens of seconds), the first batch (of four or "
+                    "more runs, or of a few on several threads) about as long, the first "
+                    "orbit a few seconds. This command runs each once, tiny, so that none of "
+                    "them waits later. "
                     "`make install` (and so `make test` and `make reproduce`) runs it; run "
                     "it yourself after `pip install` or after an update of the engine. It "
                     "prints each stage and its time, then the total. Example: sleighsync warm",
@@ -113,11 +106,8 @@ def run(args: argparse.Namespace) -> int:
               f"folder?); Numba cached them elsewhere or not at all, so the next run may "
               f"compile again", file=sys.stderr)
     if not args.quiet:
-        from ..engine import aot
-
         for label, s in times:
             print(f"  {s:6.1f} s  {label}", file=sys.stderr)
-        print(f"warm: {aot.status()}", file=sys.stderr)
         if cached:
             print(f"warm: {time.perf_counter() - t0:.1f} s; kernels cached in {where}",
                   file=sys.stderr)

@@ -87,7 +87,7 @@ _INSTALLED = False
 
 def digest() -> str:
     """The digest of the engine's sources as this process read them at import (what its
-    kernels are stamped with, and what names the ahead-of-time runner of :mod:`.aot`)."""
+    kernels are stamped with)."""
     return _DIGEST or folder_digest()
 
 

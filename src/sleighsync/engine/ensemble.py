@@ -14,7 +14,6 @@ import html
 import math
 import numbers
 import os
-import threading
 import warnings
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -44,7 +43,6 @@ from ..errors import (
 from ..metadata import input_columns, summary_dataset
 from ..params import System, short_repr
 from ..progress import as_progress
-from . import aot
 from ._runner import RUNNERS
 from .layout import GLOBAL_FIELDS, INT_FIELDS, N_GF, N_SF, SLEIGH_FIELDS, STATUS
 from .model import LANES, initial_state, n_state, pack_params
@@ -110,10 +108,7 @@ def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sam
     chunking and any order give the same numbers.
 
     Threads rather than a Numba ``prange``: the parallel wrapper made Numba generate the
-    runner's machine code a second time, which doubled the cold start. Chunks run one after
-    another on the main thread (one chunk, or one thread) take the one-lane runner compiled
-    ahead of time where :func:`.aot.runner_for` allows: it holds the GIL, which there stops
-    no other work (a server or an explorer's jobs run the JIT runner). ``advance(rows)`` is
+    runner's machine code a second time, which doubled the cold start. ``advance(rows)`` is
     called from this (the calling) thread as each chunk finishes; ``note(text)``, before the
     start, when a runner may have to be compiled first.
     """
@@ -125,22 +120,13 @@ def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sam
         jobs += [(g, RUNNERS[lanes], (N * c) // n_chunks, (N * (c + 1)) // n_chunks)
                  for c in range(n_chunks)]
     serial = len(jobs) == 1 or threads == 1
-    main = threading.current_thread() is threading.main_thread()
 
     def args(job):
         g, _, lo, hi = job
         return (g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, g.n_avg, steady, steady_tol, rtol,
                 atol, max_steps, tab, sample_t, g.traj, g.summ, g.final, g.status)
 
-    def resolved(job):  # the AOT runner in place of the JIT one-lane runner, where it may run
-        g, run, lo, hi = job
-        if serial and main and run is RUNNERS[1]:
-            run = aot.runner_for(args(job)) or run
-        return g, run, lo, hi
-
-    jobs = [resolved(job) for job in jobs]
-    if note is not None and not all(run not in RUNNERS.values() or run.signatures
-                                    for _, run, _, _ in jobs):
+    if note is not None and not all(run.signatures for _, run, _, _ in jobs):
         note("first run in this process: loading the compiled engine from its cache (about a "
              "second), or compiling it once (tens of seconds)")
 
