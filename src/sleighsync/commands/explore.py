@@ -78,13 +78,26 @@ def origins(host: str, port: int) -> list[str]:
     return sorted(f"{h}:{port}" for h in hosts)
 
 
-def serve(make_page, host: str, port: int, show: bool) -> int:
-    """Serve ``make_page()`` (one page per browser session) until Ctrl-C; the port used."""
+def build_server(make_page, host: str, port: int, loop=None):
+    """The Bokeh server of ``make_page()`` (one page per browser session) on ``host:port``,
+    not started, on ``loop`` (default: the current IOLoop). Every request is checked first
+    (:mod:`sleighsync.explore.guard`): a foreign Host, Origin or site gets 403 and no session;
+    the websocket also checks its Origin (Bokeh's ``websocket_origin``)."""
     import panel as pn
 
+    from ..explore import guard
+
+    allowed = origins(host, port)
     server = pn.serve({"/": make_page}, port=port, address=host, show=False, start=False,
-                      title="sleighsync explore", websocket_origin=origins(host, port),
-                      verbose=False)
+                      title="sleighsync explore", websocket_origin=allowed, verbose=False,
+                      loop=loop)
+    guard.install(server, allowed)
+    return server
+
+
+def serve(make_page, host: str, port: int, show: bool) -> int:
+    """Serve ``make_page()`` (one page per browser session) until Ctrl-C; the port used."""
+    server = build_server(make_page, host, port)
     url = f"http://{'localhost' if host in ('127.0.0.1', '::1') else host}:{server.port}/"
     print(f"sleighsync explore: serving {url} (Ctrl-C stops)", flush=True)
     if show:

@@ -92,9 +92,18 @@ class Explorer(pn.viewable.Viewer):
         self._make_widgets()
         self._make_views()
         self._layout = self._make_layout()
+        self._show_texts()
+        # Served, a GET of the page builds this object; nothing is computed until the browser
+        # has rendered the page and its websocket (Origin-checked) is open: a request from
+        # another site, or a client that never connects, costs no simulation. Unserved
+        # (notebook, script), Panel calls it at once.
+        pn.state.onload(self._start)
+
+    def _start(self) -> None:
+        """The first run and Fig. 5 panel (when the page is loaded in a browser)."""
+        self._doc = pn.state.curdoc or self._doc
         self._submit_run(time.perf_counter())
         self._submit_fig5(FIG5_COARSE, time.perf_counter())
-        self._show_texts()
 
     # ------------------------------------------------------------------ widgets and layout
     def _make_widgets(self) -> None:

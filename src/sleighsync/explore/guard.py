@@ -1,0 +1,119 @@
+"""The explorer serves only its own page: a check of every HTTP request before any handler runs.
+
+A browser tells the server who asks. ``Host`` is the name the request was sent to (another
+name than the explorer's own is DNS rebinding: a foreign site's name that resolves to this
+machine), ``Origin`` the page that sent a script's request or a websocket, and the Fetch
+Metadata headers (``Sec-Fetch-Site``, ``-Mode``, ``-Dest``, ``-User``) whether the request
+comes from the explorer's own page, from the address bar, or from another site (an ``<img>``,
+a ``fetch``, an ``<iframe>``, a script that navigates its window). :func:`refusal` accepts
+
+* a ``Host`` among the explorer's own names (:func:`sleighsync.commands.explore.origins`);
+* no ``Origin``, or one whose scheme is ``http``/``https`` and whose host is such a name;
+* no ``Sec-Fetch-Site`` (older browsers, command-line clients), ``same-origin``, ``none``
+  (the address bar, a bookmark, the tab the command opens), or a top-level navigation the user
+  started (``Sec-Fetch-Mode: navigate``, ``Sec-Fetch-Dest: document``, ``Sec-Fetch-User: ?1``:
+  a link the user clicks).
+
+Anything else gets ``403`` with one line and no session, so nothing is built or computed.
+Responses also say ``Content-Security-Policy: frame-ancestors 'none'`` and
+``X-Frame-Options: DENY`` (no foreign page may frame the explorer, where its own websocket
+would pass the ``Origin`` check) and ``Cross-Origin-Resource-Policy: same-origin``.
+
+This is the one module that reaches into the server's internals: Bokeh's ``Server`` keeps its
+Tornado application in ``_tornado``; the rest is Tornado's public routing API.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from urllib.parse import urlsplit
+
+log = logging.getLogger("sleighsync.explore")
+
+SECURITY_HEADERS = {
+    "Content-Security-Policy": "frame-ancestors 'none'",
+    "X-Frame-Options": "DENY",
+    "Cross-Origin-Resource-Policy": "same-origin",
+    "Referrer-Policy": "no-referrer",
+}
+"""Headers every response carries (refused or not)."""
+
+
+def _allowed(netloc: str, allowed: Sequence[str]) -> bool:
+    from bokeh.server.util import check_allowlist
+
+    return bool(netloc) and check_allowlist(netloc.lower(), list(allowed))
+
+
+def refusal(headers, allowed: Sequence[str]) -> str | None:
+    """Why a request with ``headers`` is refused, in one line, or None if it is accepted.
+
+    Parameters
+    ----------
+    headers
+        The request's headers (a mapping; names are matched without regard to case when it is
+        Tornado's ``HTTPHeaders``).
+    allowed
+        ``host:port`` patterns of the explorer's own names (Bokeh's allowlist syntax, ``*``
+        matching one label).
+    """
+    host = headers.get("Host", "")
+    if not _allowed(host, allowed):
+        return f"Host {host!r} is not one of this explorer's names ({', '.join(allowed)})"
+    origin = headers.get("Origin")
+    if origin is not None:
+        parts = urlsplit(origin)
+        if parts.scheme not in ("http", "https") or not _allowed(parts.netloc, allowed):
+            return f"Origin {origin!r} is another site's page"
+    site = headers.get("Sec-Fetch-Site")
+    if site is not None and site not in ("same-origin", "none"):
+        user_navigation = (headers.get("Sec-Fetch-Mode") == "navigate"
+                           and headers.get("Sec-Fetch-Dest") == "document"
+                           and headers.get("Sec-Fetch-User") == "?1")
+        if not user_navigation:
+            dest = headers.get("Sec-Fetch-Dest", "?")
+            return (f"a {site} request (Sec-Fetch-Dest {dest}) that the user did not start "
+                    "from this explorer's page")
+    return None
+
+
+def install(server, allowed: Sequence[str]) -> None:
+    """Check every request of Bokeh ``server`` (not started yet) with :func:`refusal`; refused
+    ones get 403 before any handler (page, websocket, static file) sees them."""
+    from tornado.routing import Matcher, Rule
+    from tornado.web import OutputTransform, RequestHandler
+
+    allowed = tuple(allowed)
+    warned: set[str] = set()
+
+    class Foreign(Matcher):
+        """Matches the requests :func:`refusal` refuses."""
+
+        def match(self, request):
+            why = refusal(request.headers, allowed)
+            if why is None:
+                return None
+            # once per reason as a warning (a page can send thousands), then quietly
+            (log.warning if why not in warned else log.debug)(
+                "sleighsync explore: refused %s %s: %s", request.method, request.path, why)
+            warned.add(why)
+            return {"path_kwargs": {"why": why}}
+
+    class Forbidden(RequestHandler):
+        def prepare(self):
+            self.set_status(403)
+            self.set_header("Content-Type", "text/plain; charset=utf-8")
+            self.finish(f"403: sleighsync explore serves only its own page: "
+                        f"{self.path_kwargs.get('why', 'refused')}\n")
+
+    class Headers(OutputTransform):
+        def transform_first_chunk(self, status_code, headers, chunk, finishing):
+            for name, value in SECURITY_HEADERS.items():
+                headers.setdefault(name, value)
+            return status_code, headers, chunk
+
+    app = server._tornado  # Bokeh's Tornado application (no public accessor)
+    router = app.default_router
+    router.rules.insert(0, router.process_rule(Rule(Foreign(), Forbidden)))
+    app.add_transform(Headers)

@@ -1,0 +1,200 @@
+"""The explorer serves only its own page (issue #29, defects 7 and 13).
+
+The server runs in-process on a thread of this test (127.0.0.1, a free port), so that the
+jobs the page starts can be counted: every computation of the page goes through
+:meth:`sleighsync.explore.worker.Latest.submit`, which the fixture wraps with a counter.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import http.client
+import logging
+import socket
+import threading
+
+import pytest
+
+pytest.importorskip("panel")
+
+from sleighsync.commands import explore as cmd  # noqa: E402
+from sleighsync.explore import guard  # noqa: E402
+from sleighsync.explore import state as S  # noqa: E402
+from sleighsync.explore.worker import Latest  # noqa: E402
+
+START_TIMEOUT = 60.0
+
+
+class Served:
+    """A running explorer server and the jobs its pages submitted."""
+
+    def __init__(self, server, port: int, jobs: list[str]):
+        self.server, self.port, self.jobs = server, port, jobs
+
+    def get(self, path: str = "/", **headers: str) -> tuple[int, dict, str]:
+        """GET ``path`` with ``headers`` (``Host`` defaults to the explorer's own name)."""
+        headers = {k.replace("_", "-"): v for k, v in headers.items()}
+        headers.setdefault("Host", f"localhost:{self.port}")
+        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=30)
+        try:
+            conn.putrequest("GET", path, skip_host=True)
+            for name, value in headers.items():
+                conn.putheader(name, value)
+            conn.endheaders()
+            r = conn.getresponse()
+            return r.status, dict(r.getheaders()), r.read().decode("utf-8", "replace")
+        finally:
+            conn.close()
+
+    def sessions(self) -> list:
+        return self.call(lambda: list(self.server.get_sessions("/")))
+
+    def call(self, fn):
+        """``fn()`` on the server's event loop (awaited if it is a coroutine); its value."""
+        done, box = threading.Event(), {}
+
+        async def run():
+            try:
+                value = fn()
+                box["value"] = (await value) if asyncio.iscoroutine(value) else value
+            except BaseException as exc:  # noqa: BLE001 - handed to the test's thread
+                box["error"] = exc
+            done.set()
+
+        self.server.io_loop.add_callback(run)
+        assert done.wait(30), "the server's event loop did not answer"
+        if "error" in box:
+            raise box["error"]
+        return box.get("value")
+
+
+@pytest.fixture
+def served(monkeypatch):
+    jobs: list[str] = []
+    submit = Latest.submit
+
+    def counted(self, *a, **k):
+        jobs.append(self.name)
+        return submit(self, *a, **k)
+
+    monkeypatch.setattr(Latest, "submit", counted)
+    inputs = S.with_field(S.Inputs(), "t_end", "100")
+    port = cmd._check_port("127.0.0.1", 0)
+
+    def make_page():
+        from sleighsync.explore.app import Explorer
+
+        return Explorer(inputs)
+
+    box: dict = {}
+    ready = threading.Event()
+
+    def run():
+        loop = asyncio.new_event_loop()
+        asyncio.set_event_loop(loop)
+        from tornado.ioloop import IOLoop
+
+        try:
+            server = cmd.build_server(make_page, "127.0.0.1", port, loop=IOLoop.current())
+            box["server"] = server
+            server.start()
+        except BaseException as exc:  # noqa: BLE001 - handed to the test's thread
+            box["error"] = exc
+            ready.set()
+            return
+        ready.set()
+        server.io_loop.start()
+        server.stop()
+        loop.close()
+
+    thread = threading.Thread(target=run, name="explorer-server", daemon=True)
+    thread.start()
+    assert ready.wait(START_TIMEOUT), "the server did not start"
+    if "error" in box:
+        raise box["error"]
+    server = box["server"]
+    yield Served(server, port, jobs)
+    server.io_loop.add_callback(server.io_loop.stop)
+    thread.join(30)
+
+
+FOREIGN = [  # (headers a foreign page's request carries, what the 403 says)
+    ({"Host": "evil.example:{port}"}, "Host 'evil.example:{port}'"),  # DNS rebinding
+    ({"Origin": "http://evil.example"}, "Origin 'http://evil.example'"),  # fetch, XHR
+    ({"Origin": "null"}, "Origin 'null'"),  # a sandboxed frame, a file:// page
+    ({"Sec-Fetch-Site": "cross-site", "Sec-Fetch-Mode": "no-cors",  # <img src=...>
+      "Sec-Fetch-Dest": "image"}, "a cross-site request (Sec-Fetch-Dest image)"),
+    ({"Sec-Fetch-Site": "cross-site", "Sec-Fetch-Mode": "navigate",  # <iframe src=...>
+      "Sec-Fetch-Dest": "iframe"}, "Sec-Fetch-Dest iframe"),
+    ({"Sec-Fetch-Site": "same-site", "Sec-Fetch-Mode": "navigate",  # script: location = ...
+      "Sec-Fetch-Dest": "document"}, "a same-site request"),  # (another port of localhost)
+]
+
+
+def test_a_foreign_page_gets_403_and_starts_nothing(served, caplog):
+    """Defect 7: a GET of the page from another site built a session that ran a simulation
+    and a 144-run Fig. 5 panel. Now it is refused before any session exists."""
+    caplog.set_level(logging.WARNING, logger="sleighsync.explore")
+    for headers, msg in FOREIGN:
+        headers = {k: v.format(port=served.port) for k, v in headers.items()}
+        for path in ("/", "/static/js/bokeh.min.js", "/ws"):
+            status, got, body = served.get(path, **headers)
+            assert status == 403, (path, headers, status)
+            assert msg.format(port=served.port) in body and body.count("\n") == 1
+            assert got.get("X-Frame-Options") == "DENY"
+    assert served.sessions() == [] and served.jobs == []
+    # one warning line per reason, not one per request
+    assert len([r for r in caplog.records if "refused" in r.getMessage()]) == len(FOREIGN)
+
+
+def test_the_own_page_is_served_and_computes_only_once_loaded(served):
+    """A GET with the explorer's own name works (200, the page, framing forbidden) and builds
+    the session without computing; the work starts when the browser reports the page
+    rendered over the websocket (Bokeh's ``document_ready``, sent by BokehJS)."""
+    from bokeh.events import DocumentReady
+
+    for host in (f"localhost:{served.port}", f"127.0.0.1:{served.port}"):
+        status, headers, page = served.get("/", Host=host)
+        assert status == 200 and "bokeh" in page.lower()
+        assert headers["Content-Security-Policy"] == "frame-ancestors 'none'"
+    # the address bar, the page's own requests, a link the user clicked elsewhere
+    for extra in ({"Sec-Fetch-Site": "none", "Sec-Fetch-Mode": "navigate",
+                   "Sec-Fetch-Dest": "document", "Sec-Fetch-User": "?1"},
+                  {"Sec-Fetch-Site": "same-origin", "Origin": f"http://localhost:{served.port}"},
+                  {"Sec-Fetch-Site": "cross-site", "Sec-Fetch-Mode": "navigate",
+                   "Sec-Fetch-Dest": "document", "Sec-Fetch-User": "?1"}):
+        assert served.get("/", **extra)[0] == 200
+    sessions = served.sessions()
+    assert len(sessions) == 5 and served.jobs == []  # five pages built, nothing computed
+    # as the websocket delivers it: under the session's document lock
+    session = sessions[0]
+    served.call(lambda: session.with_document_locked(session.document.callbacks.trigger_event,
+                                                     DocumentReady()))
+    assert sorted(served.jobs) == ["fig5", "run"]  # that page, and only that one, computes
+
+
+def test_the_server_listens_on_loopback_only(served):
+    """Bound to 127.0.0.1, not to every address: 127.0.0.2 (loopback too on Linux, but
+    another address) is refused, which a server bound to 0.0.0.0 would accept."""
+    with socket.create_connection(("127.0.0.1", served.port), timeout=10):
+        pass
+    with pytest.raises(OSError), socket.create_connection(("127.0.0.2", served.port),
+                                                          timeout=10):
+        pass
+
+
+@pytest.mark.parametrize("headers,why", [
+    ({"Host": "localhost:5006"}, None),
+    ({"Host": "LOCALHOST:5006"}, None),
+    ({"Host": "localhost:5007"}, "Host 'localhost:5007'"),
+    ({"Host": "localhost"}, "Host 'localhost'"),
+    ({}, "Host ''"),
+    ({"Host": "localhost:5006", "Origin": "https://localhost:5006"}, None),
+    ({"Host": "localhost:5006", "Origin": "file://"}, "Origin 'file://'"),
+    ({"Host": "localhost:5006", "Origin": "http://localhost:5006.evil.example"}, "Origin"),
+    ({"Host": "localhost:5006", "Sec-Fetch-Site": "cross-site", "Sec-Fetch-Mode": "cors",
+      "Sec-Fetch-Dest": "empty"}, "a cross-site request (Sec-Fetch-Dest empty)"),
+])
+def test_refusal_rules(headers, why):
+    got = guard.refusal(headers, cmd.origins("127.0.0.1", 5006))
+    assert (got is None) if why is None else (why in got)
