@@ -11,6 +11,7 @@ gigabytes or running for weeks.
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any
 
@@ -95,7 +96,10 @@ def check_count(value: Any, name: str, limit: int, *, low: int = 1, what: str = 
         raise ValueError(f"`{name}` must be an integer in [{low}, {limit:,}], got {value!r}")
     if not low <= value <= limit:
         why = f" ({what})" if what else ""
-        shown = f"{value:.3g}" if abs(value) >= 1e15 else f"{int(value):,}"
+        if isinstance(value, int) and abs(value) >= 10**15:  # no float for 10**4000
+            shown = f"about 1e{int(abs(value).bit_length() * math.log10(2))}"
+        else:
+            shown = f"{value:.3g}" if abs(value) >= 1e15 else f"{int(value):,}"
         raise ValueError(f"`{name}` must be an integer in [{low}, {limit:,}]{why}, got {shown}")
     return int(value)
 
@@ -117,3 +121,23 @@ def check_memory(nbytes: float, what: str, advice: str) -> None:
     if total is not None and nbytes > total / 2:
         raise ValueError(f"{what} would need about {fmt_bytes(nbytes)} of memory, more than "
                          f"half of this machine's {fmt_bytes(total)}; {advice}")
+
+
+MIN_RTOL = 1e-15
+"""Smallest relative tolerance an integration may be given: about 4.5 times the machine
+epsilon of double precision (2.2e-16). Below it no step can meet the tolerance, and a solver
+would shrink its step until it underflows instead of saying so."""
+
+
+def check_tolerances(rtol: Any, atol: Any, names: tuple[str, str] = ("rtol", "atol")) -> None:
+    """``rtol`` in [:data:`MIN_RTOL`, 1) and ``atol`` a finite number > 0, else ``ValueError``
+    naming the one (``names``: how the caller spells them, e.g. ``("--shoot-rtol",
+    "--shoot-atol")``) and what double precision allows."""
+    shown = [n if n.startswith("-") else f"`{n}`" for n in names]  # an option or an argument
+    for name, v in zip(shown, (rtol, atol), strict=True):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or v <= 0:
+            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+    if not MIN_RTOL <= rtol < 1:
+        raise ValueError(f"{shown[0]} must be in [{MIN_RTOL:g}, 1): below {MIN_RTOL:g} double "
+                         f"precision (machine epsilon 2.2e-16) cannot reach it; got {rtol:g}")
