@@ -63,9 +63,11 @@ def test_fields_accept_pi_expressions_and_lists():
 
 def test_limits_of_the_fig5_panel():
     S.check_fig5(S.Inputs(), *S.FIG5_FINE)  # the defaults fit
-    S.check_fig5(S.with_field(S.Inputs(), "t_end", "1041"), *S.FIG5_FINE)  # the bound itself
-    with pytest.raises(ValueError, match="more than 1e\\+06; allowed: t_end <= 1041 s"):
-        S.check_fig5(S.with_field(S.Inputs(), "t_end", "5000"), *S.FIG5_FINE)
+    longest = S.MAX_FIG5_STEPS / (960 * S.estimate_steps(S.Inputs().system(), 1.0)[0])
+    S.check_fig5(S.with_field(S.Inputs(), "t_end", f"{0.999 * longest}"), *S.FIG5_FINE)
+    with pytest.raises(ValueError,
+                       match=r"bound of 6,000,000 \(.*\); allowed: t_end <= 1.26e\+03 s"):
+        S.check_fig5(S.with_field(S.Inputs(), "t_end", f"{1.001 * longest}"), *S.FIG5_FINE)
     with pytest.raises(ValueError, match="more than 1000; allowed: fewer"):
         S.check_fig5(S.Inputs(), 360, 20)
     with pytest.raises(ValueError, match="needs at least 2 sleighs"):

@@ -31,6 +31,7 @@ from .state import (
     FIG5_FINE,
     FRAME_DT,
     LABELS,
+    MAX_FIG5_STEPS,
     MAX_SLEIGHS,
     PER_SLEIGH,
     Fig5View,
@@ -393,10 +394,13 @@ class Explorer(pn.viewable.Viewer):
         self._shown["fig5"] += 1
         n = int(view.ok.sum())
         unsettled = int((view.ok & ~view.converged).sum())
+        capped = int(view.capped.sum()) if view.capped is not None else 0
+        capped_text = (f", {capped} stopped at their share of the bound of "
+                       f"{MAX_FIG5_STEPS:,} integrator steps (not shown)" if capped else "")
         self.fig5_status.object = (
             f'<span class="ss-fig5-done" data-rows="{len(view.dphi)}" '
             f'data-shown="{self._shown["fig5"]}">Fig. 5: {view.n_dphi} Δφ × {view.n_draws} '
-            f"draws, {n} runs, {unsettled} not settled (red crosses); computed in "
+            f"draws, {n} runs, {unsettled} not settled (red crosses){capped_text}; computed in "
             f"{view.seconds:.2f} s, shown {dt:.2f} s after the change. Tap a point to set "
             "Δφ.</span>")
         self._show_texts()

@@ -27,6 +27,7 @@ import xarray as xr
 from ..angles import wrap_angle
 from ..animate.geometry import SceneGeometry
 from ..engine.ensemble import average_periods_for, run_ensemble
+from ..engine.layout import ST_MAX_STEPS, STATUS
 from ..params import (
     ALL_PARAMS,
     MODELS,
@@ -49,8 +50,14 @@ MAX_T_END = 5000.0  # s: a 5000 s run of six sleighs took 0.16-0.20 s (2 shared 
 cores)."""
 MAX_FIG5_ROWS = 1000  # trajectories in one Fig. 5 panel
 """The most trajectories in one Fig. 5 panel."""
-MAX_FIG5_WORK = 1.0e6  # s of trajectory (rows x t_end) in one panel: 3-7 s on 2 cores
-"""The most simulated time in one Fig. 5 panel (rows x t_end) [s]: 3-7 s on 2 cores."""
+MAX_RUN_STEPS = 1_000_000
+"""The most integrator steps of one run (the page's run, and the orbit's first guess): about
+1.4 s for two sleighs on one core (0.7 million steps a second, measured at beta = 1e4).
+Refused before the run when :func:`estimate_steps` says more; the engine gets it as
+``max_steps``, so a run that needs more after all stops there with a status."""
+MAX_FIG5_STEPS = 6_000_000
+"""The most integrator steps of one Fig. 5 panel (all of its runs): about 4-9 s on two cores.
+Each run gets ``MAX_FIG5_STEPS // rows`` as its ``max_steps``."""
 FIG5_COARSE = (36, 4)  # (dphi values, initial-heading draws): computed on every change
 """The Fig. 5 panel computed on every change: (values of dphi, initial-heading draws)."""
 FIG5_FINE = (120, 8)  # on request
@@ -147,6 +154,80 @@ class Inputs:
         return average_periods_for(system, self.t_end, None)
 
 
+# ---------------------------------------------------------------------------------------------
+# the work of a run, in integrator steps
+STEPS_PER_PERIOD = 4.0
+"""Steps the engine takes per period of an oscillation that sets its step (the forcing or the
+platform): measured 2.3-5.7 per forcing period for beta = 10 ... 1e4 (dop853 at its default
+tolerances)."""
+STEPS_PER_DECAY = 0.4
+"""Steps per damping time (``m/c``, ``(I + m b^2)/c_r``) once the damping is stiff: the
+explicit method's stability bound, measured 0.38 per ``m/c`` at c = 1e3 and 1e4."""
+STEPS_PER_TURN = 4.0
+"""Steps per torque time ``sqrt((I + m b^2)/|B|)`` (the time the torque takes to turn the
+sleigh about its contact point by a radian): measured 3.4-5.6 for B = 1e2 ... 1e6."""
+
+
+def time_scales(system: System) -> dict[str, float]:
+    """The system's fast time scales [s] that set the integrator's step: the forcing period
+    ``2 pi / Omega`` (the fastest sleigh's, when detuned), the platform's period
+    ``2 pi / sqrt(2K/M)``, the damping times ``m/c`` and ``(I + m b^2)/c_r`` and the torque
+    time ``sqrt((I + m b^2)/|B|)`` of the sleigh where each is shortest (a scale that is
+    infinite, e.g. no damping, is left out)."""
+    out: dict[str, float] = {}
+    omega = max(abs(w) for w in system.Omegas)
+    if omega > 0:
+        out["the forcing period 2π/Ω"] = 2 * math.pi / omega
+    p = system.platform
+    if p.K > 0:
+        out["the platform period 2π/√(2K/M)"] = 2 * math.pi / math.sqrt(2 * p.K / p.M)
+    s = system.sleighs
+    for name, values in (
+            ("the damping time m/c", [x.m / x.c for x in s if x.c > 0]),
+            ("the damping time (I + m b²)/c_r", [(x.I + x.m * x.b ** 2) / x.c_r
+                                                 for x in s if x.c_r > 0]),
+            ("the torque time √((I + m b²)/|B|)", [math.sqrt((x.I + x.m * x.b ** 2) / abs(x.B))
+                                                   for x in s if x.B != 0])):
+        if values:
+            out[name] = min(values)
+    return out
+
+
+def estimate_steps(system: System, t_end: float) -> tuple[float, str, float]:
+    """The integrator steps a run of ``t_end`` seconds takes, estimated from the system's
+    :func:`time_scales` (within a factor of about 3 of the engine's count), and the fastest
+    time scale (its name and value [s]).
+
+    Steps per simulated second are the sum over the time scales of their steps per second
+    (:data:`STEPS_PER_PERIOD`, :data:`STEPS_PER_DECAY`, :data:`STEPS_PER_TURN` over the
+    scale): the fastest one dominates, the others add where several are close."""
+    scales = time_scales(system)
+    per = {name: (STEPS_PER_PERIOD if "period" in name else
+                  STEPS_PER_DECAY if "damping" in name else STEPS_PER_TURN)
+           for name in scales}
+    rate = sum(per[k] / v for k, v in scales.items())
+    fastest = min(scales, key=scales.get) if scales else "none"
+    return t_end * rate, fastest, scales.get(fastest, math.inf)
+
+
+def check_steps(system: System, t_end: float, *, runs: int = 1, limit: int | None = None,
+                what: str = "a run") -> float:
+    """Refuse ``runs`` runs of ``t_end`` seconds whose :func:`estimate_steps` exceed ``limit``
+    steps in all (default :data:`MAX_RUN_STEPS`): one line with the estimate, the bound, the
+    fastest time scale and the longest ``t_end`` allowed. Returns the estimate."""
+    limit = MAX_RUN_STEPS if limit is None else limit
+    steps, fastest, scale = estimate_steps(system, t_end)
+    if runs * steps > limit:
+        longest = limit / (runs * steps) * t_end
+        many = f"{runs} runs of " if runs > 1 else ""
+        raise ValueError(
+            f"{what} ({many}t_end = {t_end:g} s) needs about {runs * steps:.2g} integrator "
+            f"steps, more than the explorer's bound of {limit:,} (the fastest time scale is "
+            f"{fastest} = {scale:.3g} s); allowed: t_end <= {longest:.3g} s here, or "
+            "`sleighsync simulate`/`sweep`, which have no such bound")
+    return steps
+
+
 def _number_list(name: str, text: Any, n: int, per: str) -> tuple[float, ...]:
     """One value or ``n`` values (comma-separated) checked against parameter ``per``."""
     p = ALL_PARAMS[per]
@@ -219,8 +300,11 @@ def with_field(inputs: Inputs, name: str, text: Any) -> Inputs:
     else:
         changes = {name: value}
     new = replace(inputs, texts=texts, **changes)
-    # a bad combination (K = 0 with beta, a t_end shorter than a period) is refused here
-    new.average_periods(new.system())
+    # a bad combination (K = 0 with beta, a t_end shorter than a period, a run of too many
+    # steps) is refused here
+    system = new.system()
+    new.average_periods(system)
+    check_steps(system, new.t_end)
     return new
 
 
@@ -255,7 +339,7 @@ def inputs_from_system(system: System, t_end: float = 1000.0) -> Inputs:
                     K=system.platform.K, M=system.platform.M, n_sleighs=n,
                     theta0=system.sleigh_values("theta0"), model=system.model,
                     t_end=float(parse_field("t_end", t_end, Inputs())), extra=extra)
-    inputs.system()
+    check_steps(inputs.system(), inputs.t_end)
     return inputs
 
 
@@ -384,9 +468,14 @@ def compute_run(inputs: Inputs, *, gain: float = 10.0, recentre: bool = True) ->
     k = inputs.average_periods(system)
     t_avg = max(0.0, inputs.t_end - k * system.period)
     ts = _sample_times(inputs.t_end, system.period, t_avg)
+    check_steps(system, inputs.t_end)
     res = run_ensemble([system], inputs.t_end, average_periods=k, sample_times=ts, threads=1,
-                       errors="ignore")
+                       errors="ignore", max_steps=MAX_RUN_STEPS)
     row = res.row(0)
+    if row["status"] == STATUS[ST_MAX_STEPS]:  # the estimate was low: the bound holds anyway
+        raise ValueError(f"the run stopped at t = {row['t_reached']:.4g} s of {inputs.t_end:g} "
+                         f"after {MAX_RUN_STEPS:,} integrator steps, the explorer's bound per "
+                         "run; allowed: a shorter t_end, or `sleighsync simulate`")
     ds = trajectory_dataset(res, 0)
     if ds.sizes["time"] < 2:
         raise ValueError(f"the run stopped at t = {row['t_reached']:.4g} s ({row['status']}) "
@@ -419,6 +508,7 @@ class Fig5View:
     ok: np.ndarray  # bool: the run finished
     toml: str
     seconds: float
+    capped: np.ndarray | None = None  # bool: the run stopped at its share of the step bound
 
 
 def check_fig5(inputs: Inputs, n_dphi: int, n_draws: int) -> None:
@@ -430,12 +520,8 @@ def check_fig5(inputs: Inputs, n_dphi: int, n_draws: int) -> None:
     if rows > MAX_FIG5_ROWS:
         raise ValueError(f"a Fig. 5 panel of {n_dphi} x {n_draws} = {rows} runs is more than "
                          f"{MAX_FIG5_ROWS}; allowed: fewer")
-    work = rows * inputs.t_end
-    if work > MAX_FIG5_WORK:
-        raise ValueError(f"a Fig. 5 panel of {rows} runs x {inputs.t_end:g} s is "
-                         f"{work:.3g} s of trajectory, more than {MAX_FIG5_WORK:.0e}; allowed: "
-                         f"t_end <= {math.floor(MAX_FIG5_WORK / rows)} s for this grid, or the "
-                         "coarse grid (`sleighsync sweep` has no such bound)")
+    check_steps(inputs.system(), inputs.t_end, runs=rows, limit=MAX_FIG5_STEPS,
+                what=f"a Fig. 5 panel of {n_dphi} x {n_draws}")
 
 
 def compute_fig5(inputs: Inputs, n_dphi: int, n_draws: int, seed: int = FIG5_SEED,
@@ -456,8 +542,10 @@ def compute_fig5(inputs: Inputs, n_dphi: int, n_draws: int, seed: int = FIG5_SEE
         if stale is not None and stale():
             raise Superseded(f"Fig. 5 panel stopped after {done} of {total} runs")
 
+    # each run's share of the panel's bound: all of them together can take no more
     res = run_ensemble(systems, spec.system.t_end, average_periods=spec.system.average_periods,
-                       threads=threads, errors="ignore", progress=check)
+                       threads=threads, errors="ignore", progress=check,
+                       max_steps=MAX_FIG5_STEPS // len(systems))
     tab = res.table()
     dphi = np.array([s.dphi for s in systems])
     return Fig5View(
@@ -465,7 +553,8 @@ def compute_fig5(inputs: Inputs, n_dphi: int, n_draws: int, seed: int = FIG5_SEE
         du=(tab["ubar_1"] - tab["ubar_2"]).to_numpy(float),
         dtheta=np.asarray(wrap_angle(-tab["heading_difference"].to_numpy(float))),
         converged=tab["converged"].to_numpy(bool), ok=(tab["status"] == "ok").to_numpy(bool),
-        toml=spec.to_toml(), seconds=time.perf_counter() - t0)
+        toml=spec.to_toml(), seconds=time.perf_counter() - t0,
+        capped=(tab["status"] == STATUS[ST_MAX_STEPS]).to_numpy(bool))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -493,7 +582,9 @@ def compute_orbit(inputs: Inputs) -> OrbitView:
     from ..stability.floquet import find_orbit
 
     t0 = time.perf_counter()
-    orbit = find_orbit(inputs.system(), guess_time=inputs.t_end)
+    system = inputs.system()
+    check_steps(system, inputs.t_end, what="the orbit's first guess")
+    orbit = find_orbit(system, guess_time=inputs.t_end)
     return OrbitView(converged=orbit.converged, max_modulus=orbit.max_modulus,
                      stable=orbit.stable,
                      moduli=tuple(float(abs(z)) for z in orbit.nontrivial),
