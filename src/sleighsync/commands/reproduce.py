@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 
 from .._io import check_out_dir
 from ..defaults import PAPER_MODELS
@@ -45,10 +44,6 @@ def run(args: argparse.Namespace) -> int:
 
     models = PAPER_MODELS if args.model == "all" else (args.model,)
     check_out_dir(args.out, "--out")
-    if os.path.isdir(args.out) and os.listdir(args.out) and not any(
-            os.path.exists(os.path.join(args.out, f)) for f in ("report.md", "data")):
-        raise ValueError(f"--out {args.out!r} exists, is not empty and holds no earlier "
-                         "reproduction; choose an empty or new folder")
     config = QUICK if args.quick else FULL
     if args.no_atlas:
         from dataclasses import replace

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import stat
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -426,9 +427,49 @@ def _replace_manifest(out: str, files: list[str], models: list[str], config: str
     write_atomic(path, write)
 
 
+def _is_reproduction(out: str) -> bool:
+    """Whether ``out/manifest.json`` is a reproduction's manifest (its marker)."""
+    path = os.path.join(out, MANIFEST)
+    try:
+        if not stat.S_ISREG(os.lstat(path).st_mode) or os.path.getsize(path) > 1 << 24:
+            return False
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+    except (OSError, ValueError):
+        return False
+    return isinstance(doc, dict) and isinstance(doc.get("files"), list) \
+        and isinstance(doc.get("models"), list)
+
+
+def claim_out(out: str) -> None:
+    """Make ``out`` a reproduction's folder, or refuse: a new or empty folder gets the marker
+    (a manifest listing no file yet) before anything else is written; a folder that has one is
+    an earlier reproduction, taken over; any other folder is refused with ``ValueError`` (its
+    files are the user's: none is overwritten or removed)."""
+    if os.path.lexists(out) and not os.path.isdir(out):
+        raise ValueError(f"--out {out!r} is a file, not a folder")
+    if os.path.isdir(out) and os.listdir(out):
+        if _is_reproduction(out):
+            return
+        shown = sorted(os.listdir(out))
+        more = f" and {len(shown) - 3} more" if len(shown) > 3 else ""
+        raise ValueError(f"--out {out!r} holds files that are no sleighsync reproduction "
+                         f"({', '.join(shown[:3])}{more}; no manifest.json of one): choose an "
+                         f"empty or new folder")
+    os.makedirs(out, exist_ok=True)
+    doc = json.dumps({"models": [], "config": None, "files": []}, indent=1) + "\n"
+
+    def write(tmp: str) -> None:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(doc)
+
+    write_atomic(os.path.join(out, MANIFEST), write)
+
+
 def reproduce(out: str, models: Sequence[str] = PAPER_MODELS, *, config: Config = FULL,
               quiet: bool = False) -> dict:
-    """Compute, save, draw and report every set in ``models`` into ``out``.
+    """Compute, save, draw and report every set in ``models`` into ``out``: a new or empty
+    folder, or one of an earlier reproduction (:func:`claim_out`; any other is refused).
 
     Returns ``{"files": [...], "wall_time": s, "verdicts": {claim: {model: verdict}}}``.
     """
@@ -439,7 +480,7 @@ def reproduce(out: str, models: Sequence[str] = PAPER_MODELS, *, config: Config 
         if m not in PAPER_MODELS:
             raise ValueError(f"`model` must be one of {', '.join(PAPER_MODELS)} or all; "
                              f"got {m!r}")
-    os.makedirs(out, exist_ok=True)
+    claim_out(out)
     t0 = time.perf_counter()
     prog = Progress("reproduce", 4 * len(models) + 1, unit="stages", quiet=quiet,
                     transient=False)
