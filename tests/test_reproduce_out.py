@@ -74,3 +74,26 @@ def test_a_file_as_out_is_refused(tmp_path):
     f.write_text("x")
     with pytest.raises(ValueError, match="is a file"):
         claim_out(str(f))
+
+
+def test_the_stage_clock_tells_computing_from_waiting():
+    import threading
+    import time
+
+    from sleighsync.paper.reproduce import StageClock
+
+    clock = StageClock()
+    clock.mark("busy")
+    t0 = time.process_time()
+    while time.process_time() - t0 < 0.2:  # 0.2 s of CPU, however long it takes
+        pass
+    clock.mark("waiting")
+    threading.Event().wait(0.2)
+    clock.close()
+    (l1, w1, c1), (l2, w2, c2) = clock.rows
+    assert (l1, l2) == ("busy", "waiting")
+    assert c1 >= 0.19 and w1 >= c1 * 0.5  # one thread: CPU time within the wall time
+    assert w2 >= 0.2 and c2 < 0.1          # waiting costs wall time, not CPU
+    table = clock.table()
+    assert table.splitlines()[2].startswith("| busy | ")
+    assert table.splitlines()[-1].startswith(f"| total | {w1 + w2:.1f} |")

@@ -33,6 +33,9 @@ def register(sub) -> None:
                    help="skip the stability atlases (the larger part of the run; the beta "
                         "claim is then judged by the ensemble beta check alone)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--profile", action="store_true",
+                   help="print a table of the stages with their wall and CPU time at the end "
+                        "(CPU time includes the worker processes that have ended)")
     p.set_defaults(func=run)
 
 
@@ -57,4 +60,6 @@ def run(args: argparse.Namespace) -> int:
             print(f"{key:<{width}}  " + "  ".join(f"{row[m]:<18}" for m in models))
         print(f"report: {args.out}/report.md, {args.out}/report.html "
               f"({res['wall_time']:.1f} s)")
+    if args.profile:
+        print(res["stages"].table())
     return 0

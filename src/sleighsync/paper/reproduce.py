@@ -398,6 +398,50 @@ def save_clips(model: str, config: Config, out: str) -> dict[str, str]:
 
 
 # ------------------------------------------------------------------------------------------------
+def _cpu_seconds() -> float:
+    """CPU time of this process and of its children that have ended (worker processes)."""
+    import resource
+
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+class StageClock:
+    """Wall and CPU time of consecutive stages: :meth:`mark` ends the open stage and opens the
+    next; :attr:`rows` holds ``(label, wall seconds, CPU seconds)`` of every ended stage."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[str, float, float]] = []
+        self._open: tuple[str, float, float] | None = None
+
+    def mark(self, label: str) -> None:
+        """End the open stage (if any) and open ``label``."""
+        self.close()
+        self._open = (label, time.perf_counter(), _cpu_seconds())
+
+    def close(self) -> None:
+        """End the open stage."""
+        if self._open is not None:
+            label, wall, cpu = self._open
+            self.rows.append((label, time.perf_counter() - wall, _cpu_seconds() - cpu))
+            self._open = None
+
+    def table(self) -> str:
+        """The stages as a Markdown table, with the total and each stage's share of the wall
+        time."""
+        total = sum(r[1] for r in self.rows) or 1.0
+        lines = ["| stage | wall [s] | CPU [s] | CPU / wall | share |", "|---|---:|---:|---:|---:|"]
+        for label, wall, cpu in self.rows:
+            lines.append(f"| {label} | {wall:.1f} | {cpu:.1f} | "
+                         f"{cpu / wall if wall > 0 else 0.0:.2f} | {wall / total:.0%} |")
+        wall = sum(r[1] for r in self.rows)
+        cpu = sum(r[2] for r in self.rows)
+        lines.append(f"| total | {wall:.1f} | {cpu:.1f} | {cpu / wall if wall > 0 else 0.0:.2f}"
+                     " | 100% |")
+        return "\n".join(lines)
+
+
 MANIFEST = "manifest.json"
 
 
@@ -471,7 +515,8 @@ def reproduce(out: str, models: Sequence[str] = PAPER_MODELS, *, config: Config 
     """Compute, save, draw and report every set in ``models`` into ``out``: a new or empty
     folder, or one of an earlier reproduction (:func:`claim_out`; any other is refused).
 
-    Returns ``{"files": [...], "wall_time": s, "verdicts": {claim: {model: verdict}}}``.
+    Returns ``{"files": [...], "wall_time": s, "verdicts": {claim: {model: verdict}},
+    "stages": StageClock}`` (the wall and CPU time of every stage).
     """
     from . import report
 
@@ -484,38 +529,46 @@ def reproduce(out: str, models: Sequence[str] = PAPER_MODELS, *, config: Config 
     t0 = time.perf_counter()
     prog = Progress("reproduce", 4 * len(models) + 1, unit="stages", quiet=quiet,
                     transient=False)
+    clock = StageClock()
+
+    def note(msg: str) -> None:
+        clock.mark(msg)
+        prog.note(msg)
+
     files: list[str] = []
     datas: dict[str, ModelData] = {}
     pngs: dict[str, dict[str, str]] = {}
     clips: dict[str, str] = {}
     try:
         for m in models:
-            data = compute(m, config, prog.note)
+            data = compute(m, config, note)
             prog.advance()
             datas[m] = data
-            prog.note(f"{m}: saving data")
+            note(f"{m}: saving data")
             files += save_data(data, out)
             prog.advance()
-            prog.note(f"{m}: figures")
+            note(f"{m}: figures")
             pngs[m] = save_figures(data, out)
             files += [p[:-4] + e for p in pngs[m].values() for e in (".png", ".pdf")]
             prog.advance()
             if config.clip_seconds > 0:
-                prog.note(f"{m}: animations")
+                note(f"{m}: animations")
                 new = save_clips(m, config, out)
                 clips.update(new)
                 files += list(new.values())
             prog.advance()
-        prog.note("claims report")
+        note("claims report")
         wall = time.perf_counter() - t0
         rep = report.build(datas, config=config, wall_time=wall)
         files += report.write(rep, out, pngs, clips)
         prog.advance()
     finally:
+        clock.close()
         prog.close()
     _replace_manifest(out, files, models, config.name)
     wall = time.perf_counter() - t0
     if not quiet:
         print(f"reproduce ({config.name}): {len(files)} files in {out} in {wall:.1f} s",
               file=sys.stderr)
-    return {"files": files, "wall_time": wall, "verdicts": report.verdict_table(rep)}
+    return {"files": files, "wall_time": wall, "verdicts": report.verdict_table(rep),
+            "stages": clock}
