@@ -83,9 +83,9 @@ def test_per_sleigh_values_take_any_1d_sequence_or_array():
     (dict(dphi="abc"), "`dphi` must be a finite number, got 'abc'"),
     (dict(theta0=np.zeros((2, 2))), "`theta0` takes a number or a 1-d sequence"),
     (dict(theta0=np.array([0.5, 2.5]), n_sleighs=3), "one value or one per sleigh (3), got 2"),
-    (dict(n_sleighs=float("inf")), "`n_sleighs` must be an integer >= 1, got inf"),
-    (dict(n_sleighs=2.5), "`n_sleighs` must be an integer >= 1"),
-    (dict(n_sleighs=True), "`n_sleighs` must be an integer >= 1"),
+    (dict(n_sleighs=float("inf")), "`n_sleighs` must be an integer in [1, 256], got inf"),
+    (dict(n_sleighs=2.5), "`n_sleighs` must be an integer in [1, 256]"),
+    (dict(n_sleighs=True), "`n_sleighs` must be an integer in [1, 256]"),
 ])
 def test_build_system_refuses_with_a_clear_value_error(kw, msg):
     with pytest.raises(ValueError) as info:

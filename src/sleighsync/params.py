@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from .limits import MAX_SLEIGHS, check_n_sleighs
+
 MODELS = ("consistent", "as-printed", "as-printed-signfix", "fixed")
 """Equation sets: derived consistently (default), printed (18)-(25), printed with the torque sign
 of (25) fixed, and one sleigh per immovable ground, equations (2)-(3)."""
@@ -42,14 +44,21 @@ class Param:
     low_open: bool = False  # True: value must be > low; False: >= low
     angle: bool = False  # accepts ``pi`` expressions; informative only
     rule: str = ""  # a default that is a rule rather than a number (``default`` is then NaN)
+    magnitude: float | None = None  # |value| <= magnitude (the angles: MAX_ANGLE)
 
-    def allowed(self) -> str:
+    def allowed(self, sized: bool = True) -> str:
         """The allowed values in words, for messages and ``sleighsync params``:
         ``"a finite number"``, or with its lower bound: ``"a finite number > 0"`` (an open
-        bound), ``"a finite number >= 0"``."""
+        bound), ``"a finite number >= 0"``, or with a bound on its size: ``"a finite number,
+        |theta0| <= 1e+06"`` (``sized=False``: without that bound, for a value that is no
+        number at all)."""
         if self.low is None:
-            return "a finite number"
-        return f"a finite number {'>' if self.low_open else '>='} {self.low:g}"
+            text = "a finite number"
+        else:
+            text = f"a finite number {'>' if self.low_open else '>='} {self.low:g}"
+        if self.magnitude is not None and sized:
+            text += f", |{self.name}| <= {self.magnitude:g}"
+        return text
 
     def check(self, value: Any, where: str = "") -> float:
         """Return ``value`` as a float, or raise ``ValueError`` naming the parameter.
@@ -63,13 +72,24 @@ class Param:
         except NumberError as exc:
             why = f" ({exc.reason})" if exc.reason else ""
             raise ValueError(
-                f"`{label}` must be {self.allowed()}, got {short_repr(value)}{why}"
+                f"`{label}` must be {self.allowed(False)}, got {short_repr(value)}{why}"
             ) from None
         if not math.isfinite(v):
-            raise ValueError(f"`{label}` must be {self.allowed()}, got {v}")
+            raise ValueError(f"`{label}` must be {self.allowed(False)}, got {v}")
         if self.low is not None and (v <= self.low if self.low_open else v < self.low):
             raise ValueError(f"`{label}` must be {self.allowed()}, got {v:g}")
+        if self.magnitude is not None and abs(v) > self.magnitude:
+            raise ValueError(f"`{label}` must be {self.allowed()}, got {v:g}"
+                             + (" (an angle that large has lost its fraction of a turn: "
+                                "give it modulo 2 pi)" if self.angle else ""))
         return v
+
+
+MAX_ANGLE = 1e6
+"""Largest ``|theta0|`` and ``|phi|`` [rad]. A float near 1e6 still resolves 1.2e-10 rad
+(its ulp); near 1e16 its spacing exceeds 2 pi, so ``theta0 = 1e300`` is no direction at all
+(the sleigh's heading would never change in the engine's sums): such angles are refused, and
+one of 2 pi k + r is given as r."""
 
 
 SLEIGH_PARAMS: dict[str, Param] = {
@@ -81,13 +101,14 @@ SLEIGH_PARAMS: dict[str, Param] = {
         Param("c", 1.0, "viscous damping of the forward speed u", "N s/m", 0.0),
         Param("c_r", 1.0, "viscous damping of the yaw rate omega", "N m s/rad", 0.0),
         Param("B", 1.0, "amplitude of the rotor torque tau = B sin(Omega t + phi)", "N m"),
-        Param("phi", 0.0, "phase of the rotor torque", "rad", angle=True),
+        Param("phi", 0.0, "phase of the rotor torque", "rad", angle=True,
+              magnitude=MAX_ANGLE),
         Param("dOmega", 0.0, "detuning: the torque is B sin((Omega + dOmega) t + phi), "
               "Omega + dOmega > 0; not 0, the forcing has no common period (orbit, continue, "
               "basins, steady runs refuse it)", "rad/s"),
         Param("theta0", math.nan, "initial heading (the default, (0.5, 2.5) for two sleighs, "
               "never starts on a symmetric invariant set)", "rad", angle=True,
-              rule="0.5+2(i-1) mod 2pi"),
+              rule="0.5+2(i-1) mod 2pi", magnitude=MAX_ANGLE),
         Param("u0", 0.0, "initial forward speed relative to the platform", "m/s"),
         Param("omega0", 0.0, "initial yaw rate", "rad/s"),
         Param("x0", 0.0, "initial x of the centre of mass relative to the platform centre "
@@ -260,8 +281,9 @@ def default_theta0(n: int) -> list[float]:
     """The default initial headings of ``n`` sleighs: ``0.5 + 2 (i - 1)`` rad wrapped to
     ``[0, 2 pi)``, i.e. ``(0.5, 2.5)`` for two sleighs, ``(0.5, 2.5, 4.5)`` for three.
 
-    Generic on purpose: no two headings are equal or opposite (for up to 100 sleighs), so the
-    default never starts on a symmetric invariant set (see :func:`symmetric_start`). For two
+    Generic on purpose: no two headings are equal or opposite (for up to 256 sleighs, the
+    limit, none comes within 0.0088 rad of it), so the default never starts on a symmetric
+    invariant set (see :func:`symmetric_start`). For two
     sleighs at the paper's constants, Δφ = 0 settles in the opposed-heading state and Δφ = π in
     the paper's anti-phase synchronization, both with ū ≈ 0.097 m/s.
     """
@@ -349,8 +371,7 @@ class System:
 
     def __post_init__(self) -> None:
         sleighs = tuple(self.sleighs)
-        if len(sleighs) < 1:
-            raise ValueError("`n_sleighs` must be an integer >= 1, got 0")
+        check_n_sleighs(len(sleighs))
         for s in sleighs:
             if not isinstance(s, Sleigh):
                 raise ValueError(f"`sleighs` must hold Sleigh objects, got {type(s).__name__}")
@@ -463,19 +484,33 @@ class System:
         return build_system(n_sleighs=len(theta0), dphi=dphi, theta0=theta0, **kw)
 
 
+def _too_long(name: str, length: int) -> None:
+    """Refuse a per-sleigh list of more values than there may be sleighs, before any of them is
+    read."""
+    if length > MAX_SLEIGHS:
+        raise ValueError(f"`{name}` takes one value or one per sleigh (at most {MAX_SLEIGHS}: "
+                         f"sleighsync.limits.MAX_SLEIGHS), got {length:,} values")
+
+
 def _as_list(name: str, value: Any) -> list[Any] | None:
     """A per-sleigh value as a list (a comma string, a 1-d sequence or array), or None for a
-    scalar."""
+    scalar. More than :data:`~sleighsync.limits.MAX_SLEIGHS` values are refused before the
+    list is built."""
     if isinstance(value, str):
-        return value.split(",") if "," in value else None
+        if "," not in value:
+            return None
+        _too_long(name, value.count(",") + 1)
+        return value.split(",")
     if isinstance(value, np.ndarray):
         if value.ndim == 0:
             return None
         if value.ndim != 1:
             raise ValueError(f"`{name}` takes a number or a 1-d sequence (one value per sleigh), "
                              f"got a {value.ndim}-d array")
+        _too_long(name, value.shape[0])
         return list(value)
     if isinstance(value, Sequence) and not isinstance(value, (bytes, bytearray)):
+        _too_long(name, len(value))
         return list(value)
     return None
 
@@ -514,12 +549,12 @@ def build_system(
         lengths = {len(listed) for k, v in params.items() if k in SLEIGH_PARAMS
                    and (listed := _as_list(k, v)) is not None}
         n_sleighs = lengths.pop() if len(lengths) == 1 else 2
-    if isinstance(n_sleighs, np.ndarray) and n_sleighs.ndim == 0:
+    if isinstance(n_sleighs, (np.ndarray, np.generic)) and np.ndim(n_sleighs) == 0:
         n_sleighs = n_sleighs.item()
-    if _is_bool(n_sleighs) or not isinstance(n_sleighs, numbers.Real) \
-            or not math.isfinite(n_sleighs) or int(n_sleighs) != n_sleighs or n_sleighs < 1:
-        raise ValueError(f"`n_sleighs` must be an integer >= 1, got {short_repr(n_sleighs)}")
-    n = int(n_sleighs)
+    if isinstance(n_sleighs, float) and not math.isfinite(n_sleighs):
+        raise ValueError(f"`n_sleighs` must be an integer in [1, {MAX_SLEIGHS}], got "
+                         f"{n_sleighs}")
+    n = check_n_sleighs(n_sleighs)  # before anything of size n is built
     if model not in MODELS:
         raise ValueError(f"`model` must be one of {', '.join(MODELS)}; got {short_repr(model)}")
     per = {name: _per_sleigh(name, params[name], n) for name in SLEIGH_PARAMS if name in params}
@@ -535,6 +570,10 @@ def build_system(
                 from None
         if not math.isfinite(d):
             raise ValueError(f"`dphi` must be a finite number, got {short_repr(dphi)}")
+        if abs(d) * (n - 1) > MAX_ANGLE:  # phi_n = (n - 1) dphi is an angle like any other
+            raise ValueError(f"`dphi` must be a finite number in [{-MAX_ANGLE / max(n - 1, 1):g},"
+                             f" {MAX_ANGLE / max(n - 1, 1):g}] for {n} sleighs (phi = (0, dphi, "
+                             f"..., {n - 1} dphi), each |phi| <= {MAX_ANGLE:g}), got {d:g}")
         per["phi"] = [i * d for i in range(n)]
     sleighs = tuple(
         Sleigh(**{name: vals[i] for name, vals in per.items()}) for i in range(n)
@@ -610,18 +649,76 @@ _PHYSICAL = ("m", "I", "b", "c", "c_r", "B")
 _SYM_TOL = 1e-12
 
 
+def _angle_tol(a: float, b: float) -> float:
+    """How far apart two angles may be and count as one: 1e-12 rad, or a few ulps of the
+    larger where that is coarser (|angle| <= :data:`MAX_ANGLE`: at most 1e-9 rad). Absolute,
+    not relative: 1e6 and 1e6 + 1e-7 rad are distinct headings to the engine."""
+    return max(_SYM_TOL, 8.0 * math.ulp(max(abs(a), abs(b))))
+
+
 def _same_angle(a: float, b: float) -> bool:
-    d = math.remainder(a - b, 2.0 * math.pi)
-    return abs(d) <= _SYM_TOL * max(1.0, abs(a), abs(b))
+    return abs(math.remainder(a - b, 2.0 * math.pi)) <= _angle_tol(a, b)
 
 
 def _close(a: float, b: float) -> bool:
     return abs(a - b) <= _SYM_TOL * max(1.0, abs(a), abs(b))
 
 
+def _near(raw: dict, v: dict, i: int, j: int, period: float | None,
+          shift: float = 0.0) -> bool:
+    """Whether the reduced values ``v`` of sleighs ``i`` and ``j`` (``shift`` apart around a
+    circle) lie within twice the tolerance of :func:`_close` / :func:`_same_angle` of ``raw``."""
+    tol = (_SYM_TOL * max(1.0, abs(raw[i]), abs(raw[j])) if period is None
+           else _angle_tol(raw[i], raw[j]))
+    return abs(v[j] - v[i] - shift) <= 2.0 * tol
+
+
+def _split(groups: list[list[int]], value: Any, period: float | None) -> list[list[int]]:
+    """Each group of sleigh indices cut into runs of ``value(i)`` sorted along the line (or
+    around the circle of ``period``) where neighbours lie within twice the tolerance of
+    :func:`_close` / :func:`_same_angle`; runs of one are dropped. Two sleighs that those call
+    equal always end in one run (every value between them is nearer still); O(n log n)."""
+    out = []
+    for g in groups:
+        raw = {i: value(i) for i in g}
+        v = raw if period is None else {i: raw[i] % period for i in g}
+        order = sorted(g, key=v.__getitem__)
+        runs = [[order[0]]]
+        for i, j in zip(order[:-1], order[1:], strict=True):
+            if _near(raw, v, i, j, period):
+                runs[-1].append(j)
+            else:
+                runs.append([j])
+        if period is not None and len(runs) > 1 \
+                and _near(raw, v, order[-1], order[0], period, shift=-period):
+            runs[0] = runs.pop() + runs[0]  # the circle closes
+        out += [sorted(r) for r in runs if len(r) > 1]
+    return out
+
+
+def _pair_relation(system: System, i: int, j: int) -> str | None:
+    """The invariant set sleighs ``i`` and ``j`` start on (a sentence), or None."""
+    a, b = system.sleighs[i], system.sleighs[j]
+    p = system.platform
+    if not all(_close(getattr(a, k), getattr(b, k)) for k in _PHYSICAL) \
+            or not _close(a.u0, b.u0):
+        return None
+    if not (_same_angle(a.phi, b.phi) and _close(a.omega0, b.omega0)):
+        return None
+    pair = f"sleighs {i + 1} and {j + 1}"
+    if _same_angle(a.theta0, b.theta0):
+        return (f"{pair} are identical (equal constants, phases and initial states): "
+                "they move as one forever (the invariant diagonal)")
+    if _same_angle(a.theta0 + math.pi, b.theta0) \
+            and all(v == 0.0 for v in (p.X0, p.Y0, p.Xdot0, p.Ydot0)):
+        return (f"{pair} start with opposite headings and equal phases, the platform "
+                "at rest: their forces on it cancel and it never moves")
+    return None
+
+
 def symmetric_start(system: System) -> str | None:
     """Whether ``system`` starts on a degenerate invariant set, and which: ``None``, or a
-    sentence naming the pair of sleighs and the set.
+    sentence naming the pair of sleighs and the set (the first such pair ``(i, j)``, ``i < j``).
 
     Two sleighs with equal physical constants (``m, I, b, c, c_r, B``), equal torque phases and
     equal initial speeds and yaw rates stay on an invariant set for all time when
@@ -637,24 +734,24 @@ def symmetric_start(system: System) -> str | None:
     stays so (the sum of the headings is constant: the "mean heading is the mean of the initial
     headings" of the paper is exact). Positions of the sleighs do not enter the dynamics.
     ``fixed`` sleighs are uncoupled: ``None``.
+
+    Equal means equal to 1e-12 (relative; angles: 1e-12 rad, or a few ulps of a large angle).
+    The sleighs are sorted, not compared pair by pair: candidates share a run of nearly equal
+    values of every quantity (headings modulo pi, which puts equal and opposite ones together),
+    and only the pairs within a run are compared, so 256 sleighs take milliseconds.
     """
-    if system.model == "fixed":
+    if system.model == "fixed" or system.n < 2:
         return None
-    p = system.platform
-    for i in range(system.n):
-        for j in range(i + 1, system.n):
-            a, b = system.sleighs[i], system.sleighs[j]
-            if not all(_close(getattr(a, k), getattr(b, k)) for k in _PHYSICAL) \
-                    or not _close(a.u0, b.u0):
-                continue
-            if not (_same_angle(a.phi, b.phi) and _close(a.omega0, b.omega0)):
-                continue
-            pair = f"sleighs {i + 1} and {j + 1}"
-            if _same_angle(a.theta0, b.theta0):
-                return (f"{pair} are identical (equal constants, phases and initial states): "
-                        "they move as one forever (the invariant diagonal)")
-            if _same_angle(a.theta0 + math.pi, b.theta0) \
-                    and all(v == 0.0 for v in (p.X0, p.Y0, p.Xdot0, p.Ydot0)):
-                return (f"{pair} start with opposite headings and equal phases, the platform "
-                        "at rest: their forces on it cancel and it never moves")
-    return None
+    sl = system.sleighs
+    groups = [list(range(system.n))]
+    for k in (*_PHYSICAL, "u0", "omega0"):
+        groups = _split(groups, lambda i, k=k: getattr(sl[i], k), None)
+    groups = _split(groups, lambda i: sl[i].phi, 2.0 * math.pi)
+    groups = _split(groups, lambda i: sl[i].theta0, math.pi)
+    best: tuple[int, int, str] | None = None
+    for g in groups:
+        found = next(((i, j, why) for x, i in enumerate(g) for j in g[x + 1:]
+                      if (why := _pair_relation(system, i, j)) is not None), None)
+        if found is not None and (best is None or found[:2] < best[:2]):
+            best = found
+    return None if best is None else best[2]

@@ -11,6 +11,7 @@ from typing import Any
 from .._io import write_atomic  # noqa: F401 - re-exported for the commands
 from ..defaults import DEFAULT_ATOL, DEFAULT_AVERAGE_PERIODS, DEFAULT_METHOD, DEFAULT_RTOL
 from ..engine.tableaux import METHODS
+from ..limits import MAX_SLEIGHS, check_n_sleighs
 from ..params import (
     ALL_PARAMS,
     MODELS,
@@ -83,6 +84,32 @@ def positive_int(text: str) -> int:
     return v
 
 
+def sleigh_count(text: str) -> int:
+    """argparse type: a number of sleighs in [1, :data:`~sleighsync.limits.MAX_SLEIGHS`]."""
+    try:
+        v = int(text)
+    except ValueError:  # (also a number of more than 4,300 digits)
+        raise argparse.ArgumentTypeError(f"not an integer: {short_repr(text)}") from None
+    try:
+        return check_n_sleighs(v, "--n-sleighs")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).replace("`--n-sleighs` ", "")) from None
+
+
+class PerSleighValues(argparse.Action):
+    """``nargs="+"`` of numbers, one per sleigh: more than
+    :data:`~sleighsync.limits.MAX_SLEIGHS` values are refused before any is parsed."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if len(values) > MAX_SLEIGHS:
+            parser.error(f"argument {option_string}: takes one value per sleigh, at most "
+                         f"{MAX_SLEIGHS} (sleighsync.limits.MAX_SLEIGHS); got {len(values):,}")
+        try:
+            setattr(namespace, self.dest, [number(v) for v in values])
+        except argparse.ArgumentTypeError as exc:
+            parser.error(f"argument {option_string}: {exc}")
+
+
 def add_system_options(p: argparse.ArgumentParser, *, t_end: float = 1000.0,
                        omit: tuple[str, ...] = ()) -> None:
     """The system and integration options; ``omit`` leaves out those a command does not use
@@ -90,12 +117,13 @@ def add_system_options(p: argparse.ArgumentParser, *, t_end: float = 1000.0,
     g = p.add_argument_group("system")
     r = p.add_argument_group("integration")
     options = [
-        (g, "--n-sleighs", dict(type=positive_int, default=None, metavar="N",
+        (g, "--n-sleighs", dict(type=sleigh_count, default=None, metavar="N",
                                 help="number of sleighs (default 2, or the length of --theta0; "
-                                     "1 with --model fixed)")),
-        (g, "--theta0", dict(type=number, nargs="+", metavar="TH",
+                                     f"1 with --model fixed; at most {MAX_SLEIGHS})")),
+        (g, "--theta0", dict(action=PerSleighValues, nargs="+", metavar="TH",
                              help="initial headings [rad], one per sleigh (pi expressions "
-                                  "allowed); default 0.5 + 2 (i - 1) wrapped to [0, 2 pi), "
+                                  "allowed, |TH| <= 1e6); default 0.5 + 2 (i - 1) wrapped to "
+                                  "[0, 2 pi), "
                                   "(0.5, 2.5) for two sleighs: generic, never a symmetric "
                                   "invariant set")),
         (g, "--dphi", dict(type=number, default=None,
@@ -142,6 +170,10 @@ def system_from_args(args: argparse.Namespace) -> System:
         if name in params:
             raise ValueError(f"--param: `{name}` given twice")
         if name in SLEIGH_PARAMS and "," in value:
+            k = value.count(",") + 1
+            if k > MAX_SLEIGHS:  # (counted, not split: nothing of that size is built)
+                raise ValueError(f"--param {name}: one value or one per sleigh, at most "
+                                 f"{MAX_SLEIGHS} (sleighsync.limits.MAX_SLEIGHS); got {k:,}")
             params[name] = [v.strip() for v in value.split(",")]
         else:
             params[name] = value.strip()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..progress import Progress
-from ._common import positive_int, write_atomic
+from ._common import positive_int, sleigh_count, write_atomic
 
 
 def register(sub) -> None:
@@ -19,8 +19,9 @@ def register(sub) -> None:
                     "at random states and parameters. Needs the extra: pip install "
                     "sleighsync[derive]. Example: sleighsync derive --n-sleighs 3 --check",
     )
-    p.add_argument("--n-sleighs", type=positive_int, default=2, metavar="N",
-                   help="number of sleighs (default 2)")
+    p.add_argument("--n-sleighs", type=sleigh_count, default=2, metavar="N",
+                   help="number of sleighs (default 2, at most 256; the derivation's time "
+                        "grows about as N^2: 6 s for 16, 90 s for 64)")
     fmt = p.add_mutually_exclusive_group()
     fmt.add_argument("--latex", action="store_true", help="print the equations as LaTeX")
     fmt.add_argument("--python", action="store_true",
