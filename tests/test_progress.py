@@ -61,3 +61,34 @@ def test_sweep_progress_true(tmp_path, capsys):
                                "[axes.dphi]\nvalues = [0.0, 1.0, 2.0]\n")
     run_sweep(spec, tmp_path / "s", progress=True)
     assert "sweep: 3/3 trajectories (100.0%)" in capsys.readouterr().err
+
+
+def test_a_slow_count_gives_seconds_each_not_zero_per_second(monkeypatch):
+    clock = [100.0]
+    monkeypatch.setattr(P.time, "monotonic", lambda: clock[0])
+    p = P.Progress("reproduce", 13, unit="stages", quiet=True, eta=False)
+    clock[0] += 76.0
+    p.advance(2)
+    line = p.line()
+    assert "38 s per stage" in line and "0.0/s" not in line and "ETA" not in line
+    q = P.Progress("sweep", 1000, unit="trajectories", quiet=True)
+    clock[0] += 10.0
+    q.advance(500)
+    assert "50/s" in q.line() and "ETA 10 s" in q.line()
+    assert "s per" not in P.Progress("x", 3, quiet=True).line()  # nothing done: no rate
+
+
+def test_an_atlas_in_a_reproduction_reports_how_far_it_is(monkeypatch):
+    from sleighsync.paper import atlases
+
+    clock = [0.0]
+    monkeypatch.setattr("time.monotonic", lambda: clock[0])
+    lines = []
+    tick = atlases._ticker(lines.append, "as-printed: atlas over beta")
+    for done in range(0, 101):
+        clock[0] += 1.0  # one second a run
+        tick("overlay", done, 100)
+    # every DETAIL_INTERVAL seconds a line, and the stage's end
+    assert len(lines) == 100 // int(atlases.DETAIL_INTERVAL) + 1
+    assert lines[-1] == "as-printed: atlas over beta: overlay 100/100"
+    assert atlases._ticker(None, "x") is None

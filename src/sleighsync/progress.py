@@ -31,13 +31,14 @@ class Progress:
     """Counted work: ``advance(n)`` / ``update(done)``; ``note(text)`` for a message line.
 
     ``total`` may be given later (``start`` or ``update(total=...)``). Usable as a context
-    manager; ``close()`` is idempotent.
+    manager; ``close()`` is idempotent. ``eta=False`` shows no time remaining: for counts of
+    unequal pieces (the stages of a reproduction), where a rate would predict nothing.
     """
 
     def __init__(self, label: str, total: int | None = None, *, unit: str = "",
                  quiet: bool = False, interval: float = 2.0, stream: Any = None,
-                 transient: bool = True) -> None:
-        self.label, self.unit, self.quiet = label, unit, quiet
+                 transient: bool = True, eta: bool = True) -> None:
+        self.label, self.unit, self.quiet, self.eta = label, unit, quiet, eta
         self.interval = interval
         self.stream = stream if stream is not None else sys.stderr
         self.transient = transient
@@ -80,10 +81,11 @@ class Progress:
                     TimeRemainingColumn,
                 )
 
-                self._bar = Progress(TextColumn("{task.description}"), BarColumn(),
-                                     MofNCompleteColumn(), TextColumn(self.unit),
-                                     TimeElapsedColumn(), TextColumn("ETA"),
-                                     TimeRemainingColumn(), console=Console(file=self.stream),
+                columns = [TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                           TextColumn(self.unit), TimeElapsedColumn()]
+                if self.eta:
+                    columns += [TextColumn("ETA"), TimeRemainingColumn()]
+                self._bar = Progress(*columns, console=Console(file=self.stream),
                                      transient=self.transient)
                 self._bar.start()
             self._task = self._bar.add_task(self.label, total=self.total, completed=self.done)
@@ -154,17 +156,23 @@ class Progress:
             self._print(f"[{time.monotonic() - self.t0:6.1f} s] {text}")
 
     def line(self, text: str | None = None) -> str:
-        """The plain progress line: ``label: done/total unit (pct%), text, rate/s, elapsed, ETA``
-        (the rate counts only the work done since :meth:`start`)."""
+        """The plain progress line: ``label: done/total unit (pct%), text, rate, elapsed, ETA``
+        (the rate counts only the work done since :meth:`start`; below one a second it is
+        given as seconds each; no ETA with ``eta=False``)."""
         total = self.total or 0
         dt = time.monotonic() - self.t0
-        rate = (self.done - self.done0) / dt if dt > 0 else 0.0
+        n = self.done - self.done0
+        rate = n / dt if dt > 0 else 0.0
+        each = self.unit.rstrip("s") or "each"
+        speed = ("-" if n <= 0 else f"{rate:.3g}/s" if rate >= 1.0
+                 else f"{dt / n:.3g} s per {each}")
         left = max(total - self.done, 0)
         eta = "0 s" if left == 0 else (f"{left / rate:.0f} s" if rate > 0 else "-")
         pct = 100.0 * min(self.done, total) / total if total else 100.0
         extra = f", {text}" if text else ""
+        tail = f", ETA {eta}" if self.eta else ""
         return (f"{self.label}: {min(self.done, total)}/{total} {self.unit} ({pct:.1f}%){extra}, "
-                f"{rate:.1f}/s, elapsed {dt:.0f} s, ETA {eta}")
+                f"{speed}, elapsed {dt:.0f} s{tail}")
 
     def _print(self, text: str) -> None:
         print(text, file=self.stream, flush=True)

@@ -32,8 +32,31 @@ ZERO_WIDTH = 1e-9
 :data:`~sleighsync.stability.atlas.ZERO_WIDTH`)."""
 
 
+DETAIL_INTERVAL = 15.0
+"""Seconds between two lines of an atlas's own progress in a reproduction."""
+
+
+def _ticker(detail: Callable[[str], None] | None, what: str) -> Any:
+    """An atlas ``progress(stage, done, total)`` that tells ``detail`` a line at most every
+    :data:`DETAIL_INTERVAL` seconds, and at the end of each stage; None without ``detail``."""
+    if detail is None:
+        return None
+    import time
+
+    last = [time.monotonic()]
+
+    def tick(stage: str, done: int, total: int) -> None:
+        now = time.monotonic()
+        if (done >= total and total > 0) or now - last[0] >= DETAIL_INTERVAL:
+            last[0] = now
+            detail(f"{what}: {stage} {done}/{total}")
+
+    return tick
+
+
 def compute_atlases(model: str, config: Any,
-                    progress: Callable[[str], None] | None = None) -> tuple[Any, Any]:
+                    progress: Callable[[str], None] | None = None,
+                    detail: Callable[[str], None] | None = None) -> tuple[Any, Any]:
     """``(beta atlas, second atlas)`` of one equation set: over ``config.atlas_beta`` (START,
     STOP, NUM) at the paper's other parameters, and over the platform mass
     ``config.atlas_mass`` with the forcing frequency held at ``Omega = 1`` rad/s (its value at
@@ -41,7 +64,9 @@ def compute_atlases(model: str, config: Any,
     boundary curves, a brute-force overlay of ``config.atlas_overlay_draws`` random starts on
     ``config.atlas_overlay_dphi`` values of dphi per row, and the Lyapunov exponents of the
     overlay runs that do not converge. The second is ``None`` when ``config.atlas_mass`` is,
-    or ``model`` is not one of ``config.atlas_mass_models``."""
+    or ``model`` is not one of ``config.atlas_mass_models``. ``progress(text)`` is told each
+    atlas as it starts, ``detail(text)`` how far it is (at most every
+    :data:`DETAIL_INTERVAL` s)."""
     from ..params import build_system
     from ..stability.atlas import atlas, grid_values
 
@@ -54,12 +79,13 @@ def compute_atlases(model: str, config: Any,
         start, stop, num = config.atlas_beta
         say(f"{model}: stability atlas over beta = {start:g}..{stop:g} ({num} values)")
         beta = atlas(build_system(model=model), "beta", grid_values(start, stop, num, "beta"),
-                     **kw)
+                     progress=_ticker(detail, f"{model}: atlas over beta"), **kw)
     if config.atlas_mass is not None and model in config.atlas_mass_models:
         start, stop, num = config.atlas_mass
         say(f"{model}: stability atlas over M = {start:g}..{stop:g} ({num} values) at Omega = 1")
         second = atlas(build_system(model=model, Omega=1.0), "M",
-                       grid_values(start, stop, num, "M"), **kw)
+                       grid_values(start, stop, num, "M"),
+                       progress=_ticker(detail, f"{model}: atlas over M"), **kw)
     return beta, second
 
 

@@ -253,9 +253,10 @@ def compute_bistable(model: str, config: Config, branches: pd.DataFrame,
     return pd.DataFrame(rows)
 
 
-def compute(model: str, config: Config, progress: Callable[[str], None] | None = None
-            ) -> ModelData:
-    """All data for one equation set."""
+def compute(model: str, config: Config, progress: Callable[[str], None] | None = None,
+            detail: Callable[[str], None] | None = None) -> ModelData:
+    """All data for one equation set; ``progress(text)`` is told each stage as it starts,
+    ``detail(text)`` how far the long ones (the atlases) are."""
     say = progress or (lambda msg: None)
     t0 = time.perf_counter()
     say(f"{model}: sweep of {config.n_dphi} dphi x {config.n_draws} initial conditions, "
@@ -279,7 +280,7 @@ def compute(model: str, config: Config, progress: Callable[[str], None] | None =
     if config.atlas_beta is not None or config.atlas_mass is not None:
         from .atlases import compute_atlases
 
-        at_beta, at_mass = compute_atlases(model, config, say)
+        at_beta, at_mass = compute_atlases(model, config, say, detail)
     meta = {"config": config.name, "wall_time": time.perf_counter() - t0,
             "n_runs": len(sweep) + len(sweep_steady) + len(beta) + traj.sizes["dphi"],
             "n_orbits": len(branches), "sweep_seconds": t2 - t1,
@@ -528,7 +529,7 @@ def reproduce(out: str, models: Sequence[str] = PAPER_MODELS, *, config: Config 
     claim_out(out)
     t0 = time.perf_counter()
     prog = Progress("reproduce", 4 * len(models) + 1, unit="stages", quiet=quiet,
-                    transient=False)
+                    transient=False, eta=False)
     clock = StageClock()
 
     def note(msg: str) -> None:
@@ -541,7 +542,7 @@ def reproduce(out: str, models: Sequence[str] = PAPER_MODELS, *, config: Config 
     clips: dict[str, str] = {}
     try:
         for m in models:
-            data = compute(m, config, note)
+            data = compute(m, config, note, prog.note)
             prog.advance()
             datas[m] = data
             note(f"{m}: saving data")
