@@ -107,7 +107,8 @@ def test_each_chunk_carries_its_identity_checksum_and_spec(reference, spec_path)
     with open(chunk(out, 2), "rb") as fh:
         file_sha = hashlib.sha256(fh.read()).hexdigest()
     assert m["chunks"]["2"] == {"rows": 8, "tasks": [16, 24], "sha256": file_sha,
-                                "content_sha256": ident["content_sha256"]}
+                                "content_sha256": ident["content_sha256"],
+                                "package_version": ident["package_version"]}
     assert m["finished_chunks"] == list(range(6)) and m["format"] == "sleighsync-sweep/2"
 
 
@@ -122,7 +123,7 @@ def test_chunk_replaced_by_its_neighbour_is_refused_then_recomputed(store, refer
     assert "chunk-000003.parquet: holds chunk 2" in part.attrs["problems"][0]
     err = one_line_exit_2(["sweep-info", store], capsys)
     assert "holds chunk 2" in err and "--verified-only" in err
-    assert main(["sweep-info", store, "--verified-only"]) == 0
+    assert main(["sweep-info", store, "--verified-only"]) == 1  # shown, but not whole
     assert "problem: " in capsys.readouterr().out
     err = resume(store, capsys)
     assert "set aside as .damaged-chunk-000003.parquet and recomputed" in err
@@ -441,7 +442,7 @@ def test_temporary_files_of_a_live_writer_are_kept_of_a_dead_one_removed(spec_pa
     # fsynced before each file was renamed into place
     with open(out / "manifest.json") as fh:
         assert json.load(fh)["chunks"] == {}
-    journal = read_journal(str(out / "results"))
+    journal = read_journal(str(out / "results"), 2**20)
     for c in (0, 1):
         with open(chunk(out, c), "rb") as fh:
             assert journal[str(c)]["sha256"] == hashlib.sha256(fh.read()).hexdigest()

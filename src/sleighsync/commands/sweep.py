@@ -44,7 +44,11 @@ def register(sub) -> None:
                    help="continue the sweep stored in DIR (it must exist)")
     p.add_argument("--force", action="store_true",
                    help="discard DIR's results if they belong to another spec (or to this "
-                        "one) and start afresh")
+                        "one) and start afresh; only in a sweep store (the files the store "
+                        "wrote: any other folder is refused and left as it is)")
+    p.add_argument("--allow-version-mix", action="store_true",
+                   help="resume a store whose chunks another sleighsync version or engine "
+                        "computed (refused otherwise: one table would mix results of both)")
     p.add_argument("--max-tasks", type=positive_int, default=MAX_TASKS, metavar="N",
                    help=f"refuse a spec of more than N tasks (default {MAX_TASKS:,}; checked "
                         "before anything is computed, like the other size limits in "
@@ -55,9 +59,11 @@ def register(sub) -> None:
     q = sub.add_parser(
         "sweep-info", help="show a sweep store: spec, progress, statuses, first rows",
         description="Verify every chunk of a sweep store and print its spec, how many chunks "
-                    "and trajectories are done, the counts by status and the first rows. A "
-                    "chunk file that fails verification (another chunk's or another sweep's "
-                    "file, a changed byte) is an error naming it, unless --verified-only.",
+                    "and trajectories are done, the versions that computed them, the counts "
+                    "by status and the first rows. A chunk file that fails verification "
+                    "(another chunk's or another sweep's file, a changed byte) is an error "
+                    "naming it, unless --verified-only. Exit code 1 when chunks that the "
+                    "manifest records as finished are missing, or (--verified-only) fail.",
     )
     q.add_argument("dir", metavar="DIR", help="result store directory")
     q.add_argument("--rows", type=int, default=5, metavar="N",
@@ -97,7 +103,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         res = run_sweep(args.spec, args.out, backend=backend, workers=args.workers,
                         scheduler=args.scheduler, dask_local=args.dask_local,
-                        resume=args.resume, force=args.force, progress=progress,
+                        resume=args.resume, force=args.force,
+                        allow_version_mix=args.allow_version_mix, progress=progress,
                         connect_timeout=args.connect_timeout, max_tasks=args.max_tasks)
     except RuntimeError as exc:  # a chunk failed on the cluster; finished chunks are kept
         print(f"sleighsync: error: {exc}", file=sys.stderr)
@@ -137,8 +144,9 @@ def _flags(df) -> list[str]:
 
 def run_info(args: argparse.Namespace) -> int:
     """``sleighsync sweep-info``: verify the store ``args.dir`` and print its spec, progress,
-    verification, runs, counts by status and the first ``--rows`` rows; returns 0. A chunk file
-    that fails verification is an error (a ``StoreError``) unless ``--verified-only``."""
+    verification, versions, runs, counts by status and the first ``--rows`` rows. A chunk file
+    that fails verification is an error (a ``StoreError``) unless ``--verified-only``. Returns
+    1 when a chunk recorded as finished is missing or (``--verified-only``) fails, else 0."""
     from ..sweep import SweepStore
 
     if args.rows < 0:
@@ -151,6 +159,14 @@ def run_info(args: argparse.Namespace) -> int:
     print(f"# sweep store {os.path.abspath(args.dir)}")
     print(f"# sleighsync {m.get('package_version')}, git {m.get('git_revision') or 'n/a'}, "
           f"created {m.get('created')}, updated {m.get('updated')}")
+    versions = df.attrs["versions"]
+    engines = sorted({str(r["engine_digest"])[:12] + "..." for r in m.get("runs", [])
+                      if r.get("engine_digest") and r.get("chunks_computed")})
+    mixed = len(versions) > 1 or len(engines) > 1
+    print("versions: sleighsync " + ", ".join(f"{v} ({n} chunks)" for v, n in
+                                              sorted(versions.items()))
+          + (f"; engine {', '.join(engines)}" if engines else "")
+          + ("; a mixed store (resumed with --allow-version-mix)" if mixed else ""))
     print("# spec:")
     print(spec.to_toml())
     pct = 100.0 * len(df) / m["n_tasks"] if m["n_tasks"] else 100.0
@@ -160,7 +176,7 @@ def run_info(args: argparse.Namespace) -> int:
           f"checksums); {len(df.attrs['problems'])} problem(s)")
     for line in df.attrs["problems"]:
         print(f"problem: {line}")
-    runs = m.get("runs", [])
+    runs = m.get("runs", [])  # (their entries' types were checked when the manifest was read)
     if runs:
         wall = sum(r.get("wall_seconds", 0.0) for r in runs)
         last = runs[-1]
@@ -173,4 +189,4 @@ def run_info(args: argparse.Namespace) -> int:
 
         with pd.option_context("display.width", 200, "display.max_columns", 12):
             print(df.head(args.rows).to_string(max_cols=12))
-    return 0
+    return 1 if df.attrs["missing"] or df.attrs["failed"] else 0

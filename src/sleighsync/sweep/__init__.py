@@ -22,7 +22,7 @@ from ..limits import MAX_TASKS
 from ..progress import as_progress
 from .backends import BACKENDS, ChunkResult, DaskBackend, LocalBackend, compute_chunk, make_backend
 from .spec import GridAxis, RandomAxis, SpecError, SweepSpec, SystemSpec
-from .store import StoreError, SweepStore, load_sweep, now, package_version
+from .store import StoreError, SweepStore, load_sweep, not_a_store, now, what_is
 from .tasks import Tasks
 
 
@@ -65,8 +65,9 @@ class SweepRun:
 def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike, *,
               backend: str = "local", workers: int | None = None, scheduler: str | None = None,
               dask_local: int | None = None, resume: bool = False, force: bool = False,
-              progress: Progress | bool | None = None, manifest_interval: float = 2.0,
-              connect_timeout: float = 30.0, max_tasks: int = MAX_TASKS) -> SweepRun:
+              allow_version_mix: bool = False, progress: Progress | bool | None = None,
+              manifest_interval: float = 2.0, connect_timeout: float = 30.0,
+              max_tasks: int = MAX_TASKS) -> SweepRun:
     """Run (or resume) a sweep into the store ``out``, computing only the missing chunks.
 
     Parameters
@@ -75,13 +76,17 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
         A :class:`SweepSpec` or the path of a TOML spec; ``None`` with ``resume=True`` takes the
         spec stored in ``out``.
     out
-        The store directory. Same spec: resumed. Different spec: refused unless ``force``
-        (which discards the old results).
+        The store directory: a new or empty folder, or a sweep store (any other folder is
+        refused, and nothing in it touched). Same spec: resumed. Different spec: refused unless
+        ``force`` (which discards the files the store wrote, and nothing else).
     backend, workers, scheduler, dask_local
         ``local`` runs chunk after chunk on ``workers`` threads (default all cores). ``dask``
         joins ``scheduler`` or starts a LocalCluster of ``dask_local`` (or ``workers``) workers.
     resume
         Require an existing store in ``out``.
+    allow_version_mix
+        Resume a store whose chunks were computed by another sleighsync version or engine
+        (refused otherwise: one table would mix results of both; ``sweep-info`` lists them).
     progress
         ``True``: a progress bar of the trajectories (in a notebook a ``tqdm.auto`` bar, on
         stderr elsewhere); or an object that receives ``start(total, done)``,
@@ -98,8 +103,8 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
         raise ValueError("give either --resume or --force, not both")
     progress = as_progress(progress, "sweep", "trajectories")
     out = os.fspath(out)
-    if resume and not SweepStore.exists(out):
-        raise StoreError(f"--resume: no sweep store in {out} (no manifest.json, no chunk files)")
+    if resume and (what := what_is(out)) is not None:
+        raise not_a_store(out, what or "an empty folder", "--resume")
     if spec is None:
         if not resume:
             raise ValueError("give a spec (or resume=True to continue the sweep stored in out)")
@@ -112,14 +117,13 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
     schema = tasks.schema()
     runner = make_backend(backend, workers=workers, scheduler=scheduler, dask_local=dask_local,
                           connect_timeout=connect_timeout)
-    store, resumed = SweepStore.prepare(out, spec, force=force)
+    store, resumed = SweepStore.prepare(out, spec, force=force,
+                                        allow_version_mix=allow_version_mix)
     t0 = time.perf_counter()
     with store:
         done = store.done_chunks()
         todo = [c for c in range(tasks.n_chunks) if c not in done]
-        entry: dict[str, Any] = {"started": now(), "package_version": package_version(),
-                                 "chunks_before": len(done), "chunks_computed": 0}
-        store.manifest.setdefault("runs", []).append(entry)
+        entry = store.new_run(len(done))
         if progress is not None:
             progress.start(len(tasks), sum(len(tasks.chunk_range(c)) for c in done))
         last_sync = time.monotonic()
@@ -143,18 +147,25 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
 
         info: dict[str, Any] = {"backend": runner.name}
         entry.update(info)
+        failed = True
         try:
             if todo:
                 with runner:
                     info = runner.describe()
                     entry.update(info)
                     runner.run(spec, todo, on_result)
+            failed = False
         finally:
             entry["finished"] = now()
             entry["wall_seconds"] = round(time.perf_counter() - t0, 3)
-            store.sync_manifest()
-            if progress is not None:
-                progress.close()
+            try:
+                store.sync_manifest()
+            except OSError:  # (a full disk): the error in flight says it, and the journal holds
+                if not failed:  # the records of the chunks written since the last manifest
+                    raise
+            finally:
+                if progress is not None:
+                    progress.close()
     return SweepRun(out, len(tasks), tasks.n_chunks, entry["chunks_computed"], resumed,
                     time.perf_counter() - t0, info)
 

@@ -28,6 +28,7 @@ import hashlib
 import json
 import os
 import re
+import stat
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -37,17 +38,74 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .._io import TMP_PREFIX, write_atomic
+from ..limits import fmt_bytes
 
 CHUNK_FORMAT = "sleighsync-chunk/1"
 META_KEY = b"sleighsync"
 SPEC_KEY = b"sleighsync.spec"
 CHUNK_RE = re.compile(r"^chunk-(\d+)\.parquet$")
 DAMAGED = ".damaged-"  # prefix of a chunk file set aside (hidden: Parquet readers skip it)
-UNEXPLAINED = ".unexplained-"  # prefix of a file no task range explains, set aside
+UNEXPLAINED = ".unexplained-"  # prefix of a chunk-named file no task range explains, set aside
 IDENTITY_KEYS = ("format", "spec_digest", "chunk", "tasks", "rows", "package_version")
+# the largest a chunk file can be: per cell far more than a float or a status string takes, plus
+# its metadata (the spec JSON is in it twice, once base64-encoded in Arrow's schema) and footer
+CELL_BYTES = 64
+COLUMN_BYTES = 1024
+FOOTER_BYTES = 2**20
+JOURNAL_LINE_BYTES = 1024  # a journal line is about 250 bytes
 
 
-class ChunkError(ValueError):
+class PartError(ValueError):
+    """A file of a store that cannot be read as one: a symbolic link, not a regular file, larger
+    than it can be, unreadable (the message says which)."""
+
+
+def _kind(mode: int) -> str:
+    return {stat.S_IFDIR: "directory", stat.S_IFIFO: "FIFO", stat.S_IFSOCK: "socket",
+            stat.S_IFCHR: "character device", stat.S_IFBLK: "block device"}.get(
+        stat.S_IFMT(mode), "special file")
+
+
+def open_part(path: str, limit: int | None = None) -> Any:
+    """Open the store file ``path`` for reading (binary), only if it is a regular file of at most
+    ``limit`` bytes; else :class:`PartError`. A missing file raises ``FileNotFoundError``.
+
+    ``lstat`` decides before anything is opened, so a symbolic link is never followed and a FIFO
+    never opened; the open itself refuses links and cannot block (``O_NOFOLLOW | O_NONBLOCK``),
+    for a file swapped in between.
+    """
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        raise
+    except OSError as exc:
+        raise PartError(f"unreadable ({exc.strerror})") from None
+    if stat.S_ISLNK(st.st_mode):
+        raise PartError("a symbolic link, never followed (its target is left alone)")
+    if not stat.S_ISREG(st.st_mode):
+        raise PartError(f"not a regular file (a {_kind(st.st_mode)})")
+    if limit is not None and st.st_size > limit:
+        raise PartError(f"{fmt_bytes(st.st_size)}, more than the {fmt_bytes(limit)} it can be")
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError as exc:
+        raise PartError(f"unreadable ({exc.strerror})") from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise PartError("replaced by a special file while it was opened")
+    return os.fdopen(fd, "rb")
+
+
+def read_part(path: str, limit: int) -> bytes:
+    """The bytes of the store file ``path`` (:func:`open_part`), at most ``limit`` of them."""
+    with open_part(path, limit) as fh:  # (read() would allocate all it is asked for)
+        data = fh.read(min(limit, os.fstat(fh.fileno()).st_size) + 1)
+    if len(data) > limit:
+        raise PartError(f"grew beyond the {fmt_bytes(limit)} it can be while it was read")
+    return data
+
+
+class ChunkError(PartError):
     """A chunk file that fails verification; the message says what failed.
 
     ``foreign``: the spec digest it names when that is another sweep's; ``legacy``: it has no
@@ -75,6 +133,7 @@ class Expect:
     n_tasks: int
     chunk_size: int
     columns: tuple[tuple[str, str], ...]  # (name, Arrow type) in order
+    max_bytes: int  # the largest a chunk file of this sweep can be
 
     @property
     def n_chunks(self) -> int:
@@ -95,12 +154,21 @@ class Expect:
         c = int(m.group(1))
         return c if c < self.n_chunks and name == chunk_name(c, self.n_chunks) else None
 
+    @property
+    def journal_bytes(self) -> int:
+        """The largest the journal of this sweep can be (a line per chunk, twice over)."""
+        return 2 * self.n_chunks * JOURNAL_LINE_BYTES + FOOTER_BYTES
+
     @classmethod
-    def of(cls, spec_digest: str, n_tasks: int, chunk_size: int, schema: pa.Schema) -> Expect:
-        """The expectation of a sweep with digest ``spec_digest``, ``n_tasks`` tasks in chunks of
-        ``chunk_size``, its columns the names and Arrow types of ``schema``."""
-        return cls(spec_digest, n_tasks, chunk_size,
-                   tuple((f.name, str(f.type)) for f in schema))
+    def of(cls, spec: Any, schema: pa.Schema) -> Expect:
+        """The expectation of the sweep ``spec`` (a :class:`~sleighsync.sweep.spec.SweepSpec`)
+        whose columns are the names and Arrow types of ``schema``."""
+        rows = min(spec.chunk_size, spec.n_tasks)
+        spec_bytes = len(json.dumps(spec.to_dict()))
+        max_bytes = rows * len(schema) * CELL_BYTES + len(schema) * COLUMN_BYTES \
+            + 4 * spec_bytes + FOOTER_BYTES
+        return cls(spec.digest, spec.n_tasks, spec.chunk_size,
+                   tuple((f.name, str(f.type)) for f in schema), max_bytes)
 
 
 # ------------------------------------------------------------------------------- the checksum
@@ -185,7 +253,8 @@ def write_chunk_file(path: str, table: pa.Table, *, spec_digest: str, spec_json:
             raise RuntimeError(f"{path}: the chunk read back from {tmp} differs from the one "
                                "written (a failing disk, or a bug); nothing was stored")
         record.update(rows=table.num_rows, tasks=list(tasks),
-                      content_sha256=identity["content_sha256"], sha256=file_sha256(tmp))
+                      content_sha256=identity["content_sha256"], sha256=file_sha256(tmp),
+                      package_version=package_version)
         if journal is not None:
             append_journal(journal, chunk, record)
 
@@ -202,21 +271,27 @@ JOURNAL = ".journal"
 
 def append_journal(folder: str, chunk: int, record: Mapping[str, Any]) -> None:
     """Append the manifest record of ``chunk`` as one JSON line to the journal in ``folder``,
-    fsynced before it returns."""
+    fsynced before it returns (never through a symbolic link, never into a FIFO)."""
     line = json.dumps({"chunk": chunk, **record}) + "\n"
-    with open(os.path.join(folder, JOURNAL), "a") as fh:
-        fh.write(line)
-        fh.flush()
-        os.fsync(fh.fileno())
+    fd = os.open(os.path.join(folder, JOURNAL),
+                 os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise PartError(f"{os.path.join(folder, JOURNAL)} is not a regular file")
+        os.write(fd, line.encode())
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
-def read_journal(folder: str) -> dict[str, dict[str, Any]]:
-    """Records by chunk (as manifest keys: ``"3"``); a later line wins, a cut one is skipped."""
+def read_journal(folder: str, limit: int) -> dict[str, dict[str, Any]]:
+    """Records by chunk (as manifest keys: ``"3"``); a later line wins, a cut one is skipped. A
+    journal that is not a regular file of at most ``limit`` bytes gives none (the writer sets it
+    aside): the records only spare recomputing checksums, they never make a chunk pass."""
     out: dict[str, dict[str, Any]] = {}
     try:
-        with open(os.path.join(folder, JOURNAL)) as fh:
-            lines = fh.read().splitlines()
-    except (OSError, UnicodeDecodeError):
+        lines = read_part(os.path.join(folder, JOURNAL), limit).decode().splitlines()
+    except (OSError, PartError, UnicodeDecodeError):
         return out
     for line in lines:
         try:
@@ -263,8 +338,9 @@ def verify_chunk(path: str, chunk: int, expect: Expect, record: Mapping[str, Any
     checksum is not recomputed (those bytes were verified when written).
     """
     try:
-        with open(path, "rb") as fh:
-            data = fh.read()
+        data = read_part(path, expect.max_bytes)
+    except PartError as exc:
+        raise ChunkError(str(exc)) from None
     except OSError as exc:
         raise ChunkError(f"unreadable ({exc.strerror})") from None
     sha = hashlib.sha256(data).hexdigest()
@@ -301,7 +377,8 @@ def verify_chunk(path: str, chunk: int, expect: Expect, record: Mapping[str, Any
     if not np.array_equal(task, np.arange(start, stop)):
         raise ChunkError(f"its task column is not {start}-{stop - 1} in order")
     rec = {"rows": stop - start, "tasks": [start, stop],
-           "content_sha256": ident["content_sha256"], "sha256": sha}
+           "content_sha256": ident["content_sha256"], "sha256": sha,
+           "package_version": ident["package_version"]}
     return (table if keep else None), rec
 
 
@@ -316,7 +393,8 @@ def spec_json_of(path: str) -> tuple[str | None, str | None]:
     """``(spec digest, spec JSON)`` a chunk file names in its metadata (footer only), or
     ``(None, None)`` where it has none or cannot be read."""
     try:
-        meta = pq.read_schema(path).metadata or {}
+        with open_part(path) as fh:  # the footer only: no size bound needed
+            meta = pq.read_schema(fh).metadata or {}
         ident = json.loads(meta[META_KEY])
         return str(ident["spec_digest"]), meta[SPEC_KEY].decode()
     except Exception:  # noqa: BLE001 - a damaged file names no spec
@@ -411,7 +489,7 @@ def set_aside(folder: str, name: str, prefix: str) -> str:
     """Rename ``folder/name`` to a hidden ``prefix + name`` (never over an earlier one)."""
     target = prefix + name
     k = 1
-    while os.path.exists(os.path.join(folder, target)):
+    while os.path.lexists(os.path.join(folder, target)):
         k += 1
         target = f"{prefix}{name}.{k}"
     os.replace(os.path.join(folder, name), os.path.join(folder, target))

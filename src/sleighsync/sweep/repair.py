@@ -2,12 +2,12 @@
 
 The chunks are the record of what was computed, and each carries its sweep's spec: a missing,
 truncated, emptied or edited manifest is rebuilt from them; files that fail verification or
-that no task range explains are set aside under hidden names (nothing is deleted but the
-temporary files of dead writers; a damaged manifest is kept as ``.damaged-manifest.json``, an
-intact one that is replaced as ``.replaced-manifest.json``). A store of the older format
-(chunks without checksums) is upgraded: each chunk is checked as far as it can be (readable,
-the sweep's columns, its task range in order) and written again with its identity and
-checksum.
+whose chunk name no task range explains are set aside under hidden names, only in a folder
+that is a store (:func:`~sleighsync.sweep.store.what_is`; nothing is deleted but the temporary
+files of dead writers; a damaged manifest is kept as ``.damaged-manifest.json``, an intact
+one that is replaced as ``.replaced-manifest.json``). A store of the older format (chunks
+without checksums) is upgraded: each chunk is checked as far as it can be (readable, the
+sweep's columns, its task range in order) and written again with its identity and checksum.
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ import pyarrow.parquet as pq
 from .canonical import spec_difference
 from .chunks import (
     DAMAGED,
-    UNEXPLAINED,
     ChunkError,
     Expect,
+    open_part,
     read_journal,
     set_aside,
     spec_from_chunks,
@@ -43,6 +43,7 @@ from .store import (
     now,
     package_version,
     read_manifest,
+    what_is,
 )
 from .tasks import Tasks
 
@@ -88,14 +89,14 @@ def repair_store(path: str | os.PathLike, spec: SweepSpec | None = None) -> Repa
     manifest, chunks of several sweeps), or when ``spec`` matches none of the chunks while they
     belong to another sweep.
     """
-    store = SweepStore(path)
-    if not os.path.isdir(store.path):
-        raise StoreError(f"sweep store not found: {store.path}")
-    if not any(os.path.exists(os.path.join(store.path, f)) for f in (MANIFEST, "results",
-                                                                      ".lock")):
-        raise StoreError(f"{store.path} is not a sweep store (no {MANIFEST}, no results/): "
-                         "nothing to repair")
-    store._lock()
+    path = os.fspath(path)
+    if not os.path.isdir(path):
+        raise StoreError(f"sweep store not found: {path}")
+    what = what_is(path)
+    if what is not None:
+        raise StoreError(f"{path} is not a sweep store ({what or 'an empty folder'}): nothing "
+                         f"to repair, and nothing was written, moved or deleted there")
+    store = SweepStore.claim(path, "sweep-repair")
     try:
         return _repair(store, spec)
     finally:
@@ -120,7 +121,7 @@ def _repair(store: SweepStore, given: SweepSpec | None) -> RepairReport:
                          f"{_was(problem)} and {why}; give SPEC.toml")
     store._spec = spec
     schema = Tasks(spec).schema()
-    store._expect = expect = Expect.of(spec.digest, spec.n_tasks, spec.chunk_size, schema)
+    store._expect = expect = Expect.of(spec, schema)
     was = _was(problem)
     if problem is None and mspec is not None and mspec.digest != spec.digest:
         was = f"intact but of another sweep than {spec_from} (edited or replaced)"
@@ -133,17 +134,13 @@ def _repair(store: SweepStore, given: SweepSpec | None) -> RepairReport:
     records = {k: v for k, v in (old_records if isinstance(old_records, dict) else {}).items()
                if isinstance(v, dict)}
     records = {k: {**v, "content_sha256": None} for k, v in
-               {**records, **read_journal(store.results)}.items()}
+               {**records, **read_journal(store.results, expect.journal_bytes)}.items()}
     scan = store.scan(records=records)
     if not scan.verified and scan.foreign and given is not None:
         raise StoreError(f"{store.path}: none of its chunk files belongs to {spec_from} (they "
                          f"name sweep {sorted(scan.foreign)[0][:12]}...); run sweep-repair "
                          "without SPEC.toml to rebuild from them, or sweep --force to discard")
-    for name, exc in sorted(scan.failed.items()):
-        report.set_aside.append((name, str(exc), set_aside(store.results, name, DAMAGED)))
-    for name in scan.unexplained:
-        report.set_aside.append((name, "no chunk of this sweep has this name",
-                                 set_aside(store.results, name, UNEXPLAINED)))
+    report.set_aside = store.clean(scan)
     report.verified = len(scan.verified)
     old = manifest if isinstance(manifest, dict) else {}
     same = problem in (None, LEGACY) and not spec_difference(old.get("spec"), spec.to_dict())
@@ -187,10 +184,10 @@ def _upgrade_legacy(store: SweepStore, spec: SweepSpec, expect: Expect) -> int:
         c = expect.chunk_of(name)
         if c is None:
             continue
-        path = os.path.join(store.results, name)
         try:
-            table = pq.ParquetFile(path).read()
-        except Exception:  # noqa: BLE001 - unreadable: the scan sets it aside
+            with open_part(os.path.join(store.results, name), expect.max_bytes) as fh:
+                table = pq.ParquetFile(fh).read()
+        except Exception:  # noqa: BLE001 - unreadable (PartError too): the scan sets it aside
             continue
         if (table.schema.metadata or {}).get(b"sleighsync") is not None:
             continue  # already a checked chunk

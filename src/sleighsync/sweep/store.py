@@ -1,4 +1,15 @@
-"""The result store: ``DIR/manifest.json`` plus ``DIR/results/chunk-NNNNNN.parquet``.
+"""The result store: ``DIR/.sleighsync-store``, ``DIR/manifest.json`` and
+``DIR/results/chunk-NNNNNN.parquet``.
+
+A store is recognised, never assumed: by its marker ``.sleighsync-store`` (written first,
+atomically, into a new or empty folder, before anything else), or, for a store of the format
+released before markers, by a manifest that parses as a sleighsync manifest. Any other folder
+is refused by every writer (``--force`` and ``sweep-repair`` included) before anything is
+written, and nothing in it is renamed, moved or deleted. A store's parts are never followed:
+a symbolic link as ``results/`` or ``.lock`` is refused; one as a chunk, the manifest or the
+journal fails as that part (and a writer sets the link itself aside); every file is
+``lstat``-ed before it is opened (a FIFO is never opened) and read only up to the size it can
+have (:func:`.chunks.open_part`).
 
 The chunk files are the truth, and each proves what it is (:mod:`.chunks`): the sweep's spec
 digest, its index and task range, and a checksum of everything it decodes to, written into the
@@ -15,12 +26,13 @@ and can always be rebuilt from the chunks (:mod:`.repair`).
 
 from __future__ import annotations
 
+import collections
 import datetime as _dt
 import fcntl
 import json
 import os
 import platform
-import shutil
+import stat
 import subprocess
 import sys
 import time
@@ -29,17 +41,22 @@ from typing import Any, Self
 import pandas as pd
 import pyarrow as pa
 
-from .._io import PROBE_PREFIX, TMP_PREFIX, write_atomic
+from .._io import TMP_PREFIX, write_atomic
+from ..params import short_repr
 from .canonical import spec_difference
 from .chunks import (
     CHUNK_RE,
     DAMAGED,
+    JOURNAL,
     UNEXPLAINED,
     Expect,
+    PartError,
     Scan,
     chunk_name,
     clear_journal,
+    open_part,
     read_journal,
+    read_part,
     scan_results,
     set_aside,
     spec_from_chunks,
@@ -54,12 +71,19 @@ LEGACY_FORMAT = "sleighsync-sweep/1"  # chunks without identity or checksum
 MANIFEST = "manifest.json"
 RESULTS = "results"
 LOCK = ".lock"
+MARKER = ".sleighsync-store"
+MARKER_TEXT = ("sleighsync sweep store: manifest.json and results/ are written by sleighsync; "
+               "`sleighsync sweep --force` and `sweep-repair` act only on a folder that holds "
+               "this file\n")
 MISSING = "missing"
 LEGACY = "legacy"
 REPLACED = ".replaced-"  # prefix of an intact manifest that repair replaced (older, contradicted)
+MAX_MANIFEST_BYTES = 2**26
+"""The largest a manifest can be [bytes]: a record of about 300 bytes for each of at most
+:data:`~sleighsync.limits.MAX_CHUNKS` chunks, the spec, the runs and repairs, with room."""
 
-__all__ = ["CHUNK_RE", "FORMAT", "MANIFEST", "RESULTS", "StoreError", "SweepStore", "load_sweep",
-           "read_manifest"]
+__all__ = ["CHUNK_RE", "FORMAT", "MANIFEST", "MARKER", "RESULTS", "StoreError", "SweepStore",
+           "load_sweep", "read_manifest"]
 
 
 def package_version() -> str:
@@ -67,6 +91,13 @@ def package_version() -> str:
     from .. import __version__  # late: this module is imported while the package initialises
 
     return __version__
+
+
+def engine_digest() -> str:
+    """The digest of the engine's sources this process runs (its compiled kernels' stamp)."""
+    from ..engine import _jitcache
+
+    return _jitcache.digest()
 
 
 def now() -> str:
@@ -112,12 +143,11 @@ def read_manifest(path: str) -> tuple[dict[str, Any] | None, SweepSpec | None, s
     match its digest, ...)."""
     mp = os.path.join(path, MANIFEST)
     try:
-        with open(mp, "rb") as fh:
-            raw = fh.read()
+        raw = read_part(mp, MAX_MANIFEST_BYTES)
     except FileNotFoundError:
         return None, None, MISSING
-    except OSError as exc:
-        return None, None, f"unreadable ({exc.strerror})"
+    except PartError as exc:
+        return None, None, str(exc)
     if not raw.strip():
         return None, None, "empty"
     try:
@@ -136,19 +166,91 @@ def read_manifest(path: str) -> tuple[dict[str, Any] | None, SweepSpec | None, s
         return None, None, f"its `spec` must be a table, got a {type(m['spec']).__name__}"
     try:
         spec = SweepSpec.from_dict(m["spec"])
-    except (SpecError, TypeError) as exc:
+    except (SpecError, TypeError, OverflowError) as exc:
         return None, None, f"its spec is invalid ({exc})"
     if m.get("spec_digest") != spec.digest:
         return None, None, "its `spec_digest` does not match its spec (edited or damaged)"
     for key, want in (("n_tasks", spec.n_tasks), ("n_chunks", spec.n_chunks),
                       ("chunk_size", spec.chunk_size)):
-        if m.get(key) != want:
-            return None, None, f"its `{key}` = {str(m.get(key))[:20]} disagrees with its spec " \
-                               f"({want})"
+        if type(m.get(key)) is not int or m[key] != want:
+            return None, None, f"its `{key}` must be the integer {want} (its spec's), got " \
+                               f"{short_repr(m.get(key))}"
+    problem = _wrong_entry(m, spec.n_chunks)
+    return (None, None, problem) if problem else (m, spec, None)
+
+
+def _wrong_entry(m: dict[str, Any], n_chunks: int) -> str | None:
+    """What is wrong with the manifest's records (``chunks``, ``chunk_seconds``, ``runs``), or
+    None: every entry that readers and writers use is checked for its type here, once."""
     for key, kind in (("runs", list), ("chunk_seconds", dict), ("chunks", dict)):
         if not isinstance(m.setdefault(key, kind()), kind):
-            return None, None, f"its `{key}` must be a {'list' if kind is list else 'table'}"
-    return m, spec, None
+            return f"its `{key}` must be a {'list' if kind is list else 'table'}, got " \
+                   f"{short_repr(m[key])}"
+    for key in ("chunks", "chunk_seconds"):
+        for k, v in m[key].items():
+            ok = isinstance(v, dict) if key == "chunks" else \
+                isinstance(v, (int, float)) and not isinstance(v, bool)
+            if not (k.isdigit() and int(k) < n_chunks) or not ok:
+                return f"its `{key}[{short_repr(k)}]` must be a chunk's " \
+                       f"{'record (a table)' if key == 'chunks' else 'seconds'}, got " \
+                       f"{short_repr(v)}"
+    for i, run in enumerate(m["runs"]):
+        bad = not isinstance(run, dict) or any(
+            not isinstance(run.get(k, 0), (int, float)) or isinstance(run.get(k), bool)
+            for k in ("wall_seconds", "chunks_computed", "chunks_before"))
+        if bad:
+            return f"its `runs[{i}]` must be a run's record (a table of numbers and names), " \
+                   f"got {short_repr(run)}"
+    return None
+
+
+def is_marker(path: str) -> bool:
+    """True if ``path`` is a store's marker: a regular file (never a link) that says so."""
+    try:
+        return read_part(path, len(MARKER_TEXT) + 4096).startswith(MARKER_TEXT[:22].encode())
+    except (OSError, PartError):
+        return False
+
+
+def what_is(path: str) -> str | None:
+    """None if the folder ``path`` is a sweep store (its marker, or a manifest of the format
+    released before markers that parses as a sleighsync manifest); ``MISSING``; ``""`` for an
+    empty folder (a marker's temporary file aside); else what the folder holds, for a message."""
+    try:
+        names = sorted(n for n in os.listdir(path) if not n.startswith(MARKER + ".tmp-"))
+    except FileNotFoundError:
+        return MISSING
+    except NotADirectoryError:
+        return "a file, not a folder"
+    except OSError as exc:
+        return f"unreadable: {exc.strerror}"
+    if not names:
+        return ""
+    if is_marker(os.path.join(path, MARKER)):
+        return None
+    manifest, _, problem = read_manifest(path)
+    if manifest is not None:
+        return None
+    if problem == MISSING:
+        problem = f"no {MARKER}, no {MANIFEST}"
+    elif MARKER in names:
+        problem = f"its {MARKER} is not a sleighsync marker"
+    else:
+        problem = f"no {MARKER}; {MANIFEST}: {problem}"
+
+    def shown(n: str) -> str:
+        return n + "/" if stat.S_ISDIR(os.lstat(os.path.join(path, n)).st_mode) else n
+
+    more = f" and {len(names) - 4} more" if len(names) > 4 else ""
+    return f"it holds {', '.join(shown(n) for n in names[:4])}{more}; {problem}"
+
+
+def not_a_store(path: str, what: str, doing: str) -> StoreError:
+    """The one-line refusal for ``doing`` in the folder ``path`` that is not a store."""
+    if what == MISSING:
+        return StoreError(f"{doing}: no sweep store in {path} (it does not exist)")
+    return StoreError(f"{doing}: {path} is not a sweep store ({what}); nothing was written, "
+                      "moved or deleted there: choose an empty or new folder")
 
 
 def _damaged(path: str, problem: str) -> StoreError:
@@ -156,14 +258,12 @@ def _damaged(path: str, problem: str) -> StoreError:
     mp = os.path.join(path, MANIFEST)
     repair = f"`sleighsync sweep-repair {path}`"
     if problem == MISSING:
-        if SweepStore.exists(path):  # chunk files without a manifest
+        results = os.path.join(path, RESULTS)
+        if os.path.isdir(results) and any(CHUNK_RE.match(f) for f in os.listdir(results)):
             return StoreError(f"{path} has no {MANIFEST} (it was lost); {repair} rebuilds it "
                               "from the chunks")
-        if os.path.exists(os.path.join(path, LOCK)):
-            return StoreError(f"{path} holds no results: a sweep started there stopped before "
-                              "its first chunk; rerun `sleighsync sweep SPEC.toml --out "
-                              f"{path}`")
-        return StoreError(f"{path} is not a sweep store (no {MANIFEST})")
+        return StoreError(f"{path} holds no results: a sweep started there stopped before "
+                          f"its first chunk; rerun `sleighsync sweep SPEC.toml --out {path}`")
     if problem == LEGACY:
         return StoreError(f"{path} was written by an older sleighsync ({LEGACY_FORMAT}: chunks "
                           f"without checksums); {repair} checks its chunks and upgrades it")
@@ -187,11 +287,16 @@ class SweepStore:
     # -- opening -------------------------------------------------------------------------
     @classmethod
     def open(cls, path: str | os.PathLike) -> SweepStore:
-        """Open an existing store for reading: the manifest must be intact (its spec digest
-        included); temporary files of dead writers are removed (never a live writer's)."""
+        """Open an existing store for reading: it must be a store (:func:`what_is`) whose parts
+        are no links and whose manifest is intact (its spec digest included); temporary files of
+        dead writers are removed (never a live writer's)."""
         store = cls(path)
         if not os.path.isdir(store.path):
             raise StoreError(f"sweep store not found: {store.path}")
+        what = what_is(store.path)
+        if what is not None:
+            raise StoreError(f"{store.path} is not a sweep store ({what or 'an empty folder'})")
+        store._check_parts()
         store.remove_dead_temps()
         manifest, spec, problem = read_manifest(store.path)
         if problem is not None:
@@ -201,18 +306,15 @@ class SweepStore:
 
     @classmethod
     def exists(cls, path: str | os.PathLike) -> bool:
-        """True if ``path`` holds a store: a manifest (intact or not), or chunk files."""
-        path = os.fspath(path)
-        if os.path.isfile(os.path.join(path, MANIFEST)):
-            return True
-        results = os.path.join(path, RESULTS)
-        return os.path.isdir(results) and any(CHUNK_RE.match(f) for f in os.listdir(results))
+        """True if ``path`` is a sweep store (:func:`what_is`)."""
+        return what_is(os.fspath(path)) is None
 
     @classmethod
     def stored_spec(cls, path: str | os.PathLike) -> SweepSpec:
         """The spec of the store ``path``: its manifest's, or, when the manifest is missing or
         damaged, the one its chunks carry (all of them the same)."""
         path = os.fspath(path)
+        cls(path)._check_parts()
         manifest, spec, problem = read_manifest(path)
         if spec is not None:
             return spec
@@ -226,45 +328,66 @@ class SweepStore:
         return spec
 
     @classmethod
+    def claim(cls, path: str | os.PathLike, doing: str) -> SweepStore:
+        """Lock the store ``path`` for writing, making a new or empty folder a store first (its
+        marker written before anything else); any other folder is refused before anything is
+        written there. The folder's parent must exist."""
+        store = cls(path)
+        if os.path.exists(store.path) and not os.path.isdir(store.path):
+            raise StoreError(f"{doing} {store.path} exists and is not a directory")
+        what = what_is(store.path)
+        if what == MISSING:
+            try:
+                os.mkdir(store.path)
+            except FileExistsError:  # made meanwhile: look again
+                return cls.claim(path, doing)
+            except FileNotFoundError:
+                parent = os.path.dirname(os.path.abspath(store.path))
+                raise StoreError(f"{doing}: folder {parent!r} does not exist; create it first") \
+                    from None
+        elif what:
+            raise not_a_store(store.path, what, doing)
+        store._check_parts()
+        if not is_marker(os.path.join(store.path, MARKER)):  # new, empty, or of the old format
+            def write(tmp: str) -> None:
+                with open(tmp, "w") as fh:
+                    fh.write(MARKER_TEXT)
+
+            write_atomic(os.path.join(store.path, MARKER), write, prefix=MARKER + ".tmp-")
+        store._lock()
+        return store
+
+    @classmethod
     def prepare(cls, path: str | os.PathLike, spec: SweepSpec, n_chunks: int | None = None,
-                columns: list[str] | None = None, *, force: bool = False
-                ) -> tuple[SweepStore, bool]:
+                columns: list[str] | None = None, *, force: bool = False,
+                allow_version_mix: bool = False) -> tuple[SweepStore, bool]:
         """Lock ``path`` and make it a store for ``spec``; returns ``(store, resumed)``.
 
-        A store of the same spec is resumed: its chunks are verified, failed ones set aside to
-        be recomputed. A different spec is refused unless ``force`` (which deletes the old
-        manifest and results, and nothing else). A store whose manifest is missing or damaged
-        is rebuilt from ``spec`` and the chunks that verify against it (refused when they belong
-        to another sweep); one whose creation was killed starts afresh. A directory that exists
-        and is not a store must be empty. The folder's parent must exist.
+        Only a new or empty folder, or a store (:func:`what_is`), is taken; anything else is
+        refused before anything is written. A store of the same spec is resumed: its chunks
+        are verified, failed ones set aside to be recomputed; chunks of another sleighsync
+        version or engine are refused unless ``allow_version_mix``. A different spec is refused
+        unless ``force`` (which deletes the files the store wrote, and nothing else). A store
+        whose manifest is missing or damaged is rebuilt from ``spec`` and the chunks that
+        verify against it (refused when they belong to another sweep).
         """
-        store = cls(path)
-        store._spec = spec
         schema = Tasks(spec).schema()
         if (n_chunks is not None and n_chunks != spec.n_chunks) or \
                 (columns is not None and list(columns) != schema.names):
             raise ValueError("`n_chunks` / `columns` disagree with the spec")
-        store._expect = Expect.of(spec.digest, spec.n_tasks, spec.chunk_size, schema)
-        if os.path.exists(store.path) and not os.path.isdir(store.path):
-            raise StoreError(f"--out {store.path} exists and is not a directory")
+        store = cls.claim(path, "--out")
+        store._spec = spec
+        store._expect = Expect.of(spec, schema)
         try:
-            os.mkdir(store.path)
-        except FileExistsError:
-            pass
-        except FileNotFoundError:
-            parent = os.path.dirname(os.path.abspath(store.path))
-            raise StoreError(f"--out: folder {parent!r} does not exist; create it first") \
-                from None
-        store._lock()
-        try:
-            resumed = store._take(spec, schema, force)
+            resumed = store._take(spec, schema, force, allow_version_mix)
         except BaseException:
             store.close()
             raise
         return store, resumed
 
-    def _take(self, spec: SweepSpec, schema: pa.Schema, force: bool) -> bool:
-        """Make the locked folder this sweep's store (see :meth:`prepare`); True if resumed."""
+    def _take(self, spec: SweepSpec, schema: pa.Schema, force: bool,
+              allow_version_mix: bool) -> bool:
+        """Make the locked store this sweep's (see :meth:`prepare`); True if resumed."""
         manifest, _, problem = read_manifest(self.path)
         self._remove_temps()  # the lock is ours: every temporary file is a dead writer's
         resumed = False
@@ -284,8 +407,7 @@ class SweepStore:
             raise StoreError(f"{self.path} was written by an older sleighsync ({LEGACY_FORMAT}:"
                              f" chunks without checksums); `sleighsync sweep-repair {self.path}`"
                              " checks its chunks and upgrades it, --force discards them")
-        elif problem != MISSING or self._has_results():
-            # a store whose manifest was lost or damaged: its chunks say whether they are ours
+        else:  # a store whose manifest was lost or damaged: its chunks say whether they are ours
             scan = self.scan()
             if not scan.verified and scan.foreign:
                 raise StoreError(
@@ -298,49 +420,100 @@ class SweepStore:
                 what = f"damaged ({problem}; kept as {aside})"
             else:
                 what = "missing"
-            print(f"sleighsync: warning: {self.manifest_path} was {what}; rebuilt from the spec "
-                  f"and {len(scan.verified)} verified chunk file(s)", file=sys.stderr)
+            if scan.verified or problem != MISSING:
+                print(f"sleighsync: warning: {self.manifest_path} was {what}; rebuilt from the "
+                      f"spec and {len(scan.verified)} verified chunk file(s)", file=sys.stderr)
             resumed = bool(scan.verified)
-        else:
-            others = self._foreign_entries()
-            if others:
-                raise StoreError(f"--out {self.path} exists, is not empty and is not a sweep "
-                                 f"store ({others[0]!r}); choose an empty or new directory")
+        self._check_versions(scan, allow_version_mix)
+        missing = self.missing(scan)
+        if missing:
+            print(f"sleighsync: warning: {len(missing)} chunk(s) recorded as finished are "
+                  f"missing (first: {self.chunk_path(missing[0])}); recomputed", file=sys.stderr)
         if not resumed or not self.manifest:
             self.manifest = self._new_manifest(spec, schema)
         os.makedirs(self.results, exist_ok=True)
-        self.clean(scan)
+        for name, why, new in self.clean(scan):
+            again = " and recomputed" if CHUNK_RE.match(name) and new.startswith(DAMAGED) else ""
+            print(f"sleighsync: warning: {os.path.join(self.results, name)}: {why}; set aside as "
+                  f"{new}{again}", file=sys.stderr)
         self.records = dict(scan.verified)
         self.sync_manifest()
         return resumed
 
+    def _check_versions(self, scan: Scan, allow: bool) -> None:
+        """Refuse to add chunks of this package version and engine to a store that holds (or
+        was made by) others, unless ``allow``: one table would mix results of both."""
+        if allow or len(scan.verified) == self.expect.n_chunks:
+            return  # allowed, or nothing left to compute: nothing would be mixed
+        mine, engine = package_version(), engine_digest()
+        versions = {str(r.get("package_version")) for r in scan.verified.values()}
+        if self.manifest.get("package_version"):
+            versions.add(str(self.manifest["package_version"]))
+        engines = {str(r.get("engine_digest")) for r in self.manifest.get("runs", [])
+                   if r.get("engine_digest") and r.get("chunks_computed")}
+        if self.manifest.get("engine_digest"):
+            engines.add(str(self.manifest["engine_digest"]))
+        other = sorted(versions - {mine})
+        if other:
+            what = f"sleighsync {', '.join(other)}, this is {mine}"
+        elif engines - {engine}:
+            what = f"the engine {', '.join(e[:12] for e in sorted(engines - {engine}))}..., " \
+                   f"this is {engine[:12]}..."
+        else:
+            return
+        raise StoreError(f"{self.path} holds chunks of {what}: resuming would mix results of both "
+                         "in one table; give --allow-version-mix (`allow_version_mix=True`) to "
+                         "resume anyway (sweep-info then lists the versions), or use another "
+                         "--out, or --force to start afresh")
+
+    def missing(self, scan: Scan) -> list[int]:
+        """Chunks the manifest records as finished whose file is neither verified nor failed."""
+        failed = {self.expect.chunk_of(name) for name in scan.failed}
+        return sorted(c for c in map(int, self.manifest.get("chunks") or {})
+                      if c not in scan.verified and c not in failed)
+
     def _new_manifest(self, spec: SweepSpec, schema: pa.Schema) -> dict[str, Any]:
         return {"format": FORMAT, "spec": spec.to_dict(), "spec_digest": spec.digest,
                 "spec_source": spec.source or None, "package_version": package_version(),
+                "engine_digest": engine_digest(),
                 "git_revision": git_revision(), "platform": platform_info(),
                 "n_tasks": spec.n_tasks, "n_chunks": spec.n_chunks,
                 "chunk_size": spec.chunk_size, "columns": schema.names, "created": now(),
                 "updated": now(), "complete": False, "finished_chunks": [], "runs": [],
                 "chunk_seconds": {}, "chunks": {}}
 
-    def _has_results(self) -> bool:
-        """True if ``results/`` holds anything but temporary or hidden files."""
-        return os.path.isdir(self.results) and any(
-            not f.startswith(".") for f in os.listdir(self.results))
-
-    def _foreign_entries(self) -> list[str]:
-        """Entries of the folder that no sweep wrote (when there is no manifest)."""
-        ours = (LOCK, RESULTS, MANIFEST)
-        return sorted(f for f in os.listdir(self.path) if f not in ours
-                      and not f.startswith((TMP_PREFIX, PROBE_PREFIX, DAMAGED + MANIFEST,
-                                            REPLACED + MANIFEST)))
+    def _check_parts(self) -> None:
+        """Refuse a store whose ``results/`` or ``.lock`` is a symbolic link or of the wrong
+        kind: a store's parts are never followed (the manifest, the journal and the chunks
+        fail one by one instead, and a writer sets them aside)."""
+        for name, kind in ((RESULTS, stat.S_ISDIR), (LOCK, stat.S_ISREG)):
+            p = os.path.join(self.path, name)
+            try:
+                mode = os.lstat(p).st_mode
+            except FileNotFoundError:
+                continue
+            if stat.S_ISLNK(mode):
+                raise StoreError(f"{p} is a symbolic link; a store's parts are never followed: "
+                                 "nothing was written, moved or deleted (remove the link; its "
+                                 "target is untouched)")
+            if not kind(mode):
+                want = "a folder" if name == RESULTS else "a regular file"
+                raise StoreError(f"{p} is not {want}; nothing was written, moved or deleted "
+                                 "(remove it, then rerun)")
 
     def _wipe(self) -> None:
-        """--force: delete the manifest (intact or not), its set-aside copies and results/."""
+        """--force: delete the manifest (intact or not), its set-aside copies and the files of
+        ``results/`` that the store wrote (by name: chunks, set-aside chunks, the journal,
+        temporary files). Links are removed, never followed; anything else is left alone."""
         for f in os.listdir(self.path):
             if f == MANIFEST or f.startswith((DAMAGED + MANIFEST, REPLACED + MANIFEST)):
                 os.unlink(os.path.join(self.path, f))
-        shutil.rmtree(self.results, ignore_errors=True)
+        if os.path.isdir(self.results):
+            for f in os.listdir(self.results):
+                p = os.path.join(self.results, f)
+                if (CHUNK_RE.match(f) or f == JOURNAL or f.startswith(
+                        (DAMAGED, UNEXPLAINED, TMP_PREFIX))) and not os.path.isdir(p):
+                    os.unlink(p)
 
     def _check_chunks_belong(self, scan: Scan) -> None:
         """Refuse a manifest that none of the chunk files agrees with (edited or replaced)."""
@@ -353,7 +526,8 @@ class SweepStore:
 
     # -- the lock and dead writers' files ------------------------------------------------
     def _lock(self) -> None:
-        fd = os.open(os.path.join(self.path, LOCK), os.O_RDWR | os.O_CREAT, 0o644)
+        fd = os.open(os.path.join(self.path, LOCK),
+                     os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
         deadline = time.monotonic() + 0.5  # a reader removing dead files holds it a moment
         while True:
             try:
@@ -401,20 +575,18 @@ class SweepStore:
         if not temps:
             return []
         try:
-            fd = os.open(os.path.join(self.path, LOCK), os.O_RDONLY)
+            lock = open_part(os.path.join(self.path, LOCK))
         except FileNotFoundError:  # no writer ever locked this folder: the files are not new
             return self._remove_temps(temps)
-        except OSError:
-            return []
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:  # a live writer holds it
-            os.close(fd)
-            return []
-        try:
+        except PartError as exc:
+            raise StoreError(f"{os.path.join(self.path, LOCK)}: {exc}; remove it (no sweep can "
+                             "write to this store until then)") from None
+        with lock:
+            try:
+                fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:  # a live writer holds it
+                return []
             return self._remove_temps(temps)  # listed before the lock: their writers are dead
-        finally:
-            os.close(fd)
 
     # -- chunks --------------------------------------------------------------------------
     @property
@@ -429,9 +601,7 @@ class SweepStore:
         """What the chunk files must be (:class:`~sleighsync.sweep.chunks.Expect`): the spec's
         digest, its task ranges and the result columns (computed once)."""
         if self._expect is None:
-            spec = self.spec
-            self._expect = Expect.of(spec.digest, spec.n_tasks, spec.chunk_size,
-                                     Tasks(spec).schema())
+            self._expect = Expect.of(self.spec, Tasks(self.spec).schema())
         return self._expect
 
     def chunk_path(self, chunk: int) -> str:
@@ -442,7 +612,8 @@ class SweepStore:
         """Verify every file of ``results/`` against this store's sweep; ``records`` (default:
         the manifest's and the journal's) give the SHA-256 each file had when written."""
         if records is None:
-            records = {**(self.manifest.get("chunks") or {}), **read_journal(self.results)}
+            records = {**(self.manifest.get("chunks") or {}),
+                       **read_journal(self.results, self.expect.journal_bytes)}
         return scan_results(self.results, self.expect, records, keep=keep)
 
     def done_chunks(self) -> set[int]:
@@ -451,30 +622,56 @@ class SweepStore:
             return set(self.records)
         return set(self.scan().verified)
 
-    def clean(self, scan: Scan) -> None:
-        """Writer only: set aside the failed chunk files (``.damaged-``, to be recomputed) and
-        the files no task range explains (``.unexplained-``); nothing is deleted."""
-        for name, exc in sorted(scan.failed.items()):
-            aside = set_aside(self.results, name, DAMAGED)
-            print(f"sleighsync: warning: {os.path.join(self.results, name)}: {exc}; set aside "
-                  f"as {aside} and recomputed", file=sys.stderr)
-        for name in scan.unexplained:
-            aside = set_aside(self.results, name, UNEXPLAINED)
-            print(f"sleighsync: warning: {os.path.join(self.results, name)}: no chunk of this "
-                  f"sweep has this name; set aside as {aside}", file=sys.stderr)
+    def clean(self, scan: Scan) -> list[tuple[str, str, str]]:
+        """Writer only: set aside the failed chunk files (``.damaged-``, to be recomputed), the
+        chunk-named files no task range explains (``.unexplained-``) and a journal that is not a
+        regular file of its size; nothing is deleted, and files of other names (not the
+        store's) are left where they are. Returns ``(file, why, new name)`` of each set aside."""
+        out = [(name, str(exc), set_aside(self.results, name, DAMAGED))
+               for name, exc in sorted(scan.failed.items())]
+        out += [(name, "no chunk of this sweep has this name",
+                 set_aside(self.results, name, UNEXPLAINED))
+                for name in scan.unexplained if CHUNK_RE.match(name)]
+        try:
+            open_part(os.path.join(self.results, JOURNAL), self.expect.journal_bytes).close()
+        except FileNotFoundError:
+            pass
+        except PartError as exc:
+            out.append((JOURNAL, str(exc), set_aside(self.results, JOURNAL, DAMAGED)))
+        return out
 
     def write_chunk(self, chunk: int, df: pd.DataFrame, schema: pa.Schema) -> None:
         """Writer only: store the rows ``df`` of ``chunk`` (with the Arrow ``schema``) as its
         verified chunk file, atomically, with the sweep's identity and checksums
         (:func:`~sleighsync.sweep.chunks.write_chunk_file`), and record it for the manifest."""
         table = pa.Table.from_pandas(df, schema=schema, preserve_index=False)
-        self.records[chunk] = write_chunk_file(
-            self.chunk_path(chunk), table, spec_digest=self.spec.digest,
-            spec_json=json.dumps(self.spec.to_dict()), chunk=chunk,
-            tasks=self.expect.tasks(chunk), package_version=package_version(),
-            journal=self.results)
+        path = self.chunk_path(chunk)
+        try:
+            self.records[chunk] = write_chunk_file(
+                path, table, spec_digest=self.spec.digest,
+                spec_json=json.dumps(self.spec.to_dict()), chunk=chunk,
+                tasks=self.expect.tasks(chunk), package_version=package_version(),
+                journal=self.results)
+        except OSError as exc:
+            raise self._kept(exc, path) from exc
+
+    def _kept(self, exc: OSError, path: str) -> OSError:
+        """``exc`` (a full disk, a read-only mount, ...) as one line naming ``path`` and saying
+        what is kept: every finished chunk, which ``--resume`` does not compute again."""
+        why = exc.strerror or (str(exc).splitlines() or [type(exc).__name__])[0]
+        return OSError(exc.errno, f"{why}; the {len(self.records)} finished chunk(s) in "
+                                  f"{self.path} are kept and `sleighsync sweep --resume --out "
+                                  f"{self.path}` continues", path)
 
     # -- manifest ------------------------------------------------------------------------
+    def new_run(self, chunks_before: int) -> dict[str, Any]:
+        """Writer only: a new entry in the manifest's ``runs`` (kept current by the caller)."""
+        entry = {"started": now(), "package_version": package_version(),
+                 "engine_digest": engine_digest(), "chunks_before": chunks_before,
+                 "chunks_computed": 0}
+        self.manifest.setdefault("runs", []).append(entry)
+        return entry
+
     def sync_manifest(self, **updates: Any) -> None:
         """Record the verified chunks, apply ``updates``, write atomically (writer only)."""
         self.manifest.update(updates)
@@ -489,13 +686,19 @@ class SweepStore:
             with open(tmp, "w") as fh:
                 fh.write(text + "\n")
 
-        write_atomic(self.manifest_path, write)
-        clear_journal(self.results)  # the manifest holds every record now
+        try:
+            write_atomic(self.manifest_path, write)
+            clear_journal(self.results)  # the manifest holds every record now
+        except OSError as exc:
+            raise self._kept(exc, self.manifest_path) from exc
 
     # -- reading -------------------------------------------------------------------------
     def read_table(self, *, verified_only: bool = False) -> pd.DataFrame:
         """Every verified row, sorted by task; ``attrs``: ``complete`` (every chunk verified),
-        ``n_chunks_verified``, ``problems`` (one line per failed or unexplained file).
+        ``n_chunks_verified``, ``failed`` (the chunk files that fail, by name), ``missing``
+        (chunks the manifest records as finished whose file is gone), ``versions`` (verified
+        chunks by package version), ``problems`` (one line per failed, missing or unexplained
+        file).
 
         A chunk file that fails verification raises :class:`StoreError` naming it and what
         failed, unless ``verified_only``. Files no task range explains are ignored (and
@@ -503,7 +706,10 @@ class SweepStore:
         """
         scan = self.scan(keep=True)
         self._check_chunks_belong(scan)
-        problems = scan.problems(self.results)
+        missing = self.missing(scan)
+        problems = scan.problems(self.results) + [
+            f"{self.chunk_path(c)}: recorded as finished in {self.manifest_path}, but missing; "
+            f"`sleighsync sweep --resume --out {self.path}` recomputes it" for c in missing]
         if scan.failed and not verified_only:
             name, exc = sorted(scan.failed.items())[0]
             more = f" ({len(scan.failed)} chunk files fail)" if len(scan.failed) > 1 else ""
@@ -519,6 +725,10 @@ class SweepStore:
             df = pd.DataFrame({c: [] for c in self.expect_columns()})
         df.attrs["complete"] = len(scan.verified) == self.expect.n_chunks and not scan.failed
         df.attrs["n_chunks_verified"] = len(scan.verified)
+        df.attrs["missing"] = missing
+        df.attrs["failed"] = sorted(scan.failed)
+        df.attrs["versions"] = dict(collections.Counter(
+            str(r.get("package_version")) for r in scan.verified.values()))
         df.attrs["problems"] = problems
         return df
 
@@ -532,13 +742,19 @@ def load_sweep(path: str | os.PathLike, *, verified_only: bool = False) -> pd.Da
 
     ``df.attrs["spec"]`` is the canonical spec dict (``SweepSpec.from_dict`` rebuilds it),
     ``df.attrs["complete"]`` whether every chunk is there and verified, ``df.attrs["n_tasks"]``
-    the total, ``df.attrs["problems"]`` one line per chunk file that failed (or file that no
-    task range explains). A chunk that fails verification (another chunk's or another sweep's
-    file, a changed byte) raises :class:`StoreError` naming the file and what failed; with
-    ``verified_only=True`` the verified rows are returned instead (``complete`` then False).
+    the total, ``df.attrs["problems"]`` one line per chunk file that failed, chunk recorded as
+    finished but missing, or file that no task range explains. A chunk that fails verification
+    (another chunk's or another sweep's file, a changed byte) or is missing raises
+    :class:`StoreError` naming the file and what failed; with ``verified_only=True`` the
+    verified rows are returned instead (``complete`` then False).
     """
     store = SweepStore.open(path)
     df = store.read_table(verified_only=verified_only)
+    if df.attrs["missing"] and not verified_only:
+        n = len(df.attrs["missing"])
+        more = f" ({n} chunks are missing)" if n > 1 else ""
+        raise StoreError(f"{df.attrs['problems'][-n]}{more}; `verified_only` reads the "
+                         "verified rows alone")
     df.attrs["spec"] = store.manifest["spec"]
     df.attrs["n_tasks"] = store.manifest["n_tasks"]
     return df
