@@ -159,3 +159,47 @@ def test_a_spec_that_relies_on_the_default_headings_records_the_rule():
     assert "default_theta0" not in given.to_dict()["system"]
     with pytest.raises(SpecError, match="relies on the default initial headings 'zeros'"):
         SweepSpec.from_toml("[system]\ndefault_theta0 = \"zeros\"\n")
+
+
+# ---------------------------------------------------------------------------- bounds (issue #29)
+BOUNDS = [
+    ("[system]\nn_sleighs = 1000000\nt_end = 100.0\naverage_periods = 10\n",
+     "`system.n_sleighs` must be an integer in [1, 256]"),
+    ("[axes.n_sleighs]\nvalues = [2, 1000000]\n",
+     "`axes.n_sleighs.values[1]` must be an integer in [1, 256]"),
+    (f"[axes.dphi]\nstart = 0.0\nstop = 1.0\nnum = {'9' * 4000}\n",
+     "`axes.dphi.num` must be an integer in [1, 9,007,199,254,740,992], got an integer of "
+     "about 4,000 digits"),
+    (f"[axes.theta0]\nuniform = [0.0, 1.0]\nsamples = {'9' * 4000}\nseed = 1\n",
+     "`axes.theta0.samples` must be an integer in [1, 9,007,199,254,740,992]"),
+    (f"[run]\nchunk_size = {'9' * 400}\n", "`run.chunk_size` must be an integer in [1, "),
+]
+
+
+@pytest.mark.parametrize("body,message", BOUNDS, ids=["n_sleighs", "n_sleighs axis", "num",
+                                                     "samples", "chunk_size"])
+def test_counts_beyond_their_bounds_are_one_line_naming_file_and_key(tmp_path, capsys, body,
+                                                                      message):
+    path = write(tmp_path, body if body.startswith("[system]\n") else BASE + body)
+    rc = main(["sweep", path, "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and message in err and f"{path}: " in err, err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert not os.path.exists(tmp_path / "out")
+
+
+def test_a_million_sleighs_never_reach_the_memory_estimate():
+    with pytest.raises(SpecError, match=r"`system.n_sleighs` must be an integer in \[1, 256\]"):
+        SweepSpec(system=SystemSpec(n_sleighs=10**6))
+
+
+def test_lists_are_bounded_before_their_items_are_read():
+    from sleighsync.limits import MAX_LIST, MAX_SLEIGHS
+
+    # the bad last item is never reached: the length is refused first
+    with pytest.raises(SpecError, match=r"`system.params.B` takes one value or one per sleigh "
+                                        rf"\(at most {MAX_SLEIGHS}\), got 1,000,001 values"):
+        SystemSpec(params={"B": [1.0] * 10**6 + ["x"]})
+    with pytest.raises(SpecError, match=rf"`axes.dphi.values` holds 100,001 values, more than "
+                                        rf"{MAX_LIST:,}"):
+        GridAxis("dphi", values=[0.0] * MAX_LIST + ["x"])

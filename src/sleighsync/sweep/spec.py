@@ -38,7 +38,15 @@ from ..engine.ensemble import (
     DEFAULT_T_MAX,
 )
 from ..engine.tableaux import TABLEAUX
-from ..limits import MAX_CHUNKS, MAX_TASKS, check_memory, check_tasks
+from ..limits import (
+    MAX_CHUNKS,
+    MAX_LIST,
+    MAX_SLEIGHS,
+    MAX_TASKS,
+    check_memory,
+    check_n_sleighs,
+    check_tasks,
+)
 from ..params import (
     ALL_PARAMS,
     DEFAULT_THETA0_RULE,
@@ -68,6 +76,9 @@ mistake)."""
 # table row): measured 4.0-4.3 kB with tracemalloc for two sleighs (chunks of 256 and 2048)
 CHUNK_BYTES_PER_TASK = 3000
 CHUNK_BYTES_PER_SLEIGH = 1000
+MAX_INDEX = 2**53
+"""The largest count in a spec (grid points, draws, tasks per chunk, steps): every index of a
+grid must be exact as a float, and no larger count could ever run."""
 
 
 class SpecError(ValueError):
@@ -88,12 +99,27 @@ def _number(value: Any, key: str) -> float:
     return v
 
 
-def _int(value: Any, key: str, low: int) -> int:
+def _int(value: Any, key: str, low: int, high: int | None = MAX_INDEX) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise SpecError(f"`{key}` must be an integer >= {low}, got {short_repr(value)}")
     if value < low:
         raise SpecError(f"`{key}` must be an integer >= {low}, got {value}")
+    if high is not None and value > high:
+        # (str() of an int beyond 4,300 digits raises; its bit length says how long it is)
+        shown = f"{value:,}" if value < 10**15 else \
+            f"an integer of about {int((value.bit_length() - 1) * math.log10(2)) + 1:,} digits"
+        raise SpecError(f"`{key}` must be an integer in [{low}, {high:,}], got {shown}")
     return int(value)
+
+
+def _sleighs(value: Any, key: str) -> int:
+    """A number of sleighs, within :data:`~sleighsync.limits.MAX_SLEIGHS`."""
+    try:
+        return check_n_sleighs(_int(value, key, 1), key)
+    except SpecError:
+        raise
+    except ValueError as exc:
+        raise SpecError(str(exc)) from None
 
 
 def sleigh_axis(name: str) -> tuple[str, int] | None:
@@ -138,6 +164,9 @@ def _param_value(name: str, value: Any, key: str) -> float | tuple[float, ...]:
                             f"got a list")
         if not value:
             raise SpecError(f"`{key}` must hold one value per sleigh, got an empty list")
+        if len(value) > MAX_SLEIGHS:
+            raise SpecError(f"`{key}` takes one value or one per sleigh (at most "
+                            f"{MAX_SLEIGHS}), got {len(value):,} values")
         return tuple(_check_param(name, _number(v, f"{key}[{i}]"), f"{key}[{i}]")
                      for i, v in enumerate(value))
     return _check_param(name, _number(value, key), key)
@@ -181,7 +210,7 @@ class SystemSpec:
             if v <= 0:
                 raise SpecError(f"`{k}.{name}` must be > 0, got {v:g}")
             object.__setattr__(self, name, v)
-        object.__setattr__(self, "n_sleighs", _int(self.n_sleighs, f"{k}.n_sleighs", 1))
+        object.__setattr__(self, "n_sleighs", _sleighs(self.n_sleighs, f"{k}.n_sleighs"))
         if self.model not in MODELS:
             raise SpecError(f"`{k}.model` must be one of {', '.join(MODELS)}; "
                             f"got {short_repr(self.model)}")
@@ -291,12 +320,16 @@ class GridAxis:
             if not isinstance(self.values, (list, tuple)) or not self.values:
                 raise SpecError(f"`{key}.values` must be a non-empty list, "
                                 f"got {short_repr(self.values)}")
+            if len(self.values) > MAX_LIST:
+                raise SpecError(f"`{key}.values` holds {len(self.values):,} values, more than "
+                                f"{MAX_LIST:,} (sleighsync.limits.MAX_LIST); give start, stop, "
+                                "num for a long grid")
             vals = tuple(self._value(v, f"{key}.values[{i}]") for i, v in enumerate(self.values))
             object.__setattr__(self, "values", vals)
 
     def _value(self, v: Any, key: str) -> Any:
         if self.name == "n_sleighs":
-            return _int(v, key, 1)
+            return _sleighs(v, key)
         if self.name == "model":
             if v not in MODELS:
                 raise SpecError(f"`{key}` must be one of {', '.join(MODELS)}; got {short_repr(v)}")
@@ -370,7 +403,7 @@ class RandomAxis:
         object.__setattr__(self, "samples", _int(self.samples, f"{key}.samples", 1))
         if self.seed is None:
             raise SpecError(f"`{key}.seed` is missing (the spec alone must reproduce the draws)")
-        object.__setattr__(self, "seed", _int(self.seed, f"{key}.seed", 0))
+        object.__setattr__(self, "seed", _int(self.seed, f"{key}.seed", 0, None))
 
     @property
     def per_sleigh(self) -> bool:
