@@ -100,8 +100,13 @@ def test_wheel_metadata_declares_the_spdx_license_and_dependencies(dist):
     assert not any(c.startswith("License ::") for c in meta.get_all("Classifier"))
     assert "Typing :: Typed" in meta.get_all("Classifier")
     pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
-    assert sorted(r for r in meta.get_all("Requires-Dist") if "extra ==" not in r) == sorted(
-        pyproject["project"]["dependencies"])
+    from packaging.requirements import Requirement
+
+    def parsed(reqs):  # name, extras and versions, whatever the order of the specifiers
+        return sorted((r.name, sorted(r.extras), r.specifier) for r in map(Requirement, reqs))
+
+    declared = [r for r in meta.get_all("Requires-Dist") if "extra ==" not in r]
+    assert parsed(declared) == parsed(pyproject["project"]["dependencies"])
     assert {"sleighsync/py.typed", "sleighsync/examples/fig5.toml",
             "sleighsync/examples/sweep-small.toml"} <= files
     # pure Python: one wheel for every platform and Python 3 version, no compiled file
@@ -121,6 +126,12 @@ def test_the_installed_command_runs_in_a_fresh_environment(fresh, tmp_path, caps
     check = _run([sys.executable, "-m", "pip", "--python", str(fresh / "python"), "check"],
                  cwd=tmp_path, env=env)
     assert "No broken requirements" in check.stdout
+    # what a user's install (and `make reproduce`'s) pulls in: no test, docs or explorer tools
+    listed = _run([sys.executable, "-m", "pip", "--python", str(fresh / "python"), "list",
+                   "--format", "json"], cwd=tmp_path, env=env).stdout
+    names = {p["name"].lower() for p in json.loads(listed)}
+    assert {"numba", "numpy", "pandas"} <= names
+    assert not names & {"pytest", "selenium", "mkdocs", "panel", "sympy", "ruff"}, names
 
     exe = str(fresh / "sleighsync")
     usage = _run([exe, "--help"], cwd=tmp_path, env=env).stdout
