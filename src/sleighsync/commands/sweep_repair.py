@@ -15,11 +15,14 @@ def register(sub) -> None:
                     "The spec is SPEC.toml if given, else the manifest's when it is intact and "
                     "its chunks agree, else the one the chunk files carry (every chunk stores "
                     "its sweep's spec). Chunk files that fail verification (damaged, another "
-                    "chunk's or another sweep's) and files no task range explains are set aside "
-                    "under hidden .damaged- / .unexplained- names in DIR/results (nothing is "
-                    "deleted); temporary files of dead writers are removed. Afterwards "
-                    "`sleighsync sweep --resume --out DIR` computes the missing chunks. Refused "
-                    "while a sweep writes to DIR. Example: sleighsync sweep-repair fig5",
+                    "chunk's or another sweep's) and chunk files no task range explains are set "
+                    "aside under hidden .damaged- / .unexplained- names in DIR/results (nothing "
+                    "is deleted, files of other names stay); temporary files of dead writers "
+                    "are removed. Afterwards `sleighsync sweep --resume --out DIR` computes the "
+                    "missing chunks. Only a sweep store is repaired (its marker "
+                    ".sleighsync-store, or a sleighsync manifest): any other folder is refused "
+                    "and left as it is. Refused while a sweep writes to DIR. Example: "
+                    "sleighsync sweep-repair fig5",
     )
     p.add_argument("dir", metavar="DIR", help="result store directory")
     p.add_argument("spec", nargs="?", metavar="SPEC.toml",
