@@ -20,7 +20,16 @@ from typing import Any, Protocol
 
 from ..limits import MAX_TASKS
 from ..progress import as_progress
-from .backends import BACKENDS, ChunkResult, DaskBackend, LocalBackend, compute_chunk, make_backend
+from .backends import (
+    BACKENDS,
+    DEFAULT_WORKER_TIMEOUT,
+    ChunkResult,
+    ClusterLost,
+    DaskBackend,
+    LocalBackend,
+    compute_chunk,
+    make_backend,
+)
 from .spec import GridAxis, RandomAxis, SpecError, SweepSpec, SystemSpec
 from .store import StoreError, SweepStore, load_sweep, not_a_store, now, what_is
 from .tasks import Tasks
@@ -67,7 +76,8 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
               dask_local: int | None = None, resume: bool = False, force: bool = False,
               allow_version_mix: bool = False, progress: Progress | bool | None = None,
               manifest_interval: float = 2.0, connect_timeout: float = 30.0,
-              max_tasks: int = MAX_TASKS) -> SweepRun:
+              max_tasks: int = MAX_TASKS,
+              worker_timeout: float = DEFAULT_WORKER_TIMEOUT) -> SweepRun:
     """Run (or resume) a sweep into the store ``out``, computing only the missing chunks.
 
     Parameters
@@ -98,13 +108,17 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
     max_tasks
         Refuse a sweep of more tasks (default :data:`~sleighsync.limits.MAX_TASKS`); the other
         size limits are in :meth:`SweepSpec.check_size`.
+    worker_timeout
+        ``dask``: stop (:class:`~sleighsync.sweep.backends.ClusterLost`, the finished chunks
+        stored) when the scheduler has had no worker for this long [s]; a lost scheduler stops
+        the sweep at once, the same way.
     """
     if resume and force:
         raise ValueError("give either --resume or --force, not both")
     progress = as_progress(progress, "sweep", "trajectories")
     out = os.fspath(out)
     if resume and (what := what_is(out)) is not None:
-        raise not_a_store(out, what or "an empty folder", "--resume")
+        raise not_a_store(out, what, "--resume")
     if spec is None:
         if not resume:
             raise ValueError("give a spec (or resume=True to continue the sweep stored in out)")
@@ -116,7 +130,7 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
     tasks.validate()
     schema = tasks.schema()
     runner = make_backend(backend, workers=workers, scheduler=scheduler, dask_local=dask_local,
-                          connect_timeout=connect_timeout)
+                          connect_timeout=connect_timeout, worker_timeout=worker_timeout)
     store, resumed = SweepStore.prepare(out, spec, force=force,
                                         allow_version_mix=allow_version_mix)
     t0 = time.perf_counter()
@@ -171,7 +185,7 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
 
 
 __all__ = [
-    "BACKENDS", "ChunkResult", "DaskBackend", "GridAxis", "LocalBackend", "Progress",
+    "BACKENDS", "ChunkResult", "ClusterLost", "DaskBackend", "GridAxis", "LocalBackend", "Progress",
     "RandomAxis", "SpecError", "StoreError", "SweepRun", "SweepSpec", "SweepStore", "SystemSpec",
     "Tasks", "compute_chunk", "load_sweep", "make_backend", "run_sweep",
 ]

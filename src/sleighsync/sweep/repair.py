@@ -40,6 +40,7 @@ from .store import (
     REPLACED,
     StoreError,
     SweepStore,
+    not_a_store,
     now,
     package_version,
     read_manifest,
@@ -94,8 +95,7 @@ def repair_store(path: str | os.PathLike, spec: SweepSpec | None = None) -> Repa
         raise StoreError(f"sweep store not found: {path}")
     what = what_is(path)
     if what is not None:
-        raise StoreError(f"{path} is not a sweep store ({what or 'an empty folder'}): nothing "
-                         f"to repair, and nothing was written, moved or deleted there")
+        raise not_a_store(path, what, "sweep-repair", ": nothing to repair")
     store = SweepStore.claim(path, "sweep-repair")
     try:
         return _repair(store, spec)

@@ -136,30 +136,39 @@ class StoreError(ValueError):
     """A store that cannot be used as asked (one-line message)."""
 
 
+def manifest_json(path: str) -> tuple[dict[str, Any] | None, str | None]:
+    """``(the manifest of the folder path, None)`` if it parses as a sleighsync manifest (a JSON
+    object of this format or the older one), else ``(None, what is wrong)``, ``MISSING`` if
+    there is none."""
+    try:
+        raw = read_part(os.path.join(path, MANIFEST), MAX_MANIFEST_BYTES)
+    except FileNotFoundError:
+        return None, MISSING
+    except PartError as exc:
+        return None, str(exc)
+    if not raw.strip():
+        return None, "empty"
+    try:
+        m = json.loads(raw)
+    except (ValueError, RecursionError) as exc:  # UnicodeDecodeError is a ValueError
+        return None, f"not valid JSON ({str(exc)[:80]})"
+    if not isinstance(m, dict):
+        return None, f"not a JSON object (a {type(m).__name__})"
+    if m.get("format") not in (FORMAT, LEGACY_FORMAT):
+        return None, f"not a {FORMAT} manifest (format {short_repr(m.get('format'), 40)})"
+    return m, None
+
+
 def read_manifest(path: str) -> tuple[dict[str, Any] | None, SweepSpec | None, str | None]:
     """``(manifest, its spec, None)`` for an intact manifest in store ``path``, else
     ``(manifest or None, None, what is wrong)``: ``MISSING``, ``LEGACY`` (an older format, the
     manifest dict is returned) or a description (empty, not JSON, no spec, a spec that does not
-    match its digest, ...)."""
-    mp = os.path.join(path, MANIFEST)
-    try:
-        raw = read_part(mp, MAX_MANIFEST_BYTES)
-    except FileNotFoundError:
-        return None, None, MISSING
-    except PartError as exc:
-        return None, None, str(exc)
-    if not raw.strip():
-        return None, None, "empty"
-    try:
-        m = json.loads(raw)
-    except (ValueError, RecursionError) as exc:  # UnicodeDecodeError is a ValueError
-        return None, None, f"not valid JSON ({str(exc)[:80]})"
-    if not isinstance(m, dict):
-        return None, None, f"not a JSON object (a {type(m).__name__})"
-    if m.get("format") == LEGACY_FORMAT:
+    match its digest, an entry of the wrong type, ...)."""
+    m, problem = manifest_json(path)
+    if m is None:
+        return None, None, problem
+    if m["format"] == LEGACY_FORMAT:
         return m, None, LEGACY
-    if m.get("format") != FORMAT:
-        return None, None, f"not a {FORMAT} manifest (format {str(m.get('format'))[:40]!r})"
     if "spec" not in m:
         return None, None, "it holds no `spec`"
     if not isinstance(m["spec"], dict):
@@ -228,7 +237,7 @@ def what_is(path: str) -> str | None:
         return ""
     if is_marker(os.path.join(path, MARKER)):
         return None
-    manifest, _, problem = read_manifest(path)
+    manifest, problem = manifest_json(path)
     if manifest is not None:
         return None
     if problem == MISSING:
@@ -239,18 +248,19 @@ def what_is(path: str) -> str | None:
         problem = f"no {MARKER}; {MANIFEST}: {problem}"
 
     def shown(n: str) -> str:
-        return n + "/" if stat.S_ISDIR(os.lstat(os.path.join(path, n)).st_mode) else n
+        return n + "/" if os.path.isdir(os.path.join(path, n)) and not os.path.islink(
+            os.path.join(path, n)) else n
 
     more = f" and {len(names) - 4} more" if len(names) > 4 else ""
     return f"it holds {', '.join(shown(n) for n in names[:4])}{more}; {problem}"
 
 
-def not_a_store(path: str, what: str, doing: str) -> StoreError:
+def not_a_store(path: str, what: str, doing: str, advice: str = "") -> StoreError:
     """The one-line refusal for ``doing`` in the folder ``path`` that is not a store."""
     if what == MISSING:
         return StoreError(f"{doing}: no sweep store in {path} (it does not exist)")
-    return StoreError(f"{doing}: {path} is not a sweep store ({what}); nothing was written, "
-                      "moved or deleted there: choose an empty or new folder")
+    return StoreError(f"{doing}: {path} is not a sweep store ({what or 'an empty folder'}); "
+                      f"nothing was written, moved or deleted there{advice}")
 
 
 def _damaged(path: str, problem: str) -> StoreError:
@@ -295,7 +305,7 @@ class SweepStore:
             raise StoreError(f"sweep store not found: {store.path}")
         what = what_is(store.path)
         if what is not None:
-            raise StoreError(f"{store.path} is not a sweep store ({what or 'an empty folder'})")
+            raise not_a_store(store.path, what, "reading")
         store._check_parts()
         store.remove_dead_temps()
         manifest, spec, problem = read_manifest(store.path)
@@ -346,7 +356,7 @@ class SweepStore:
                 raise StoreError(f"{doing}: folder {parent!r} does not exist; create it first") \
                     from None
         elif what:
-            raise not_a_store(store.path, what, doing)
+            raise not_a_store(store.path, what, doing, ": choose an empty or new folder")
         store._check_parts()
         if not is_marker(os.path.join(store.path, MARKER)):  # new, empty, or of the old format
             def write(tmp: str) -> None:
