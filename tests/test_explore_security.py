@@ -28,8 +28,8 @@ START_TIMEOUT = 60.0
 class Served:
     """A running explorer server and the jobs its pages submitted."""
 
-    def __init__(self, server, port: int, jobs: list[str]):
-        self.server, self.port, self.jobs = server, port, jobs
+    def __init__(self, server, port: int, jobs: list[str], apps: list):
+        self.server, self.port, self.jobs, self.apps = server, port, jobs, apps
 
     def get(self, path: str = "/", **headers: str) -> tuple[int, dict, str]:
         """GET ``path`` with ``headers`` (``Host`` defaults to the explorer's own name)."""
@@ -81,10 +81,13 @@ def served(monkeypatch):
     inputs = S.with_field(S.Inputs(), "t_end", "100")
     port = cmd._check_port("127.0.0.1", 0)
 
+    apps: list = []
+
     def make_page():
         from sleighsync.explore.app import Explorer
 
-        return Explorer(inputs)
+        apps.append(Explorer(inputs))
+        return apps[-1]
 
     box: dict = {}
     ready = threading.Event()
@@ -113,7 +116,9 @@ def served(monkeypatch):
     if "error" in box:
         raise box["error"]
     server = box["server"]
-    yield Served(server, port, jobs)
+    yield Served(server, port, jobs, apps)
+    for app in apps:
+        app.close()
     server.io_loop.add_callback(server.io_loop.stop)
     thread.join(30)
 
@@ -198,3 +203,78 @@ def test_the_server_listens_on_loopback_only(served):
 def test_refusal_rules(headers, why):
     got = guard.refusal(headers, cmd.origins("127.0.0.1", 5006))
     assert (got is None) if why is None else (why in got)
+
+
+def _wait_for(predicate, timeout: float, what: str, poll=None):
+    """Poll ``predicate`` until it is truthy (``poll()`` between tries), within ``timeout``."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        if poll is not None:
+            poll()
+        time.sleep(0.05)
+    pytest.fail(f"timed out after {timeout:g} s waiting for {what}")
+
+
+def test_crafted_widget_values_are_answered_in_the_page(served, caplog):
+    """Defect 13 (explorer part): a websocket client that sends what no control can
+    (``Select.value = "evil"``, a Fig. 5 selection index of 10**9, a slider beyond its ends, a
+    radio index past its buttons) made the server log tracebacks. Now each is refused in one
+    line in the page's error area, the browser's widget gets the kept value back, and the
+    server logs no error."""
+    from bokeh.client import pull_session
+    from bokeh.events import DocumentReady
+    from bokeh.models import RadioButtonGroup, Select, Slider
+
+    caplog.set_level(logging.INFO)
+    client = pull_session(url=f"http://localhost:{served.port}/")  # a websocket, no Origin
+    try:
+        (session,) = served.sessions()
+        served.call(lambda: session.with_document_locked(
+            session.document.callbacks.trigger_event, DocumentReady()))
+        (app,) = served.apps
+        _wait_for(lambda: app.fig5_view is not None and app.view is not None, 120,
+                  "the page's first results")
+        models = list(client.document.models)
+        select = next(m for m in models if isinstance(m, Select) and m.value == "consistent")
+        source = client.document.get_model_by_id(app.fig5.src.id)  # the Fig. 5 points
+        dphi = next(m for m in models if isinstance(m, Slider) and m.end > 6.2)
+        count = next(m for m in models if isinstance(m, Slider) and m.end == 6)
+        radios = [m for m in models if isinstance(m, RadioButtonGroup)]
+        good, submitted = app.view, len(served.jobs)
+        crafted = [
+            (lambda: setattr(select, "value", "evil"),
+             "equation set: 'evil' is not one of its choices (consistent, as-printed"),
+            (lambda: setattr(source.selected, "indices", [10**9]),
+             "Fig. 5: there is no point 1000000000 to tap (the panel shows 144); refused"),
+            (lambda: setattr(source.selected, "indices", [-1]), "there is no point -1 to tap"),
+            (lambda: setattr(dphi, "value", -5.0), "is not a number from 0 to 6.28319"),
+            (lambda: setattr(count, "value", 10**9),
+             "number of sleighs: 1000000000 is not an integer from 1 to 6; refused"),
+            (lambda: setattr(radios[0], "active", 7), "refused"),
+        ]
+        for send, msg in crafted:
+            send()
+            client.force_roundtrip()
+            line = _wait_for(lambda msg=msg: next((m for m in app.errors.values() if msg in m),
+                                                  None), 10, msg)
+            assert "\n" not in line
+        assert app.view is good and app.inputs.model == "consistent"
+        assert app.inputs.n_sleighs == 2 and len(served.jobs) == submitted  # nothing ran
+        # the kept value went back to the browser: the server's model of the widget has it
+        # (the browser's copy follows the server's model with the next patch)
+        kept = session.document.get_model_by_id(select.id)
+        assert kept.value == "consistent" and app.model.value == "consistent"
+        # an accepted value clears that control's line and is applied
+        select.value = "as-printed"
+        client.force_roundtrip()
+        _wait_for(lambda: app.inputs.model == "as-printed", 10, "the accepted change")
+        assert not any("equation set" in m for m in app.errors.values())
+    finally:
+        client.close()
+    errors = [r for r in caplog.records if r.levelno >= logging.ERROR or r.exc_info]
+    assert not errors, [r.getMessage() for r in errors]

@@ -24,6 +24,7 @@ from panel.io.state import set_curdoc
 
 from ..params import MODELS
 from ..style import sleigh_color
+from . import widgets as cw
 from .plots import CyclePlot, Fig5Plot, TimePlots
 from .scene import Scene
 from .state import (
@@ -109,48 +110,46 @@ class Explorer(pn.viewable.Viewer):
     # ------------------------------------------------------------------ widgets and layout
     def _make_widgets(self) -> None:
         w, i = pn.widgets, self.inputs
-        self.dphi_slider = w.FloatSlider(label="Δφ = φ₂ − φ₁ [rad]", start=0.0,
+        self.dphi_slider = cw.FloatSlider(label="Δφ = φ₂ − φ₁ [rad]", start=0.0,
                                          end=2 * math.pi, step=math.pi / 180,
                                          value=float(np.remainder(i.dphi, 2 * math.pi)),
                                          format="0.000", width=280)
-        self.dphi_slider.param.watch(self._on_slider, "value")
+        self._watch(self.dphi_slider, self._on_slider)
         self.fields: dict[str, Any] = {
-            "dphi": w.TextInput(label="Δφ (a number or pi expression: pi/2, 3pi/4)",
+            "dphi": cw.TextInput(label="Δφ (a number or pi expression: pi/2, 3pi/4)",
                                 value=i.text("dphi"), width=280, css_classes=["ss-dphi"])}
-        self.n_sleighs = w.IntSlider(label="number of sleighs", start=1, end=MAX_SLEIGHS,
+        self.n_sleighs = cw.IntSlider(label="number of sleighs", start=1, end=MAX_SLEIGHS,
                                      value=i.n_sleighs, width=280)
-        self.n_sleighs.param.watch(lambda e: self._on_field("n_sleighs", e.new), "value")
+        self._watch(self.n_sleighs, lambda e: self._on_field("n_sleighs", e.new))
         for name in FIELDS:
-            self.fields[name] = w.TextInput(label=HELP[name], value=i.text(name), width=280,
+            self.fields[name] = cw.TextInput(label=HELP[name], value=i.text(name), width=280,
                                             css_classes=[f"ss-{name}"])
-        self.freq_kind = w.RadioButtonGroup(options={"β (Ω over √(K/M))": "beta",
+        self.freq_kind = cw.RadioButtonGroup(options={"β (Ω over √(K/M))": "beta",
                                                      "Ω [rad/s]": "Omega"},
                                             value=i.freq_name, width=280)
-        self.fields["freq"] = w.TextInput(label="forcing frequency", value=i.text(i.freq_name),
+        self.fields["freq"] = cw.TextInput(label="forcing frequency", value=i.text(i.freq_name),
                                           width=280, css_classes=["ss-freq"])
-        self.freq_kind.param.watch(
-            lambda e: self._on_field(e.new, self.fields["freq"].value), "value")
+        self._watch(self.freq_kind, lambda e: self._on_field(e.new, self.fields["freq"].value))
         for name, widget in self.fields.items():
-            widget.param.watch(partial(self._on_text, name), "value")
-        self.model = w.Select(label="equation set", options=list(MODELS), value=i.model,
+            self._watch(widget, partial(self._on_text, name))
+        self.model = cw.Select(label="equation set", options=list(MODELS), value=i.model,
                               width=280)
-        self.model.param.watch(lambda e: self._on_field("model", e.new), "value")
+        self._watch(self.model, lambda e: self._on_field("model", e.new))
         self.randomise = w.Button(label="randomise initial headings", width=280)
         self.randomise.on_click(self._on_randomise)
         self._rng = np.random.default_rng()
         # display options: they change the drawing, not the run
-        self.gain = w.Select(label="platform X, Y drawn ×", options=[1, 3, 10, 30, 100],
+        self.gain = cw.Select(label="platform X, Y drawn ×", options=[1, 3, 10, 30, 100],
                              value=10, width=135)
-        self.recentre = w.Checkbox(label="sleighs start the shown window at the platform "
+        self.recentre = cw.Checkbox(label="sleighs start the shown window at the platform "
                                         "centre", value=True, width=280)
         for widget in (self.gain, self.recentre):
-            widget.param.watch(lambda e: self._submit_run(time.perf_counter()), "value")
-        self.play = w.Toggle(label="pause", value=True, width=135, css_classes=["ss-play"])
-        self.play.param.watch(lambda e: setattr(self.play, "label",
-                                                "pause" if e.new else "play"), "value")
-        self.span = w.RadioButtonGroup(options=["averaging window", "whole run"],
+            self._watch(widget, lambda e: self._submit_run(time.perf_counter()))
+        self.play = cw.Toggle(label="pause", value=True, width=135, css_classes=["ss-play"])
+        self._watch(self.play, lambda e: setattr(self.play, "label", "pause" if e.new else "play"))
+        self.span = cw.RadioButtonGroup(options=["averaging window", "whole run"],
                                        value="averaging window", width=280)
-        self.span.param.watch(lambda e: self._show_curves(), "value")
+        self._watch(self.span, lambda e: self._show_curves())
         self.orbit_button = w.Button(label="Floquet multipliers of the orbit", width=230,
                                      color="primary")
         self.orbit_button.on_click(self._on_orbit)
@@ -159,9 +158,9 @@ class Explorer(pn.viewable.Viewer):
                                          "draws)", width=260)
         self.fig5_refine.on_click(lambda e: self._submit_fig5(FIG5_FINE, time.perf_counter()))
         self.fig5_busy = pn.indicators.LoadingSpinner(value=False, size=24, width=30)
-        self.command = w.TextAreaInput(label="the same run on the command line", height=70,
+        self.command = cw.TextAreaInput(label="the same run on the command line", height=70,
                                        width=860, css_classes=["ss-command"])
-        self.toml = w.TextAreaInput(label="the Fig. 5 panel as a sweep spec (sleighsync sweep "
+        self.toml = cw.TextAreaInput(label="the Fig. 5 panel as a sweep spec (sleighsync sweep "
                                          "SPEC.toml --out DIR)", height=160, width=860)
         self.copy_command = w.Button(label="copy command", width=140)
         self.copy_toml = w.Button(label="copy sweep spec", width=140)
@@ -169,6 +168,27 @@ class Explorer(pn.viewable.Viewer):
         for button, area in ((self.copy_command, self.command), (self.copy_toml, self.toml)):
             button.js_on_click(args={"area": area},
                                code="navigator.clipboard.writeText(area.value)")
+
+    def _watch(self, widget, fn) -> None:
+        """Call ``fn(event)`` when ``widget``'s value changes, and let it say in the error area
+        when it refuses a value from the browser (:class:`.widgets.Checked`); not when a
+        refused value is undone (the kept one is sent back with ``param.trigger``)."""
+        key = f"browser:{id(widget)}"
+
+        def changed(event) -> None:
+            if event.type == "triggered":
+                return
+            if self.errors.pop(key, None) is not None:
+                self._show_errors()
+            fn(event)
+
+        def refused(line: str) -> None:
+            log.info("refused from the browser: %s", line)
+            self.errors[key] = line
+            self._show_errors()
+
+        widget.refused = refused
+        widget.param.watch(changed, "value")
 
     def _make_views(self) -> None:
         self.scene = Scene()
@@ -311,10 +331,20 @@ class Explorer(pn.viewable.Viewer):
         self.fields["theta0"].value = ", ".join(f"{x:.4f}" for x in th)
 
     def _on_tap(self, attr, old, new) -> None:
-        """A tapped Fig. 5 point sets Δφ to its value."""
-        if new and self.fig5_view is not None:
-            d = float(self.fig5.src.data["dphi"][new[0]])
-            self.fields["dphi"].value = angle_text(d)
+        """A tapped Fig. 5 point sets Δφ to its value (an index the panel does not have, which
+        only a crafted message can send, is refused in the error area)."""
+        if not new or self.fig5_view is None:
+            return
+        points = len(self.fig5.src.data["dphi"])
+        i = new[0]
+        if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < points:
+            self.errors["tap"] = (f"Fig. 5: there is no point {str(i)[:20]} to tap (the panel "
+                                  f"shows {points}); refused")
+            self._show_errors()
+            return
+        if self.errors.pop("tap", None) is not None:
+            self._show_errors()
+        self.fields["dphi"].value = angle_text(float(self.fig5.src.data["dphi"][i]))
 
     def _show_errors(self) -> None:
         self.error.object = "".join(
