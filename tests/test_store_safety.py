@@ -131,11 +131,14 @@ def test_a_users_folder_is_refused_and_left_byte_for_byte(tmp_path, spec_path, f
 
 def test_force_on_a_store_deletes_only_what_the_store_wrote(store, spec_path, reference, capsys):
     notes = os.path.join(store, "results", "notes.txt")
-    with open(notes, "w") as fh:
-        fh.write("mine\n")
+    renamed = os.path.join(store, "results", ".unexplained-fig1.csv")  # as 0.1.0 set it aside
+    for path in (notes, renamed):
+        with open(path, "w") as fh:
+            fh.write("mine\n")
     assert main(["sweep", spec_path, "--out", store, "--force", "--quiet"]) == 0
-    with open(notes) as fh:
-        assert fh.read() == "mine\n"  # not ours: reported, never moved or deleted
+    for path in (notes, renamed):
+        with open(path) as fh:
+            assert fh.read() == "mine\n"  # not ours: reported, never moved or deleted
     df = load_sweep(store)
     assert any("notes.txt" in p for p in df.attrs["problems"]) and df.attrs["complete"]
     pd.testing.assert_frame_equal(df, reference[1], check_exact=True)

@@ -513,16 +513,17 @@ class SweepStore:
 
     def _wipe(self) -> None:
         """--force: delete the manifest (intact or not), its set-aside copies and the files of
-        ``results/`` that the store wrote (by name: chunks, set-aside chunks, the journal,
-        temporary files). Links are removed, never followed; anything else is left alone."""
+        ``results/`` that the store wrote (by name: chunks, set-aside damaged chunks, the
+        journal, temporary files). Links are removed, never followed; anything else is left
+        alone, ``.unexplained-`` files too (sleighsync 0.1.0 set aside files of any name)."""
         for f in os.listdir(self.path):
             if f == MANIFEST or f.startswith((DAMAGED + MANIFEST, REPLACED + MANIFEST)):
                 os.unlink(os.path.join(self.path, f))
         if os.path.isdir(self.results):
             for f in os.listdir(self.results):
                 p = os.path.join(self.results, f)
-                if (CHUNK_RE.match(f) or f == JOURNAL or f.startswith(
-                        (DAMAGED, UNEXPLAINED, TMP_PREFIX))) and not os.path.isdir(p):
+                if (CHUNK_RE.match(f) or f == JOURNAL or f.startswith((DAMAGED, TMP_PREFIX))) \
+                        and not os.path.isdir(p):
                     os.unlink(p)
 
     def _check_chunks_belong(self, scan: Scan) -> None:
@@ -564,7 +565,7 @@ class SweepStore:
 
     def _temps(self) -> list[str]:
         return [os.path.join(d, f) for d in (self.path, self.results) if os.path.isdir(d)
-                for f in os.listdir(d) if f.startswith(TMP_PREFIX)]
+                for f in os.listdir(d) if f.startswith((TMP_PREFIX, MARKER + ".tmp-"))]
 
     def _remove_temps(self, paths: list[str] | None = None) -> list[str]:
         gone = []
