@@ -134,6 +134,28 @@ def test_summary_follows_the_verdicts(data):
     assert html.count("<h3>") == len(C.CLAIMS)
 
 
+def test_a_best_match_that_breaks_the_balance_laws_is_qualified(data):
+    """The headline says when the best-matching set breaks momentum or power balance, with its
+    residuals from the data, and names the best of the sets that keep them."""
+    broken = _copy(data)
+    broken.model = "as-printed"
+    broken.sweep["res_momentum"] = 0.5  # every run off by half its momentum scale
+    rep = R.build({"as-printed": broken, "consistent": _copy(data)})  # a tie: the first wins
+    assert rep.best_match() == "as-printed"
+    assert rep.checks["as-printed"]["balance laws"] == "broken"
+    assert rep.checks["consistent"]["balance laws"] == "kept"
+    md = R.to_markdown(rep)
+    head = [ln for ln in md.splitlines() if "matched best by" in ln][0]
+    assert "**as-printed** equations, whose runs break the balance laws" in head
+    assert "up to 0.5 in momentum" in head
+    assert "Of the sets that keep them, the **consistent** equations match best" in head
+    # the same sets, both balanced: no qualification beyond saying so
+    plain = R.to_markdown(R.build({"as-printed": _copy(data), "consistent": _copy(data)}))
+    assert "whose runs keep the balance laws" in plain and "break the" not in plain
+    # tables and figures are numbered and captioned; no cell is packed with <br>
+    assert "**Table 1.**" in md and "**Table 2.**" in md and "<br>" not in md
+
+
 # ------------------------------------------------------------------------------------------------
 # Fig. 5a from the Floquet continuation
 TWO_PI = 2 * math.pi

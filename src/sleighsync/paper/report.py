@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..defaults import DEFAULT_ATOL, DEFAULT_RTOL
+from ..engine.ensemble import QUALITY_FACTORS
 from . import analysis as A
 from .atlases import report_sections
 from .claims import CLAIMS, FAILS, HOLDS, PARTLY, SCORE, Measurement, _fmt
@@ -111,13 +113,26 @@ def convergence_lines(data, t_end: float) -> dict[str, str]:
     return out
 
 
+BALANCE_LIMIT = QUALITY_FACTORS["momentum"] * max(DEFAULT_RTOL, DEFAULT_ATOL)
+"""A set keeps the balance laws when its largest relative momentum and power residuals on the
+sweep are within this (the engine's quality threshold at the default tolerances)."""
+
+
+def balance(data) -> tuple[float, float]:
+    """The largest relative momentum and power residuals of a set's sweep."""
+    s = data.sweep
+    return float(s["res_momentum"].max()), float(s["res_power"].max())
+
+
 def _equation_checks(data) -> dict[str, str]:
     s = data.sweep
     traj = data.traj
     res = max(A.periodicity_residual(traj.sel(dphi=q), data.period) for q in traj["dphi"].values)
+    mom, pw = balance(data)
     return {"runs ok": f"{int((s['status'] == 'ok').sum())} / {len(s)}",
-            "max momentum residual (relative)": _fmt(float(s["res_momentum"].max())),
-            "max power residual (relative)": _fmt(float(s["res_power"].max())),
+            "max momentum residual (relative)": _fmt(mom),
+            "max power residual (relative)": _fmt(pw),
+            "balance laws": "kept" if max(mom, pw) <= BALANCE_LIMIT else "broken",
             "max |z(t) - z(t - T)| at the end (periodicity)": _fmt(res)}
 
 
@@ -150,14 +165,34 @@ def verdict_table(rep: Report) -> dict[str, dict[str, str]]:
     return {c.key: {m: rep.verdict(c.key, m) for m in rep.models} for c in CLAIMS}
 
 
+def kept_balance(rep: Report, model: str) -> bool | None:
+    """Whether ``model``'s runs kept the balance laws (None where the report has no checks)."""
+    c = rep.checks.get(model, {})
+    return None if "balance laws" not in c else c["balance laws"] == "kept"
+
+
 def summary_lines(rep: Report) -> list[str]:
     """The report's summary (Markdown lines): each equation set's score, the set that matches the
-    paper best, and with the consistent equations which claims hold, partly hold and do not hold."""
+    paper best, qualified by whether its runs keep the balance laws (momentum and power), and
+    with the consistent equations which claims hold, partly hold and do not hold."""
     s = rep.scores()
     best = rep.best_match()
+    headline = f"The paper's results are matched best by the **{best}** equations"
+    if kept_balance(rep, best) is False:
+        c = rep.checks[best]
+        headline += (f", whose runs break the balance laws (relative residuals up to "
+                     f"{c['max momentum residual (relative)']} in momentum and "
+                     f"{c['max power residual (relative)']} in power, against a limit of "
+                     f"{BALANCE_LIMIT:.0e}): a match of behaviour, not of mechanics")
+        kept = [m for m in rep.models if kept_balance(rep, m)]
+        if kept:
+            top = max(kept, key=lambda m: (s[m], -rep.models.index(m)))
+            headline += (f". Of the sets that keep them, the **{top}** equations match best "
+                         f"(score {s[top]:g} of {len(CLAIMS)})")
+    elif kept_balance(rep, best):
+        headline += ", whose runs keep the balance laws"
     lines = [f"Score (holds = 1, partly = 1/2) over {len(CLAIMS)} claims: "
-             + ", ".join(f"{m} {s[m]:g}" for m in rep.models) + ".",
-             f"The paper's results are matched best by the **{best}** equations."]
+             + ", ".join(f"{m} {s[m]:g}" for m in rep.models) + ".", headline + "."]
     if "consistent" in rep.models:
         keep = [c.key for c in CLAIMS if rep.verdict(c.key, "consistent") == HOLDS]
         part = [c.key for c in CLAIMS if rep.verdict(c.key, "consistent") == PARTLY]
@@ -175,7 +210,7 @@ def _md_cell(s: str) -> str:
 VERDICT_NOTE = ("Verdicts are computed on the converged rows of the sweep run until steady "
                 "(each run's certificate within 1e-8 m/s); where the paper's fixed {t:g} s "
                 "protocol gives another verdict, or a claim needs a convention the paper does "
-                "not fix (a reading), it is listed below the table.")
+                "not fix (a reading), it is listed here.")
 CONVERGENCE_NOTE = ("Every row carries a steady-state certificate (how far its window averages "
                     "still are from their limits, docs/stability.md). The sweep was run twice: "
                     "with the paper's fixed length, and each run until its certificate is "
@@ -209,13 +244,20 @@ def to_markdown(rep: Report, images: dict[str, dict[str, str]] | None = None,
                    + (f", computed in {i['wall_time']:.0f} s." if i.get("wall_time") else "."))
         out.append("")
     out += ["## Summary", ""] + [f"- {x}" for x in summary_lines(rep)] + [""]
-    out += ["## Verdicts", "", VERDICT_NOTE.format(t=i.get("t_end", 1000.0)), "",
+    out += [f"**Table 1.** {TABLE1}", "",
             "| claim | " + " | ".join(rep.models) + " |", "|---|" + "---|" * len(rep.models)]
     for c in CLAIMS:
         out.append(f"| {_md_cell(c.claim)} | "
                    + " | ".join(rep.verdict(c.key, m) for m in rep.models) + " |")
+    out += ["", f"**Table 2.** {TABLE2_TEXT.format(limit=BALANCE_LIMIT)}", "", "| equation set | " +
+            " | ".join(_md_cell(k) for k in next(iter(rep.checks.values()), {})) + " |",
+            "|---|" + "---|" * len(next(iter(rep.checks.values()), {}))]
+    for m, d in rep.checks.items():
+        out.append(f"| {m} | " + " | ".join(d.values()) + " |")
     notes = [(c, m) for c in CLAIMS for m in rep.models
              if rep.results[c.key][m].reading is not None or rep.fixed_verdict(c.key, m)]
+    out += ["", "## Verdicts: readings and the paper's protocol", "",
+            VERDICT_NOTE.format(t=i.get("t_end", 1000.0))]
     if notes:
         out.append("")
         out += [f"- {c.key}, {m}: {rep.verdict_text(c.key, m)}" for c, m in notes]
@@ -235,31 +277,54 @@ def to_markdown(rep: Report, images: dict[str, dict[str, str]] | None = None,
                 "| equation set | measured | checks | verdict |", "|---|---|---|---|"]
         for m in rep.models:
             ms = rep.results[c.key][m]
-            vals = "<br>".join(f"{_md_cell(k)}: {_md_cell(v)}" for k, v in ms.values.items())
-            chk = "<br>".join(f"{'yes' if v else 'no'}: {_md_cell(k)}"
-                              for k, v in ms.checks.items())
-            out.append(f"| {m} | {vals} | {chk} | **{ms.verdict}**{_verdict_notes(rep, c.key, m)}"
-                       " |")
+            vals = "; ".join(f"{_md_cell(k)}: {_md_cell(v)}" for k, v in ms.values.items())
+            chk = "; ".join(f"{'yes' if v else 'no'}: {_md_cell(k)}"
+                            for k, v in ms.checks.items())
+            notes = _verdict_notes(rep, c.key, m, sep="; ")
+            out.append(f"| {m} | {vals} | {chk} | **{ms.verdict}**{notes} |")
         out.append("")
-    out += ["## Checks of the equation sets", "", "| equation set | " +
-            " | ".join(_md_cell(k) for k in next(iter(rep.checks.values()), {})) + " |",
-            "|---|" + "---|" * len(next(iter(rep.checks.values()), {}))]
-    for m, d in rep.checks.items():
-        out.append(f"| {m} | " + " | ".join(d.values()) + " |")
-    out.append("")
     if images:
         out += ["## Figures", ""]
-        for m, figs in images.items():
-            for name, path in figs.items():
-                if name in ATLAS_IMAGES:
-                    continue  # shown in their own sections
-                rel = os.path.relpath(path, base)
-                out.append(f"![{name} ({m})]({rel})")
-            out.append("")
+        for k, (m, name, path) in enumerate(_figures(images), start=1):
+            out += [f"![{name} ({m})]({os.path.relpath(path, base)})", "",
+                    f"**Figure {k}.** {figure_caption(name, m)}", ""]
     return "\n".join(out)
 
 
 ATLAS_IMAGES = ("atlas-beta", "atlas-M")
+
+TABLE1 = ("The paper's claims, each judged on each equation set from the data of this run "
+          "(holds, partly, does not hold); the readings and the fixed-protocol verdicts that "
+          "differ follow the tables.")
+TABLE2_TEXT = ("Checks of the equation sets on the Fig. 5 sweep: runs that ended normally, the "
+          "largest relative residuals of the momentum and power balances (kept when both are "
+          "within {limit:.0e}) and how periodic the trajectories are at the end.")
+
+FIGURE_CAPTIONS = {
+    "fig3": "Fig. 3 of the paper: time series of u, omega, theta and the platform at the four "
+            "quarter phase differences dphi = 0, pi/2, pi, 3pi/2.",
+    "fig4": "Fig. 4 of the paper: the sleighs' paths in the plane at the quarter phase "
+            "differences.",
+    "fig5": "Fig. 5 of the paper: (a) the mean heading difference and (b) the mean speed "
+            "difference against dphi, every initial condition a dot.",
+    "fig6": "Fig. 6 of the paper: at dphi = pi, the mean heading against the mean of the "
+            "initial headings.",
+    "fig7": "Fig. 7 of the paper: the platform amplitude against dphi.",
+}
+"""The caption of each figure (by the start of its file name)."""
+
+
+def figure_caption(name: str, model: str) -> str:
+    """The caption of figure ``name`` (a file name such as ``fig5``) of equation set ``model``."""
+    key = next((k for k in FIGURE_CAPTIONS if name.startswith(k)), None)
+    text = FIGURE_CAPTIONS[key] if key else f"{name}."
+    return f"{text} Equations: {model}."
+
+
+def _figures(images: dict[str, dict[str, str]]) -> list[tuple[str, str, str]]:
+    """``(model, name, path)`` of every figure shown in the Figures section, in order."""
+    return [(m, name, path) for m, figs in images.items() for name, path in figs.items()
+            if name not in ATLAS_IMAGES]  # the atlases are shown in their own sections
 
 
 def _atlas_run_text(info: dict) -> str:
@@ -340,14 +405,24 @@ def to_html(rep: Report, images: dict[str, dict[str, str]] | None = None,
     def cls(v: str) -> str:
         return v.split()[0]
 
-    h.append("<h2>Verdicts</h2><table><tr><th>claim</th>"
+    h.append(f"<table><caption><b>Table 1.</b> {esc(TABLE1)}</caption><tr><th>claim</th>"
              + "".join(f"<th>{esc(m)}</th>" for m in rep.models) + "</tr>")
     for c in CLAIMS:
         h.append(f"<tr><td>{esc(c.claim)}</td>" + "".join(
             f"<td class='{cls(rep.verdict(c.key, m))}'>{rep.verdict(c.key, m)}</td>"
             for m in rep.models) + "</tr>")
     h.append("</table>")
-    h.append(f"<p>{esc(VERDICT_NOTE.format(t=rep.info.get('t_end', 1000.0)))}</p><ul>")
+    h.append(f"<table><caption><b>Table 2.</b> "
+             f"{esc(TABLE2_TEXT.format(limit=BALANCE_LIMIT))}</caption>")
+    for j, (m, d) in enumerate(rep.checks.items()):
+        if j == 0:
+            h.append("<tr><th>equation set</th>" + "".join(f"<th>{esc(k)}</th>" for k in d)
+                     + "</tr>")
+        h.append(f"<tr><td>{esc(m)}</td>" + "".join(f"<td>{esc(v)}</td>" for v in d.values())
+                 + "</tr>")
+    h.append("</table>")
+    h.append("<h2>Verdicts: readings and the paper's protocol</h2>"
+             f"<p>{esc(VERDICT_NOTE.format(t=rep.info.get('t_end', 1000.0)))}</p><ul>")
     h += [f"<li>{esc(c.key)}, {esc(m)}: {esc(rep.verdict_text(c.key, m))}</li>"
           for c in CLAIMS for m in rep.models
           if rep.results[c.key][m].reading is not None or rep.fixed_verdict(c.key, m)]
@@ -375,14 +450,6 @@ def to_html(rep: Report, images: dict[str, dict[str, str]] | None = None,
             h.append(f"<tr><td>{esc(m)}</td><td>{vals}</td><td>{chk}</td>"
                      f"<td class='{cls(ms.verdict)}'><b>{ms.verdict}</b>{notes}</td></tr>")
         h.append("</table>")
-    h.append("<h2>Checks of the equation sets</h2><table>")
-    for j, (m, d) in enumerate(rep.checks.items()):
-        if j == 0:
-            h.append("<tr><th>equation set</th>" + "".join(f"<th>{esc(k)}</th>" for k in d)
-                     + "</tr>")
-        h.append(f"<tr><td>{esc(m)}</td>" + "".join(f"<td>{esc(v)}</td>" for v in d.values())
-                 + "</tr>")
-    h.append("</table>")
     if clips:
         h.append("<h2>Animations</h2>")
         for label, path in clips.items():
@@ -392,14 +459,12 @@ def to_html(rep: Report, images: dict[str, dict[str, str]] | None = None,
                      f"<figcaption>{esc(label)}</figcaption></figure>")
     if images:
         h.append("<h2>Figures</h2>")
-        for m, figs in images.items():
-            for name, path in figs.items():
-                if name in ATLAS_IMAGES:
-                    continue  # shown in their own sections
-                with open(path, "rb") as fh:
-                    b64 = base64.b64encode(fh.read()).decode()
-                h.append(f"<figure><img src='data:image/png;base64,{b64}' alt='{name}'>"
-                         f"<figcaption>{esc(name)} ({esc(m)})</figcaption></figure>")
+        for k, (m, name, path) in enumerate(_figures(images), start=1):
+            with open(path, "rb") as fh:
+                b64 = base64.b64encode(fh.read()).decode()
+            h.append(f"<figure><img src='data:image/png;base64,{b64}' alt='{name} ({esc(m)})'>"
+                     f"<figcaption><b>Figure {k}.</b> {esc(figure_caption(name, m))}"
+                     "</figcaption></figure>")
     h.append("</body></html>")
     return "\n".join(h)
 
