@@ -37,7 +37,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .._io import TMP_PREFIX, write_atomic
+from .._io import write_atomic
 from ..limits import fmt_bytes
 
 CHUNK_FORMAT = "sleighsync-chunk/1"
@@ -440,7 +440,6 @@ class Scan:
     tables: dict[int, pa.Table] = field(default_factory=dict)  # with keep=True
     failed: dict[str, ChunkError] = field(default_factory=dict)  # file -> what failed
     unexplained: list[str] = field(default_factory=list)  # files no task range explains
-    temps: list[str] = field(default_factory=list)  # temporary files (a writer's, live or dead)
 
     def problems(self, folder: str) -> list[str]:
         """One line per failed or unexplained file of the results folder ``folder`` (path: what is
@@ -459,14 +458,11 @@ class Scan:
 def scan_results(folder: str, expect: Expect, records: Mapping[str, Any] | None = None,
                  *, keep: bool = False) -> Scan:
     """Verify every file of ``folder`` (see :func:`verify_chunk`); hidden files (set aside,
-    ``.damaged-`` / ``.unexplained-``) are skipped, temporary ones listed."""
+    ``.damaged-`` / ``.unexplained-``, temporary, the journal) are skipped."""
     scan = Scan()
     if not os.path.isdir(folder):
         return scan
     for name in sorted(os.listdir(folder)):
-        if name.startswith(TMP_PREFIX):
-            scan.temps.append(name)
-            continue
         if name.startswith("."):
             continue
         c = expect.chunk_of(name)

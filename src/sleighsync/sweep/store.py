@@ -315,11 +315,6 @@ class SweepStore:
         return store
 
     @classmethod
-    def exists(cls, path: str | os.PathLike) -> bool:
-        """True if ``path`` is a sweep store (:func:`what_is`)."""
-        return what_is(os.fspath(path)) is None
-
-    @classmethod
     def stored_spec(cls, path: str | os.PathLike) -> SweepSpec:
         """The spec of the store ``path``: its manifest's, or, when the manifest is missing or
         damaged, the one its chunks carry (all of them the same)."""
