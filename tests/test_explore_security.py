@@ -274,6 +274,19 @@ def test_crafted_widget_values_are_answered_in_the_page(served, caplog):
         client.force_roundtrip()
         _wait_for(lambda: app.inputs.model == "as-printed", 10, "the accepted change")
         assert not any("equation set" in m for m in app.errors.values())
+        # messages Bokeh itself cannot apply (no page sends them): one line each on the server
+        from bokeh.protocol.messages.patch_doc import patch_doc
+
+        conn = client._connection  # bokeh.client offers no way to send a malformed patch
+        for events in ([{"kind": "ModelChanged", "model": {"id": "nope"}, "attr": "value",
+                         "new": "x"}], [{"kind": "Bogus"}]):
+            conn._loop.add_callback(conn.send_message,
+                                    patch_doc(patch_doc.create_header(), {}, {"events": events}))
+            client.force_roundtrip()
+        lines = [r.getMessage() for r in caplog.records
+                 if "refused a websocket message Bokeh cannot apply" in r.getMessage()]
+        assert len(lines) == 2 and all("\n" not in m for m in lines), lines
+        assert "can't resolve reference 'nope'" in lines[0]
     finally:
         client.close()
     errors = [r for r in caplog.records if r.levelno >= logging.ERROR or r.exc_info]

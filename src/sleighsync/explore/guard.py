@@ -78,9 +78,34 @@ def refusal(headers, allowed: Sequence[str]) -> str | None:
     return None
 
 
+class MalformedMessage(logging.Filter):
+    """Bokeh's protocol handler logs a traceback for a websocket message it cannot apply (a
+    model id the document does not have, an unknown event, a value of the wrong type): make
+    that one warning line, with the error, when the exception arose in Bokeh's own decoding
+    and applying of the message. An exception raised in a callback of the page (a defect)
+    keeps its traceback."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        if exc is None or not record.getMessage().startswith("error handling message"):
+            return True
+        tb = exc.__traceback__
+        while tb is not None and tb.tb_next is not None:
+            tb = tb.tb_next
+        where = tb.tb_frame.f_code.co_filename if tb is not None else ""
+        if "/bokeh/" not in where.replace("\\", "/"):
+            return True
+        record.msg, record.args = ("sleighsync explore: refused a websocket message Bokeh "
+                                   "cannot apply: %s", (str(exc)[:200],))
+        record.exc_info = record.exc_text = None
+        record.levelno, record.levelname = logging.WARNING, "WARNING"
+        return True
+
+
 def install(server, allowed: Sequence[str]) -> None:
     """Check every request of Bokeh ``server`` (not started yet) with :func:`refusal`; refused
-    ones get 403 before any handler (page, websocket, static file) sees them."""
+    ones get 403 before any handler (page, websocket, static file) sees them. Malformed
+    websocket messages are logged in one line (:class:`MalformedMessage`)."""
     from tornado.routing import Matcher, Rule
     from tornado.web import OutputTransform, RequestHandler
 
@@ -112,6 +137,10 @@ def install(server, allowed: Sequence[str]) -> None:
             for name, value in SECURITY_HEADERS.items():
                 headers.setdefault(name, value)
             return status_code, headers, chunk
+
+    handler_log = logging.getLogger("bokeh.server.protocol_handler")
+    if not any(isinstance(f, MalformedMessage) for f in handler_log.filters):
+        handler_log.addFilter(MalformedMessage())
 
     app = server._tornado  # Bokeh's Tornado application (no public accessor)
     router = app.default_router
