@@ -448,16 +448,12 @@ class SweepStore:
     def _check_versions(self, scan: Scan, allow: bool) -> None:
         """Refuse to add chunks of this package version and engine to a store that holds (or
         was made by) others, unless ``allow``: one table would mix results of both."""
-        if allow or len(scan.verified) == self.expect.n_chunks:
-            return  # allowed, or nothing left to compute: nothing would be mixed
+        if allow or len(scan.verified) in (0, self.expect.n_chunks):
+            return  # allowed, or nothing kept or nothing left to compute: nothing would mix
         mine, engine = package_version(), engine_digest()
         versions = {str(r.get("package_version")) for r in scan.verified.values()}
-        if self.manifest.get("package_version"):
-            versions.add(str(self.manifest["package_version"]))
-        engines = {str(r.get("engine_digest")) for r in self.manifest.get("runs", [])
-                   if r.get("engine_digest") and r.get("chunks_computed")}
-        if self.manifest.get("engine_digest"):
-            engines.add(str(self.manifest["engine_digest"]))
+        engines = {str(r["engine_digest"]) for r in [self.manifest, *self.manifest.get("runs", [])]
+                   if r.get("engine_digest")}  # (each chunk carries its version, not its engine)
         other = sorted(versions - {mine})
         if other:
             what = f"sleighsync {', '.join(other)}, this is {mine}"
