@@ -12,6 +12,7 @@ gigabytes or running for weeks.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 from typing import Any
 
@@ -91,6 +92,8 @@ def check_count(value: Any, name: str, limit: int, *, low: int = 1, what: str = 
     ``what`` says where ``limit`` comes from, for the message (e.g. ``"4 per core"``). Checked
     before anything of that size is allocated, so ``10**30`` costs nothing.
     """
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        value = int(value)  # NumPy integers too
     if isinstance(value, bool) or not isinstance(value, (int, float)) \
             or (isinstance(value, float) and not value.is_integer()):
         raise ValueError(f"`{name}` must be an integer in [{low}, {limit:,}], got {value!r}")

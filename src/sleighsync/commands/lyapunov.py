@@ -9,6 +9,7 @@ import sys
 import time
 
 from ..defaults import DEFAULT_ORBIT_ATOL, DEFAULT_ORBIT_RTOL
+from ..limits import check_tolerances
 from ._common import (
     add_system_options,
     dump_json,
@@ -59,7 +60,10 @@ def run(args: argparse.Namespace) -> int:
     from ..stability.lyapunov import largest_lyapunov
 
     system = system_from_args(args)
-    require_positive(args, "lyap_rtol", "lyap_atol", "t_end")
+    require_positive(args, "t_end")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be an integer >= 0, got {args.seed}")
+    check_tolerances(args.lyap_rtol, args.lyap_atol, ("--lyap-rtol", "--lyap-atol"))
     if not args.json and sys.stderr.isatty():
         print("following the tangent vectors ...", file=sys.stderr)
     t0 = time.perf_counter()

@@ -9,6 +9,7 @@ import time
 
 from ..defaults import DEFAULT_ORBIT_ATOL as DEFAULT_ATOL
 from ..defaults import DEFAULT_ORBIT_RTOL as DEFAULT_RTOL
+from ..limits import check_count, check_tolerances
 from ._common import (
     add_system_options,
     dump_json,
@@ -38,7 +39,7 @@ def register(sub) -> None:
     g.add_argument("--tol", type=number, default=1e-10,
                    help="Newton tolerance on max|g_-a P(r) - r| (default 1e-10)")
     g.add_argument("--max-iter", type=positive_int, default=12,
-                   help="Newton iterations at most (default 12)")
+                   help="Newton iterations at most (default 12, at most 100)")
     g.add_argument("--shoot-rtol", type=number, default=DEFAULT_RTOL,
                    help=f"relative tolerance of the shooting integrations (default "
                         f"{DEFAULT_RTOL:g})")
@@ -55,10 +56,13 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     """Find the periodic orbit (modulo rotation) reached from the initial state and print it and its
     Floquet multipliers (or ``--json``). Returns 1 if Newton did not converge, else 0."""
-    from ..stability.floquet import convergence_orders, find_orbit
+    from ..stability.floquet import MAX_NEWTON_ITER, convergence_orders, find_orbit
 
     system = system_from_args(args)
-    require_positive(args, "tol", "shoot_rtol", "shoot_atol", "t_end")
+    require_positive(args, "tol", "t_end")
+    check_tolerances(args.shoot_rtol, args.shoot_atol, ("--shoot-rtol", "--shoot-atol"))
+    check_count(args.max_iter, "--max-iter", MAX_NEWTON_ITER,
+                what="sleighsync.stability.floquet.MAX_NEWTON_ITER")
     if not args.json and sys.stderr.isatty():
         print("finding the orbit ...", file=sys.stderr)
     t0 = time.perf_counter()

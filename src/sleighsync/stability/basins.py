@@ -21,7 +21,7 @@ import numpy as np
 import xarray as xr
 
 from ..engine.ensemble import run_ensemble
-from ..limits import MAX_TASKS, check_memory, check_tasks
+from ..limits import MAX_TASKS, check_memory, check_tasks, check_tolerances
 from ..params import System
 
 CLASSES = ("aligned", "opposed", "drift+", "drift-", "other", "failed")
@@ -103,6 +103,7 @@ def basins(system: System, n_theta: int = 32, *, X0: Sequence[float] | None = No
     x0s = np.array([system.platform.X0] if X0 is None else list(X0), dtype=float)
     if x0s.ndim != 1 or x0s.size == 0 or not np.all(np.isfinite(x0s)):
         raise ValueError("`X0` must hold finite displacements")
+    check_tolerances(rtol, atol)
     check_size(int(n_theta), x0s.size, max_tasks)
     th = np.arange(int(n_theta)) * (2 * math.pi / n_theta)
     systems = []

@@ -19,6 +19,7 @@ Branches of such orbits are followed in a parameter by :mod:`.continuation`.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -32,10 +33,87 @@ from ..engine.ensemble import run_ensemble
 from ..engine.layout import N_SLEIGH_R, R_SLEIGH, S_TH, S_U, S_W, Y_X, Y_XD, Y_Y, Y_YD
 from ..engine.model import n_state, pack_params
 from ..engine.variational import flow, n_reduced, reduced_from_full
+from ..limits import check_count, check_tolerances
 from ..params import System
 
 SYNC_TOL = 1e-6  # relative tolerance of the in-phase / anti-phase and heading tests
 DRIFT_TOL = 1e-7  # rad per period: an orbit drifting less is locked (symmetric ones: ~1e-12)
+MAX_NEWTON_ITER = 100
+"""Most Newton iterations an orbit solve may be given (``max_iter``): it converges
+quadratically in fewer than 12 from a guess it can converge from, and each iteration
+integrates the monodromy over a period (minutes for 256 sleighs)."""
+
+
+class SolverError(RuntimeError, ValueError):
+    """An integration of the orbit solvers failed at inputs that passed every check (a valid
+    but extreme parameter such as ``B = 1e300``, a forcing so fast that a run needs more than
+    the step budget). The message names the inputs and what stopped. A ``RuntimeError`` for
+    code that catches failed integrations, and a ``ValueError`` because its cause is the
+    input: the command line says it in one line (exit 2). ``what`` was integrated and ``why``
+    it stopped, as :func:`failure_text` puts them in the message."""
+
+    def __init__(self, message: str, what: str = "", why: str = "") -> None:
+        super().__init__(message)
+        self.what, self.why = what, why
+
+    def __reduce__(self):  # picklable with its fields (worker processes send it back)
+        return (type(self), (str(self), self.what, self.why))
+
+
+def named_inputs(system: System, limit: int = 6) -> str:
+    """The parameters of ``system`` that differ from their declared defaults, for a message:
+    ``"B=1e+300"``, ``"beta=2, phi=[0, 3.14159]"`` (at most ``limit``; ``"the defaults"``
+    when none does)."""
+    from ..params import PLATFORM_PARAMS, SLEIGH_PARAMS, default_theta0
+
+    def fmt(vals) -> str:
+        if len(set(vals)) == 1:
+            return f"{vals[0]:.6g}"
+        shown = ", ".join(f"{v:.6g}" for v in vals[:3])
+        return f"[{shown}{', ...' if len(vals) > 3 else ''}]"
+
+    out = []
+    for name, decl in SLEIGH_PARAMS.items():
+        vals = system.sleigh_values(name)
+        ref = default_theta0(system.n) if name == "theta0" else [decl.default] * system.n
+        if any(v != r for v, r in zip(vals, ref, strict=True)):
+            out.append(f"{name}={fmt(vals)}")
+    for name, decl in PLATFORM_PARAMS.items():
+        if getattr(system.platform, name) != decl.default:
+            out.append(f"{name}={getattr(system.platform, name):.6g}")
+    if system.forcing.Omega is not None:
+        out.append(f"Omega={system.forcing.Omega:.6g}")
+    elif system.forcing.beta != 1.0:
+        out.append(f"beta={system.forcing.beta:.6g}")
+    if not out:
+        return "the defaults"
+    return ", ".join(out[:limit]) + (f" and {len(out) - limit} more" if len(out) > limit else "")
+
+
+def _integrate(system: System, p: np.ndarray, y0: np.ndarray, t0: float, times, rtol: float,
+               atol: float, what: str) -> np.ndarray:
+    """:func:`~sleighsync.engine.variational.flow`, with a failure raised as
+    :class:`SolverError` naming the inputs and ``what`` was integrated."""
+    try:
+        return flow(p, y0, system.n, t0, times, rtol=rtol, atol=atol)
+    except RuntimeError as exc:
+        why = _status_text(exc)
+        raise SolverError(failure_text(system, what, why, rtol, atol), what, why) from None
+
+
+def _status_text(exc: Exception) -> str:
+    from ..engine.layout import STATUS
+
+    m = re.search(r"status (\d+)", str(exc))
+    return STATUS.get(int(m.group(1)), str(exc)) if m else str(exc)
+
+
+def failure_text(system: System, what: str, why: str, rtol: float, atol: float) -> str:
+    """One line: the orbit solver failed at these inputs, where and why."""
+    return (f"the orbit solver failed at {named_inputs(system)} (integration rtol {rtol:g}, "
+            f"atol {atol:g}): {what} stopped with {why}; the inputs pass their checks but the "
+            f"integrator cannot follow this system (values nearer the defaults, or a shorter "
+            f"run, may)")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -119,7 +197,9 @@ def period_map(system: System, r: np.ndarray, *, periods: int = 1, columns: int 
     y0[:nr] = r
     for k in range(min(columns, nr)):
         y0[nr * (k + 1) + k] = 1.0
-    yT = flow(p, y0, n, 0.0, [periods * system.period], rtol=rtol, atol=atol)[0]
+    yT = _integrate(system, p, y0, 0.0, [periods * system.period], rtol, atol,
+                    f"the integration over {periods} forcing period{'s' if periods > 1 else ''}"
+                    f" ({periods * system.period:.4g} s)")[0]
     Phi = yT[nr:nr * (nr + 1)].reshape(nr, nr).T if columns >= nr else None
     sens = yT[nr * (nr + 1):].copy() if columns == nr + 1 else None
     return yT[:nr].copy(), Phi, sens
@@ -259,7 +339,9 @@ def guess_from_simulation(system: System, t_end: float = 1000.0, *, rtol: float 
     res = run_ensemble([system], k * system.period, average_periods=1, rtol=rtol, atol=atol,
                        threads=1, errors="ignore")  # a guess: checked below, refined by Newton
     if res.status[0] != 0:
-        raise RuntimeError(f"the guess run failed: {res.row(0)['status']}")
+        what = f"the run to the first guess ({k * system.period:.4g} s from the initial state)"
+        why = res.row(0)["status"]
+        raise SolverError(failure_text(system, what, why, rtol, atol), what, why)
     r = reduced_from_full(res.final[0], system.n)
     th = _theta_index(system.n)
     r[th] -= 2 * math.pi * np.round(r[th[0]] / (2 * math.pi))  # a symmetry: rotation by 2 pi k
@@ -321,7 +403,7 @@ def _solve_newton(system: System, r0: np.ndarray, alpha0: np.ndarray | None, *, 
 def _sample(system: System, r: np.ndarray, period: float, nsamp: int, rtol: float, atol: float,
             p: np.ndarray) -> np.ndarray:
     times = np.linspace(0.0, period, nsamp + 1)[1:]
-    ys = flow(p, r, system.n, 0.0, times, rtol=rtol, atol=atol)
+    ys = _integrate(system, p, r, 0.0, times, rtol, atol, "the sampling of one period")
     return np.vstack([r[None, :], ys])  # nsamp + 1 rows over [0, period]
 
 
@@ -436,6 +518,9 @@ def find_orbit(system: System, guess: np.ndarray | None = None, *, alpha: Sequen
         raise ValueError(f"`periods` must be an integer >= 1, got {periods!r}")
     if n_samples < 2 or n_samples % 2:
         raise ValueError(f"`n_samples` must be an even integer >= 2, got {n_samples!r}")
+    check_tolerances(rtol, atol)
+    max_iter = check_count(max_iter, "max_iter", MAX_NEWTON_ITER, low=0,
+                           what="sleighsync.stability.floquet.MAX_NEWTON_ITER")
     n = system.n
     nr = n_reduced(n)
     if guess is None:

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from ..defaults import DEFAULT_LYAP_T_END, DEFAULT_ORBIT_ATOL, DEFAULT_ORBIT_RTOL
+from ..limits import check_tolerances, check_workers
 from ..params import System
 
 MAX_PERIOD_MULTIPLE = 12
@@ -133,7 +134,13 @@ def _check_protocol(t_end: float, t_transient: float, interval: float) -> int:
         raise ValueError(f"`interval` must be > 0, got {interval:g}")
     if t_transient < 0:
         raise ValueError(f"`t_transient` must be >= 0, got {t_transient:g}")
-    k = int(round((t_end - t_transient) / interval))
+    kf = (t_end - t_transient) / interval
+    if not math.isfinite(kf) or kf > MAX_RENORMALIZATIONS + 1:  # counted as a float first
+        raise ValueError(f"the measured time `t_end` - `t_transient` = "
+                         f"{t_end - t_transient:g} s holds {kf:.4g} renormalisation intervals of "
+                         f"{interval:g} s; at most {MAX_RENORMALIZATIONS:,} are allowed "
+                         f"({MAX_RENORMALIZATIONS * interval:.4g} s here)")
+    k = int(round(kf))
     if k > MAX_RENORMALIZATIONS:
         raise ValueError(f"the measured time `t_end` - `t_transient` = "
                          f"{t_end - t_transient:g} s holds {k:,} renormalisation intervals of "
@@ -252,14 +259,14 @@ def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
     """
     from ..engine.layout import R_SLEIGH, S_TH
     from ..engine.model import initial_state, n_state, pack_params
-    from ..engine.variational import flow, n_reduced, reduced_from_full
-    from .floquet import generators
+    from ..engine.variational import n_reduced, reduced_from_full
+    from .floquet import _integrate, generators
 
     if isinstance(periods, bool) or not isinstance(periods, (int, np.integer)) or periods < 1:
         raise ValueError(f"`periods` must be an integer >= 1, got {periods!r}")
-    for name, v in (("rtol", rtol), ("atol", atol)):
-        if not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v)):
-            raise ValueError(f"`{name}` must be a finite number > 0, got {v!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"`seed` must be an integer >= 0, got {seed!r}")
+    check_tolerances(rtol, atol)
     if not (isinstance(t0, (int, float, np.floating)) and math.isfinite(t0)):
         raise ValueError(f"`t0` must be a finite number, got {t0!r}")
     t0 = float(t0)
@@ -279,7 +286,8 @@ def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
         if r.shape != (nr,) or not np.all(np.isfinite(r)):
             raise ValueError(f"`start` must be a reduced state of {nr} finite values")
     if t_transient > 0:
-        r = flow(p, r, n, t0, [t0 + t_transient], rtol=rtol, atol=atol)[0]
+        r = _integrate(system, p, r, t0, [t0 + t_transient], rtol, atol,
+                       f"the transient ({t_transient:.6g} s)")[0]
     rng = np.random.default_rng(seed)
     # on fixed ground the platform is held: its components stay out of the tangent vectors
     active = np.arange(R_SLEIGH, nr) if system.model == "fixed" else np.arange(nr)
@@ -300,7 +308,8 @@ def largest_lyapunov(system: System, *, t_end: float = DEFAULT_LYAP_T_END,
     t = t0 + t_transient
     y = np.concatenate([r, v, w])
     for j in range(k):
-        y = flow(p, y, n, t, [t + interval], rtol=rtol, atol=atol)[0]
+        y = _integrate(system, p, y, t, [t + interval], rtol, atol,
+                       f"the tangent integration at t = {t:.6g} s")[0]
         t += interval
         r = y[:nr]
         theta[j + 1] = r[th1]
@@ -378,8 +387,7 @@ def lyapunov_of_rows(result: Any, rows: Any = None, *, t_end: float = DEFAULT_LY
     from ..engine.model import n_state
     from ..engine.variational import reduced_from_full
 
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-        raise ValueError(f"`workers` must be an integer >= 1, got {workers!r}")
+    workers = check_workers(workers)  # before any process starts
     if progress is not None and not callable(progress):
         raise TypeError(f"`progress` must be a callable progress(done, total), got "
                         f"{type(progress).__name__}")

@@ -27,9 +27,17 @@ import numpy as np
 
 from ..engine.layout import N_SLEIGH_R, R_SLEIGH, S_TH, S_W, Y_Y, Y_YD
 from ..engine.model import pack_params
-from ..engine.variational import flow, n_reduced
+from ..engine.variational import n_reduced
 from ..params import System
-from .floquet import DEFAULT_ATOL, DEFAULT_RTOL, _active, _linear_act, act, generators
+from .floquet import (
+    DEFAULT_ATOL,
+    DEFAULT_RTOL,
+    _active,
+    _integrate,
+    _linear_act,
+    act,
+    generators,
+)
 
 
 def reflection(n: int) -> np.ndarray:
@@ -54,7 +62,8 @@ def half_map(system: System, r: np.ndarray, *, columns: bool = True, rtol: float
     y0[:nr] = r
     for k in range(ncol):
         y0[nr * (k + 1) + k] = 1.0
-    y = flow(p, y0, n, 0.0, [0.5 * system.period], rtol=rtol, atol=atol)[0]
+    y = _integrate(system, p, y0, 0.0, [0.5 * system.period], rtol, atol,
+                   "the integration over half a forcing period")[0]
     R = reflection(n)
     H = R * y[:nr]
     if not columns:
