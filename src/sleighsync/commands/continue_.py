@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     """Continue the periodic orbits in ``--vary`` (dphi by default) from each of ``--starts``
     and print the branches and boundaries (or ``--json``); write ``--output`` / ``--plot`` if
     given. Returns 1 if no orbit was found at any start, else 0."""
-    from ..stability.continuation import check_size, continue_orbits
+    from ..stability.continuation import check_size, continue_orbits, step_rule
     from ..stability.plots import plot_branches
 
     system = system_from_args(args)
@@ -94,6 +94,9 @@ def run(args: argparse.Namespace) -> int:
     lo, hi = args.span if args.span is not None else (0.0, 2 * math.pi)
     if not lo < hi:
         raise ValueError(f"--span must be increasing, got {lo:g} {hi:g}")
+    if not math.isfinite(hi - lo):
+        raise ValueError(f"--span is too wide: its width {hi:g} - ({lo:g}) is not a finite "
+                         "number")
     starts = args.starts
     if starts is None:
         starts = list(DEFAULT_STARTS) if param.name == "dphi" else [param.get(system)]
@@ -101,12 +104,14 @@ def run(args: argparse.Namespace) -> int:
     for name, v in (("step", step), ("width", args.width)):
         if not v > 0:
             raise ValueError(f"--{name} must be > 0, got {v:g}")
+    step = min(step, hi - lo)  # as continue_orbits takes it
     for d in starts:
         if not lo <= d <= hi:
             raise ValueError(f"--starts: {d:g} lies outside --span [{lo:g}, {hi:g}]")
     require_positive(args, "t_end")
     check_outputs(args, (".csv", ".parquet"))
-    total = check_size(len(starts), (lo, hi), step, args.max_tasks, param.unit or "units")
+    total = check_size(len(starts), (lo, hi), step, args.max_tasks, param.unit or "units",
+                       *step_rule(param, system, (lo, hi)))
     prog = Progress("continuation", total, unit="orbits (estimate)", quiet=args.quiet or args.json)
     t0 = time.perf_counter()
     try:
@@ -127,7 +132,12 @@ def run(args: argparse.Namespace) -> int:
         write_atomic(args.plot, lambda p: plot_branches(cont, p))
     rc = 0 if len(cont.table) else 1  # no orbit found at any start
     if args.json:
-        print(dump_json({"parameter": param.label,
+        print(dump_json({"parameter": param.label, "span": [lo, hi],
+                         "complete": cont.complete, "covered": cont.covered,
+                         "coverage": cont.coverage_text(),
+                         "ends": [e.to_dict() for e in cont.ends],
+                         "failed_starts": [{"value": v, "reason": w}
+                                           for v, w in cont.failed_starts],
                          "boundaries": [b.to_dict() for b in cont.boundaries],
                          "bifurcations": [b.to_dict() for b in cont.bifurcations],
                          "table": cont.table.to_dict(orient="records"), "wall_time": wall}))
@@ -143,8 +153,12 @@ def run(args: argparse.Namespace) -> int:
         rel = part["regime"].iloc[len(part) // 2]
         print(f"branch {b} ({rel}): {param.label} {part['value'].min():.5f} .. "
               f"{part['value'].max():.5f}, {len(st)} of {len(part)} orbits stable")
+    if not cont.complete:  # what was not covered is not known to be free of boundaries
+        print(f"incomplete: {cont.coverage_text()}")
+    none = " none" if cont.complete else \
+        f" none in what was covered ({', '.join(f'{a:.6g} to {b:.6g}' for a, b in cont.covered)})"
     print(f"boundaries ({param.label}, uncertainty, kind, critical multiplier):"
-          + ("" if cont.boundaries else " none"))
+          + ("" if cont.boundaries else none))
     for bd in cont.boundaries:
         z = bd.critical_multiplier
         print(f"  branch {bd.branch} ({bd.regime}): {bd.value:.8f} +- "

@@ -40,6 +40,7 @@ from ..engine.variational import n_reduced
 from ..params import System
 from .floquet import (
     Orbit,
+    SolverError,
     _active,
     _finish,
     _linear_act,
@@ -56,6 +57,18 @@ CONTINUITY = 0.3  # a corrected point may lie at most this fraction of the step 
 MAX_LOCATE = 60  # iterations of the event search at most
 FD_STEP = 1e-6  # relative step of the central differences in the parameter
 G_NOISE = 1e-10  # accuracy of a multiplier's modulus at the shooting tolerances (rtol 1e-12)
+REL_STEP = 0.1
+"""A step moves a parameter that is not a phase by at most this fraction of its scale, the
+larger of ``|lam|`` and the parameter's own scale (:func:`step_cap`): steps of about 10 % in
+``log(lam)`` where ``lam`` spans decades. The count of unstable multipliers is compared
+between consecutive points only, so a step that jumps over a pair of bifurcations (out and
+back in) sees neither; the scale of the parameter, not the width of the span, is what bounds
+how close such a pair can lie (at the paper's constants the pitchforks at beta = 0.555 and
+0.792 are 0.24 apart, and ``(100 - 0.5) / 64`` = 1.55 jumped both)."""
+COMPLETE_ENDS = ("span", "closed", "drift changes sign")
+"""The ends of a leg (:class:`Leg`) at which the branch was followed as far as it goes: the
+span's end, back to its start, or (a drifting branch) into the pitchfork it was born at. The
+others (``no continuous orbit``, ``points``) stop early and say why in ``Leg.detail``."""
 
 
 @dataclass
@@ -138,6 +151,7 @@ class Problem:
         if weight is None:
             self.w[:na] = 1.0 / na
         self._cache: dict[float, tuple[System, np.ndarray]] = {}
+        self.last_failure = ""  # why the last :meth:`correct` returned None
 
     # -- packing ---------------------------------------------------------------------------
     def system_at(self, lam: float) -> tuple[System, np.ndarray]:
@@ -222,23 +236,38 @@ class Problem:
         """Newton on ``F(x) = 0, c . x = d`` from ``x0``; ``None`` if it fails."""
         x = np.array(x0, dtype=float)
         res_hist: list[float] = []
+        label = self.param.label
         for it in range(self.max_iter + 1):
             try:
                 F, Fz, Flam, Phi = self.linearize(x)
-            except (RuntimeError, ValueError):  # integration failed, parameter out of bounds
+            except SolverError as exc:  # the integration failed
+                self.last_failure = f"{exc.what} stopped with {exc.why} at {label} = " \
+                                    f"{x[-1]:.6g}"
+                return None
+            except (RuntimeError, ValueError) as exc:  # e.g. the parameter out of its bounds
+                self.last_failure = str(exc)
                 return None
             res = float(np.max(np.abs(F)))
             res_hist.append(res)
             if not math.isfinite(res):
+                self.last_failure = f"the residual became non-finite at {label} = {x[-1]:.6g}"
                 return None
             if res < self.tol and abs(float(c @ x) - d) <= 1e-12 * max(1.0, abs(d)):
                 return self._point(x, Phi, Fz, Flam, res_hist)
-            if it == self.max_iter or (it > 3 and res > 10 * res_hist[0]):
+            if it == self.max_iter:
+                self.last_failure = (f"Newton did not reach the tolerance {self.tol:g} in "
+                                     f"{self.max_iter} iterations (residual {res:.2g} at "
+                                     f"{label} = {x[-1]:.6g})")
+                return None
+            if it > 3 and res > 10 * res_hist[0]:
+                self.last_failure = (f"Newton diverged (residual {res_hist[0]:.2g} to "
+                                     f"{res:.2g} at {label} = {x[-1]:.6g})")
                 return None
             J = np.vstack([np.column_stack([Fz, Flam]), c[None, :]])
             try:
                 dx = np.linalg.solve(J, -np.concatenate([F, [float(c @ x) - d]]))
             except np.linalg.LinAlgError:
+                self.last_failure = f"the Jacobian was singular at {label} = {x[-1]:.6g}"
                 return None
             x = x + dx
         return None
@@ -530,6 +559,43 @@ class Leg:
     points: list[Point]
     events: list[Event]
     end: str  # "span", "closed", "no continuous orbit", "drift changes sign", "points"
+    detail: str = ""  # why it stopped there, in words (for the ends not in COMPLETE_ENDS)
+
+    @property
+    def complete(self) -> bool:
+        """Whether the branch was followed as far as it goes (:data:`COMPLETE_ENDS`)."""
+        return self.end in COMPLETE_ENDS
+
+
+def step_cap(step: float, rel_step: float | None, scale: float) -> Callable[[float], float]:
+    """The largest step at the parameter value ``lam``: ``step``, and with ``rel_step`` at
+    most ``rel_step * max(|lam|, scale)``."""
+    if rel_step is None:
+        return lambda lam: step
+    return lambda lam: min(step, rel_step * max(abs(lam), scale))
+
+
+def step_count(span: tuple[float, float], step: float, rel_step: float | None,
+               scale: float) -> float:
+    """Steps of :func:`step_cap`'s largest size across ``span`` (the integral of
+    ``dlam / cap(lam)``): what a branch takes at least to cross it."""
+    lo, hi = span
+    if rel_step is None or rel_step * scale >= step:
+        return (hi - lo) / step
+    c1, c2 = scale, step / rel_step  # |lam| where the cap becomes relative, then ``step``
+
+    def G(u: float) -> float:  # steps from 0 to |lam| = u
+        if u <= c1:
+            return u / (rel_step * c1)
+        if u <= c2:
+            return c1 / (rel_step * c1) + math.log(u / c1) / rel_step
+        return 1.0 / rel_step + math.log(c2 / c1) / rel_step + (u - c2) / step
+
+    if lo >= 0:
+        return G(hi) - G(lo)
+    if hi <= 0:
+        return G(-lo) - G(-hi)
+    return G(hi) + G(-lo)
 
 
 def _lands(lam: float, span: tuple[float, float]) -> int:
@@ -539,17 +605,22 @@ def _lands(lam: float, span: tuple[float, float]) -> int:
 
 def follow(prob: Problem, seed: Point, direction: int, *, span: tuple[float, float],
            step: float, min_step: float, width: float, method: str = "arclength",
-           max_points: int = 10_000, on_point: Callable[[Point], None] | None = None) -> Leg:
+           max_points: int = 10_000, on_point: Callable[[Point], None] | None = None,
+           rel_step: float | None = None, scale: float = 1.0) -> Leg:
     """Follow the branch of ``seed`` starting in the parameter direction ``direction`` (+1, -1).
 
     ``method``: ``"arclength"`` (steps of ``h`` along the tangent, around folds) or
     ``"natural"`` (steps of ``h`` in the parameter, tangent predictor; stops at a fold). The
-    step is halved down to ``min_step`` when the corrector fails or leaves the branch
+    step is halved down to ``min_step`` (at most 1/1024 of the largest step there) when the
+    corrector fails or leaves the branch
     (:func:`on_branch`, or a change of heading relation), doubled back after a success. The
     branch stops at the ends of ``span`` (a point is placed exactly there), when it closes on
     itself, when no continuous orbit is found one ``min_step`` further, or (a drifting branch)
-    where its drift changes sign: it has reached the symmetric orbit it bifurcated from.
+    where its drift changes sign: it has reached the symmetric orbit it bifurcated from; the
+    :class:`Leg` says which, and why in words when it stopped early. With ``rel_step`` no step
+    exceeds ``rel_step * max(|lam|, scale)`` (:func:`step_cap`).
     """
+    cap = step_cap(step, rel_step, scale)
     e_lam = np.zeros(len(seed.x))
     e_lam[-1] = 1.0
     t = prob.tangent(seed, None)
@@ -559,18 +630,23 @@ def follow(prob: Problem, seed: Point, direction: int, *, span: tuple[float, flo
     cur, prev = seed, None
     pts: list[Point] = []
     events: list[Event] = []
-    h = step
+    h = cap(seed.lam)
     s = 0.0
     far = 0.0
+    label = prob.param.label
     while len(pts) < max_points:
         t = cur.tangent
         if (cur.lam >= span[1] - 1e-12 and t[-1] > 0) or \
                 (cur.lam <= span[0] + 1e-12 and t[-1] < 0):
             return Leg(pts, events, "span")
+        h = min(h, cap(cur.lam))
+        h_min = min(min_step, cap(cur.lam) / 1024)
         landing = False
         if method == "natural":
             if abs(t[-1]) < 1e-12:
-                return Leg(pts, events, "no continuous orbit")
+                return Leg(pts, events, "no continuous orbit",
+                           f"the branch turns back at {label} = {cur.lam:.6g} (a fold), which "
+                           "natural-parameter steps cannot pass; use arclength continuation")
             lam_new = cur.lam + direction * h
             if _lands(lam_new, span):
                 lam_new, landing = span[1] if direction > 0 else span[0], True
@@ -604,10 +680,24 @@ def follow(prob: Problem, seed: Point, direction: int, *, span: tuple[float, flo
         if ok and new.orbit.regime != cur.orbit.regime:
             ok = False  # onto another branch
         if not ok:
-            if h > min_step:
-                h = max(min_step, h / 2)
+            if h > h_min:
+                h = max(h_min, h / 2)
                 continue
-            return Leg(pts, events, "no continuous orbit")
+            if new is None:
+                why = prob.last_failure or "the corrector failed"
+            elif not on_branch(prob, new.x, pred, cur.x):
+                why = (f"the corrector left the branch (landed {prob.norm(new.x - pred):.2g} "
+                       f"off the predictor, on another branch)")
+            else:
+                why = (f"the orbit there is of another regime ({cur.orbit.regime} to "
+                       f"{new.orbit.regime})")
+            mm = cur.orbit.max_modulus
+            if abs(mm - 1.0) < 1e-6:  # a nearly neutral direction: the orbit is ill-determined
+                why += (f"; the last orbit's largest non-symmetry |multiplier| is {mm:.10f}, "
+                        f"nearly neutral, so the orbit is barely determined there")
+            return Leg(pts, events, "no continuous orbit",
+                       f"no orbit continuous with the branch was found one step of {h:.3g} "
+                       f"beyond {label} = {cur.lam:.6g}: {why}")
         new.tangent = prob.tangent(new, t)
         s += direction * prob.norm(new.x - cur.x)
         new.s = s
@@ -633,5 +723,7 @@ def follow(prob: Problem, seed: Point, direction: int, *, span: tuple[float, flo
             return Leg(pts, events, "closed")
         if landing:
             return Leg(pts, events, "span")
-        h = min(step, 2 * h) if new.iterations <= 4 else h
-    return Leg(pts, events, "points")
+        h = min(cap(new.lam), 2 * h) if new.iterations <= 4 else min(h, cap(new.lam))
+    return Leg(pts, events, "points",
+               f"the branch took {max_points:,} points (the most a branch may) by {label} = "
+               f"{cur.lam:.6g}")

@@ -22,10 +22,18 @@ from ..angles import wrap_angle
 from ..defaults import CONTINUATION_METHODS as METHODS  # (declared with every default)
 from ..defaults import DEFAULT_BOUNDARY_WIDTH as DEFAULT_WIDTH
 from ..defaults import DEFAULT_STARTS
-from ..limits import MAX_TASKS, check_tasks
+from ..limits import MAX_TASKS, check_count, check_tasks, check_tolerances
 from ..params import System, build_system
 from . import arclength as al
-from .floquet import DEFAULT_ATOL, DEFAULT_RTOL, Orbit, find_orbit
+from .floquet import (
+    DEFAULT_ATOL,
+    DEFAULT_RTOL,
+    MAX_NEWTON_ITER,
+    Orbit,
+    SolverError,
+    find_orbit,
+    named_inputs,
+)
 from .parameter import Parameter, parameter
 
 END_SNAP = 1e-3
@@ -78,10 +86,41 @@ class Boundary:
                 "regime": self.regime, "joins": self.joins, "s": self.s}
 
 
+@dataclass(frozen=True)
+class BranchEnd:
+    """Where one way of one branch stopped and why: ``value`` of the parameter there,
+    ``direction`` (+1 up, -1 down in the parameter at the seed), ``reason`` (an end of
+    :class:`~.arclength.Leg`: ``span``, ``closed``, ``drift changes sign``, ``no continuous
+    orbit``, ``points``), ``detail`` in words, ``complete`` (the branch was followed as far as
+    it goes: :data:`~.arclength.COMPLETE_ENDS`)."""
+
+    branch: int
+    direction: int
+    value: float
+    reason: str
+    detail: str
+    complete: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """The end as plain data (JSON)."""
+        return {"branch": self.branch, "direction": self.direction, "value": self.value,
+                "reason": self.reason, "detail": self.detail, "complete": self.complete}
+
+    def text(self, label: str) -> str:
+        """One line: ``branch 0 stopped at beta = 65.6179 going up: ...``."""
+        way = "up" if self.direction > 0 else "down"
+        return f"branch {self.branch} stopped at {label} = {self.value:.6g} going {way}: " \
+               f"{self.detail or self.reason}"
+
+
 @dataclass
 class Continuation:
     """Branch table (one row per computed orbit), the stability boundaries and branch ends,
-    every located bifurcation (``bifurcations``, a superset), the orbits."""
+    every located bifurcation (``bifurcations``, a superset), the orbits; where each branch
+    stopped and why (``ends``), and the starts at which no orbit was found (``failed_starts``:
+    ``(value, why)``). Boundaries are known only where a branch went: :attr:`complete` says
+    whether every branch was followed as far as it goes, :attr:`covered` which parts of
+    ``span`` the branches cover."""
 
     table: pd.DataFrame
     boundaries: list[Boundary]
@@ -89,15 +128,54 @@ class Continuation:
     bifurcations: list[Boundary] | None = None
     parameter: str = "dphi"
     span: tuple[float, float] = (0.0, 2 * math.pi)
+    ends: list[BranchEnd] = field(default_factory=list)
+    failed_starts: list[tuple[float, str]] = field(default_factory=list)
+
+    @property
+    def complete(self) -> bool:
+        """Every branch followed as far as it goes (span ends, closed, into a pitchfork), and an
+        orbit found at every start."""
+        return all(e.complete for e in self.ends) and not self.failed_starts \
+            and len(self.table) > 0
+
+    @property
+    def covered(self) -> list[tuple[float, float]]:
+        """The parts of ``span`` some branch passes through (merged, increasing)."""
+        t = self.table
+        if not len(t):
+            return []
+        parts = sorted((float(g["value"].min()), float(g["value"].max()))
+                       for _, g in t.groupby("branch"))
+        out = [parts[0]]
+        for lo, hi in parts[1:]:
+            if lo <= out[-1][1]:
+                out[-1] = (out[-1][0], max(out[-1][1], hi))
+            else:
+                out.append((lo, hi))
+        return out
+
+    def coverage_text(self) -> str:
+        """One line: what the branches covered of ``span`` and, for an incomplete continuation,
+        where and why each branch stopped early ("" for a complete one)."""
+        if self.complete:
+            return ""
+        lab = self.parameter
+        cov = ", ".join(f"{lo:.6g} to {hi:.6g}" for lo, hi in self.covered) or "nothing"
+        head = f"covered {lab} {cov} of {self.span[0]:.6g} to {self.span[1]:.6g}"
+        parts = [e.text(lab) for e in self.ends if not e.complete]
+        parts += [f"no orbit found at the start {lab} = {v:.6g} ({why})"
+                  for v, why in self.failed_starts]
+        return head + (": " + "; ".join(parts) if parts else "")
 
     def __repr__(self) -> str:
         n_branches = self.table["branch"].nunique() if len(self.table) else 0
         at = ", ".join(f"{b.value:.4f}" for b in self.boundaries[:8])
         more = ", ..." if len(self.boundaries) > 8 else ""
         unit = " rad" if self.parameter == "dphi" else ""
+        early = "" if self.complete else f"; INCOMPLETE: {self.coverage_text()}"
         return (f"<Continuation: {len(self.table)} orbits on {n_branches} branch(es), "
                 f"{len(self.boundaries)} boundaries"
-                + (f" at {self.parameter} = {at}{more}{unit}>" if at else ">"))
+                + (f" at {self.parameter} = {at}{more}{unit}" if at else "") + early + ">")
 
     def _repr_html_(self) -> str:
         import html
@@ -228,15 +306,33 @@ def _same_orbit(a: dict[str, Any], b: dict[str, Any], tol: float = 1e-7,
     return False
 
 
+def step_rule(param: Parameter, system: System,
+              span: tuple[float, float]) -> tuple[float | None, float]:
+    """``(rel_step, scale)`` of :func:`~.arclength.step_cap` for a continuation in ``param``:
+    none for a phase (dphi, phi: ``step`` alone, over a circle), else steps of at most
+    :data:`~.arclength.REL_STEP` of the larger of ``|value|`` and the parameter's scale, its
+    value in ``system`` (where that is 0: the span's width over 64)."""
+    if param.periodic:
+        return None, 1.0
+    scale = abs(param.get(system))
+    if not (math.isfinite(scale) and scale > 0):
+        scale = (span[1] - span[0]) / 64
+    return al.REL_STEP, scale
+
+
 def check_size(n_starts: int, span: tuple[float, float], step: float,
-               max_tasks: int = MAX_TASKS, what: str = "rad") -> int:
-    """Orbits a continuation computes at least (every branch steps across ``span``), or
-    ``ValueError`` above ``max_tasks`` (a tiny ``step`` would run for ever); nothing computed."""
+               max_tasks: int = MAX_TASKS, what: str = "rad", rel_step: float | None = None,
+               scale: float = 1.0) -> int:
+    """Orbits a continuation computes at least (every branch steps across ``span``, with the
+    steps of :func:`~.arclength.step_cap`), or ``ValueError`` above ``max_tasks`` (a tiny
+    ``step`` would run for ever); nothing computed."""
     steps = (span[1] - span[0]) / step
+    if math.isfinite(steps) and rel_step is not None:
+        steps = al.step_count(span, step, rel_step, scale)
     if not math.isfinite(steps):  # a subnormal step
         raise ValueError(f"`step` = {step:g} is too small for a span of {span[1] - span[0]:g} "
                          f"{what}; raise `step`")
-    n = n_starts * (math.floor(steps) + 2)
+    n = n_starts * (math.floor(min(steps, 1e18)) + 2)
     check_tasks(n, f"a continuation of {n_starts} branch{'es' if n_starts != 1 else ''} across "
                    f"{span[1] - span[0]:g} {what} in steps of `step` = {step:g}", max_tasks,
                 advice="raise `step`", unit="orbits at least")
@@ -249,7 +345,7 @@ class _Branch:
     prob: al.Problem
     points: list[al.Point]  # in arclength order
     events: list[al.Event]
-    ends: tuple[str, str]
+    ends: tuple[BranchEnd, BranchEnd]  # going down, going up from the seed
 
 
 def _point_row(branch: int, pt: al.Point) -> dict[str, Any]:
@@ -320,7 +416,11 @@ def continue_orbits(system: System | None = None, vary: str | Parameter = "dphi"
         ``"arclength"`` (pseudo-arclength: around folds) or ``"natural"`` (stops at a fold).
     step, min_step
         Largest and smallest step (arclength units, about the parameter's; default
-        ``span / 64`` and ``step / 1024``).
+        ``span / 64`` and ``step / 1024``; ``step`` at most the span's width). For a
+        parameter that is not a phase a step is also at most :data:`~.arclength.REL_STEP`
+        (10 %) of the larger of ``|value|`` and the parameter's value in ``system``
+        (:func:`step_rule`): on a span of decades the steps are even in ``log(value)``, so
+        that a pair of bifurcations close together at small values is not jumped over.
     width
         Every event is located until its bracket in the parameter is this narrow.
     switch
@@ -334,7 +434,9 @@ def continue_orbits(system: System | None = None, vary: str | Parameter = "dphi"
         max_modulus, omegabar, alpha, sync_state, heading_relation, heading_difference,
         platform_amplitude, newton_iterations, residual, ubar_i, mult_j_re/im (three largest
         non-symmetry multipliers), symmetry_multiplier_error); ``boundaries``: changes of
-        stability and branch ends; ``bifurcations``: every located event.
+        stability and branch ends; ``bifurcations``: every located event; ``ends``: where
+        and why each branch stopped (``complete``, ``covered``, ``coverage_text()``: what
+        of ``span`` the boundaries are known for).
     """
     system = build_system() if system is None else system
     if not isinstance(system, System):
@@ -349,23 +451,35 @@ def continue_orbits(system: System | None = None, vary: str | Parameter = "dphi"
     elif span is None:
         raise ValueError(f"`span` must be given for a continuation in {param.label}")
     span = (float(span[0]), float(span[1]))
-    if not (math.isfinite(span[0]) and math.isfinite(span[1]) and span[0] < span[1]):
-        raise ValueError(f"`span` must be increasing and finite, got {span!r}")
+    if not (math.isfinite(span[0]) and math.isfinite(span[1]) and span[0] < span[1]
+            and math.isfinite(span[1] - span[0])):
+        raise ValueError(f"`span` must be increasing and finite (its width too), got {span!r}")
     starts = [param.get(system)] if starts is None else [float(v) for v in starts]
     step = (span[1] - span[0]) / 64 if step is None else step
-    min_step = step / 1024 if min_step is None else min_step
-    for name, v in (("step", step), ("width", width), ("min_step", min_step)):
+    for name, v in (("step", step), ("width", width)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise ValueError(f"`{name}` must be a number > 0, got {v!r}")
+    step = min(step, span[1] - span[0])  # a longer step would leave the span in one
+    min_step = step / 1024 if min_step is None else min_step
+    if not (isinstance(min_step, (int, float)) and math.isfinite(min_step) and min_step > 0):
+        raise ValueError(f"`min_step` must be a number > 0, got {min_step!r}")
+    max_iter = check_count(max_iter, "max_iter", MAX_NEWTON_ITER, low=0,
+                           what="sleighsync.stability.floquet.MAX_NEWTON_ITER")
     for d0 in starts:
         if not (span[0] <= d0 <= span[1]):
             raise ValueError(f"start {param.label} = {d0:g} lies outside span {span!r}")
         param.set(system, d0)  # raises for a value outside the parameter's bounds
-    check_size(len(starts), span, step, max_tasks, param.unit or "units")
+    check_tolerances(rtol, atol)
+    rel_step, scale = step_rule(param, system, span)
+    n_min = check_size(len(starts), span, step, max_tasks, param.unit or "units", rel_step,
+                       scale)
     kw = {"tol": tol, "max_iter": max_iter, "rtol": rtol, "atol": atol, "n_samples": n_samples}
     fkw = {"span": span, "step": step, "min_step": min_step, "width": width,
-           "method": method, "max_points": int(8 * (span[1] - span[0]) / step) + 200}
+           "method": method, "max_points": 8 * (n_min // len(starts)) + 200,
+           "rel_step": rel_step, "scale": scale}
     branches: list[_Branch] = []
+    failed: list[tuple[float, str]] = []  # (start, why no orbit was found there)
+    solver_errors: list[SolverError] = []
 
     def seen(b: int):
         if progress is None:
@@ -381,18 +495,24 @@ def continue_orbits(system: System | None = None, vary: str | Parameter = "dphi"
         for p in lo.points:
             p.s = -abs(p.s)
         pts = list(reversed(lo.points)) + [seed] + hi.points
-        br = _Branch(b, prob, pts, lo.events + hi.events, (lo.end, hi.end))
+        ends = tuple(BranchEnd(b, d, leg.points[-1].lam if leg.points else seed.lam, leg.end,
+                               leg.detail, leg.complete) for d, leg in ((-1, lo), (1, hi)))
+        br = _Branch(b, prob, pts, lo.events + hi.events, ends)
         branches.append(br)
         return br
 
     for d0 in starts:
         s0 = param.set(system, d0)
-        o0 = find_orbit(s0, guess_time=guess_time, tol=tol, max_iter=max_iter, rtol=rtol,
-                        atol=atol, n_samples=n_samples)
+        try:
+            o0 = find_orbit(s0, guess_time=guess_time, tol=tol, max_iter=max_iter, rtol=rtol,
+                            atol=atol, n_samples=n_samples)
+        except SolverError as exc:
+            failed.append((d0, f"{exc.what} stopped with {exc.why}"))
+            solver_errors.append(exc)
+            continue
         if not o0.converged:
-            if not quiet:
-                print(f"sleighsync: warning: no orbit found at {param.label} = {d0:g}",
-                      file=sys.stderr)
+            failed.append((d0, f"Newton did not converge (residual "
+                               f"{o0.newton_residuals[-1]:.2g})"))
             continue
         row0 = _row(-1, o0.system.dphi, o0)
         row0["value"] = d0
@@ -403,12 +523,31 @@ def continue_orbits(system: System | None = None, vary: str | Parameter = "dphi"
         e_lam[-1] = 1.0
         seed = prob.correct(prob.pack(o0.state, o0.alpha, d0), e_lam, d0)
         if seed is None:
+            failed.append((d0, prob.last_failure or "the branch's corrector failed"))
             continue
         run(prob, seed)
 
     if switch and method == "arclength":
         _switch_branches(branches, run, width, step)
-    return _assemble(branches, param, span)
+    if failed and not branches and len(solver_errors) == len(failed):
+        first = solver_errors[0]  # nothing to continue: why is the answer, in one line
+        if len(failed) == 1:
+            raise first
+        at = ", ".join(f"{v:.6g}" for v, _ in failed)
+        if len({w for _, w in failed}) == 1:
+            raise SolverError(f"at every start ({param.label} = {at}): {first}", first.what,
+                              first.why)
+        raise SolverError(f"the orbit solver failed at every start at {named_inputs(system)}: "
+                          + "; ".join(f"{param.label} = {v:.6g}: {w}" for v, w in failed),
+                          first.what, first.why)
+    if not quiet:
+        for v, why in failed:
+            print(f"sleighsync: warning: no orbit found at the start {param.label} = {v:g}: "
+                  f"{why}", file=sys.stderr)
+    out = _assemble(branches, param, span)
+    out.ends = [e for br in branches for e in br.ends]
+    out.failed_starts = failed
+    return out
 
 
 def _switch_branches(branches: list[_Branch], run, width: float, step: float) -> None:
