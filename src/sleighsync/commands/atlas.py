@@ -17,7 +17,7 @@ from ..defaults import (
     DEFAULT_OVERLAY_DRAWS,
     DEFAULT_T_MAX,
 )
-from ..limits import MAX_TASKS
+from ..limits import MAX_TASKS, WORKERS_PER_CORE, check_workers
 from ..progress import Progress
 from ..stability.parameter import NAMES
 from ._common import (
@@ -98,7 +98,8 @@ def register(sub) -> None:
                    help="seed of the overlay's random headings (default 2021)")
     g.add_argument("--workers", type=positive_int, default=None, metavar="N",
                    help=f"processes for the rows, threads for the overlay (default: one per "
-                        f"core, {os.cpu_count() or 1} here)")
+                        f"core, {os.cpu_count() or 1} here; at most {WORKERS_PER_CORE} per "
+                        f"core)")
     p.add_argument("--output", metavar="FILE.nc",
                    help="write the atlas: .nc (netCDF: the map over (NAME, dphi), boundaries, "
                         "overlay) or .csv (the boundary table); the folder must exist")
@@ -158,10 +159,15 @@ def _boundary_records(at, verdicts=None) -> list[dict]:
 def run(args: argparse.Namespace) -> int:
     """Compute the atlas over ``--vary``, print its rows, boundaries and checks (or ``--json``),
     write ``--output`` / ``--plot`` if given. Returns 0."""
-    from ..stability.atlas import atlas, parse_range
+    from ..stability.atlas import atlas, check_pair, check_size, grid_values, split_range
 
-    name, values = parse_range(args.vary)
+    name, start, stop, num = split_range(args.vary)
+    if args.workers is not None:
+        check_workers(args.workers, "--workers")  # before any process starts
+    if args.seed < 0:
+        raise ValueError(f"--seed must be an integer >= 0, got {args.seed}")
     system = system_from_args(args)
+    check_pair(system, "the atlas", "--n-sleighs")
     if system.model == "fixed":
         raise ValueError("--model fixed: the sleighs do not interact on fixed ground, so there "
                          "is no synchronization to map; choose consistent, as-printed or "
@@ -170,6 +176,8 @@ def run(args: argparse.Namespace) -> int:
     if args.overlay_draws and args.overlay_dphi < 2:
         raise ValueError(f"--overlay-dphi must be >= 2 for an overlay, got {args.overlay_dphi}")
     check_outputs(args, (".nc", ".csv"))
+    check_size(num, args.step, args.overlay_draws * args.overlay_dphi * num, args.max_tasks)
+    values = grid_values(start, stop, num, name)  # only now: NUM is within the limits
     stages = _Stages(args.quiet or args.json)
     t0 = time.perf_counter()
     try:

@@ -33,8 +33,9 @@ import pandas as pd
 import xarray as xr
 
 from ..defaults import DEFAULT_OVERLAY_DPHI, DEFAULT_OVERLAY_DRAWS
-from ..limits import MAX_TASKS, check_tasks
+from ..limits import MAX_LIST, MAX_TASKS, check_count, check_memory, check_tasks, check_workers
 from ..params import System, build_system
+from .basins import BYTES_PER_POINT
 from .continuation import DEFAULT_STARTS, DEFAULT_WIDTH, continue_dphi
 from .lyapunov import DEFAULT_LYAP_T_END
 from .overlay import (  # noqa: F401 - the overlay's names, also importable from here
@@ -70,6 +71,16 @@ stable state: :meth:`Atlas.regimes_at` leaves it out."""
 DEFAULT_SPAN = (0.0, 2 * math.pi)
 
 
+def check_pair(system: System, what: str, name: str = "`n_sleighs` =") -> None:
+    """``ValueError`` unless ``system`` has exactly two sleighs: the atlas's classes (opposed,
+    aligned, drifting) and its overlay describe the heading difference of one pair, and for
+    more sleighs they would describe sleighs 1 and 2 only while the rest do what they like."""
+    if system.n != 2:
+        raise ValueError(f"{what} needs exactly two sleighs (its states opposed, aligned and "
+                         f"drifting are those of one pair's heading difference), got "
+                         f"{name} {system.n}")
+
+
 def class_code(stable: set[str] | frozenset[str]) -> int:
     """Index into :data:`CLASSES` of a set of stable regimes."""
     key = "+".join(r for r in REGIMES if r in stable) or "none"
@@ -80,7 +91,15 @@ def parse_range(text: str) -> tuple[str, np.ndarray]:
     """``NAME=START:STOP:NUM`` -> (NAME, NUM values from START to STOP inclusive).
 
     ``ValueError`` naming the input when it is malformed or empty (NUM < 2, STOP < START, or
-    a zero-width range)."""
+    a zero-width range) or NUM exceeds :data:`~sleighsync.limits.MAX_LIST`."""
+    name, start, stop, num = split_range(text)
+    return name, grid_values(start, stop, num, name)
+
+
+def split_range(text: str) -> tuple[str, float, float, int]:
+    """``NAME=START:STOP:NUM`` -> ``(NAME, START, STOP, NUM)``, checked as :func:`parse_range`
+    checks it, but with no values made: a caller can check the size of what NUM values would
+    cost first."""
     from ..params import NumberError, parse_number
 
     if not isinstance(text, str) or "=" not in text:
@@ -101,11 +120,22 @@ def parse_range(text: str) -> tuple[str, np.ndarray]:
     if num < 2:
         raise ValueError(f"--vary {name}=...: NUM must be >= 2 (an atlas spans a range; for "
                          f"one value use `sleighsync continue`), got {num}")
-    return name, grid_values(start, stop, num, name)
+    check_count(num, f"NUM of --vary {name}", MAX_LIST, low=2,
+                what="sleighsync.limits.MAX_LIST")
+    _check_ends(start, stop, num, name)
+    return name, start, stop, num
 
 
 def grid_values(start: float, stop: float, num: int, name: str = "vary") -> np.ndarray:
-    """``num`` values from ``start`` to ``stop``; ``ValueError`` for an empty range."""
+    """``num`` values from ``start`` to ``stop``; ``ValueError`` for an empty range or ``num``
+    above :data:`~sleighsync.limits.MAX_LIST` (checked before anything is allocated)."""
+    num = check_count(num, f"the number of values of {name}", MAX_LIST, low=1,
+                      what="sleighsync.limits.MAX_LIST")
+    _check_ends(start, stop, num, name)
+    return np.linspace(start, stop, num) if num > 1 else np.array([start])
+
+
+def _check_ends(start: float, stop: float, num: int, name: str) -> None:
     if not (math.isfinite(start) and math.isfinite(stop)):
         raise ValueError(f"the range of {name} must be finite, got {start:g}:{stop:g}")
     if num < 1:
@@ -115,7 +145,6 @@ def grid_values(start: float, stop: float, num: int, name: str = "vary") -> np.n
     if num > 1 and stop == start:
         raise ValueError(f"the range of {name} is empty: START = STOP = {start:g} with NUM = "
                          f"{num} (give NUM = 1 for one value)")
-    return np.linspace(start, stop, num) if num > 1 else np.array([start])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -455,9 +484,12 @@ def check_size(n_values: int, step: float, overlay_tasks: int = 0,
     if not math.isfinite(steps):
         raise ValueError(f"`step` = {step:g} is too small; raise `step`")
     n = n_values * len(DEFAULT_STARTS) * (math.floor(steps) + 2) + overlay_tasks
-    check_tasks(n, f"an atlas of {n_values} values (and {overlay_tasks:,} overlay runs)",
-                max_tasks, advice="use fewer values, a larger `step` or a smaller overlay",
-                unit="orbits and runs at least")
+    what = f"an atlas of {n_values:,} values (and {overlay_tasks:,} overlay runs)"
+    check_tasks(n, what, max_tasks, advice="use fewer values, a larger `step` or a smaller "
+                                           "overlay", unit="orbits and runs at least")
+    # the overlay holds a System and a summary row per run at once, as a basins grid does
+    check_memory(overlay_tasks * BYTES_PER_POINT, what, "use fewer values or a smaller "
+                                                       "overlay")
     return n
 
 
@@ -503,8 +535,7 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
     system = build_system() if system is None else system
     if not isinstance(system, System):
         raise TypeError(f"`system` must be a System, got {type(system).__name__}")
-    if system.n < 2:
-        raise ValueError("an atlas needs at least two sleighs (dphi is their phase difference)")
+    check_pair(system, "an atlas")
     if system.model == "fixed":
         raise ValueError("an atlas maps synchronization through the platform; with model "
                          "'fixed' the sleighs do not interact (choose consistent, as-printed "
@@ -521,11 +552,17 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
     vals = np.asarray(values, dtype=float).ravel()
     if vals.size == 0:
         raise ValueError(f"`values` of {param.label} is empty: give at least one value")
-    if not np.all(np.isfinite(vals)):
-        raise ValueError(f"`values` of {param.label} must be finite")
     for name, v in (("overlay_draws", overlay_draws), ("overlay_n_dphi", overlay_n_dphi)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise ValueError(f"`{name}` must be an integer >= 0, got {v!r}")
+    if workers is not None:
+        workers = check_workers(workers)  # before any process starts
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"`seed` must be an integer >= 0, got {seed!r}")
+    n_overlay = int(overlay_draws) * int(overlay_n_dphi) * vals.size
+    check_size(vals.size, step, n_overlay, max_tasks)  # before a System per value is built
+    if not np.all(np.isfinite(vals)):
+        raise ValueError(f"`values` of {param.label} must be finite")
     _check_lyapunov_t_end(lyapunov_t_end)
     for v in vals:
         sv = param.set(system, float(v))  # out of the parameter's bounds: ValueError naming it
@@ -533,11 +570,6 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
             _check_lyapunov_t_end(lyapunov_t_end, sv, f" at {param.label} = {v:g}")
     if overlay_draws and overlay_n_dphi < 2:
         raise ValueError("`overlay_n_dphi` must be >= 2 for an overlay")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(
-            workers, (int, np.integer)) or workers < 1):
-        raise ValueError(f"`workers` must be an integer >= 1, got {workers!r}")
-    n_overlay = int(overlay_draws) * int(overlay_n_dphi) * vals.size
-    check_size(vals.size, step, n_overlay, max_tasks)
     say = progress or (lambda stage, done, total: None)
     t0 = time.perf_counter()
     kw = {"starts": tuple(starts), "step": step, "width": width, "guess_time": guess_time}

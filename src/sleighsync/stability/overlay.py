@@ -92,6 +92,9 @@ def overlay(system: System, vary: str | Parameter, values: Sequence[float], *,
     """
     if not isinstance(system, System):
         raise TypeError(f"`system` must be a System, got {type(system).__name__}")
+    if system.n != 2:
+        raise ValueError(f"the overlay needs exactly two sleighs (its classes opposed, aligned "
+                         f"and drifting are those of one pair), got n_sleighs = {system.n}")
     system.require_periodic_forcing("`overlay` (its runs are classified against periodic "
                                     "orbits)")
     param = parameter(vary, system)
