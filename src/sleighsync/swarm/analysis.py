@@ -1,0 +1,168 @@
+"""From a table of N-sleigh runs to collective columns, named states and findings in sentences.
+
+:func:`collective_columns` adds the collective measures (:mod:`.collective`) to a summary table
+(one row per run, the engine's columns ``ubar_i``, ``thetabar_i``, ``omegabar_i``); every
+verdict below is computed from those columns. A row that failed or did not settle gets no
+measures (NaN, state ``failed`` / ``not settled``): it is counted, never averaged in.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+from .collective import DRIFT_TOL, HEADING_TOL, SCALAR_FIELDS, collective
+
+STATES = ("formation", "opposed pairs", "clusters", "drifting", "not settled", "failed")
+"""The collective state of a run: ``formation`` (one cluster, no sleigh drifting), ``opposed
+pairs`` (two clusters pi apart, no drift), ``clusters`` (any other locked pattern: the
+``cluster_pattern`` column says which), ``drifting`` (some sleighs turn), ``not settled``
+(the run ended before its certificate held, or it does not apply), ``failed``."""
+
+FORMATION_EFFICIENCY = 0.99
+"""A one-cluster state moves as a formation when its formation efficiency is at least this."""
+
+
+def _sleighs(table: pd.DataFrame) -> int:
+    cols = [c for c in table.columns if c.startswith("ubar_")]
+    return len(cols)
+
+
+def _state(c, settled: bool, ok: bool) -> str:
+    if not ok:
+        return "failed"
+    if not settled:
+        return "not settled"
+    if c.drifting:
+        return "drifting"
+    if c.n_clusters == 1:
+        return "formation"
+    if c.n_clusters == 2 and c.opposed_clusters:
+        return "opposed pairs"
+    return "clusters"
+
+
+def collective_columns(table: pd.DataFrame, *, heading_tol: float = HEADING_TOL,
+                       drift_tol: float = DRIFT_TOL) -> pd.DataFrame:
+    """``table`` with the collective measures of each row (:data:`~.collective.SCALAR_FIELDS`),
+    ``cluster_pattern`` (the cluster sizes, largest first: ``"3+2+1"``) and ``state``
+    (:data:`STATES`). Runs of several sizes may share the table (their ``n_sleighs`` column
+    says how many sleighs each has). A row is *settled* when its ``converged`` column is True (runs without
+    that column count as settled) and *ok* when its ``status`` is ``ok``."""
+    n = _sleighs(table)
+    if n == 0:
+        raise ValueError("the table has no ubar_1 ... columns: not a summary table of runs")
+    rows = []
+    for rec in table.to_dict("records"):
+        ok = rec.get("status", "ok") == "ok"
+        conv = rec.get("converged", True)  # a NaN (no certificate) is not settled
+        settled = bool(conv) if isinstance(conv, (bool, np.bool_)) else False
+        k = int(rec.get("n_sleighs", n))  # a table may hold runs of several sizes
+        vals = [rec.get(f"{f}_{i}", math.nan) for f in ("thetabar", "ubar", "omegabar")
+                for i in range(1, k + 1)]
+        out = dict.fromkeys(SCALAR_FIELDS, math.nan)
+        out.update(cluster_pattern="", state="failed")
+        if ok and all(math.isfinite(v) for v in vals):
+            c = collective(vals[:k], vals[k:2 * k], vals[2 * k:],
+                           rec.get("platform_amplitude", math.nan),
+                           heading_tol=heading_tol, drift_tol=drift_tol)
+            state = _state(c, settled, ok)
+            if state != "not settled":
+                out.update(c.scalars())
+                out["cluster_pattern"] = "+".join(str(s) for s in
+                                                  sorted(c.cluster_sizes, reverse=True))
+            out["state"] = state
+        rows.append(out)
+    extra = pd.DataFrame(rows, index=table.index)
+    return pd.concat([table.drop(columns=[c for c in extra.columns if c in table.columns]),
+                      extra], axis=1)
+
+
+def state_shares(df: pd.DataFrame, by: Sequence[str]) -> pd.DataFrame:
+    """The share of runs in each state, for each group of ``by`` (columns: the states)."""
+    counts = df.groupby(list(by))["state"].value_counts().unstack(fill_value=0)
+    counts = counts.reindex(columns=list(STATES), fill_value=0)
+    return counts.div(counts.sum(axis=1), axis=0)
+
+
+def _list(ns: Sequence[int]) -> str:
+    ns = sorted(int(n) for n in ns)
+    return ", ".join(str(n) for n in ns[:-1]) + (" and " if len(ns) > 1 else "") + str(ns[-1])
+
+
+def loglog_slope(x: Sequence[float], y: Sequence[float]) -> float:
+    """The least-squares slope of ``log y`` against ``log x`` over the positive pairs (NaN with
+    fewer than two)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    keep = (x > 0) & (y > 0) & np.isfinite(x) & np.isfinite(y)
+    if keep.sum() < 2 or np.ptp(np.log(x[keep])) == 0:
+        return math.nan
+    return float(np.polyfit(np.log(x[keep]), np.log(y[keep]), 1)[0])
+
+
+def findings(df: pd.DataFrame, *, group: Sequence[str] = ("pattern", "scale")) -> list[str]:
+    """Sentences about the study, each computed from ``df`` (:func:`collective_columns` of the
+    runs, with the columns ``n_sleighs`` and those of ``group``)."""
+    out = []
+    for key, sub in df.groupby(list(group), sort=True):
+        key = key if isinstance(key, tuple) else (key,)
+        label = ", ".join(f"{g} {k}" for g, k in zip(group, key, strict=True))
+        ns = sorted(sub["n_sleighs"].unique())
+        settled = sub[~sub["state"].isin(("not settled", "failed"))]
+        unsettled = len(sub) - len(settled)
+        lead = f"With {label}"
+        if settled.empty:
+            out.append(f"{lead}: no run of N = {_list(ns)} settled ({len(sub)} runs).")
+            continue
+        formation = (settled["state"] == "formation") & (
+            settled["formation_efficiency"] >= FORMATION_EFFICIENCY)
+        per_n = formation.groupby(settled["n_sleighs"]).all()
+        all_n = [n for n in ns if per_n.get(n, False)]
+        upto = 0
+        for n in ns:
+            if not per_n.get(n, False):
+                break
+            upto = n
+        if upto == ns[-1]:
+            out.append(f"{lead}, every settled start of every N ({_list(ns)}) ends in one "
+                       "cluster moving as a formation.")
+        elif upto:
+            out.append(f"{lead}, every settled start of N <= {upto} ends in one cluster moving "
+                       f"as a formation; from N = {ns[ns.index(upto) + 1]} on not every one.")
+        elif all_n:
+            out.append(f"{lead}, every settled start ends in one formation only for N = "
+                       f"{_list(all_n)}.")
+        states = settled["state"].value_counts()
+        parts = [f"{states[s]} {s}" for s in STATES if states.get(s, 0)]
+        patterns = sorted({p for p in settled["cluster_pattern"] if p and "+" in p},
+                          key=lambda p: (p.count("+"), p))
+        text = f"{lead}: {len(settled)} of {len(sub)} runs settled ({', '.join(parts)})"
+        if patterns:
+            text += "; cluster patterns seen: " + ", ".join(patterns[:8])
+            if len(patterns) > 8:
+                text += f" and {len(patterns) - 8} more"
+        out.append(text + (f"; {unsettled} did not settle." if unsettled else "."))
+        med = settled.groupby("n_sleighs")[["platform_amplitude", "formation_speed"]].median()
+        if len(med) >= 2:
+            a = loglog_slope(med.index, med["platform_amplitude"])
+            v = loglog_slope(med.index, med["formation_speed"])
+            words = [f"{name} grows as N^{s:.2g}" for name, s in
+                     (("the median platform amplitude", a), ("the median formation speed", v))
+                     if math.isfinite(s)]
+            if words:
+                out.append(f"{lead}, over N = {_list(med.index)}, " + " and ".join(words)
+                           + " (least squares in log-log).")
+        if "t_reached" in settled:
+            t = settled.groupby("n_sleighs")["t_reached"]
+            out.append(f"{lead}, time to the certificate (median / longest): " + "; ".join(
+                f"N = {n}: {m:.0f} / {x:.0f} s" for n, m, x in
+                zip(t.median().index, t.median(), t.max(), strict=True)) + ".")
+    counts = sorted({int(k) for k in df.loc[~df["state"].isin(("not settled", "failed")),
+                                            "n_clusters"].dropna()})
+    other = [k for k in counts if k not in (1, 2)]
+    out.append("Cluster counts other than 1 and 2 occur: " + _list(other) + "."
+               if other else "No settled run ends in more than two clusters.")
+    return out
