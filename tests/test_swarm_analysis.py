@@ -54,7 +54,8 @@ def test_states_of_hand_built_runs():
     assert df["cluster_pattern"].tolist()[6:9] == ["1+1", "2+2", "1+1+1"]
     # not settled and failed runs carry no measures: counted, never averaged in
     assert df[["R1", "formation_efficiency"]].iloc[-2:].isna().all().all()
-    assert df["R2"].iloc[7] == pytest.approx(1.0) and df["R1"].iloc[7] == pytest.approx(0, abs=1e-15)
+    assert df["R2"].iloc[7] == pytest.approx(1.0)
+    assert df["R1"].iloc[7] == pytest.approx(0, abs=1e-15)
 
 
 def test_the_findings_follow_the_data():
@@ -95,7 +96,7 @@ def test_real_runs_of_three_sleighs_get_their_states():
     systems = [build_system(n_sleighs=3, phi=phase_pattern(p, 3),
                             theta0=heading_pattern(f"random:{s}", 3))
                for p in ("alternating", "splay") for s in range(2)]
-    tab = run_ensemble(systems, steady=True, t_max=3000.0).table()
+    tab = run_ensemble(systems, steady=True, t_max=2000.0).table()
     tab["pattern"] = ["alternating"] * 2 + ["splay"] * 2
     tab["scale"] = "fixed"
     df = collective_columns(tab)

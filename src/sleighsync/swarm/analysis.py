@@ -50,8 +50,8 @@ def collective_columns(table: pd.DataFrame, *, heading_tol: float = HEADING_TOL,
     """``table`` with the collective measures of each row (:data:`~.collective.SCALAR_FIELDS`),
     ``cluster_pattern`` (the cluster sizes, largest first: ``"3+2+1"``) and ``state``
     (:data:`STATES`). Runs of several sizes may share the table (their ``n_sleighs`` column
-    says how many sleighs each has). A row is *settled* when its ``converged`` column is True (runs without
-    that column count as settled) and *ok* when its ``status`` is ``ok``."""
+    says how many sleighs each has). A row is *settled* when its ``converged`` column is True
+    (runs without that column count as settled) and *ok* when its ``status`` is ``ok``."""
     n = _sleighs(table)
     if n == 0:
         raise ValueError("the table has no ubar_1 ... columns: not a summary table of runs")
