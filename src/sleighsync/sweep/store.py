@@ -420,16 +420,15 @@ class SweepStore:
                     f"{sorted(scan.foreign)[0][:12]}...) and no intact {MANIFEST}; "
                     f"`sleighsync sweep-repair {self.path}` rebuilds the store from its chunks, "
                     "--force discards them")
+            resumed = bool(scan.verified)
+        self._check_versions(scan, allow_version_mix)
+        if problem is not None and not force:  # lost or damaged; the chunks are this sweep's
+            what = "missing"
             if problem != MISSING:
-                aside = set_aside(self.path, MANIFEST, DAMAGED)
-                what = f"damaged ({problem}; kept as {aside})"
-            else:
-                what = "missing"
+                what = f"damaged ({problem}; kept as {set_aside(self.path, MANIFEST, DAMAGED)})"
             if scan.verified or problem != MISSING:
                 print(f"sleighsync: warning: {self.manifest_path} was {what}; rebuilt from the "
                       f"spec and {len(scan.verified)} verified chunk file(s)", file=sys.stderr)
-            resumed = bool(scan.verified)
-        self._check_versions(scan, allow_version_mix)
         missing = self.missing(scan)
         if missing:
             print(f"sleighsync: warning: {len(missing)} chunk(s) recorded as finished are "
