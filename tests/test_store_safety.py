@@ -154,6 +154,20 @@ def test_a_store_of_the_released_format_without_a_marker_is_still_recognised(sto
     assert_equals_reference(store, reference)
 
 
+def test_an_old_store_with_a_damaged_manifest_is_recognised_once_marked(store, reference,
+                                                                        capsys):
+    os.unlink(os.path.join(store, MARKER))
+    with open(os.path.join(store, "manifest.json"), "r+b") as fh:
+        fh.truncate(10)  # nothing says it is a store now
+    err = one_line(["sweep-repair", store], capsys)
+    assert "is not a sweep store" in err and "manifest.json: not valid JSON" in err
+    with open(os.path.join(store, MARKER), "w") as fh:  # the user says it is one (docs/sweeps.md)
+        fh.write("sleighsync sweep store\n")
+    assert main(["sweep-repair", store]) == 0
+    assert "verified 6 of 6" in capsys.readouterr().out
+    assert_equals_reference(store, reference)
+
+
 # ------------------------------------------------------------------ 2: --force through a symlink
 def test_force_through_a_symlinked_results_is_refused_and_the_target_untouched(
         store, reference, spec_path, tmp_path, capsys):
