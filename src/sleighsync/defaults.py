@@ -29,6 +29,13 @@ DEFAULT_T_MAX = 20_000.0  # s: the longest run when running until steady
 DEFAULT_SAMPLE_INTERVAL = 0.05  # s: simulate()'s trajectory
 """The sample interval of ``simulate``'s trajectory [s]."""
 
+# --- sweeps on Dask (sleighsync.sweep.backends)
+DEFAULT_WORKER_TIMEOUT = 120.0
+"""How long [s] a Dask sweep waits while its scheduler has no worker at all (all lost, or none
+joined yet) before it stops in one line, the finished chunks stored (``--worker-timeout``). A
+LocalCluster's nanny restarts a killed worker within seconds; an adaptive cluster that starts
+its first worker on demand may need a larger value."""
+
 # --- periodic orbits and continuation (sleighsync.stability)
 DEFAULT_ORBIT_RTOL = 1e-12
 """The relative tolerance of the integrations behind a periodic orbit (shooting, monodromy)."""

@@ -9,6 +9,7 @@ import os
 import sys
 
 from .._io import check_out_dir
+from ..defaults import DEFAULT_WORKER_TIMEOUT
 from ..limits import MAX_TASKS
 from ..progress import Progress
 from ._common import number, positive_int
@@ -39,7 +40,13 @@ def register(sub) -> None:
     p.add_argument("--connect-timeout", type=number, default=30.0, metavar="SECONDS",
                    help="how long to wait for --scheduler to answer (default 30)")
     p.add_argument("--dask-local", type=positive_int, default=None, metavar="N",
-                   help="start a LocalCluster of N single-threaded workers on 127.0.0.1")
+                   help="start a LocalCluster of N single-threaded workers on 127.0.0.1 (at "
+                        "most 4 per core)")
+    p.add_argument("--worker-timeout", type=number, default=DEFAULT_WORKER_TIMEOUT,
+                   metavar="SECONDS",
+                   help="dask: stop when the scheduler has had no worker for this long "
+                        f"(default {DEFAULT_WORKER_TIMEOUT:g}); the finished chunks are kept "
+                        "and --resume continues, as after a lost scheduler")
     p.add_argument("--resume", action="store_true",
                    help="continue the sweep stored in DIR (it must exist)")
     p.add_argument("--force", action="store_true",
@@ -105,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
                         scheduler=args.scheduler, dask_local=args.dask_local,
                         resume=args.resume, force=args.force,
                         allow_version_mix=args.allow_version_mix, progress=progress,
-                        connect_timeout=args.connect_timeout, max_tasks=args.max_tasks)
+                        connect_timeout=args.connect_timeout, max_tasks=args.max_tasks,
+                        worker_timeout=args.worker_timeout)
     except RuntimeError as exc:  # a chunk failed on the cluster; finished chunks are kept
         print(f"sleighsync: error: {exc}", file=sys.stderr)
         return 1
