@@ -303,3 +303,71 @@ def test_dphi_from_zero_to_pi_in_the_browser(server, driver):
         if " ms from the change to the page" in line:
             log.info("server: %s", line.split(": ", 1)[1])
     _legs(err)
+
+
+EVIL_PAGE = """<!doctype html><title>loading</title>
+<p>a page of another site that tries to make the explorer compute</p>
+<img id="img" src="{url}">
+<iframe id="frame" src="{url}" width="400" height="300"></iframe>
+<script>
+const done = new Set();
+function mark(what) {{ done.add(what); if (done.size === 3) document.title = "done"; }}
+document.getElementById("img").onerror = () => mark("img");
+document.getElementById("img").onload = () => mark("img");
+document.getElementById("frame").onload = () => mark("frame");
+fetch("{url}", {{mode: "no-cors"}}).then(() => mark("fetch"), () => mark("fetch"));
+</script>"""
+
+
+@pytest.fixture
+def evil_site(tmp_path):
+    """Another site on this machine: ``http://localhost:PORT/`` (the explorer is reached as
+    127.0.0.1, another host, so the browser calls its requests cross-site)."""
+    import functools
+    import http.server
+    import threading
+
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(tmp_path))
+    handler.log_message = lambda *a: None
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread.start()
+    yield tmp_path, f"http://localhost:{httpd.server_address[1]}/"
+    httpd.shutdown()
+    httpd.server_close()
+
+
+@pytest.mark.slow
+def test_another_site_cannot_make_the_explorer_compute(server, driver, evil_site):
+    """Issue #29 defect 7 in a real browser: a page of another site loads the explorer as an
+    image, in a frame and with fetch. Each request is refused (403: the server warns once per
+    reason) and no run starts; the explorer's own page, opened next in a tab of its own,
+    computes as always; closing that tab leaves no traceback on the server (issue #28)."""
+    url, proc = server
+    folder, site = evil_site
+    (folder / "evil.html").write_text(EVIL_PAGE.format(url=url))
+    driver.get(site + "evil.html")
+    _wait_for(lambda: driver.title == "done", 30, "the foreign page's three requests")
+    frame = driver.find_element("id", "frame")
+    driver.switch_to.frame(frame)
+    assert not _deep(driver, ".ss-readout")  # the frame shows no explorer
+    driver.switch_to.default_content()
+
+    first = driver.current_window_handle
+    driver.switch_to.new_window("tab")
+    driver.get(url)
+    assert _wait_for(lambda: _relation(driver), START_TIMEOUT, "the first readout")
+    _wait_for(lambda: _shown(driver, ".ss-fig5-done"), START_TIMEOUT, "the first Fig. 5")
+    driver.close()  # the explorer's tab, while its scene animates
+    driver.switch_to.window(first)
+    time.sleep(3.0)  # the session outlives its tab: its updates would have met the closed socket
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    refused = [line for line in err.splitlines() if "sleighsync explore: refused GET" in line]
+    assert any("Sec-Fetch-Dest image" in line for line in refused), err
+    assert any("Sec-Fetch-Dest iframe" in line for line in refused), err
+    assert any("Sec-Fetch-Dest empty" in line or "Origin" in line for line in refused), err
+    runs = [line for line in err.splitlines() if " ms from the change to the page" in line]
+    assert len([line for line in runs if "run #" in line]) == 1  # the own page's, only
+    assert "Traceback" not in err and "WebSocketClosedError" not in err, err

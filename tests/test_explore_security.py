@@ -291,3 +291,23 @@ def test_crafted_widget_values_are_answered_in_the_page(served, caplog):
         client.close()
     errors = [r for r in caplog.records if r.levelno >= logging.ERROR or r.exc_info]
     assert not errors, [r.getMessage() for r in errors]
+
+
+def test_a_closed_tab_is_no_traceback(served, caplog):
+    """Issue #28: a tab closed while Panel wrote its page's updates printed asyncio's "Task
+    exception was never retrieved" with two WebSocketClosedError tracebacks. The server's
+    loop now drops exactly that report; any other exception still reaches the log."""
+    from tornado.iostream import StreamClosedError
+    from tornado.websocket import WebSocketClosedError
+
+    caplog.set_level(logging.DEBUG)
+    loop = served.server.io_loop.asyncio_loop
+
+    def report(exc):
+        served.call(lambda: loop.call_exception_handler(
+            {"message": "Task exception was never retrieved", "exception": exc}))
+        return [r for r in caplog.records if r.name == "asyncio"]
+
+    assert report(WebSocketClosedError()) == [] and report(StreamClosedError()) == []
+    (kept,) = report(ValueError("a defect"))
+    assert kept.levelno == logging.ERROR and kept.exc_info[0] is ValueError

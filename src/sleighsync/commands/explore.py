@@ -82,7 +82,8 @@ def build_server(make_page, host: str, port: int, loop=None):
     """The Bokeh server of ``make_page()`` (one page per browser session) on ``host:port``,
     not started, on ``loop`` (default: the current IOLoop). Every request is checked first
     (:mod:`sleighsync.explore.guard`): a foreign Host, Origin or site gets 403 and no session;
-    the websocket also checks its Origin (Bokeh's ``websocket_origin``)."""
+    the websocket also checks its Origin (Bokeh's ``websocket_origin``). A tab closed while
+    its page is updated ends in no traceback (:func:`.guard.quiet_closed_tabs`)."""
     import panel as pn
 
     from ..explore import guard
@@ -92,6 +93,7 @@ def build_server(make_page, host: str, port: int, loop=None):
                       title="sleighsync explore", websocket_origin=allowed, verbose=False,
                       loop=loop)
     guard.install(server, allowed)
+    guard.quiet_closed_tabs(server.io_loop.asyncio_loop)
     return server
 
 

@@ -146,3 +146,43 @@ def install(server, allowed: Sequence[str]) -> None:
     router = app.default_router
     router.rules.insert(0, router.process_rule(Rule(Foreign(), Forbidden)))
     app.add_transform(Headers)
+
+
+class _ClosedConnection(logging.Filter):
+    """Bokeh's warning for a message to a tab that just closed is the normal end of a page,
+    not a warning: shown at debug level."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.getMessage().startswith("Failed sending message as connection was closed"):
+            record.levelno, record.levelname = logging.DEBUG, "DEBUG"
+            return log.isEnabledFor(logging.DEBUG)
+        return True
+
+
+def quiet_closed_tabs(loop) -> None:
+    """A closed browser tab ends in no traceback on the server's terminal (issue #28).
+
+    Panel writes a page's updates in asyncio tasks (``panel.io.document._dispatch_msgs``); when
+    the tab closes between two writes the task ends in ``WebSocketClosedError`` that nobody
+    retrieves, and asyncio prints it with two tracebacks. The send is Panel's, so the
+    exception is caught where asyncio reports it: ``loop``'s exception handler drops exactly
+    that case (a closed websocket or stream) and hands every other one to the handler it had.
+    """
+    from tornado.iostream import StreamClosedError
+    from tornado.websocket import WebSocketClosedError
+
+    previous = loop.get_exception_handler()
+
+    def handler(loop, context) -> None:
+        if isinstance(context.get("exception"), (WebSocketClosedError, StreamClosedError)):
+            log.debug("a browser tab closed while its page was being updated")
+            return
+        if previous is not None:
+            previous(loop, context)
+        else:
+            loop.default_exception_handler(context)
+
+    loop.set_exception_handler(handler)
+    ws_log = logging.getLogger("bokeh.server.views.ws")
+    if not any(isinstance(f, _ClosedConnection) for f in ws_log.filters):
+        ws_log.addFilter(_ClosedConnection())
