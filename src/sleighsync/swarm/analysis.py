@@ -93,12 +93,18 @@ def _list(ns: Sequence[int]) -> str:
     return ", ".join(str(n) for n in ns[:-1]) + (" and " if len(ns) > 1 else "") + str(ns[-1])
 
 
-def loglog_slope(x: Sequence[float], y: Sequence[float]) -> float:
-    """The least-squares slope of ``log y`` against ``log x`` over the positive pairs (NaN with
-    fewer than two)."""
+NOISE_FLOOR = 1e-9
+"""Amplitudes [m] and speeds [m/s] below this are round-off (a platform at rest, a swarm going
+nowhere): left out of a power law."""
+
+
+def loglog_slope(x: Sequence[float], y: Sequence[float], floor: float = 0.0,
+                 min_points: int = 2) -> float:
+    """The least-squares slope of ``log y`` against ``log x`` over the pairs with ``y`` above
+    ``floor`` (NaN with fewer than ``min_points``)."""
     x, y = np.asarray(x, float), np.asarray(y, float)
-    keep = (x > 0) & (y > 0) & np.isfinite(x) & np.isfinite(y)
-    if keep.sum() < 2 or np.ptp(np.log(x[keep])) == 0:
+    keep = (x > 0) & (y > floor) & np.isfinite(x) & np.isfinite(y)
+    if keep.sum() < max(2, min_points) or np.ptp(np.log(x[keep])) == 0:
         return math.nan
     return float(np.polyfit(np.log(x[keep]), np.log(y[keep]), 1)[0])
 
@@ -146,15 +152,19 @@ def findings(df: pd.DataFrame, *, group: Sequence[str] = ("pattern", "scale")) -
                 text += f" and {len(patterns) - 8} more"
         out.append(text + (f"; {unsettled} did not settle." if unsettled else "."))
         med = settled.groupby("n_sleighs")[["platform_amplitude", "formation_speed"]].median()
-        if len(med) >= 2:
-            a = loglog_slope(med.index, med["platform_amplitude"])
-            v = loglog_slope(med.index, med["formation_speed"])
-            words = [f"{name} grows as N^{s:.2g}" for name, s in
-                     (("the median platform amplitude", a), ("the median formation speed", v))
-                     if math.isfinite(s)]
-            if words:
-                out.append(f"{lead}, over N = {_list(med.index)}, " + " and ".join(words)
-                           + " (least squares in log-log).")
+        words = []
+        for name, col in (("the median platform amplitude", "platform_amplitude"),
+                          ("the median formation speed", "formation_speed")):
+            above = med[col][med[col] > NOISE_FLOOR]
+            s = loglog_slope(above.index, above.values, min_points=3)
+            if math.isfinite(s):
+                words.append(f"{name} varies as N^{s:.2f} over N = {_list(above.index)}")
+            elif len(above) < len(med) and len(med) >= 2:
+                rest = [n for n in med.index if n not in above.index]
+                words.append(f"{name} is at round-off (below {NOISE_FLOOR:g}) for N = "
+                             f"{_list(rest)}")
+        if words:
+            out.append(f"{lead}, " + "; ".join(words) + " (least squares in log-log).")
         if "t_reached" in settled:
             t = settled.groupby("n_sleighs")["t_reached"]
             out.append(f"{lead}, time to the certificate (median / longest): " + "; ".join(
