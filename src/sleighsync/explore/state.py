@@ -52,7 +52,8 @@ MAX_FIG5_ROWS = 1000  # trajectories in one Fig. 5 panel
 """The most trajectories in one Fig. 5 panel."""
 MAX_RUN_STEPS = 1_000_000
 """The most integrator steps of one run (the page's run, and the orbit's first guess): about
-1.4 s for two sleighs on one core (0.7 million steps a second, measured at beta = 1e4).
+1.4 s for two sleighs on an idle core (0.7 million steps a second at beta = 1e4), 2.5 times
+that for six sleighs.
 Refused before the run when :func:`estimate_steps` says more; the engine gets it as
 ``max_steps``, so a run that needs more after all stops there with a status."""
 MAX_FIG5_STEPS = 6_000_000
