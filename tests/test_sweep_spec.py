@@ -189,8 +189,9 @@ def test_counts_beyond_their_bounds_are_one_line_naming_file_and_key(tmp_path, c
 
 
 def test_a_million_sleighs_never_reach_the_memory_estimate():
-    with pytest.raises(SpecError, match=r"`system.n_sleighs` must be an integer in \[1, 256\]"):
-        SweepSpec(system=SystemSpec(n_sleighs=10**6))
+    for n in (10**6, 10**4000):
+        with pytest.raises(SpecError, match=r"`system.n_sleighs` must be an integer in \[1, 256\]"):
+            SweepSpec(system=SystemSpec(n_sleighs=n))
 
 
 def test_lists_are_bounded_before_their_items_are_read():

@@ -46,6 +46,7 @@ from ..limits import (
     check_memory,
     check_n_sleighs,
     check_tasks,
+    check_tolerances,
 )
 from ..params import (
     ALL_PARAMS,
@@ -115,7 +116,7 @@ def _int(value: Any, key: str, low: int, high: int | None = MAX_INDEX) -> int:
 def _sleighs(value: Any, key: str) -> int:
     """A number of sleighs, within :data:`~sleighsync.limits.MAX_SLEIGHS`."""
     try:
-        return check_n_sleighs(_int(value, key, 1), key)
+        return check_n_sleighs(_int(value, key, 1, None), key)
     except SpecError:
         raise
     except ValueError as exc:
@@ -221,11 +222,11 @@ class SystemSpec:
         object.__setattr__(self, "average_periods",
                            _int(self.average_periods, f"{k}.average_periods", 1))
         for name in ("rtol", "atol"):
-            v = _number(getattr(self, name), f"{k}.{name}")
-            if v <= 0 or (name == "rtol" and v >= 1):
-                allowed = "in (0, 1)" if name == "rtol" else "> 0"
-                raise SpecError(f"`{k}.{name}` must be {allowed}, got {v:g}")
-            object.__setattr__(self, name, v)
+            object.__setattr__(self, name, _number(getattr(self, name), f"{k}.{name}"))
+        try:  # what double precision can honour, as every run checks it
+            check_tolerances(self.rtol, self.atol, (f"{k}.rtol", f"{k}.atol"))
+        except ValueError as exc:
+            raise SpecError(str(exc)) from None
         if self.method not in TABLEAUX:
             raise SpecError(f"`{k}.method` must be one of {', '.join(TABLEAUX)}; "
                             f"got {short_repr(self.method)}")
