@@ -30,6 +30,7 @@ nav:
       - Reproducing the paper: reproduce.md
       - Animations: animate.md
       - The live explorer: explore.md
+      - A swarm of sleighs: swarm.md
       - Performance: performance.md
   - Command line: cli.md
   - API reference:
@@ -38,6 +39,7 @@ nav:
       - engine: api/engine.md
       - stability: api/stability.md
       - sweep: api/sweep.md
+      - swarm: api/swarm.md
       - paper: api/paper.md
       - animate: api/animate.md
       - explore: api/explore.md
