@@ -23,6 +23,7 @@ nav:
       - 1. A first run and the paper's Fig. 3: tutorials/01-first-run.ipynb
       - 2. A sweep and the Fig. 5 map: tutorials/02-sweep-fig5.ipynb
       - 3. Orbits, Floquet multipliers and basins: tutorials/03-stability.ipynb
+      - 4. A swarm of sleighs: tutorials/04-swarm.ipynb
   - Guide:
       - The model: model.md
       - Stability: stability.md

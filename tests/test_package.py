@@ -84,7 +84,7 @@ def test_sdist_carries_license_examples_types_and_docs(dist):
                  "docs/index.md", "tests/test_package.py"):
         assert name in names, name
     notebooks = {n for n in names if n.startswith("docs/tutorials/") and n.endswith(".ipynb")}
-    assert len(notebooks) == 3
+    assert len(notebooks) == len(list((ROOT / "docs" / "tutorials").glob("*.ipynb")))
     assert not any("__pycache__" in n or n.endswith((".pyc", ".so")) for n in names)
 
 
