@@ -204,3 +204,12 @@ def test_a_step_longer_than_the_span_is_the_span(capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["covered"] == [[0.0, 2 * np.pi]]
     assert sum(b["kind"].startswith("pitchfork") for b in d["boundaries"]) >= 4
+
+
+def test_a_continuation_of_many_sleighs_counts_its_jacobians_first():
+    # every point keeps two (4 + 3 N)^2 matrices: 256 sleighs in steps of 1e-6 would be 19 TiB
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match="of 256 sleighs would need about .* of memory"):
+        continue_orbits(build_system(n_sleighs=256), "K", (0.5, 2), step=1e-6,
+                        max_tasks=10**9)
+    assert time.perf_counter() - t0 < 5

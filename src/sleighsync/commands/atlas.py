@@ -208,6 +208,7 @@ def run(args: argparse.Namespace) -> int:
                          "boundaries": _boundary_records(at, verdicts),
                          "intervals": at.intervals.to_dict(orient="records"),
                          "checks": checks, "wall_time": wall,
+                         "incomplete_rows": at.info.get("incomplete_rows", []),
                          "timing": {k: at.info[k] for k in ("continuation_seconds",
                                                             "curve_seconds",
                                                             "overlay_seconds", "workers")
@@ -251,6 +252,9 @@ def _print_summary(at, checks: dict, wall: float) -> None:
         rows = iv[iv["value"] == v].sort_values("lo")
         parts = [f"{r.regime} [{r.lo:.4f}, {r.hi:.4f}]" for r in rows.itertuples()]
         print(f"  {name} = {v:.6g}: " + ("; ".join(parts) if parts else "no stable orbit"))
+    for r in at.info.get("incomplete_rows", []):
+        print(f"  {name} = {r['value']:.6g}: the continuation did not finish, the row maps only "
+              f"what it covered: {r['coverage']}")
     b = at.boundaries
     print(f"{len(b)} boundaries (value, dphi, regime, kind, stable side):")
     for r in b.itertuples():

@@ -156,7 +156,9 @@ class Atlas:
     ``kind``, ``heading_relation``, ``regime``, ``branch``, ``width``, ``stable_side``,
     ``stability_change``, the critical multiplier, ``joins``). ``intervals``: one row per stable
     interval (``value``, ``regime``, ``branch``, ``lo``, ``hi`` in dphi and their kinds).
-    ``branches``: every continued orbit (the continuation tables, with ``value``). ``curves``:
+    ``branches``: every continued orbit (the continuation tables, with ``value``);
+    ``info["incomplete_rows"]``: the rows whose continuation in dphi stopped early, with where
+    and why (:meth:`~.continuation.Continuation.coverage_text`). ``curves``:
     the traced boundary curves (:mod:`.curves`), ``overlay``: the brute-force ensemble
     (:func:`~sleighsync.stability.atlas.overlay`), each ``None`` when not computed.
     """
@@ -444,7 +446,8 @@ def _row_job(args: tuple) -> dict[str, Any]:
               "x": b.x.tolist(), "theta_hold": b.theta_hold.tolist()}
              for b in cont.bifurcations if b.x is not None]
     return {"value": value, "table": table, "boundaries": bounds, "bifurcations": bifs,
-            "intervals": ivs, "seeds": seeds, "seconds": time.perf_counter() - t0}
+            "intervals": ivs, "seeds": seeds, "seconds": time.perf_counter() - t0,
+            "incomplete": cont.coverage_text()}
 
 
 def default_workers(n_jobs: int) -> int:
@@ -597,6 +600,9 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
     out = Atlas(param.label, vals, system, bounds, ivs, branches, info=info)
     out.info["bifurcations"] = bifs
     out.info["seeds"] = [sd for r in rows for sd in r["seeds"]]
+    # a row whose continuation stopped early maps only what its branches covered
+    out.info["incomplete_rows"] = [{"value": r["value"], "coverage": r["incomplete"]}
+                                   for r in rows if r["incomplete"]]
     if trace and len(bounds):
         from .curves import trace_curves
 

@@ -22,7 +22,7 @@ from ..angles import wrap_angle
 from ..defaults import CONTINUATION_METHODS as METHODS  # (declared with every default)
 from ..defaults import DEFAULT_BOUNDARY_WIDTH as DEFAULT_WIDTH
 from ..defaults import DEFAULT_STARTS
-from ..limits import MAX_TASKS, check_count, check_tasks, check_tolerances
+from ..limits import MAX_TASKS, check_count, check_memory, check_tasks, check_tolerances
 from ..params import System, build_system
 from . import arclength as al
 from .floquet import (
@@ -31,6 +31,7 @@ from .floquet import (
     MAX_NEWTON_ITER,
     Orbit,
     SolverError,
+    _active,
     find_orbit,
     named_inputs,
 )
@@ -473,6 +474,11 @@ def continue_orbits(system: System | None = None, vary: str | Parameter = "dphi"
     rel_step, scale = step_rule(param, system, span)
     n_min = check_size(len(starts), span, step, max_tasks, param.unit or "units", rel_step,
                        scale)
+    na = len(_active(system))  # the unknowns of a point but the parameter
+    # every point keeps its Jacobian F_z and its orbit's monodromy (na x na each), and a
+    # linearization holds the full one: three na x na arrays a point at least
+    check_memory(n_min * 3 * 8.0 * na * na, f"a continuation of {n_min:,} orbits of "
+                 f"{system.n} sleighs", "give a larger `step`, a shorter `span` or fewer starts")
     kw = {"tol": tol, "max_iter": max_iter, "rtol": rtol, "atol": atol, "n_samples": n_samples}
     fkw = {"span": span, "step": step, "min_step": min_step, "width": width,
            "method": method, "max_points": 8 * (n_min // len(starts)) + 200,
