@@ -73,8 +73,8 @@ BAD = [
     (["--t-end", "0"], "--t-end must be > 0"),  # the option typed, not the API's `t_end`
     (["--t-end=-5"], "--t-end must be > 0"),
     (["--n-sleighs", "0"], "--n-sleighs: must be an integer in [1, 256]"),
-    (["--rtol", "0"], "--rtol must be in (0, 1)"),
-    (["--rtol=-1e-3"], "--rtol must be in (0, 1)"),
+    (["--rtol", "0"], "--rtol must be a finite number > 0"),
+    (["--rtol=-1e-3"], "--rtol must be a finite number > 0"),
     (["--sample-interval", "0"], "--sample-interval must be > 0"),
     (["--model", "nope"], "invalid choice: 'nope'"),
     (["--dphi", "pie"], "not a number: 'pie'"),

@@ -71,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
 # given as --param NAME=VALUE and the messages name them as NAME, which is what was typed.)
 _RUN_OPTIONS = ("t_end", "rtol", "atol", "method", "average_periods", "sample_interval",
                 "max_steps", "max_tasks", "n_theta", "step", "verified_only",
-                "t_transient", "lyapunov_t_end", "vary")
+                "t_transient", "lyapunov_t_end", "vary", "t_max", "steady_tol")
 
 
 def option_names(message: str, args: argparse.Namespace | None) -> str:

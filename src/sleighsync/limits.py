@@ -132,10 +132,17 @@ epsilon of double precision (2.2e-16). Below it no step can meet the tolerance, 
 would shrink its step until it underflows instead of saying so."""
 
 
+MIN_ATOL = 1e-100
+"""Smallest absolute tolerance: the step-size control squares (error / atol), which overflows
+double precision (1.8e308) for errors of order 1 once atol is below about 1e-154 (``atol =
+1e-300`` stopped every run at t = 0 as a "non-finite state"); 1e-100 leaves room for errors up
+to 1e54. Any atol that small already leaves the relative tolerance in charge."""
+
+
 def check_tolerances(rtol: Any, atol: Any, names: tuple[str, str] = ("rtol", "atol")) -> None:
-    """``rtol`` in [:data:`MIN_RTOL`, 1) and ``atol`` a finite number > 0, else ``ValueError``
-    naming the one (``names``: how the caller spells them, e.g. ``("--shoot-rtol",
-    "--shoot-atol")``) and what double precision allows."""
+    """``rtol`` in [:data:`MIN_RTOL`, 1) and ``atol`` a finite number >= :data:`MIN_ATOL`, else
+    ``ValueError`` naming the one (``names``: how the caller spells them, e.g.
+    ``("--shoot-rtol", "--shoot-atol")``) and what double precision allows."""
     shown = [n if n.startswith("-") else f"`{n}`" for n in names]  # an option or an argument
     for name, v in zip(shown, (rtol, atol), strict=True):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
@@ -144,3 +151,6 @@ def check_tolerances(rtol: Any, atol: Any, names: tuple[str, str] = ("rtol", "at
     if not MIN_RTOL <= rtol < 1:
         raise ValueError(f"{shown[0]} must be in [{MIN_RTOL:g}, 1): below {MIN_RTOL:g} double "
                          f"precision (machine epsilon 2.2e-16) cannot reach it; got {rtol:g}")
+    if atol < MIN_ATOL:
+        raise ValueError(f"{shown[1]} must be a finite number >= {MIN_ATOL:g}: below it the "
+                         f"error norm overflows double precision; got {atol:g}")

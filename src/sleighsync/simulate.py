@@ -352,7 +352,8 @@ def simulate(
     SimulationResult
         ``.summary`` (:class:`Summary`) and ``.trajectory`` (xarray Dataset or ``None``).
     """
-    from .engine.ensemble import report_flags, run_ensemble
+    from .engine.ensemble import check_sample_count, report_flags, run_ensemble
+    from .engine.model import n_state
 
     check_errors(errors)
     if not isinstance(system, System):
@@ -365,7 +366,11 @@ def simulate(
     elif sample == "stroboscopic":
         system.require_periodic_forcing("`sample` = 'stroboscopic' (once per forcing period)")
         if isinstance(t_run, (int, float)) and math.isfinite(t_run) and t_run > 0:
-            k = int(math.floor(t_run / system.period * (1 + 1e-12)))
+            q = t_run / system.period * (1 + 1e-12)  # periods: t_end = 1e300 gives 1.6e299
+            check_sample_count(math.floor(q) + 1.0 if math.isfinite(q) else q, 1,
+                               n_state(system.n), "a shorter `t_end` (one sample per forcing "
+                                                  "period)")
+            k = math.floor(q)
             sample_times = np.minimum(np.arange(k + 1) * system.period, float(t_run))
         sample_interval = None
     res = run_ensemble([system], t_end, average_periods=average_periods, rtol=rtol, atol=atol,

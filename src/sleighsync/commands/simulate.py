@@ -68,10 +68,25 @@ def _advice(status: str, args: argparse.Namespace) -> str:
     """What to try after a run that stopped early, for the reason it stopped."""
     if status == "too many steps":
         return (f"the step budget ran out: raise --max-steps (now {args.max_steps:,}) or "
-                "shorten --t-end")
-    # step size underflow, non-finite state: tolerances are not the cause
+                f"shorten {'--t-max' if args.steady else '--t-end'}")
+    if max(args.rtol, args.atol) > LOOSE_TOLERANCE:  # steps that large can leave the solution
+        return (f"--rtol {args.rtol:g} / --atol {args.atol:g} are loose enough to let the steps "
+                "jump off the solution; try the defaults (1e-8)")
+    if status == "step size underflow" and args.rtol < TIGHT_RTOL:
+        return (f"--rtol {args.rtol:g} / --atol {args.atol:g} are at the edge of what double "
+                "precision can meet (a state component near 0 with almost no --atol); loosen "
+                "them")
+    # step size underflow, non-finite state otherwise: the tolerances are not the cause
     return ("the parameters may make the system stiff or blow up (e.g. a very large B, a tiny "
             "m, I or M); check them")
+
+
+TIGHT_RTOL = 1e-13
+"""Below this rtol a step size underflow is blamed on the tolerances (rtol = 1e-15 with atol =
+1e-100 underflows on the paper's system; 1e-15 with 1e-30, and 1e-14 with 1e-100, run)."""
+LOOSE_TOLERANCE = 1e-2
+"""Above this rtol or atol a failed run is blamed on the tolerances rather than the
+parameters (at rtol = 0.999999, atol = 1e100 the paper's system blew up after 8 steps)."""
 
 
 def run(args: argparse.Namespace) -> int:

@@ -40,6 +40,7 @@ from ..errors import (
     RunFailedWarning,
     check_errors,
 )
+from ..limits import check_tolerances
 from ..metadata import input_columns, summary_dataset
 from ..params import System, short_repr
 from ..progress import as_progress
@@ -354,10 +355,7 @@ def check_run_options(t_end, rtol, atol, method, max_steps) -> tuple[float, floa
                                                    ("atol", atol)))
     if t_end <= 0:
         raise ValueError(f"`t_end` must be > 0, got {t_end:g}")
-    if rtol <= 0 or rtol >= 1:
-        raise ValueError(f"`rtol` must be in (0, 1), got {rtol:g}")
-    if atol <= 0:
-        raise ValueError(f"`atol` must be > 0, got {atol:g}")
+    check_tolerances(rtol, atol)  # what double precision can honour (one place for all runs)
     if method not in TABLEAUX:
         raise ValueError(f"`method` must be one of {', '.join(TABLEAUX)}; got {method!r}")
     if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, numbers.Real) \
@@ -376,7 +374,8 @@ def _sample_times(sample_interval, sample_times, t_run: float, ntraj: int, nsd: 
         if isinstance(sample_interval, bool) or not isinstance(sample_interval, (int, float)) \
                 or not math.isfinite(sample_interval) or sample_interval <= 0:
             raise ValueError(f"`sample_interval` must be a number > 0, got {sample_interval!r}")
-        nsamp = int(math.floor(t_run / sample_interval + 1e-9)) + 1
+        q = t_run / sample_interval + 1e-9  # a float, maybe inf: counted before any int
+        nsamp = math.floor(q) + 1.0 if math.isfinite(q) else q
     elif sample_times is not None:
         try:
             st = np.asarray(sample_times, dtype=float)
@@ -389,14 +388,29 @@ def _sample_times(sample_interval, sample_times, t_run: float, ntraj: int, nsd: 
         nsamp = st.size
     else:
         return np.zeros(0)
-    if nsamp * ntraj * nsd > 2e8:  # 1.6 GB of float64 samples
-        raise ValueError(
-            f"{nsamp:,} samples per trajectory ({ntraj} trajectories) are more than 2e8 values; "
-            "allowed: fewer samples (a larger `sample_interval`) or a shorter run")
+    check_sample_count(nsamp, ntraj, nsd)
     if sample_times is not None:
         return st
     # clipped: arange(n) * dt can overshoot t_run by an ulp and lose the last sample
-    return np.minimum(np.arange(nsamp) * float(sample_interval), float(t_run))
+    return np.minimum(np.arange(int(nsamp)) * float(sample_interval), float(t_run))
+
+
+MAX_SAMPLE_VALUES = 2e8
+"""Most sampled values a batch may keep (1.6 GB of float64): samples x trajectories x state."""
+
+
+def check_sample_count(nsamp: float, ntraj: int, nsd: int,
+                       advice: str = "fewer samples (a larger `sample_interval`) or a shorter "
+                                     "run") -> None:
+    """Refuse ``nsamp`` samples per trajectory of ``ntraj`` trajectories of ``nsd`` state values
+    above :data:`MAX_SAMPLE_VALUES`, before any is allocated (``nsamp`` may be a float beyond
+    any int, e.g. ``t_end = 1e300`` sampled every 0.05 s)."""
+    if nsamp * ntraj * nsd > MAX_SAMPLE_VALUES:
+        count = f"{nsamp:,.0f}" if nsamp < 1e15 else \
+            f"about {nsamp:.3g}" if math.isfinite(nsamp) else "more than 1e308"
+        raise ValueError(
+            f"{count} samples per trajectory ({ntraj} trajectories) are more than "
+            f"{MAX_SAMPLE_VALUES:.0e} values; allowed: {advice}")
 
 
 def check_systems(systems: object) -> list[System]:
