@@ -81,7 +81,7 @@ def open_part(path: str, limit: int | None = None) -> Any:
     except OSError as exc:
         raise PartError(f"unreadable ({exc.strerror})") from None
     if stat.S_ISLNK(st.st_mode):
-        raise PartError("a symbolic link, never followed (its target is left alone)")
+        raise PartError("a symbolic link, never followed")
     if not stat.S_ISREG(st.st_mode):
         raise PartError(f"not a regular file (a {_kind(st.st_mode)})")
     if limit is not None and st.st_size > limit:
