@@ -174,7 +174,7 @@ def test_amplitude_bound_never_below_the_interpolant():
         h = rng.uniform(0.01, 2.0)
         r2 = max(_quintic(X0, VX0, AX0, X1, VX1, AX1, h, x)[0] ** 2
                  + _quintic(Y0, VY0, AY0, Y1, VY1, AY1, h, x)[0] ** 2 for x in xs)
-        bound = _r2_bound(X0, VX0, AX0, X1, VX1, AX1, Y0, VY0, AY0, Y1, VY1, AY1, h)
+        bound = _r2_bound((X0, VX0, AX0, X1, VX1, AX1), (Y0, VY0, AY0, Y1, VY1, AY1), h)
         assert bound >= r2
         worst = max(worst, r2 / bound)
     assert worst > 0.5  # and it is not vacuous

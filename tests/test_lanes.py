@@ -353,8 +353,8 @@ def _one_at_a_time(system, t_end, average_periods, sample_interval, method="dop8
         if have_ext:
             nfev += tab.A_ext.shape[0]
         if in_window:
-            amp2 = max(amp2, _max_r2_quintic(y[0], y[2], K[0, 2], ynew[0], ynew[2], K[S, 2],
-                                             y[1], y[3], K[0, 3], ynew[1], ynew[3], K[S, 3],
+            amp2 = max(amp2, _max_r2_quintic((y[0], y[2], K[0, 2], ynew[0], ynew[2], K[S, 2]),
+                                             (y[1], y[3], K[0, 3], ynew[1], ynew[3], K[S, 3]),
                                              hh))
             for i in range(n):
                 k = 4 + 5 * i

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .engine.layout import GLOBAL_SUMMARY, SLEIGH_SUMMARY
 from .params import FORCING_PARAMS, PLATFORM_PARAMS, SLEIGH_PARAMS, System
 
 if TYPE_CHECKING:  # pandas and xarray load when a table or a Dataset is made, not on import
@@ -25,30 +26,10 @@ if TYPE_CHECKING:  # pandas and xarray load when a table or a Dataset is made, n
 
 CONVENTIONS = "CF-1.10"
 
-# units in the UDUNITS syntax CF asks for, and a long name, for every summary field
+# units in the UDUNITS syntax CF asks for, and a long name, for every summary field: the engine's
+# from its declaration, then the fields the result table adds
 SUMMARY: dict[str, tuple[str, str]] = {
-    "ubar": ("m s-1", "mean forward speed relative to the platform over the averaging window"),
-    "omegabar": ("rad s-1", "mean yaw rate over the averaging window"),
-    "thetabar": ("rad", "mean heading (continuous, unwrapped) over the averaging window"),
-    "u2bar": ("m2 s-2", "mean of u squared over the averaging window"),
-    "omega2bar": ("rad2 s-2", "mean of omega squared over the averaging window"),
-    "umin": ("m s-1", "smallest forward speed in the averaging window"),
-    "umax": ("m s-1", "largest forward speed in the averaging window"),
-    "platform_amplitude": ("m", "largest platform displacement |(X, Y)| in the window"),
-    "res_momentum": ("1", "momentum balance residual relative to the momentum scale"),
-    "res_power": ("1", "power balance residual relative to the energy scale"),
-    "res_constraint": ("m s-1", "largest slip velocity of a knife-edge contact point"),
-    "res_momentum_abs": ("kg m s-1", "momentum balance residual"),
-    "res_power_abs": ("J", "power balance residual"),
-    "n_steps": ("1", "accepted integrator steps"),
-    "n_rejected": ("1", "rejected integrator steps"),
-    "n_fev": ("1", "right-hand-side evaluations"),
-    "t_reached": ("s", "time the run reached (its end, or where it stopped)"),
-    "average_window_start": ("s", "start of the averaging window"),
-    "steady_residual": ("m s-1", "certificate: bound on |window ubar - its limit|"),
-    "decay_rate": ("1", "approach to the steady state per forcing period (slowest multiplier)"),
-    "drift_per_period": ("rad", "rotation of the headings per forcing period"),
-    "steady_class": ("1", "steady-state class of the certificate"),
+    **{f.name: (f.units, f.long_name) for f in SLEIGH_SUMMARY + GLOBAL_SUMMARY},
     "heading_difference": ("rad", "thetabar_2 - thetabar_1 wrapped to (-pi, pi]"),
     "converged": ("1", "window averages within steady_tol of their limits"),
 }

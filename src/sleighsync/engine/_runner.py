@@ -33,21 +33,7 @@ from .layout import (
     GF_STEADY_RES,
     GF_T_AVG,
     GF_T_REACHED,
-    IL_BLOCK_M,
-    IL_IN_WINDOW,
-    IL_ISAMP,
-    IL_NBLOCKS,
-    IL_NFEV,
-    IL_NREJ,
-    IL_NSTEPS,
-    IL_REJECTED,
-    IL_STATUS,
-    IL_STROBE_J,
-    IL_TRAJ,
-    IL_WINDOWS,
-    N_IL,
     N_SF,
-    N_SL,
     N_SLEIGH_Q,
     N_SLEIGH_Y,
     N_WINDOW_Q,
@@ -58,23 +44,6 @@ from .layout import (
     S_U,
     SF_UMAX,
     SF_UMIN,
-    SL_AMP2,
-    SL_DRIFT,
-    SL_E0,
-    SL_EMAX,
-    SL_ERR_PREV,
-    SL_FLUX,
-    SL_H,
-    SL_P0X,
-    SL_P0Y,
-    SL_PSCALE,
-    SL_RES_CON,
-    SL_RES_MOM2,
-    SL_RES_POW,
-    SL_STROBE,
-    SL_T,
-    SL_T_AVG,
-    SL_T_END,
     ST_MAX_STEPS,
     ST_NONFINITE,
     ST_OK,
@@ -84,6 +53,10 @@ from .layout import (
     Y_XD,
     Y_Y,
     Y_YD,
+    Balance,
+    Lane,
+    State,
+    Work,
 )
 from .model import (
     LANES,
@@ -99,14 +72,13 @@ from .model import (
     rhs_lanes,
 )
 from .steady import (
-    M_FIT,
     SC_GEOMETRIC,
     block_periods,
     certificate,
+    make_strobes,
     record_strobe,
     reset_strobes,
     settled_before_window,
-    strobe_rows,
     window_opened,
 )
 from .stepper import (
@@ -125,6 +97,29 @@ rk_step = _STEPPER.rk_step
 initial_step = _STEPPER.initial_step
 dense_eval = _STEPPER.dense_eval
 rk_step_lanes = make_lane_stepper(rhs_lanes, LANES)
+
+
+@njit(cache=True)
+def _make_state(n, L):
+    z = np.zeros
+    b = np.bool_
+    i = np.int64
+    lane = Lane(z(L, b), z(L, i), z(L, i), z(L), z(L), z(L), z(L, b), z(L), z(L), z(L, b),
+                z(L, i), z(L, i), z(L, i), z(L, i))
+    bal = Balance(z(L), z(L), z(L), z(L), z(L), z(L), z(L), z(L), z(L), z(L))
+    return State(lane, bal, make_strobes(n, L))
+
+
+@njit(cache=True)
+def _make_work(n, npar, s, n_ext, L):
+    ny = n_total(n)
+    z = np.zeros
+    e = np.empty
+    return Work(z((npar, L)), z((ny, L)), z((ny, L)), z((ny, L)), z((s + 1, ny, L)),
+                z((n_work_lanes(n), L)), feed_rows(n), z(L), z(L), z(L), z(L),
+                z(L, np.bool_), e(ny), e(ny), e(ny), e(ny), e(ny), e(ny), e(n_work_lanes(n)),
+                e((s + 1, ny)), e(ny), e((max(n_ext, 1), ny)))
+
 
 @njit(cache=True)
 def _quintic(y0, v0, a0, y1, v1, a1, h, x):
@@ -152,8 +147,11 @@ def _quintic(y0, v0, a0, y1, v1, a1, h, x):
 
 # not inlined: Numba would hand on _record_extrema's forceinline, and this search is rare
 @njit(cache=True, forceinline=False)
-def _max_r2_quintic(X0, VX0, AX0, X1, VX1, AX1, Y0, VY0, AY0, Y1, VY1, AY1, h):
-    """max over the step of X^2 + Y^2: best of 9 points, then Newton on d/dx = 0."""
+def _max_r2_quintic(X, Y, h):
+    """max over the step of X^2 + Y^2: best of 9 points, then Newton on d/dx = 0. ``X`` and
+    ``Y`` are ``(value, slope, curvature)`` at the step's start, then at its end."""
+    X0, VX0, AX0, X1, VX1, AX1 = X
+    Y0, VY0, AY0, Y1, VY1, AY1 = Y
     best = -1.0
     xb = 0.0
     for k in range(9):
@@ -179,14 +177,17 @@ def _max_r2_quintic(X0, VX0, AX0, X1, VX1, AX1, Y0, VY0, AY0, Y1, VY1, AY1, h):
 
 
 @njit(cache=True)
-def _r2_bound(X0, VX0, AX0, X1, VX1, AX1, Y0, VY0, AY0, Y1, VY1, AY1, h):
-    """An upper bound of X^2 + Y^2 over the step for the quintic Hermite interpolants.
+def _r2_bound(X, Y, h):
+    """An upper bound of X^2 + Y^2 over the step for the quintic Hermite interpolants (``X``,
+    ``Y`` as :func:`_max_r2_quintic` takes them).
 
     ``X(x) = X0 + (X1 - X0) H3(x) + h VX0 H1(x) + h VX1 H4(x) + h^2 (AX0 H2(x) + AX1 H5(x))``
     with ``0 <= H3 <= 1``, ``|H1|, |H4| <= 16/81`` and ``|H2|, |H5| <= 0.01728`` on [0, 1]
     (the ``0.5`` of the curvature terms included), so ``|X| <= max(|X0|, |X1|) + ...``. The
     constants are rounded up and the result is inflated by 1e-12 to cover rounding.
     """
+    X0, VX0, AX0, X1, VX1, AX1 = X
+    Y0, VY0, AY0, Y1, VY1, AY1 = Y
     bx = (max(abs(X0), abs(X1)) + 0.19754 * h * (abs(VX0) + abs(VX1))
           + 0.017281 * h * h * (abs(AX0) + abs(AX1)))
     by = (max(abs(Y0), abs(Y1)) + 0.19754 * h * (abs(VY0) + abs(VY1))
@@ -226,158 +227,167 @@ def _cubic_extrema(y0, v0, y1, v1, h):
 
 
 @njit(cache=True)
-def _load_lane(l, k, Pm, Y0, n, t_end, t_avg, n_avg, err_order, rtol, atol, sample_t, traj, summ,
-               P, Y, Kl, yc, fc, ytmp1, f1, work1, sl, il, sr, el, ef):
+def _load_lane(l, k, b, o, tab, w, s):
     """Start trajectory ``k`` in lane ``l``: state, first derivative (``K[0]``), starting
     step, invariants at t = 0, the samples at t = 0, the lane's accumulators and the grid of
     its stroboscopic samples (anchored at the window start, so that the window's ends are on
     it)."""
+    n = b.n
     ny = n_total(n)
     ns = n_state(n)
-    for j in range(P.shape[0]):
-        P[j, l] = Pm[k, j]
+    lane, bal, st = s
+    yc = w.yc
+    for j in range(w.P.shape[0]):
+        w.P[j, l] = b.Pm[k, j]
     for j in range(ny):
-        yc[j] = Y0[k, j]
-        Y[j, l] = yc[j]
-    p = Pm[k]
-    rhs(0.0, yc, p, n, fc, work1)
+        yc[j] = b.Y0[k, j]
+        w.Y[j, l] = yc[j]
+    p = b.Pm[k]
+    rhs(0.0, yc, p, n, w.fc, w.work1)
     for j in range(ny):
-        Kl[0, j, l] = fc[j]
-    P0x, P0y, E0, sc0 = invariants(yc, p, n, work1)  # work1: trig of y0
-    h = initial_step(0.0, yc, fc, p, n, ns, err_order, rtol, atol, ytmp1, f1, work1)
-    in_window = t_avg[k] <= 0.0
+        w.K[0, j, l] = w.fc[j]
+    P0x, P0y, E0, sc0 = invariants(yc, p, n, w.work1)  # work1: trig of y0
+    h = initial_step(0.0, yc, w.fc, p, n, ns, tab.error_order, o.rtol, o.atol, w.ytmp1, w.f1,
+                     w.work1)
+    t_avg = b.t_avg[k]
+    in_window = t_avg <= 0.0
     isamp = 0
-    while isamp < sample_t.shape[0] and sample_t[isamp] <= 0.0:
+    while isamp < b.sample_t.shape[0] and b.sample_t[isamp] <= 0.0:
         for j in range(ns):
-            traj[k, isamp, j] = yc[j]
+            b.traj[k, isamp, j] = yc[j]
         isamp += 1
     for i in range(n):
-        summ[k, i * N_SF + SF_UMIN] = np.inf
-        summ[k, i * N_SF + SF_UMAX] = -np.inf
-    amp2 = 0.0
+        b.summ[k, i * N_SF + SF_UMIN] = np.inf
+        b.summ[k, i * N_SF + SF_UMAX] = -np.inf
+    for a in bal:
+        a[l] = 0.0
     if in_window:
-        amp2 = yc[Y_X] * yc[Y_X] + yc[Y_Y] * yc[Y_Y]
+        bal.amp2[l] = yc[Y_X] * yc[Y_X] + yc[Y_Y] * yc[Y_Y]
         for i in range(n):
             u0 = yc[Y_SLEIGH + N_SLEIGH_Y * i + S_U]
-            summ[k, i * N_SF + SF_UMIN] = u0
-            summ[k, i * N_SF + SF_UMAX] = u0
-    sl[SL_T, l] = 0.0
-    sl[SL_H, l] = h
-    sl[SL_ERR_PREV, l] = ERR_FLOOR
-    sl[SL_RES_MOM2, l] = 0.0
-    sl[SL_RES_POW, l] = 0.0
-    sl[SL_RES_CON, l] = 0.0
-    sl[SL_PSCALE, l] = sc0
-    sl[SL_EMAX, l] = abs(E0)
-    sl[SL_FLUX, l] = 0.0
-    sl[SL_AMP2, l] = amp2
-    sl[SL_P0X, l] = P0x
-    sl[SL_P0Y, l] = P0y
-    sl[SL_E0, l] = E0
-    sl[SL_T_AVG, l] = t_avg[k]
-    sl[SL_T_END, l] = t_end
-    m = block_periods(n_avg[k])  # the samples' spacing: m forcing periods
-    il[IL_BLOCK_M, l] = m
-    il[IL_NBLOCKS, l] = n_avg[k] // m
+            b.summ[k, i * N_SF + SF_UMIN] = u0
+            b.summ[k, i * N_SF + SF_UMAX] = u0
+    bal.pscale[l] = sc0
+    bal.emax[l] = abs(E0)
+    bal.p0x[l] = P0x
+    bal.p0y[l] = P0y
+    bal.e0[l] = E0
+    lane.t[l] = 0.0
+    lane.h[l] = h
+    lane.err_prev[l] = ERR_FLOOR
+    lane.t_avg[l] = t_avg
+    lane.t_end[l] = o.t_end
+    m = block_periods(b.n_avg[k])  # the samples' spacing: m forcing periods
+    st.block_m[l] = m
+    st.n_blocks[l] = b.n_avg[k] // m
     block = m * 2.0 * math.pi / p[P_OMEGA]
-    sl[SL_STROBE, l] = t_avg[k]
-    reset_strobes(l, n, sr, il, sl)
-    j = -int(math.floor(t_avg[k] / block))  # the first sample at or after t = 0
-    if t_avg[k] + j * block <= 0.0:  # a sample at t = 0: the initial state
-        record_strobe(l, n, yc, p, block, in_window, rtol, atol, sr, el, ef, il, sl)
+    st.block[l] = block
+    st.anchor[l] = t_avg
+    reset_strobes(st, l, n)
+    j = -int(math.floor(t_avg / block))  # the first sample at or after t = 0
+    if t_avg + j * block <= 0.0:  # a sample at t = 0: the initial state
+        record_strobe(st, l, n, yc, p, in_window, o.rtol, o.atol)
         j += 1
-    il[IL_STROBE_J, l] = j
-    il[IL_WINDOWS, l] = 1 if in_window else 0
-    il[IL_TRAJ, l] = k
+    st.next_j[l] = j
+    st.windows[l] = 1 if in_window else 0
+    lane.traj[l] = k
     # a NaN step: the initial state or its derivative is not finite
-    il[IL_STATUS, l] = ST_OK if h > 0.0 else ST_NONFINITE
-    il[IL_REJECTED, l] = 0
-    il[IL_IN_WINDOW, l] = 1 if in_window else 0
-    il[IL_ISAMP, l] = isamp
-    il[IL_NSTEPS, l] = 0
-    il[IL_NREJ, l] = 0
-    il[IL_NFEV, l] = 2  # the derivative at the start and the starting-step probe
+    lane.status[l] = ST_OK if h > 0.0 else ST_NONFINITE
+    lane.rejected[l] = False
+    lane.in_window[l] = in_window
+    lane.isamp[l] = isamp
+    lane.n_steps[l] = 0
+    lane.n_rej[l] = 0
+    lane.n_fev[l] = 2  # the derivative at the start and the starting-step probe
 
 
 @njit(cache=True)
-def _finish_lane(l, n, Y, sl, il, summ, final, status, sr, el, ef):
+def _finish_lane(l, b, w, s):
     """Write the summary (with the steady-state certificate), final state and status of the
     trajectory in lane ``l``."""
-    k = il[IL_TRAJ, l]
+    lane, bal, st = s
+    n = b.n
+    summ = b.summ
+    k = lane.traj[l]
     qs = n_state(n)
-    t = sl[SL_T, l]
-    t_avg = sl[SL_T_AVG, l]
-    in_window = il[IL_IN_WINDOW, l] == 1
+    t = lane.t[l]
+    t_avg = lane.t_avg[l]
+    in_window = lane.in_window[l]
     tw = t - t_avg if t_avg > 0.0 else t
     if tw <= 0.0:
         tw = np.nan
     for i in range(n):
         q = qs + N_SLEIGH_Q * i
         for f in range(N_WINDOW_Q):  # the first summary fields are these window averages
-            summ[k, i * N_SF + f] = Y[q + f, l] / tw if in_window else np.nan
+            summ[k, i * N_SF + f] = w.Y[q + f, l] / tw if in_window else np.nan
     g = N_SF * n
-    res_mom = math.sqrt(sl[SL_RES_MOM2, l])
-    pscale = sl[SL_PSCALE, l]
-    summ[k, g + GF_AMP] = math.sqrt(sl[SL_AMP2, l]) if in_window else np.nan
+    res_mom = math.sqrt(bal.res_mom2[l])
+    pscale = bal.pscale[l]
+    summ[k, g + GF_AMP] = math.sqrt(bal.amp2[l]) if in_window else np.nan
     summ[k, g + GF_RES_MOM] = res_mom / pscale if pscale > 0 else res_mom
     # relative to the energy present plus the energy exchanged
-    escale = sl[SL_EMAX, l] + sl[SL_FLUX, l]
-    res_pow = sl[SL_RES_POW, l]
+    escale = bal.emax[l] + bal.flux[l]
+    res_pow = bal.res_pow[l]
     summ[k, g + GF_RES_POW] = res_pow / escale if escale > 0 else res_pow
-    summ[k, g + GF_RES_CON] = sl[SL_RES_CON, l]
+    summ[k, g + GF_RES_CON] = bal.res_con[l]
     summ[k, g + GF_RES_MOM_ABS] = res_mom
     summ[k, g + GF_RES_POW_ABS] = res_pow
-    summ[k, g + GF_NSTEPS] = il[IL_NSTEPS, l]
-    summ[k, g + GF_NREJ] = il[IL_NREJ, l]
-    summ[k, g + GF_NFEV] = il[IL_NFEV, l]
+    summ[k, g + GF_NSTEPS] = lane.n_steps[l]
+    summ[k, g + GF_NREJ] = lane.n_rej[l]
+    summ[k, g + GF_NFEV] = lane.n_fev[l]
     summ[k, g + GF_T_REACHED] = t
     summ[k, g + GF_T_AVG] = t_avg
-    m = il[IL_BLOCK_M, l]
-    res, cls, rho = certificate(l, n, il[IL_NBLOCKS, l], sr, el, ef, il, sl)
+    m = st.block_m[l]
+    res, cls, rho = certificate(st, l, n)
     summ[k, g + GF_STEADY_RES] = res
     summ[k, g + GF_STEADY_CLASS] = cls
     summ[k, g + GF_DECAY_RATE] = rho ** (1.0 / m)  # per forcing period
-    summ[k, g + GF_DRIFT] = sl[SL_DRIFT, l] / m
+    summ[k, g + GF_DRIFT] = st.drift[l] / m
     for j in range(qs):
-        final[k, j] = Y[j, l]
-    status[k] = il[IL_STATUS, l]
+        b.final[k, j] = w.Y[j, l]
+    b.status[k] = lane.status[l]
 
 
 @njit(cache=True, forceinline=True)  # every accepted step: inlined (LLVM did not on its own)
-def _record_invariants(l, y1, yn1, p, n, work1, sl):
-    """After an accepted step: the momentum balance (total momentum plus the springs' impulse
-    is conserved), the power balance (energy minus the work done and dissipated) and the
-    constraint residual (largest slip of a contact point), as running maxima."""
+def _record_invariants(l, p, n, w, bal):
+    """After an accepted step from ``w.y1`` to ``w.yn1``: the momentum balance (total momentum
+    plus the springs' impulse is conserved), the power balance (energy minus the work done and
+    dissipated) and the constraint residual (largest slip of a contact point), as running
+    maxima."""
+    y1 = w.y1
+    yn1 = w.yn1
     qs = n_state(n)
     qg = qs + N_SLEIGH_Q * n
-    Px, Py, En, sc = invariants(yn1, p, n, work1)
-    dpx = Px - sl[SL_P0X, l] + 2.0 * p[P_K] * yn1[qg + G_INT_X]
-    dpy = Py - sl[SL_P0Y, l] + 2.0 * p[P_K] * yn1[qg + G_INT_Y]
+    Px, Py, En, sc = invariants(yn1, p, n, w.work1)
+    dpx = Px - bal.p0x[l] + 2.0 * p[P_K] * yn1[qg + G_INT_X]
+    dpy = Py - bal.p0y[l] + 2.0 * p[P_K] * yn1[qg + G_INT_Y]
     # squared: one square root at the end
-    sl[SL_RES_MOM2, l] = max(sl[SL_RES_MOM2, l], dpx * dpx + dpy * dpy)
-    sl[SL_PSCALE, l] = max(sl[SL_PSCALE, l], sc)
-    sl[SL_RES_POW, l] = max(sl[SL_RES_POW, l], abs(En - sl[SL_E0, l] - yn1[qg + G_POWER]))
-    sl[SL_EMAX, l] = max(sl[SL_EMAX, l], abs(En))
-    sl[SL_FLUX, l] += abs(yn1[qg + G_POWER] - y1[qg + G_POWER])
+    bal.res_mom2[l] = max(bal.res_mom2[l], dpx * dpx + dpy * dpy)
+    bal.pscale[l] = max(bal.pscale[l], sc)
+    bal.res_pow[l] = max(bal.res_pow[l], abs(En - bal.e0[l] - yn1[qg + G_POWER]))
+    bal.emax[l] = max(bal.emax[l], abs(En))
+    bal.flux[l] += abs(yn1[qg + G_POWER] - y1[qg + G_POWER])
     for i in range(n):
-        sl[SL_RES_CON, l] = max(sl[SL_RES_CON, l], abs(yn1[qs + N_SLEIGH_Q * i + Q_SLIP]))
+        bal.res_con[l] = max(bal.res_con[l], abs(yn1[qs + N_SLEIGH_Q * i + Q_SLIP]))
 
 
 @njit(cache=True, forceinline=True)  # every accepted step: inlined (LLVM did not on its own)
-def _record_extrema(l, k, h, y1, yn1, K, n, sl, summ):
+def _record_extrema(l, k, h, n, w, bal, summ):
     """Inside the averaging window: the largest platform displacement and each sleigh's speed
-    extremes over the accepted step, from Hermite interpolants of the step's end values and
-    derivatives (``K[0]`` and ``K[s]`` hold the derivatives at both ends)."""
+    extremes over the accepted step from ``w.y1`` to ``w.yn1``, from Hermite interpolants of
+    the step's end values and derivatives (``K[0]`` and ``K[s]`` hold the derivatives at both
+    ends)."""
+    y1 = w.y1
+    yn1 = w.yn1
+    K = w.K
     s = K.shape[0] - 1
+    X = (y1[Y_X], y1[Y_XD], K[0, Y_XD, l], yn1[Y_X], yn1[Y_XD], K[s, Y_XD, l])
+    Y = (y1[Y_Y], y1[Y_YD], K[0, Y_YD, l], yn1[Y_Y], yn1[Y_YD], K[s, Y_YD, l])
     # max |R| from the quintic Hermite interpolant of (X, Y) (position, velocity and
     # acceleration at both ends), searched only where it can exceed the maximum so far (a
     # strict bound: the search would return nothing larger, so skipping it changes no bit)
-    if _r2_bound(y1[Y_X], y1[Y_XD], K[0, Y_XD, l], yn1[Y_X], yn1[Y_XD], K[s, Y_XD, l],
-                 y1[Y_Y], y1[Y_YD], K[0, Y_YD, l], yn1[Y_Y], yn1[Y_YD], K[s, Y_YD, l],
-                 h) > sl[SL_AMP2, l]:
-        sl[SL_AMP2, l] = max(sl[SL_AMP2, l], _max_r2_quintic(
-            y1[Y_X], y1[Y_XD], K[0, Y_XD, l], yn1[Y_X], yn1[Y_XD], K[s, Y_XD, l],
-            y1[Y_Y], y1[Y_YD], K[0, Y_YD, l], yn1[Y_Y], yn1[Y_YD], K[s, Y_YD, l], h))
+    if _r2_bound(X, Y, h) > bal.amp2[l]:
+        bal.amp2[l] = max(bal.amp2[l], _max_r2_quintic(X, Y, h))
     for i in range(n):
         ku = Y_SLEIGH + N_SLEIGH_Y * i + S_U
         lo_, hi_ = _cubic_extrema(y1[ku], K[0, ku, l], yn1[ku], K[s, ku, l], h)
@@ -386,21 +396,25 @@ def _record_extrema(l, k, h, y1, yn1, K, n, sl, summ):
 
 
 @njit(cache=True)
-def _open_window(l, k, n, Y, sl, il, summ, sr):
+def _open_window(l, b, w, s):
     """The lane is at the start of an averaging window (a sample of the stroboscopic grid):
     restart the window quadratures, the speed extremes, the amplitude and the certificate's
     window sums from the current state."""
+    lane, bal, st = s
+    n = b.n
+    k = lane.traj[l]
+    Y = w.Y
     qs = n_state(n)
-    il[IL_IN_WINDOW, l] = 1
-    il[IL_WINDOWS, l] += 1
-    window_opened(l, n, sr, il)
+    lane.in_window[l] = True
+    st.windows[l] += 1
+    window_opened(st, l, n)
     for i in range(n):
         for f in range(N_WINDOW_Q):
             Y[qs + N_SLEIGH_Q * i + f, l] = 0.0
         u = Y[Y_SLEIGH + N_SLEIGH_Y * i + S_U, l]
-        summ[k, i * N_SF + SF_UMIN] = u
-        summ[k, i * N_SF + SF_UMAX] = u
-    sl[SL_AMP2, l] = Y[Y_X, l] * Y[Y_X, l] + Y[Y_Y, l] * Y[Y_Y, l]
+        b.summ[k, i * N_SF + SF_UMIN] = u
+        b.summ[k, i * N_SF + SF_UMAX] = u
+    bal.amp2[l] = Y[Y_X, l] * Y[Y_X, l] + Y[Y_Y, l] * Y[Y_Y, l]
 
 
 # what _run_lanes runs with: make_runner compiles copies with their own values of these
@@ -412,175 +426,174 @@ STROBE_SLACK = 1e-9  # a sample this fraction of a block past a step's end belon
 
 
 @njit(cache=True)
-def _window_ended(l, k, n, steady, steady_tol, t_max, block, Y, sl, il, summ, sr, el, ef):
+def _window_ended(l, b, o, w, s):
     """A lane has reached the end of its averaging window. Returns True when its trajectory is
     done: always for a fixed-length run; when running until steady, once the window's
-    certificate holds or another window would end past ``t_max``. Otherwise a new window of
-    ``IL_NBLOCKS`` samples opens here (a sample of the grid) and the run goes on."""
-    n_blocks = il[IL_NBLOCKS, l]
-    if not steady or il[IL_STATUS, l] != ST_OK:
+    certificate holds or another window would end past ``o.t_end``. Otherwise a new window
+    of ``n_blocks`` samples opens here (a sample of the grid) and the run goes on."""
+    lane, _, st = s
+    n_blocks = st.n_blocks[l]
+    if not o.steady or lane.status[l] != ST_OK:
         return True
-    res, cls, _ = certificate(l, n, n_blocks, sr, el, ef, il, sl)
-    if cls == SC_GEOMETRIC and res <= steady_tol:
+    res, cls, _ = certificate(st, l, b.n)
+    if cls == SC_GEOMETRIC and res <= o.steady_tol:
         return True
-    j_end = il[IL_STROBE_J, l] - 1 + n_blocks  # the grid index of the new window's end
-    t_new_end = sl[SL_STROBE, l] + j_end * block
-    if t_new_end > t_max * (1.0 + 1e-12):
+    j_end = st.next_j[l] - 1 + n_blocks  # the grid index of the new window's end
+    t_new_end = st.anchor[l] + j_end * st.block[l]
+    if t_new_end > o.t_end * (1.0 + 1e-12):
         return True
-    sl[SL_T_AVG, l] = sl[SL_T, l]
-    sl[SL_T_END, l] = t_new_end
-    _open_window(l, k, n, Y, sl, il, summ, sr)
+    lane.t_avg[l] = lane.t[l]
+    lane.t_end[l] = t_new_end
+    _open_window(l, b, w, s)
     return False
 
 
-def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol, atol,
-               max_steps, tab, sample_t, traj, summ, final, status):
-    """Integrate trajectories ``lo..hi-1`` (one equation set, ``n`` sleighs), ``LANES`` at a
-    time: every lane has its own adaptive step, status and accumulators; a lane whose
-    trajectory ends takes the next one. Averages are over ``[t_avg, t_end]`` (``n_avg[k]``
-    forcing periods); with ``steady``, ``t_end`` is the longest run and each trajectory stops
-    after the first window whose certificate is within ``steady_tol`` (:mod:`.steady`).
+@njit(cache=True)
+def _start_lanes(b, lo, hi, o, tab, w, s):
+    """Every lane takes a row from ``lo`` on (while below ``hi``); returns the next row."""
+    nxt = lo
+    for l in range(w.tt.shape[0]):
+        if nxt < hi:
+            _load_lane(l, nxt, b, o, tab, w, s)
+            nxt += 1
+            s.lane.active[l] = True  # a start that failed is finished at once, below
+        else:
+            for j in range(w.P.shape[0]):
+                w.P[j, l] = w.P[j, 0]
+    return nxt
 
-    Writes sampled dynamical states into ``traj`` (rows = ``sample_t``), the summary fields
-    into ``summ``, the final dynamical state into ``final`` and the status code into
-    ``status``; every row depends on its own trajectory only.
+
+@njit(cache=True)
+def _hand_over(b, nxt, hi, o, tab, w, s):
+    """Lanes whose trajectory is done write its row and take the next one (``nxt``, while
+    below ``hi``). Returns the next row to start, and whether any lane is still active."""
+    lane = s.lane
+    any_active = False
+    for l in range(w.tt.shape[0]):
+        while lane.active[l] and (lane.status[l] != ST_OK or not (lane.t[l] < lane.t_end[l])):
+            if lane.status[l] == ST_OK and not _window_ended(l, b, o, w, s):
+                break  # a new window: the lane goes on
+            _finish_lane(l, b, w, s)
+            if nxt < hi:
+                _load_lane(l, nxt, b, o, tab, w, s)
+                nxt += 1
+            else:
+                lane.active[l] = False
+                for j in range(w.Y.shape[0]):  # an idle lane steps a harmless state, h = 0
+                    w.Y[j, l] = 0.0
+                    w.K[0, j, l] = 0.0
+        any_active = any_active or lane.active[l]
+    return nxt, any_active
+
+
+@njit(cache=True, forceinline=True)
+def _reject(l, hnew, last_trial_nonfinite, lane):
+    """The trial step of lane ``l`` failed the error test: try ``hnew`` next, or stop."""
+    lane.n_rej[l] += 1
+    lane.rejected[l] = True
+    lane.h[l] = hnew
+    if step_underflow(hnew, lane.t[l]):
+        lane.status[l] = ST_NONFINITE if last_trial_nonfinite else ST_UNDERFLOW
+
+
+def _run_lanes(b, lo, hi, o, tab):
+    """Integrate the trajectories ``lo..hi-1`` of ``b`` (a :class:`~.layout.Batch`) with the
+    options ``o`` (:class:`~.layout.Settings`) and the method ``tab``, ``LANES`` at a time:
+    every lane has its own adaptive step, status and accumulators; a lane whose trajectory
+    ends takes the next one. Averages are over ``[t_avg, t_end]`` (``n_avg[k]`` forcing
+    periods); with ``o.steady``, ``o.t_end`` is the longest run and each trajectory stops after
+    the first window whose certificate is within ``o.steady_tol`` (:mod:`.steady`).
+
+    Writes the sampled states, summary rows, final states and status codes into ``b``'s output
+    arrays; every row depends on its own trajectory only.
     """
+    n = b.n
     ny = n_total(n)
     ns = n_state(n)
     s = tab.B.shape[0]
     err_order = tab.error_order
-    npar = Pm.shape[1]
+    rtol, atol = o.rtol, o.atol
     L = _L
-    P = np.zeros((npar, L))
-    Y = np.zeros((ny, L))
-    Yn = np.zeros((ny, L))
-    Yt = np.zeros((ny, L))
-    K = np.zeros((s + 1, ny, L))
-    work = np.zeros((n_work_lanes(n), L))
-    feed = feed_rows(n)  # the rows the field reads: the only ones formed at the stages
-    tt = np.zeros(L)
-    err = np.zeros(L)
-    hh = np.zeros(L)
-    tl = np.zeros(L)
-    land = np.zeros(L, dtype=np.bool_)
-    active = np.zeros(L, dtype=np.bool_)
-    sl = np.zeros((N_SL, L))
-    il = np.zeros((N_IL, L), dtype=np.int64)
-    sr = np.zeros((strobe_rows(n), L))  # the steady-state certificate's per-lane memory
-    el = np.zeros((M_FIT, L))
-    ef = np.zeros((M_FIT, L))
-    # one-lane scratch for starts, invariants and the dense output
-    yc = np.empty(ny)
-    fc = np.empty(ny)
-    ytmp1 = np.empty(ny)
-    f1 = np.empty(ny)
-    work1 = np.empty(n_work_lanes(n))
-    y1 = np.empty(ny)
-    yn1 = np.empty(ny)
-    K1 = np.empty((s + 1, ny))
-    yout = np.empty(ny)
-    Kx = np.empty((max(tab.A_ext.shape[0], 1), ny))
+    w = _make_work(n, b.Pm.shape[1], s, tab.A_ext.shape[0], L)
+    state = _make_state(n, L)
+    lane, bal, st = state
+    # the arrays the loop reads, named once: a record's field read in the loop would take and
+    # drop a reference each time
+    (active, traj_of, status, tl_, hl, err_prev, rejected, t_avg, t_end, in_win, isamp_of,
+     n_steps, _, n_fev) = lane
+    anchor, block_of, next_j = st.anchor, st.block, st.next_j
+    P, Y, Yn, Yt, K, work, feed, tt = w.P, w.Y, w.Yn, w.Yt, w.K, w.work, w.feed, w.tt
+    err, hh, tl, land = w.err, w.hh, w.tl, w.land
+    y1, yn1, K1, yout, ytmp1, work1, Kx = w.y1, w.yn1, w.K1, w.yout, w.ytmp1, w.work1, w.Kx
+    Pm, sample_t, traj, summ = b.Pm, b.sample_t, b.traj, b.summ
     nsamp = sample_t.shape[0]
-    nxt = lo
-    for l in range(L):
-        if nxt < hi:
-            _load_lane(l, nxt, Pm, Y0, n, t_end, t_avg, n_avg, err_order, rtol, atol, sample_t,
-                       traj, summ, P, Y, K, yc, fc, ytmp1, f1, work1, sl, il, sr, el, ef)
-            nxt += 1
-            active[l] = True  # a start that failed is finished at once, below
-        else:
-            for j in range(npar):
-                P[j, l] = P[j, 0]
+    nxt = _start_lanes(b, lo, hi, o, tab, w, state)
+    any_active = nxt > lo
     while True:
-        # lanes that are done hand over their row and take the next trajectory
-        any_active = False
-        for l in range(L):
-            while active[l] and (il[IL_STATUS, l] != ST_OK
-                                 or not (sl[SL_T, l] < sl[SL_T_END, l])):
-                if il[IL_STATUS, l] == ST_OK and not _window_ended(
-                        l, il[IL_TRAJ, l], n, steady, steady_tol, t_end,
-                        il[IL_BLOCK_M, l] * 2.0 * math.pi / P[P_OMEGA, l], Y, sl, il, summ, sr,
-                        el, ef):
-                    break  # a new window: the lane goes on
-                _finish_lane(l, n, Y, sl, il, summ, final, status, sr, el, ef)
-                if nxt < hi:
-                    _load_lane(l, nxt, Pm, Y0, n, t_end, t_avg, n_avg, err_order, rtol, atol,
-                               sample_t, traj, summ, P, Y, K, yc, fc, ytmp1, f1, work1, sl, il,
-                               sr, el, ef)
-                    nxt += 1
-                else:
-                    active[l] = False
-                    for j in range(ny):  # an idle lane steps a harmless state with h = 0
-                        Y[j, l] = 0.0
-                        K[0, j, l] = 0.0
-            any_active = any_active or active[l]
+        for l in range(L):  # checked here, the call only when a lane is done (once a run)
+            if active[l] and (status[l] != ST_OK or not (tl_[l] < t_end[l])):
+                nxt, any_active = _hand_over(b, nxt, hi, o, tab, w, state)
+                break
         if not any_active:
             break
         for l in range(L):
-            tl[l] = sl[SL_T, l]
+            tl[l] = tl_[l]
             if not active[l]:
                 hh[l] = 0.0
                 land[l] = False
                 continue
-            target = sl[SL_T_END, l] if il[IL_IN_WINDOW, l] == 1 else sl[SL_T_AVG, l]
-            hh[l], land[l] = landing(sl[SL_T, l], sl[SL_H, l], target)
+            target = t_end[l] if in_win[l] else t_avg[l]
+            hh[l], land[l] = landing(tl_[l], hl[l], target)
         # the field reads only the platform and u, omega, theta, so the stages form only those
-        # (not the positions nor the quadratures); the arrays
-        # go in borrowed (no reference counting at the stepper's and the field's calls: 6 % of
-        # the sweep, 12 % of a single run; docs/performance.md)
+        # (not the positions nor the quadratures); the arrays go in borrowed (no reference
+        # counting at the stepper's and the field's calls: docs/performance.md)
         _STEP(borrowed(tl), borrowed(Y), borrowed(hh), borrowed(P), n, borrowed(tab),
               borrowed(K), borrowed(Yt), borrowed(Yn), borrowed(work), ns, rtol, atol,
               borrowed(feed), borrowed(tt), borrowed(err))
         for l in range(L):
             if not active[l]:
                 continue
-            il[IL_NFEV, l] += s
+            n_fev[l] += s
             e = err[l]
-            t = sl[SL_T, l]
+            t = tl_[l]
             h = hh[l]
             last_trial_nonfinite = not (e == e) or e == np.inf  # NaN or inf in the trial step
             e = trial_error(e)
-            accept, hnew = pi_control(e, sl[SL_ERR_PREV, l], h, il[IL_REJECTED, l] == 1,
-                                      err_order)
+            accept, hnew = pi_control(e, err_prev[l], h, rejected[l], err_order)
             if not accept:
-                il[IL_NREJ, l] += 1
-                il[IL_REJECTED, l] = 1
-                sl[SL_H, l] = hnew
-                if step_underflow(hnew, t):
-                    il[IL_STATUS, l] = ST_NONFINITE if last_trial_nonfinite else ST_UNDERFLOW
+                _reject(l, hnew, last_trial_nonfinite, borrowed(lane))
                 continue
             ok = True
             for j in range(ny):
                 if not math.isfinite(Yn[j, l]):
                     ok = False
             if not ok:
-                il[IL_STATUS, l] = ST_NONFINITE
+                status[l] = ST_NONFINITE
                 continue
-            k = il[IL_TRAJ, l]
-            in_window = il[IL_IN_WINDOW, l] == 1
-            tnew = (sl[SL_T_END, l] if in_window else sl[SL_T_AVG, l]) if land[l] else t + h
+            k = traj_of[l]
+            in_window = in_win[l]
+            tnew = (t_end[l] if in_window else t_avg[l]) if land[l] else t + h
             p = borrowed(Pm)[k]  # a view without reference counting, as below
             for j in range(ny):
                 y1[j] = Y[j, l]
                 yn1[j] = Yn[j, l]
             for i in range(N_WORK_TRIG * n_trig(n)):
                 work1[i] = work[i, l]  # trig of the new point, from the FSAL evaluation
-            _record_invariants(l, borrowed(y1), borrowed(yn1), p, n, borrowed(work1),
-                               borrowed(sl))
+            _record_invariants(l, p, n, borrowed(w), borrowed(bal))
             # samples and stroboscopic samples in the step from the method's dense output
             # (never changes the step sequence). Written out here on purpose: as a function,
-            # called or inlined, the samples block made the whole sweep 4-19 % slower
-            # (measured: docs/performance.md)
-            block = il[IL_BLOCK_M, l] * 2.0 * math.pi / p[P_OMEGA]
-            isamp = il[IL_ISAMP, l]
-            t_strobe = sl[SL_STROBE, l] + il[IL_STROBE_J, l] * block
+            # called or inlined, the samples block made the whole sweep slower
+            # (docs/performance.md)
+            block = block_of[l]
+            isamp = isamp_of[l]
+            t_strobe = anchor[l] + next_j[l] * block
             if (isamp < nsamp and sample_t[isamp] <= tnew) or (
                     t_strobe <= tnew + STROBE_SLACK * block):
                 for r in range(s + 1):
                     for j in range(ny):
                         K1[r, j] = K[r, j, l]
                 # a runtime False, not the literal: a literal argument would make Numba
-                # compile dense_eval a second time (Literal[bool](False)), ~1-2 s of cold start
+                # compile dense_eval a second time (Literal[bool](False))
                 have_ext = isamp < 0
                 while isamp < nsamp and sample_t[isamp] <= tnew:
                     x = (sample_t[isamp] - t) / h
@@ -589,40 +602,38 @@ def _run_lanes(Pm, Y0, n, lo, hi, t_end, t_avg, n_avg, steady, steady_tol, rtol,
                     for j in range(ns):
                         traj[k, isamp, j] = yout[j]
                     isamp += 1
-                il[IL_ISAMP, l] = isamp
+                isamp_of[l] = isamp
                 while t_strobe <= tnew + STROBE_SLACK * block:
                     x = min((t_strobe - t) / h, 1.0)
                     have_ext = dense_eval(tab, t, h, y1, yn1, K1, x, p, n, yout, ytmp1, work1,
                                           Kx, have_ext)
-                    record_strobe(l, n, yout, p, block, in_window, rtol, atol, sr, el, ef, il,
-                                  sl)
-                    il[IL_STROBE_J, l] += 1
-                    t_strobe = sl[SL_STROBE, l] + il[IL_STROBE_J, l] * block
-                    if steady and il[IL_WINDOWS, l] == 0 and settled_before_window(
-                            l, n, il[IL_NBLOCKS, l], steady_tol, sr, el, ef, il, sl):
+                    record_strobe(st, l, n, yout, p, in_window, rtol, atol)
+                    next_j[l] += 1
+                    t_strobe = anchor[l] + next_j[l] * block
+                    if o.steady and st.windows[l] == 0 and settled_before_window(
+                            st, l, n, o.steady_tol):
                         # settled before the window: it opens at the next sample, if a whole
                         # window fits before t_end
-                        t_end_new = t_strobe + il[IL_NBLOCKS, l] * block
-                        if t_strobe > tnew and t_end_new < sl[SL_T_END, l]:
-                            sl[SL_T_AVG, l] = t_strobe
-                            sl[SL_T_END, l] = t_end_new
+                        t_end_new = t_strobe + st.n_blocks[l] * block
+                        if t_strobe > tnew and t_end_new < t_end[l]:
+                            t_avg[l] = t_strobe
+                            t_end[l] = t_end_new
                 if have_ext:
-                    il[IL_NFEV, l] += tab.A_ext.shape[0]
+                    n_fev[l] += tab.A_ext.shape[0]
             if in_window:
-                _record_extrema(l, k, h, borrowed(y1), borrowed(yn1), borrowed(K), n,
-                                borrowed(sl), borrowed(summ))
+                _record_extrema(l, k, h, n, borrowed(w), borrowed(bal), borrowed(summ))
             for j in range(ny):
                 Y[j, l] = yn1[j]
                 K[0, j, l] = K[s, j, l]
-            sl[SL_T, l] = tnew
-            il[IL_NSTEPS, l] += 1
-            sl[SL_ERR_PREV, l] = next_err_prev(e)
-            il[IL_REJECTED, l] = 0
-            sl[SL_H, l] = hnew
+            tl_[l] = tnew
+            n_steps[l] += 1
+            err_prev[l] = next_err_prev(e)
+            rejected[l] = False
+            hl[l] = hnew
             if land[l] and not in_window:
-                _open_window(l, k, n, Y, sl, il, summ, sr)
-            if il[IL_NSTEPS, l] >= max_steps and sl[SL_T, l] < sl[SL_T_END, l]:
-                il[IL_STATUS, l] = ST_MAX_STEPS
+                _open_window(l, b, w, state)
+            if n_steps[l] >= o.max_steps and tl_[l] < t_end[l]:
+                status[l] = ST_MAX_STEPS
 
 
 def make_runner(lanes: int):

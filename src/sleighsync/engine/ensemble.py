@@ -45,7 +45,16 @@ from ..metadata import input_columns, summary_dataset
 from ..params import System, short_repr
 from ..progress import as_progress
 from ._runner import RUNNERS
-from .layout import GLOBAL_FIELDS, INT_FIELDS, N_GF, N_SF, SLEIGH_FIELDS, STATUS
+from .layout import (
+    GLOBAL_FIELDS,
+    INT_FIELDS,
+    N_GF,
+    N_SF,
+    SLEIGH_FIELDS,
+    STATUS,
+    Batch,
+    Settings,
+)
 from .model import LANES, initial_state, n_state, pack_params
 from .steady import SC_GEOMETRIC, STEADY_CLASSES
 from .tableaux import TABLEAUX
@@ -122,10 +131,13 @@ def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sam
                  for c in range(n_chunks)]
     serial = len(jobs) == 1 or threads == 1
 
+    opts = Settings(float(t_end), bool(steady), float(steady_tol), float(rtol), float(atol),
+                    int(max_steps))
+
     def args(job):
         g, _, lo, hi = job
-        return (g.Pm, g.Y0, g.n, lo, hi, t_end, g.t_avg, g.n_avg, steady, steady_tol, rtol,
-                atol, max_steps, tab, sample_t, g.traj, g.summ, g.final, g.status)
+        return (Batch(g.Pm, g.Y0, int(g.n), g.t_avg, g.n_avg, sample_t, g.traj, g.summ, g.final,
+                      g.status), lo, hi, opts, tab)
 
     if note is not None and not all(run.signatures for _, run, _, _ in jobs):
         note("first run in this process: loading the compiled engine from its cache (about a "

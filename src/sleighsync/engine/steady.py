@@ -40,22 +40,19 @@ could ever be fitted: a decay too fast to see); a fitted ``rho >= RHO_NO_DECAY``
 floor means no geometric decay (quasi-periodic or chaotic motion, or a decay too slow to
 certify), which is reported as such and never as converged.
 
-Per-lane storage: the rows of ``sr`` (:func:`strobe_rows`) hold the previous sample's reduced
-state, each sleigh's quadrature of ``u`` there, its last block mean ``a``, the window sum and
-the last ``N_DHIST`` changes; ``el`` / ``ef`` are the rings of ``log e`` and ``log floor``.
+Per-lane storage: a :class:`Strobes` record, one entry per lane in each of its arrays.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from ._jitcache import njit  # numba.njit, the cache stamped with the sources
 from .layout import (
     FIXED,
-    IL_NSTROBE,
-    IL_WIN_BLOCKS,
     N_SLEIGH_Q,
     N_SLEIGH_R,
     N_SLEIGH_Y,
@@ -65,9 +62,6 @@ from .layout import (
     S_TH,
     S_U,
     S_W,
-    SL_CRATIO,
-    SL_DRIFT,
-    SL_RHO,
     Y_SLEIGH,
     Y_X,
     Y_XD,
@@ -93,6 +87,54 @@ SC_TOO_SHORT = 2  # fewer window blocks or samples than a certificate needs
 STEADY_CLASSES = {SC_GEOMETRIC: "geometric", SC_NO_DECAY: "no decay", SC_TOO_SHORT: "too short"}
 
 
+
+class Strobes(NamedTuple):
+    """The stroboscopic grid and the certificate's memory, per lane (one column or entry per
+    lane in every array; :func:`make_strobes`)."""
+
+    prev: np.ndarray
+    """``(strobe_rows(n), L)``: the previous sample's reduced state, each sleigh's quadrature
+    of ``u`` there, its last block mean ``a``, the window sum and the last ``N_DHIST``
+    changes (:func:`strobe_rows`)."""
+    log_e: np.ndarray
+    """``(M_FIT, L)``: ring of ``log e`` of the last samples."""
+    log_floor: np.ndarray
+    """``(M_FIT, L)``: ring of their noise floors' ``log``."""
+    count: np.ndarray
+    """Distances recorded (int)."""
+    win_blocks: np.ndarray
+    """Blocks of the window completed (int)."""
+    windows: np.ndarray
+    """Windows opened (int)."""
+    next_j: np.ndarray
+    """Grid index of the next sample (int)."""
+    block_m: np.ndarray
+    """Forcing periods per sample (int, :func:`block_periods`)."""
+    n_blocks: np.ndarray
+    """Samples per window (int)."""
+    anchor: np.ndarray
+    """The grid's anchor: sample ``j`` is at ``anchor + j block``."""
+    block: np.ndarray
+    """The grid's spacing in seconds, ``block_m`` forcing periods."""
+    drift: np.ndarray
+    """The last rotation per block."""
+    rho: np.ndarray
+    """The last decay rate per block fitted above the noise floor."""
+    cratio: np.ndarray
+    """The change of the block means per unit distance then."""
+
+
+@njit(cache=True)
+def make_strobes(n, lanes):
+    """A zeroed :class:`Strobes` for ``lanes`` lanes of ``n`` sleighs."""
+    return Strobes(np.zeros((strobe_rows(n), lanes)), np.zeros((M_FIT, lanes)),
+                   np.zeros((M_FIT, lanes)), np.zeros(lanes, np.int64),
+                   np.zeros(lanes, np.int64), np.zeros(lanes, np.int64),
+                   np.zeros(lanes, np.int64), np.zeros(lanes, np.int64),
+                   np.zeros(lanes, np.int64), np.zeros(lanes), np.zeros(lanes),
+                   np.zeros(lanes), np.zeros(lanes), np.zeros(lanes))
+
+
 @njit(cache=True)
 def block_periods(n_avg):
     """Forcing periods per sample: the largest divisor ``m <= MAX_BLOCK`` of the window's
@@ -105,7 +147,7 @@ def block_periods(n_avg):
 
 @njit(cache=True)
 def strobe_rows(n):
-    """Rows of the per-lane strobe store ``sr`` for ``n`` sleighs."""
+    """Rows of :attr:`Strobes.prev` for ``n`` sleighs."""
     return R_SLEIGH + N_SLEIGH_R * n + (3 + N_DHIST) * n
 
 
@@ -130,32 +172,38 @@ def _sr_d(n):  # N_DHIST rows of n: the last |Delta| of each sleigh (ring by str
 
 
 @njit(cache=True)
-def reset_strobes(l, n, sr, il, sl):
+def reset_strobes(st, l, n):
     """A new trajectory in lane ``l``: no sample yet."""
+    sr = st.prev
     for j in range(sr.shape[0]):
         sr[j, l] = np.nan
     for i in range(n):
         sr[_sr_s(n) + i, l] = 0.0
-    il[IL_NSTROBE, l] = 0
-    il[IL_WIN_BLOCKS, l] = 0
-    sl[SL_DRIFT, l] = np.nan
-    sl[SL_RHO, l] = np.nan
-    sl[SL_CRATIO, l] = np.nan
+    st.count[l] = 0
+    st.win_blocks[l] = 0
+    st.drift[l] = np.nan
+    st.rho[l] = np.nan
+    st.cratio[l] = np.nan
 
 
 @njit(cache=True)
-def window_opened(l, n, sr, il):
+def window_opened(st, l, n):
     """The window's quadratures restart at this sample: its ``int u`` is 0 from here, and the
     window's sum and block count start afresh."""
     for i in range(n):
-        sr[_sr_q(n) + i, l] = 0.0
-        sr[_sr_s(n) + i, l] = 0.0
-    il[IL_WIN_BLOCKS, l] = 0
+        st.prev[_sr_q(n) + i, l] = 0.0
+        st.prev[_sr_s(n) + i, l] = 0.0
+    st.win_blocks[l] = 0
 
 
 @njit(cache=True)
-def record_strobe(l, n, ys, p, block, in_window, rtol, atol, sr, el, ef, il, sl):
-    """Take the full state ``ys`` at a sample time (``block`` seconds after the previous)."""
+def record_strobe(st, l, n, ys, p, in_window, rtol, atol):
+    """Take the full state ``ys`` at a sample time (``st.block[l]`` seconds after the
+    previous)."""
+    sr = st.prev
+    el = st.log_e
+    ef = st.log_floor
+    block = st.block[l]
     qs = Y_SLEIGH + N_SLEIGH_Y * n
     fixed = int(p[P_MODEL]) == FIXED
     first = math.isnan(sr[_sr_q(n), l])
@@ -167,7 +215,7 @@ def record_strobe(l, n, ys, p, block, in_window, rtol, atol, sr, el, ef, il, sl)
             k = Y_SLEIGH + N_SLEIGH_Y * i + S_TH
             alpha += ys[k] - sr[R_SLEIGH + N_SLEIGH_R * i + S_TH, l]
         alpha /= n
-        sl[SL_DRIFT, l] = alpha
+        st.drift[l] = alpha
         c = math.cos(alpha)
         s = math.sin(alpha)
         e = 0.0
@@ -185,35 +233,34 @@ def record_strobe(l, n, ys, p, block, in_window, rtol, atol, sr, el, ef, il, sl)
             e = max(e, abs(ys[k + S_U] - sr[r + S_U, l]), abs(ys[k + S_W] - sr[r + S_W, l]),
                     0.0 if fixed else abs(dth - alpha))
             scale = max(scale, abs(ys[k + S_U]), abs(ys[k + S_W]), abs(ys[k + S_TH]))
-        m = il[IL_NSTROBE, l] % M_FIT
+        m = st.count[l] % M_FIT
         el[m, l] = math.log(max(e, 1e-300))
         ef[m, l] = math.log(FLOOR_FACTOR * (atol + rtol * scale))
-        il[IL_NSTROBE, l] += 1
+        st.count[l] += 1
 
         if in_window:
-            il[IL_WIN_BLOCKS, l] += 1
-        cwin = il[IL_WIN_BLOCKS, l]
+            st.win_blocks[l] += 1
+        cwin = st.win_blocks[l]
         for i in range(n):
             qu = ys[qs + N_SLEIGH_Q * i + Q_U]
             a_new = (qu - sr[_sr_q(n) + i, l]) / block
             a_old = sr[_sr_a(n) + i, l]
             if not math.isnan(a_old):
                 d = a_new - a_old
-                sr[_sr_d(n) + (il[IL_NSTROBE, l] % N_DHIST) * n + i, l] = abs(d)
+                sr[_sr_d(n) + (st.count[l] % N_DHIST) * n + i, l] = abs(d)
                 if in_window and cwin >= 2:  # Delta_j with j = cwin - 2 inside the window
                     sr[_sr_s(n) + i, l] += (cwin - 1) * d
             sr[_sr_a(n) + i, l] = a_new
-        rho, _ = decay_rate(l, el, ef, il)
+        rho, _ = decay_rate(st, l)
         if not math.isnan(rho) and el[m, l] > ef[m, l]:
-            sl[SL_RHO, l] = rho  # kept while the samples sink into the floor
+            st.rho[l] = rho  # kept while the samples sink into the floor
             if el[m, l] > ef[m, l] + CLEAN_LOG:
                 # how much the block means change per unit of distance, while the change is
                 # clearly the transient's (to bound the transient once hidden in the floor)
                 dmax = 0.0
                 for i in range(n):
-                    dmax = max(dmax, abs(sr[_sr_d(n) + (il[IL_NSTROBE, l] % N_DHIST) * n + i,
-                                           l]))
-                sl[SL_CRATIO, l] = dmax / max(e, 1e-300)
+                    dmax = max(dmax, abs(sr[_sr_d(n) + (st.count[l] % N_DHIST) * n + i, l]))
+                st.cratio[l] = dmax / max(e, 1e-300)
     for j in range(R_SLEIGH):
         sr[j, l] = ys[j] if not fixed else 0.0
     for i in range(n):
@@ -226,11 +273,13 @@ def record_strobe(l, n, ys, p, block, in_window, rtol, atol, sr, el, ef, il, sl)
 
 
 @njit(cache=True)
-def decay_rate(l, el, ef, il):
+def decay_rate(st, l):
     """``(rho, n_above)``: the geometric rate fitted to the samples above the noise floor among
     the last ``M_FIT`` (NaN with fewer than ``M_MIN`` of them: the floor is reached)."""
-    m = min(il[IL_NSTROBE, l], M_FIT)
-    last = il[IL_NSTROBE, l]
+    el = st.log_e
+    ef = st.log_floor
+    m = min(st.count[l], M_FIT)
+    last = st.count[l]
     sx = 0.0
     sy = 0.0
     sxx = 0.0
@@ -256,64 +305,64 @@ def decay_rate(l, el, ef, il):
 
 
 @njit(cache=True)
-def _recent_change(l, n, i, sr, il):
+def _recent_change(st, l, n, i):
     d = 0.0
-    for h in range(min(N_DHIST, il[IL_NSTROBE, l])):
-        v = sr[_sr_d(n) + h * n + i, l]
+    for h in range(min(N_DHIST, st.count[l])):
+        v = st.prev[_sr_d(n) + h * n + i, l]
         if v == v:
             d = max(d, v)
     return d
 
 
 @njit(cache=True)
-def _tail(l, n, i, n_blocks, sr, el, ef, il, sl):
+def _tail(st, l, n, i):
     """``(tail [m/s], class, rho)`` of sleigh ``i``: the bound on the changes of its block mean
     beyond the latest sample (see the module docstring)."""
-    now, _ = decay_rate(l, el, ef, il)
-    d = _recent_change(l, n, i, sr, il)
-    se = d / math.sqrt(n_blocks)  # the window mean's standard error under noise of this size
+    now, _ = decay_rate(st, l)
+    d = _recent_change(st, l, n, i)
+    se = d / math.sqrt(st.n_blocks[l])  # the window mean's standard error under such noise
     if not math.isnan(now):
         if now >= RHO_NO_DECAY:
             return 0.0, SC_NO_DECAY, now  # no tail to extrapolate: the window's own movement
         return d * now / (1.0 - now), SC_GEOMETRIC, now  # the decay is visible: extrapolate it
-    rho = sl[SL_RHO, l]
+    rho = st.rho[l]
     if math.isnan(rho):
         return se, SC_GEOMETRIC, rho  # never seen above the floor: a decay too fast to see
     # below the floor: the transient is at most the recent distances (noise included) times
     # the ratio of change to distance last seen clearly above the floor, still decaying at the
     # rate last fitted; the rest of the changes is noise
     e_recent = 0.0
-    for h in range(1, min(N_DHIST, il[IL_NSTROBE, l]) + 1):
-        e_recent = max(e_recent, math.exp(el[(il[IL_NSTROBE, l] - h) % M_FIT, l]))
-    d_transient = min(d, sl[SL_CRATIO, l] * e_recent)
+    for h in range(1, min(N_DHIST, st.count[l]) + 1):
+        e_recent = max(e_recent, math.exp(st.log_e[(st.count[l] - h) % M_FIT, l]))
+    d_transient = min(d, st.cratio[l] * e_recent)
     return d_transient * rho / (1.0 - rho) + se, SC_GEOMETRIC, rho
 
 
 @njit(cache=True)
-def certificate(l, n, n_blocks, sr, el, ef, il, sl):
-    """``(residual [m/s], steady class, rho per block)`` of the window that has just ended
-    (see the module docstring); ``n_blocks`` is the window's number of blocks."""
-    if il[IL_WIN_BLOCKS, l] < min(3, n_blocks) or il[IL_NSTROBE, l] < M_MIN:
-        return np.nan, SC_TOO_SHORT, sl[SL_RHO, l]
+def certificate(st, l, n):
+    """``(residual [m/s], steady class, rho per block)`` of the window of ``st.n_blocks[l]``
+    blocks that has just ended (see the module docstring)."""
+    n_blocks = st.n_blocks[l]
+    if st.win_blocks[l] < min(3, n_blocks) or st.count[l] < M_MIN:
+        return np.nan, SC_TOO_SHORT, st.rho[l]
     res = 0.0
     cls = SC_GEOMETRIC
     rho = np.nan
     for i in range(n):
-        tail, cls, rho = _tail(l, n, i, n_blocks, sr, el, ef, il, sl)
-        res = max(res, abs(sr[_sr_s(n) + i, l]) / n_blocks + tail)
+        tail, cls, rho = _tail(st, l, n, i)
+        res = max(res, abs(st.prev[_sr_s(n) + i, l]) / n_blocks + tail)
     return res, cls, rho
 
 
 @njit(cache=True)
-def settled_before_window(l, n, n_blocks, tol, sr, el, ef, il, sl):
+def settled_before_window(st, l, n, tol):
     """Run until steady: True when the tail beyond the latest sample is at most
     ``CHECK_MARGIN tol`` for every sleigh (the window may open at the next sample)."""
-    if il[IL_NSTROBE, l] < M_MIN + 1:
+    if st.count[l] < M_MIN + 1:
         return False
     for i in range(n):
-        tail, cls, _ = _tail(l, n, i, n_blocks, sr, el, ef, il, sl)
-        if cls != SC_GEOMETRIC or not (_recent_change(l, n, i, sr, il) + tail
+        tail, cls, _ = _tail(st, l, n, i)
+        if cls != SC_GEOMETRIC or not (_recent_change(st, l, n, i) + tail
                                      <= CHECK_MARGIN * tol):
             return False
     return True
-
