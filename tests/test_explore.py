@@ -10,6 +10,7 @@ import signal
 import socket
 import subprocess
 import sys
+import urllib.error
 import urllib.request
 from pathlib import Path
 
@@ -239,10 +240,14 @@ def test_explore_serves_and_stops_on_ctrl_c():
                             env=dict(os.environ, PYTHONPATH=str(ROOT / "src")))
     try:
         line = proc.stdout.readline()
-        assert f"serving http://localhost:{port}/" in line
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=60) as r:
+        assert f"serving http://localhost:{port}/?token=" in line
+        token = line.split("?token=")[1].split()[0]
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/?token={token}", timeout=60) as r:
             page = r.read().decode()
         assert r.status == 200 and "bokeh" in page
+        with pytest.raises(urllib.error.HTTPError) as refused:  # the address without its token
+            urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=60)
+        assert refused.value.code == 403
     finally:
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)

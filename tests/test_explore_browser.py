@@ -78,7 +78,8 @@ def server():
         if not line and proc.poll() is not None:
             pytest.fail(f"the server exited: {proc.stderr.read()}")
     assert "serving" in line, "the server did not start"
-    yield f"http://127.0.0.1:{port}/", proc
+    token = line.split("?token=")[1].split()[0]  # the launch token of the printed address
+    yield f"http://127.0.0.1:{port}/?token={token}", proc
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
         try:
@@ -340,9 +341,10 @@ def evil_site(tmp_path):
 @pytest.mark.slow
 def test_another_site_cannot_make_the_explorer_compute(server, driver, evil_site):
     """Issue #29 defect 7 in a real browser: a page of another site loads the explorer as an
-    image, in a frame and with fetch. Each request is refused (403: the server warns once per
-    reason) and no run starts; the explorer's own page, opened next in a tab of its own,
-    computes as always; closing that tab leaves no traceback on the server (issue #28)."""
+    image, in a frame and with fetch, even with the launch token in the address. Each request
+    is refused (403: the server warns once per reason) and no run starts; the explorer's own
+    page, opened next in a tab of its own, computes as always; closing that tab leaves no
+    traceback on the server (issue #28)."""
     url, proc = server
     folder, site = evil_site
     (folder / "evil.html").write_text(EVIL_PAGE.format(url=url))

@@ -70,6 +70,20 @@ class Served:
 
 @pytest.fixture
 def served(monkeypatch):
+    """The explorer's server without a launch token (what Host, Origin and site checks do)."""
+    yield from _serve(monkeypatch)
+
+
+TOKEN = "a-launch-token-for-this-test"
+
+
+@pytest.fixture
+def served_with_token(monkeypatch):
+    """The explorer's server as the command starts it: with a launch token."""
+    yield from _serve(monkeypatch, TOKEN)
+
+
+def _serve(monkeypatch, token=None):
     jobs: list[str] = []
     submit = Latest.submit
 
@@ -98,7 +112,8 @@ def served(monkeypatch):
         from tornado.ioloop import IOLoop
 
         try:
-            server = cmd.build_server(make_page, "127.0.0.1", port, loop=IOLoop.current())
+            server = cmd.build_server(make_page, "127.0.0.1", port, loop=IOLoop.current(),
+                                      token=token)
             box["server"] = server
             server.start()
         except BaseException as exc:  # noqa: BLE001 - handed to the test's thread
@@ -311,3 +326,53 @@ def test_a_closed_tab_is_no_traceback(served, caplog):
     assert report(WebSocketClosedError()) == [] and report(StreamClosedError()) == []
     (kept,) = report(ValueError("a defect"))
     assert kept.levelno == logging.ERROR and kept.exc_info[0] is ValueError
+
+
+def test_the_launch_token_is_needed_and_kept_in_a_strict_cookie(served_with_token):
+    """As the command serves it: the printed address carries a token made for the launch; a
+    request without it (another user of this machine, a page that guessed the port) is
+    refused, the first request with it sets an HttpOnly SameSite=Strict cookie, and the
+    page's own requests (static files, the websocket) carry that cookie."""
+    served = served_with_token
+    cookie = f"sleighsync-explore-{served.port}"
+    for path in ("/", "/?token=wrong", f"/?token={TOKEN[:-1]}", "/ws", "/static/x.js"):
+        status, _, body = served.get(path)
+        assert status == 403 and "no launch token: open the address" in body, path
+    assert served.get("/", Cookie=f"{cookie}=wrong")[0] == 403
+    assert served.get("/", Cookie=f"sleighsync-explore-1={TOKEN}")[0] == 403  # another port's
+    assert served.sessions() == []
+    status, headers, page = served.get(f"/?token={TOKEN}")
+    assert status == 200 and "bokeh" in page.lower()
+    assert headers["Set-Cookie"] == f"{cookie}={TOKEN}; Path=/; HttpOnly; SameSite=Strict"
+    status, headers, _ = served.get("/", Cookie=f"{cookie}={TOKEN}")  # a reload
+    assert status == 200 and "Set-Cookie" not in headers
+    # the token does not open the door for another site's page
+    status, _, body = served.get(f"/?token={TOKEN}", Sec_Fetch_Site="cross-site",
+                                 Sec_Fetch_Mode="no-cors", Sec_Fetch_Dest="image")
+    assert status == 403 and "Sec-Fetch-Dest image" in body
+    assert len(served.sessions()) == 2 and served.jobs == []
+
+
+def test_the_command_prints_an_address_with_a_fresh_token(monkeypatch, capsys):
+    """``serve`` makes a token per launch and prints (and would open) the address with it."""
+    made = []
+
+    class Stub:
+        port = 5999
+
+        class io_loop:  # noqa: N801 - stands in for Tornado's IOLoop
+            start = add_callback = staticmethod(lambda *a, **k: None)
+
+        start = stop = staticmethod(lambda: None)
+
+    def build(make_page, host, port, loop=None, token=None):
+        made.append(token)
+        return Stub
+
+    monkeypatch.setattr(cmd, "build_server", build)
+    for _ in range(2):
+        cmd.serve(lambda: None, "127.0.0.1", 5999, show=False)
+    out = capsys.readouterr().out
+    assert len(set(made)) == 2 and all(len(t) >= 32 for t in made)  # 24 random bytes each
+    for token in made:
+        assert f"serving http://localhost:5999/?token={token} (Ctrl-C stops)" in out

@@ -32,8 +32,9 @@ def register(sub) -> None:
         description="Serve a web page (Panel/Bokeh) that simulates the system as you change "
                     "it: the animated scene, u(t), theta(t), the limit cycles, the platform, "
                     "the certified numbers, Floquet multipliers on demand and Fig. 5 for the "
-                    "current parameters. Binds 127.0.0.1 unless --host is given; stop it "
-                    "with Ctrl-C. The system options set the starting values. "
+                    "current parameters. Binds 127.0.0.1 unless --host is given and serves "
+                    "only the printed address (it carries a token made for this launch); "
+                    "stop it with Ctrl-C. The system options set the starting values. "
                     "Example: sleighsync explore --dphi pi --theta0 0.5 2.5",
     )
     # the explorer runs at the engine's default tolerances; options it would ignore are refused
@@ -43,7 +44,8 @@ def register(sub) -> None:
                    help=f"port to listen on (default {DEFAULT_PORT}; 0: any free port)")
     g.add_argument("--host", default="127.0.0.1",
                    help="address to listen on (default 127.0.0.1: this machine only; anything "
-                        "else lets other machines in, without authentication)")
+                        "else lets other machines in: whoever has the printed address, with "
+                        "its token)")
     g.add_argument("--no-browser", action="store_true",
                    help="do not open a browser tab; print the address only")
     g.add_argument("--verbose", action="store_true",
@@ -78,12 +80,13 @@ def origins(host: str, port: int) -> list[str]:
     return sorted(f"{h}:{port}" for h in hosts)
 
 
-def build_server(make_page, host: str, port: int, loop=None):
+def build_server(make_page, host: str, port: int, loop=None, token: str | None = None):
     """The Bokeh server of ``make_page()`` (one page per browser session) on ``host:port``,
     not started, on ``loop`` (default: the current IOLoop). Every request is checked first
-    (:mod:`sleighsync.explore.guard`): a foreign Host, Origin or site gets 403 and no session;
-    the websocket also checks its Origin (Bokeh's ``websocket_origin``). A tab closed while
-    its page is updated ends in no traceback (:func:`.guard.quiet_closed_tabs`)."""
+    (:mod:`sleighsync.explore.guard`): a foreign Host, Origin or site, or without the launch
+    ``token`` (if given), gets 403 and no session; the websocket also checks its Origin
+    (Bokeh's ``websocket_origin``). A tab closed while its page is updated ends in no
+    traceback (:func:`.guard.quiet_closed_tabs`)."""
     import panel as pn
 
     from ..explore import guard
@@ -92,18 +95,29 @@ def build_server(make_page, host: str, port: int, loop=None):
     server = pn.serve({"/": make_page}, port=port, address=host, show=False, start=False,
                       title="sleighsync explore", websocket_origin=allowed, verbose=False,
                       loop=loop)
-    guard.install(server, allowed)
+    guard.install(server, allowed, token)
     guard.quiet_closed_tabs(server.io_loop.asyncio_loop)
     return server
 
 
 def serve(make_page, host: str, port: int, show: bool) -> int:
-    """Serve ``make_page()`` (one page per browser session) until Ctrl-C; the port used."""
-    server = build_server(make_page, host, port)
-    url = f"http://{'localhost' if host in ('127.0.0.1', '::1') else host}:{server.port}/"
+    """Serve ``make_page()`` (one page per browser session) until Ctrl-C; the port used.
+
+    The address printed (and opened) carries a launch token made for this launch, as
+    Jupyter's does: a request without it, or without the cookie its first use sets, is
+    refused, so neither another site's page nor another user of this machine can use the
+    explorer without the address."""
+    import secrets
+
+    token = secrets.token_urlsafe(24)
+    server = build_server(make_page, host, port, token=token)
+    name = "localhost" if host in ("127.0.0.1", "::1") else host
+    url = f"http://{name}:{server.port}/?token={token}"
     print(f"sleighsync explore: serving {url} (Ctrl-C stops)", flush=True)
     if show:
-        server.io_loop.add_callback(server.show, "/")
+        from bokeh.util.browser import view
+
+        server.io_loop.add_callback(view, url, new="tab")
     server.start()
     try:
         server.io_loop.start()  # Panel's SIGINT handler stops the loop
@@ -125,8 +139,8 @@ def run(args: argparse.Namespace) -> int:
     port = _check_port(args.host, args.port)  # a host that is no address is refused first
     if args.host not in LOOPBACK:
         print(f"sleighsync: warning: --host {args.host} lets other machines reach the explorer "
-              "(no authentication, and every visitor can make this machine compute)",
-              file=sys.stderr, flush=True)
+              "(anyone who has the printed address, its token, can make this machine "
+              "compute; the connection is not encrypted)", file=sys.stderr, flush=True)
         # Bokeh logs its own warning for the wildcard origin this needs: ours said it once
         logging.getLogger("bokeh.server.util").setLevel(logging.ERROR)
     if args.verbose:

@@ -14,6 +14,9 @@ a ``fetch``, an ``<iframe>``, a script that navigates its window). :func:`refusa
   started (``Sec-Fetch-Mode: navigate``, ``Sec-Fetch-Dest: document``, ``Sec-Fetch-User: ?1``:
   a link the user clicks).
 
+* with a launch token (the command makes one per launch, as Jupyter does), the token: in the
+  query of the printed address (``?token=...``), or in the cookie that address sets.
+
 Anything else gets ``403`` with one line and no session, so nothing is built or computed.
 Responses also say ``Content-Security-Policy: frame-ancestors 'none'`` and
 ``X-Frame-Options: DENY`` (no foreign page may frame the explorer, where its own websocket
@@ -25,8 +28,10 @@ Tornado application in ``_tornado``; the rest is Tornado's public routing API.
 
 from __future__ import annotations
 
+import hmac
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from http.cookies import CookieError, SimpleCookie
 from urllib.parse import urlsplit
 
 log = logging.getLogger("sleighsync.explore")
@@ -46,7 +51,36 @@ def _allowed(netloc: str, allowed: Sequence[str]) -> bool:
     return bool(netloc) and check_allowlist(netloc.lower(), list(allowed))
 
 
-def refusal(headers, allowed: Sequence[str]) -> str | None:
+def cookie_name(port: int) -> str:
+    """The cookie that carries the launch token of the explorer on ``port`` (cookies are per
+    host, not per port: each explorer has its own)."""
+    return f"sleighsync-explore-{port}"
+
+
+def _same(a: str | None, b: str) -> bool:
+    return a is not None and hmac.compare_digest(a.encode(), b.encode())
+
+
+def _cookie(headers, name: str) -> str | None:
+    try:
+        jar = SimpleCookie(headers.get("Cookie", ""))
+    except CookieError:
+        return None
+    return jar[name].value if name in jar else None
+
+
+def token_given(headers, arguments: Mapping[str, list[bytes]], token: str, name: str) -> str:
+    """How a request shows the launch ``token``: ``"query"`` (``?token=...``), ``"cookie"``
+    (cookie ``name``) or ``""`` (it does not)."""
+    for value in arguments.get("token", []):
+        if _same(value.decode("utf-8", "replace"), token):
+            return "query"
+    return "cookie" if _same(_cookie(headers, name), token) else ""
+
+
+def refusal(headers, allowed: Sequence[str], *, token: str | None = None,
+            arguments: Mapping[str, list[bytes]] | None = None,
+            cookie: str = "sleighsync-explore") -> str | None:
     """Why a request with ``headers`` is refused, in one line, or None if it is accepted.
 
     Parameters
@@ -57,6 +91,11 @@ def refusal(headers, allowed: Sequence[str]) -> str | None:
     allowed
         ``host:port`` patterns of the explorer's own names (Bokeh's allowlist syntax, ``*``
         matching one label).
+    token
+        The launch token, if the server has one: the request must then carry it, as the query
+        argument ``token`` (the printed address) or in cookie ``cookie`` (set by the first).
+    arguments
+        The request's query arguments (Tornado's ``query_arguments``).
     """
     host = headers.get("Host", "")
     if not _allowed(host, allowed):
@@ -75,6 +114,9 @@ def refusal(headers, allowed: Sequence[str]) -> str | None:
             dest = headers.get("Sec-Fetch-Dest", "?")
             return (f"a {site} request (Sec-Fetch-Dest {dest}) that the user did not start "
                     "from this explorer's page")
+    if token is not None and not token_given(headers, arguments or {}, token, cookie):
+        return ("no launch token: open the address `sleighsync explore` printed, with its "
+                "?token=...")
     return None
 
 
@@ -102,21 +144,26 @@ class MalformedMessage(logging.Filter):
         return True
 
 
-def install(server, allowed: Sequence[str]) -> None:
+def install(server, allowed: Sequence[str], token: str | None = None) -> None:
     """Check every request of Bokeh ``server`` (not started yet) with :func:`refusal`; refused
-    ones get 403 before any handler (page, websocket, static file) sees them. Malformed
-    websocket messages are logged in one line (:class:`MalformedMessage`)."""
+    ones get 403 before any handler (page, websocket, static file) sees them. With a launch
+    ``token``, a request that carries it in its query gets it back as an ``HttpOnly``,
+    ``SameSite=Strict`` cookie, which the page's own requests then carry (a browser sends such
+    a cookie with no request another site makes). Malformed websocket messages are logged in
+    one line (:class:`MalformedMessage`)."""
     from tornado.routing import Matcher, Rule
     from tornado.web import OutputTransform, RequestHandler
 
     allowed = tuple(allowed)
     warned: set[str] = set()
+    cookie = cookie_name(server.port)
 
     class Foreign(Matcher):
         """Matches the requests :func:`refusal` refuses."""
 
         def match(self, request):
-            why = refusal(request.headers, allowed)
+            why = refusal(request.headers, allowed, token=token,
+                          arguments=request.query_arguments, cookie=cookie)
             if why is None:
                 return None
             # once per reason as a warning (a page can send thousands), then quietly
@@ -133,9 +180,17 @@ def install(server, allowed: Sequence[str]) -> None:
                         f"{self.path_kwargs.get('why', 'refused')}\n")
 
     class Headers(OutputTransform):
+        def __init__(self, request):
+            self.request = request
+
         def transform_first_chunk(self, status_code, headers, chunk, finishing):
             for name, value in SECURITY_HEADERS.items():
                 headers.setdefault(name, value)
+            if token is not None and status_code < 400 and token_given(
+                    self.request.headers, self.request.query_arguments, token, cookie) \
+                    == "query":
+                headers.add("Set-Cookie", f"{cookie}={token}; Path=/; HttpOnly; "
+                                          "SameSite=Strict")
             return status_code, headers, chunk
 
     handler_log = logging.getLogger("bokeh.server.protocol_handler")
