@@ -111,3 +111,111 @@ def test_every_engine_kernel_is_stamped_with_the_engine_digest():
                 assert locator.get_source_stamp()[1] == _jitcache.folder_digest(), name
                 found += 1
     assert found >= 20
+
+
+DAMAGE = r"""
+import sys
+from pathlib import Path
+root = sys.argv[1]
+sys.path.insert(0, root)
+from sleighsync.engine import _jitcache
+folder = Path(root) / "eng"
+_jitcache.install_locator(folder, _jitcache.folder_digest(folder))
+from eng.a import f
+print(repr(f(0.3)))
+"""
+
+
+def _damage(cache: Path, kind: str) -> list[Path]:
+    """Damage the cache files of ``cache``: ``nbc`` truncates the data files to half, ``nbi``
+    overwrites the index with garbage, ``fifo`` replaces the data files by FIFOs."""
+    import os
+
+    files = sorted(cache.rglob(f"*.{'nbi' if kind == 'nbi' else 'nbc'}"))
+    assert files, f"no cache files in {cache}"
+    for p in files:
+        if kind == "nbc":
+            data = p.read_bytes()
+            p.write_bytes(data[: len(data) // 2])
+        elif kind == "nbi":
+            p.write_bytes(b"\x80\x04garbage, not a pickle" * 10)
+        else:
+            p.unlink()
+            os.mkfifo(p)
+    return files
+
+
+@pytest.mark.parametrize("kind", ["nbc", "nbi", "fifo"])
+def test_a_damaged_cache_is_removed_and_compiled_again_with_one_warning(tmp_path, kind):
+    """A truncated data file gave an UnpicklingError traceback, a garbage index another, a FIFO
+    hung the reader: now the file is removed, the kernel compiled again (the same numbers), one
+    warning said so, and the next process finds a healthy cache."""
+    import os
+    import subprocess
+    import sys
+
+    eng = tmp_path / "eng"
+    eng.mkdir()
+    (eng / "__init__.py").write_text("")
+    (eng / "a.py").write_text("import math\nfrom numba import njit\n\n\n@njit(cache=True)\n"
+                              "def f(x):\n    return math.sin(x) * math.exp(x)\n")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+
+    def run() -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-c", DAMAGE, str(tmp_path)], env=env,
+                              capture_output=True, text=True, timeout=120)
+
+    first = run()
+    assert first.returncode == 0 and first.stderr == "", first.stderr
+    _damage(tmp_path / "cache", kind)
+    second = run()
+    assert second.returncode == 0 and "Traceback" not in second.stderr, second.stderr
+    assert second.stdout == first.stdout  # the same number, compiled again
+    assert second.stderr.count("was damaged") == 1, second.stderr
+    assert "compiled again" in second.stderr
+    third = run()  # the recompiled kernel was saved anew, checksummed
+    assert third.returncode == 0 and third.stderr == "" and third.stdout == first.stdout
+    assert not any(p.is_fifo() for p in (tmp_path / "cache").rglob("*"))
+
+
+@pytest.mark.slow  # compiles the engine in a fresh cache, then its runner again
+def test_the_engine_with_a_damaged_cache_gives_the_same_numbers_and_one_warning(tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "SLEIGHSYNC_AOT": "0"}
+    cmd = [sys.executable, "-m", "sleighsync", "simulate", "--t-end", "30", "--json"]
+
+    def run() -> tuple[dict, str]:
+        r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+        return json.loads(r.stdout), r.stderr
+
+    ref, err = run()
+    assert "damaged" not in err
+    cache = tmp_path / "cache"
+    for kind in ("nbc", "nbi"):
+        files = [p for p in _damage(cache, kind) if "run_lanes" in p.name or kind == "nbi"]
+        assert files
+        got, err = run()
+        assert got["ubar"] == ref["ubar"] and got["n_steps"] == ref["n_steps"]
+        warned = [ln for ln in err.splitlines() if "was damaged" in ln]
+        assert len(warned) == 1 and warned[0].startswith("sleighsync: warning: the compiled-"
+                                                         "engine cache file"), err
+
+
+def test_a_garbage_stamp_clears_the_cache_instead_of_failing(tmp_path, monkeypatch):
+    src = tmp_path / "engine"
+    src.mkdir()
+    (src / "model.py").write_text("x = 1\n")
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setattr(_jitcache, "_HERE", src)
+    cache = _jitcache.cache_dir()
+    cache.mkdir()
+    (cache / "sleighsync-jit.stamp").write_bytes(b"\xff\xfe not UTF-8 \x80")  # before: an
+    (cache / "model.f-1.py311.nbi").write_text("index")  # UnicodeDecodeError at import
+    _jitcache.sync_cache()
+    assert not (cache / "model.f-1.py311.nbi").exists()
+    assert (cache / "sleighsync-jit.stamp").read_text() == _jitcache.folder_digest(src)

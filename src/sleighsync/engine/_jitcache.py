@@ -15,15 +15,32 @@ unchanged; every later process would then run the old code. So the engine's kern
 stamped with the folder's digest as this process read it (:func:`install_locator`: a Numba
 cache locator for this folder whose source stamp carries the digest): a kernel saved from
 other sources never matches and is compiled again.
+
+A damaged cache is recompiled, not a traceback (:func:`install_checks`): Numba unpickles its
+index (``.nbi``) and data (``.nbc``) files unchecked, so a truncated or garbage file ended in
+an ``UnpicklingError``. In the engine's cache folders each data file now carries the SHA-256 of
+its payload, and a file that is not a regular file, is too large, fails its checksum or does not
+unpickle is removed (it is a cache, not user data) and its kernel compiled again, with one
+warning per process. Everything here that leans on Numba's internals stays in this module.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import pickle
+import stat
+import threading
+import warnings
 from pathlib import Path
 
 _HERE = Path(os.path.dirname(os.path.abspath(__file__)))
+_CACHE_PATHS: set[str] = set()  # the cache folders our locators serve (checked, checksummed)
+_MAGIC = b"sleighsync-nbc-sha256\0"  # then the 32-byte digest of the pickled payload
+MAX_CACHE_FILE = 256 * 2**20
+"""Largest cache file [bytes] that is read (the engine's largest is about 1 MB): a larger one,
+or one that is no regular file (a FIFO, a link to /dev/zero), is taken for damage."""
+_WARNED = threading.Event()
 
 
 def cache_dir(folder: Path | None = None) -> Path:
@@ -70,7 +87,10 @@ def install_locator(folder: Path, digest: str) -> None:
         def from_function(cls, py_func, py_file, _base=base):
             if Path(py_file).resolve().parent != cls._sleighsync_folder:
                 return None
-            return _base.from_function.__func__(cls, py_func, py_file)
+            loc = _base.from_function.__func__(cls, py_func, py_file)
+            if loc is not None:
+                _CACHE_PATHS.add(os.path.normpath(loc.get_cache_path()))
+            return loc
 
         def get_source_stamp(self, _base=base):
             return (_base.get_source_stamp(self), self._sleighsync_digest)
@@ -79,6 +99,99 @@ def install_locator(folder: Path, digest: str) -> None:
             "_sleighsync_folder": folder, "_sleighsync_digest": digest,
             "from_function": classmethod(from_function), "get_source_stamp": get_source_stamp}))
     classes[:0] = mine
+    install_checks()
+
+
+def _damaged(path: str, why: str) -> None:
+    """Remove the damaged cache file ``path`` and say so, once per process."""
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+    if not _WARNED.is_set():
+        _WARNED.set()
+        from ..errors import SleighsyncWarning
+
+        warnings.warn(f"the compiled-engine cache file {path} was damaged ({why}): removed, "
+                      "the kernel is compiled again (tens of seconds, once)", SleighsyncWarning,
+                      stacklevel=2)
+
+
+def _read(path: str) -> bytes | None:
+    """The bytes of the cache file ``path`` (``FileNotFoundError`` if there is none), or None
+    (the file removed as damaged) when it is no regular file or larger than
+    :data:`MAX_CACHE_FILE`."""
+    st = os.stat(path)
+    if not stat.S_ISREG(st.st_mode):
+        _damaged(path, "not a regular file")
+        return None
+    if st.st_size > MAX_CACHE_FILE:
+        _damaged(path, f"{st.st_size:,} bytes, more than a kernel's cache can be")
+        return None
+    with open(path, "rb") as f:
+        return f.read(MAX_CACHE_FILE + 1)
+
+
+def install_checks() -> None:
+    """Make Numba's cache files in the folders of :func:`install_locator` proof against damage:
+    data files are written with the SHA-256 of their payload and verified when read; an index
+    or data file that fails (truncated, garbage, a FIFO, a checksum mismatch, an unpickling
+    error) is removed and reads as absent, so Numba compiles the kernel again and saves it
+    anew. Other folders' caches are untouched. Idempotent."""
+    from numba.core import caching
+
+    cls = caching.IndexDataCacheFile
+    if getattr(cls, "_sleighsync_checked", False):
+        return
+    load_index, load_data, save_data = cls._load_index, cls._load_data, cls._save_data
+
+    def ours(self) -> bool:
+        return os.path.normpath(self._cache_path) in _CACHE_PATHS
+
+    def _load_index(self):
+        if not ours(self):
+            return load_index(self)
+        try:
+            raw = _read(self._index_path)
+        except FileNotFoundError:
+            return {}
+        if raw is None:
+            return {}
+        try:
+            return load_index(self)  # (Numba's own reading: version, stamp, overloads)
+        except FileNotFoundError:
+            return {}
+        except Exception as exc:  # UnpicklingError, EOFError, ValueError, ...: damaged
+            _damaged(self._index_path, f"{type(exc).__name__} reading it")
+            return {}
+
+    def _load_data(self, name):
+        if not ours(self):
+            return load_data(self, name)
+        path = self._data_path(name)
+        raw = _read(path)  # (FileNotFoundError is an OSError: Numba compiles again)
+        if raw is None:
+            raise OSError(f"damaged cache file {path}")
+        head = len(_MAGIC) + 32
+        if len(raw) < head or not raw.startswith(_MAGIC) \
+                or hashlib.sha256(raw[head:]).digest() != raw[len(_MAGIC):head]:
+            _damaged(path, "its checksum does not match its contents")
+            raise OSError(f"damaged cache file {path}")
+        try:
+            return pickle.loads(raw[head:])
+        except Exception as exc:
+            _damaged(path, f"{type(exc).__name__} reading it")
+            raise OSError(f"damaged cache file {path}") from None
+
+    def _save_data(self, name, data):
+        if not ours(self):
+            return save_data(self, name, data)
+        blob = self._dump(data)
+        with self._open_for_write(self._data_path(name)) as f:
+            f.write(_MAGIC + hashlib.sha256(blob).digest() + blob)
+
+    cls._load_index, cls._load_data, cls._save_data = _load_index, _load_data, _save_data
+    cls._sleighsync_checked = True
 
 
 _DIGEST: str | None = None  # of the engine's sources, as this process read them at import
@@ -123,7 +236,8 @@ def sync_cache() -> None:
     cache = cache_dir()
     stamp = cache / "sleighsync-jit.stamp"
     try:
-        if stamp.exists() and stamp.read_text().strip() == digest:
+        if stamp.is_file() and stamp.stat().st_size < 1024 \
+                and stamp.read_bytes().strip() == digest.encode():  # (garbage: not equal)
             return
         cache.mkdir(parents=True, exist_ok=True)
         for f in cache.iterdir():
