@@ -32,6 +32,7 @@ nav:
       - Animations: animate.md
       - The live explorer: explore.md
       - A swarm of sleighs: swarm.md
+      - Designing the actuation: design.md
       - Performance: performance.md
   - Command line: cli.md
   - API reference:

@@ -2,8 +2,9 @@
 
 Front doors: :func:`simulate` (one run: summary + trajectory), :func:`run_ensemble` (many runs,
 one summary row each), :func:`build_system` / :class:`System` (validated parameters),
-:func:`load_sweep` (a sweep's verified table), :func:`explorer` (the live explorer in a
-notebook; needs the ``explore`` extra).
+:func:`load_sweep` (a sweep's verified table), :func:`design` (the actuation phases that make
+a swarm do what one asks), :func:`explorer` (the live explorer in a notebook; needs the
+``explore`` extra).
 
 Importing the package is light (NumPy only): the compiled engine, pandas, xarray and the sweep
 store load on first use of what needs them (``run_ensemble``, ``load_sweep``; ``simulate``
@@ -25,19 +26,21 @@ _LAZY = {  # name -> module that defines it, imported on first access
     "EnsembleResult": ".engine.ensemble",
     "run_ensemble": ".engine.ensemble",
     "load_sweep": ".sweep",
+    "design": ".swarm.design",
     "explorer": ".explore.app",  # Panel and Bokeh: the `explore` extra
 }
 
 if TYPE_CHECKING:  # (for type checkers and documentation tools, which do not run __getattr__)
     from .engine.ensemble import EnsembleResult, run_ensemble
     from .explore.app import explorer
+    from .swarm.design import design
     from .sweep import load_sweep
 
 
 __all__ = [
     "MODELS", "EnsembleResult", "Forcing", "Platform", "SimulationResult", "Sleigh", "Summary",
-    "System", "build_system", "explorer", "load_sweep", "parse_number", "run_ensemble", "simulate",
-    "vary", "__version__",
+    "System", "build_system", "design", "explorer", "load_sweep", "parse_number", "run_ensemble",
+    "simulate", "vary", "__version__",
 ]
 
 
