@@ -176,7 +176,8 @@ def test_explore_help(capsys):
     (["--param", "K=-1"], "`K` must be a finite number >= 0"),
     (["--t-end", "1e5"], "--t-end must be at most 5000 s"),  # named as typed
     (["--t-end", "5000", "--param", "beta=1e5"],  # each within bounds; together 3e8 steps
-     "needs about 3.2e+08 integrator steps, more than the explorer's bound of 1,000,000"),
+     "a run (--t-end 5000 s) needs about 3.2e+08 integrator steps, more than the explorer's "
+     "bound of 1,000,000"),
     (["--n-sleighs", "3", "--param", "phi=0,1,3"], "the explorer sets phi = (0, dphi, 2 dphi"),
     (["--rtol", "1e-9"], "unrecognized arguments: --rtol"),
 ])

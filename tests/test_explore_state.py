@@ -66,7 +66,7 @@ def test_limits_of_the_fig5_panel():
     longest = S.MAX_FIG5_STEPS / (960 * S.estimate_steps(S.Inputs().system(), 1.0)[0])
     S.check_fig5(S.with_field(S.Inputs(), "t_end", f"{0.999 * longest}"), *S.FIG5_FINE)
     with pytest.raises(ValueError,
-                       match=r"bound of 6,000,000 \(.*\); allowed: t_end <= 1.26e\+03 s"):
+                       match=r"bound of 6,000,000 \(.*\); allowed: `t_end` <= 1.26e\+03 s"):
         S.check_fig5(S.with_field(S.Inputs(), "t_end", f"{1.001 * longest}"), *S.FIG5_FINE)
     with pytest.raises(ValueError, match="more than 1000; allowed: fewer"):
         S.check_fig5(S.Inputs(), 360, 20)

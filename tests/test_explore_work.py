@@ -49,7 +49,7 @@ def test_a_run_of_too_many_steps_is_refused_before_it_runs(monkeypatch):
     assert "\n" not in line
     assert "needs about 3.2e+08 integrator steps, more than the explorer's bound of " \
            "1,000,000" in line
-    assert "the forcing period 2π/Ω = 6.28e-05 s" in line and "t_end <= 15.7 s" in line
+    assert "the forcing period 2π/Ω = 6.28e-05 s" in line and "`t_end` <= 15.7 s" in line
     # the same system reached another way (the API) is refused by the computations too
     fast = S.Inputs(freq=1e5, t_end=5000.0)
     for compute in (S.compute_run, S.compute_orbit, lambda i: S.compute_fig5(i, 36, 4)):

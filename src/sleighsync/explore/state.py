@@ -222,9 +222,9 @@ def check_steps(system: System, t_end: float, *, runs: int = 1, limit: int | Non
         longest = limit / (runs * steps) * t_end
         many = f"{runs} runs of " if runs > 1 else ""
         raise ValueError(
-            f"{what} ({many}t_end = {t_end:g} s) needs about {runs * steps:.2g} integrator "
+            f"{what} ({many}`t_end` {t_end:g} s) needs about {runs * steps:.2g} integrator "
             f"steps, more than the explorer's bound of {limit:,} (the fastest time scale is "
-            f"{fastest} = {scale:.3g} s); allowed: t_end <= {longest:.3g} s here, or "
+            f"{fastest} = {scale:.3g} s); allowed: `t_end` <= {longest:.3g} s here, or "
             "`sleighsync simulate`/`sweep`, which have no such bound")
     return steps
 
