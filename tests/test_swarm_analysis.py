@@ -18,10 +18,11 @@ PI = math.pi
 
 
 def _row(thetas, u=0.02, pattern="alternating", scale="fixed", converged=True, status="ok",
-         amp=1e-3, t=500.0, omegas=None):
+         amp=1e-3, t=500.0, omegas=None, decay="geometric"):
     n = len(thetas)
     r = {"n_sleighs": n, "pattern": pattern, "scale": scale, "status": status,
-         "converged": converged, "platform_amplitude": amp * n, "t_reached": t}
+         "converged": converged, "platform_amplitude": amp * n, "t_reached": t,
+         "steady_state": decay}
     for i, th in enumerate(thetas, start=1):
         r[f"thetabar_{i}"] = th
         r[f"ubar_{i}"] = u
@@ -46,14 +47,15 @@ def test_states_of_hand_built_runs():
     df = collective_columns(_table(_study() + [
         _row([0.1, 0.2, 2.0], omegas=[0.0, 0.0, 0.3]),
         _row([0.1, 0.1], converged=False),
+        _row([0.1, 0.1], converged=False, decay="no decay"),
         _row([0.1, 0.1], status="non-finite state"),
     ]))
     assert list(df["state"]) == ["formation"] * 6 + ["opposed pairs", "opposed pairs",
                                                      "clusters", "drifting", "not settled",
-                                                     "failed"]
+                                                     "not periodic", "failed"]
     assert df["cluster_pattern"].tolist()[6:9] == ["1+1", "2+2", "1+1+1"]
     # not settled and failed runs carry no measures: counted, never averaged in
-    assert df[["R1", "formation_efficiency"]].iloc[-2:].isna().all().all()
+    assert df[["R1", "formation_efficiency"]].iloc[-3:].isna().all().all()
     assert df["R2"].iloc[7] == pytest.approx(1.0)
     assert df["R1"].iloc[7] == pytest.approx(0, abs=1e-15)
 
@@ -64,6 +66,11 @@ def test_the_findings_follow_the_data():
     assert ("With pattern alternating, scale fixed, every settled start of every N (2, 3 and 4) "
             "ends in one cluster moving as a formation.") in text
     assert "Cluster counts other than 1 and 2 occur: 3." in text
+    # equal phases: every locked swarm balanced (R1 = 0), alternating ones not
+    assert any(s.startswith("With pattern equal, scale fixed, every locked swarm is balanced")
+               for s in text)
+    assert not any(s.startswith("With pattern alternating, scale fixed, every locked swarm")
+                   for s in text)
     settle = [s for s in text if s.startswith("With pattern alternating, scale fixed, time")][0]
     assert "N = 4: 600 / 800 s" in settle  # median / longest of (400, 800)
     # one start of N = 4 splits: the sentence changes with the data
@@ -79,7 +86,8 @@ def test_unsettled_runs_are_counted_in_the_findings():
     rows = _study() + [_row([0.1, 0.1], converged=False)]
     text = findings(collective_columns(_table(rows)))
     line = [s for s in text if s.startswith("With pattern alternating, scale fixed: ")][0]
-    assert "6 of 7 runs settled (6 formation); 1 did not settle." == line.split(": ", 1)[1]
+    assert line.split(": ", 1)[1] == ("6 of 7 runs settled (6 formation); 1 without a "
+                                      "certified state (1 not settled).")
 
 
 def test_shares_and_slopes():
@@ -101,8 +109,8 @@ def test_real_runs_of_three_sleighs_get_their_states():
     tab["scale"] = "fixed"
     df = collective_columns(tab)
     assert set(df["state"]) <= {"formation", "opposed pairs", "clusters", "drifting",
-                                "not settled"}
-    settled = df[df["state"] != "not settled"]
+                                "not periodic", "not settled"}
+    settled = df[~df["state"].isin(("not periodic", "not settled"))]
     # the measures are those of the row's own averages
     for _, r in settled.iterrows():
         z = np.mean([np.exp(1j * r[f"thetabar_{i}"]) for i in (1, 2, 3)])

@@ -54,7 +54,7 @@ def test_a_users_folder_is_refused_untouched(tmp_path, capsys):
     (["--patterns", "spiral"], "phases"),
     (["--scales", "double"], "scales"),
     (["--starts", "0"], "starts"),
-    (["--t-max", "-5"], "t_max"),
+    (["--t-max", "-5"], "--t-max"),
 ])
 def test_bad_options_exit_2_in_one_line(tmp_path, capsys, argv, match):
     assert cli.main(["swarm", "--out", str(tmp_path / "s"), *argv]) == 2

@@ -3,7 +3,8 @@
 :func:`collective_columns` adds the collective measures (:mod:`.collective`) to a summary table
 (one row per run, the engine's columns ``ubar_i``, ``thetabar_i``, ``omegabar_i``); every
 verdict below is computed from those columns. A row that failed or did not settle gets no
-measures (NaN, state ``failed`` / ``not settled``): it is counted, never averaged in.
+measures (NaN, state ``failed``, ``not periodic`` or ``not settled``): it is counted, never
+averaged in.
 """
 
 from __future__ import annotations
@@ -16,11 +17,18 @@ import pandas as pd
 
 from .collective import DRIFT_TOL, HEADING_TOL, SCALAR_FIELDS, collective
 
-STATES = ("formation", "opposed pairs", "clusters", "drifting", "not settled", "failed")
+STATES = ("formation", "opposed pairs", "clusters", "drifting", "not periodic", "not settled",
+          "failed")
 """The collective state of a run: ``formation`` (one cluster, no sleigh drifting), ``opposed
 pairs`` (two clusters pi apart, no drift), ``clusters`` (any other locked pattern: the
-``cluster_pattern`` column says which), ``drifting`` (some sleighs turn), ``not settled``
-(the run ended before its certificate held, or it does not apply), ``failed``."""
+``cluster_pattern`` column says which), ``drifting`` (some sleighs turn), ``not periodic``
+(the run ended without its certificate, which found no decay toward a periodic orbit),
+``not settled`` (it ended while still decaying, or the certificate does not apply),
+``failed``."""
+UNSETTLED = ("not periodic", "not settled", "failed")
+"""The states that carry no collective measures."""
+BALANCED = 1e-6
+"""A locked state with R1 below this is balanced: its sleighs' pulls on the platform cancel."""
 
 FORMATION_EFFICIENCY = 0.99
 """A one-cluster state moves as a formation when its formation efficiency is at least this."""
@@ -31,11 +39,11 @@ def _sleighs(table: pd.DataFrame) -> int:
     return len(cols)
 
 
-def _state(c, settled: bool, ok: bool) -> str:
+def _state(c, settled: bool, ok: bool, decay: str = "") -> str:
     if not ok:
         return "failed"
     if not settled:
-        return "not settled"
+        return "not periodic" if decay == "no decay" else "not settled"
     if c.drifting:
         return "drifting"
     if c.n_clusters == 1:
@@ -69,8 +77,8 @@ def collective_columns(table: pd.DataFrame, *, heading_tol: float = HEADING_TOL,
             c = collective(vals[:k], vals[k:2 * k], vals[2 * k:],
                            rec.get("platform_amplitude", math.nan),
                            heading_tol=heading_tol, drift_tol=drift_tol)
-            state = _state(c, settled, ok)
-            if state != "not settled":
+            state = _state(c, settled, ok, str(rec.get("steady_state", "")))
+            if state not in UNSETTLED:
                 out.update(c.scalars())
                 out["cluster_pattern"] = "+".join(str(s) for s in
                                                   sorted(c.cluster_sizes, reverse=True))
@@ -117,7 +125,7 @@ def findings(df: pd.DataFrame, *, group: Sequence[str] = ("pattern", "scale")) -
         key = key if isinstance(key, tuple) else (key,)
         label = ", ".join(f"{g} {k}" for g, k in zip(group, key, strict=True))
         ns = sorted(sub["n_sleighs"].unique())
-        settled = sub[~sub["state"].isin(("not settled", "failed"))]
+        settled = sub[~sub["state"].isin(UNSETTLED)]
         unsettled = len(sub) - len(settled)
         lead = f"With {label}"
         if settled.empty:
@@ -150,7 +158,19 @@ def findings(df: pd.DataFrame, *, group: Sequence[str] = ("pattern", "scale")) -
             text += "; cluster patterns seen: " + ", ".join(patterns[:8])
             if len(patterns) > 8:
                 text += f" and {len(patterns) - 8} more"
-        out.append(text + (f"; {unsettled} did not settle." if unsettled else "."))
+        if unsettled:
+            kinds = sub["state"].value_counts()
+            why = [f"{kinds[s]} {s}" for s in UNSETTLED if kinds.get(s, 0)]
+            text += f"; {unsettled} without a certified state ({', '.join(why)})"
+        out.append(text + ".")
+        locked = settled[settled["state"] != "drifting"]
+        balanced = locked[locked["R1"] < BALANCED]
+        if len(locked) and len(balanced) == len(locked) and balanced["n_clusters"].max() > 2:
+            out.append(f"{lead}, every locked swarm is balanced (R1 < {BALANCED:g}): its "
+                       "sleighs spread their headings so that their pulls on the platform "
+                       "cancel, the platform stays still (median amplitude "
+                       f"{balanced['platform_amplitude'].median():.2g} m) and the swarm goes "
+                       "nowhere.")
         med = settled.groupby("n_sleighs")[["platform_amplitude", "formation_speed"]].median()
         words = []
         for name, col in (("the median platform amplitude", "platform_amplitude"),
@@ -170,7 +190,7 @@ def findings(df: pd.DataFrame, *, group: Sequence[str] = ("pattern", "scale")) -
             out.append(f"{lead}, time to the certificate (median / longest): " + "; ".join(
                 f"N = {n}: {m:.0f} / {x:.0f} s" for n, m, x in
                 zip(t.median().index, t.median(), t.max(), strict=True)) + ".")
-    counts = sorted({int(k) for k in df.loc[~df["state"].isin(("not settled", "failed")),
+    counts = sorted({int(k) for k in df.loc[~df["state"].isin(UNSETTLED),
                                             "n_clusters"].dropna()})
     other = [k for k in counts if k not in (1, 2)]
     out.append("Cluster counts other than 1 and 2 occur: " + _list(other) + "."

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 SETTLED = ("formation", "opposed pairs", "clusters", "drifting")
+"""The states with collective measures (:data:`.analysis.STATES`)."""
 
 
 def _axes(ax: Any) -> Any:
@@ -38,7 +39,7 @@ def plot_vs_n(df: pd.DataFrame, column: str, *, ax: Any = None, scale: str | Non
             continue
         med = s.median()
         unsettled = int((~g["state"].isin(SETTLED)).sum())
-        label = pattern + (f" ({unsettled} not settled)" if unsettled else "")
+        label = pattern + (f" ({unsettled} without a certified state)" if unsettled else "")
         (line,) = ax.plot(med.index, med.values, marker="o", label=label)
         ax.fill_between(med.index, s.min().values, s.max().values, color=line.get_color(),
                         alpha=0.15, linewidth=0)
@@ -73,7 +74,7 @@ def plot_cluster_shares(df: pd.DataFrame, *, ax: Any = None, pattern: str | None
     top = max([k for k in kinds if k > 0], default=1)
     for k in kinds:
         color = "#bbbbbb" if k <= 0 else cmap((k - 1) / max(top - 1, 1))
-        label = "not settled" if k <= 0 else f"{k} cluster{'s' if k > 1 else ''}"
+        label = "no certified state" if k <= 0 else f"{k} cluster{'s' if k > 1 else ''}"
         ax.bar(x, shares[k].values, bottom=bottom, color=color, label=label)
         bottom += shares[k].values
     ax.set_xticks(x, [str(n) for n in shares.index])

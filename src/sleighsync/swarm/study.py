@@ -23,7 +23,7 @@ import pandas as pd
 from .._io import write_atomic
 from ..params import ALL_PARAMS
 from ..progress import as_progress
-from .analysis import collective_columns
+from .analysis import UNSETTLED, collective_columns
 from .patterns import SCALINGS, phase_pattern, scaled_platform
 
 MARKER = "study.json"
@@ -221,14 +221,15 @@ def load_study(out: str) -> pd.DataFrame:
         raise ValueError(f"the study in {out!r} has no stored runs yet")
     table = pd.concat(parts, ignore_index=True)
     table["n_sleighs"] = table.pop("n_sleighs_")
-    table.attrs = {"config": asdict(config),
-                   "skipped": [f"{p} for N = {n}" for n, p in config.skipped()]}
-    return collective_columns(table)
+    out = collective_columns(table)
+    out.attrs = {"config": asdict(config),
+                 "skipped": [f"{p} for N = {n}" for n, p in config.skipped()]}
+    return out
 
 
 def settle_stats(df: pd.DataFrame) -> pd.DataFrame:
     """Per N: runs, settled runs, and the median and longest time to the certificate."""
-    settled = df[df["state"].isin(("formation", "opposed pairs", "clusters", "drifting"))]
+    settled = df[~df["state"].isin(UNSETTLED)]
     g = settled.groupby("n_sleighs")["t_reached"]
     out = pd.DataFrame({"runs": df.groupby("n_sleighs").size(),
                         "settled": settled.groupby("n_sleighs").size()}).fillna(0)
