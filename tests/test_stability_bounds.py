@@ -142,7 +142,8 @@ def test_the_atlas_grid_is_counted_before_it_is_made(capsys):
 # --------------------------------------------------------------------------------- defect 13
 @pytest.mark.parametrize("argv, words", [
     (["orbit", "--param", "B=1e300"], "the orbit solver failed at B=1e+300"),
-    (["orbit", "--param", "Omega=1e9"], "the orbit solver failed at Omega=1e+09"),
+    pytest.param(["orbit", "--param", "Omega=1e9"], "the orbit solver failed at Omega=1e+09",
+                 marks=pytest.mark.slow),  # a million steps of the guess run: 5-13 s
     (["continue", "--param", "B=1e300", "--quiet"], EVERY),
     (["continue", "--vary", "K", "--span", "0.5", "2", "--param", "B=1e300", "--quiet"],
      "the orbit solver failed at B=1e+300"),
