@@ -70,6 +70,15 @@ class SweepRun:
     def __repr__(self) -> str:
         return f"<SweepRun: {self}>"
 
+    def table(self) -> Any:
+        """The store's verified table (:func:`load_sweep`)."""
+        return load_sweep(self.path)
+
+    def to_xarray(self) -> Any:
+        """The store's rows as an ``xarray.Dataset`` over the spec's axes
+        (:func:`~sleighsync.sweep.store.sweep_dataset`)."""
+        return load_sweep(self.path, as_xarray=True)
+
 
 def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike, *,
               backend: str = "local", workers: int | None = None, scheduler: str | None = None,

@@ -738,8 +738,12 @@ class SweepStore:
         return [name for name, _ in self.expect.columns]
 
 
-def load_sweep(path: str | os.PathLike, *, verified_only: bool = False) -> pd.DataFrame:
+def load_sweep(path: str | os.PathLike, *, verified_only: bool = False,
+               as_xarray: bool = False) -> pd.DataFrame | Any:
     """Read a sweep store: one row per finished trajectory, sorted by task; every chunk verified.
+
+    With ``as_xarray=True`` the same rows as an ``xarray.Dataset`` (:func:`sweep_dataset`): the
+    spec's axes as dimensions, per-sleigh fields along ``sleigh``.
 
     ``df.attrs["spec"]`` is the canonical spec dict (``SweepSpec.from_dict`` rebuilds it),
     ``df.attrs["complete"]`` whether every chunk is there and verified, ``df.attrs["n_tasks"]``
@@ -758,4 +762,31 @@ def load_sweep(path: str | os.PathLike, *, verified_only: bool = False) -> pd.Da
                          "verified rows alone")
     df.attrs["spec"] = store.manifest["spec"]
     df.attrs["n_tasks"] = store.manifest["n_tasks"]
-    return df
+    return sweep_dataset(df) if as_xarray else df
+
+
+def sweep_dataset(df: pd.DataFrame) -> Any:
+    """A sweep's table (:func:`load_sweep`) as an ``xarray.Dataset``: one dimension per axis of
+    its spec in the spec's order (a grid axis by its values, ``dphi``; a random axis by its
+    draw, ``theta0_draw``, with the drawn values as coordinates: ``theta0`` along ``sleigh``),
+    per-sleigh fields along ``sleigh``, CF units and names. An axis that the ones before it fix
+    (the second axis of a ``zip`` spec) is a coordinate along them; where the rows do not form
+    a full grid (missing chunks read with ``verified_only``) they run along ``run``.
+    Attributes: the spec (JSON), ``n_tasks`` and ``complete``."""
+    from ..metadata import summary_dataset
+
+    spec = df.attrs.get("spec") or {}
+    cols = list(df.columns)
+    end = cols.index("n_sleighs") if "n_sleighs" in cols else len(cols)
+    inputs = cols[1:end] if cols and cols[0] == "task" else cols[:end]
+    keys = [f"{name}_draw" if ax.get("kind") == "random" else name
+            for name, ax in spec.get("axes", {}).items()]
+    first = [k for k in keys if k in inputs]
+    inputs = first + [c for c in inputs if c not in first]
+    if df["n_sleighs"].nunique() > 1:
+        inputs.append("n_sleighs")
+    n_max = int(df["n_sleighs"].max()) if len(df) else 1
+    ds = summary_dataset(df.drop(columns=[c for c in ("task",) if c in df]), inputs, n_max)
+    ds.attrs.update(spec=json.dumps(spec, sort_keys=True), n_tasks=int(df.attrs.get(
+        "n_tasks", len(df))), complete=int(bool(df.attrs.get("complete", True))))
+    return ds
