@@ -76,6 +76,8 @@ def test_a_slow_count_gives_seconds_each_not_zero_per_second(monkeypatch):
     q.advance(500)
     assert "50/s" in q.line() and "ETA 10 s" in q.line()
     assert "s per" not in P.Progress("x", 3, quiet=True).line()  # nothing done: no rate
+    assert [P.singular(u) for u in ("trajectories", "runs", "stages", "")] == \
+        ["trajectory", "run", "stage", ""]
 
 
 def test_an_atlas_in_a_reproduction_reports_how_far_it_is(monkeypatch):

@@ -27,6 +27,13 @@ def in_notebook() -> bool:
     return shell is not None and type(shell).__name__ == "ZMQInteractiveShell"
 
 
+def singular(unit: str) -> str:
+    """``"trajectories"`` -> ``"trajectory"``, ``"runs"`` -> ``"run"`` (for "1.3 s per run")."""
+    if unit.endswith("ies"):
+        return unit[:-3] + "y"
+    return unit[:-1] if unit.endswith("s") and not unit.endswith("ss") else unit
+
+
 class Progress:
     """Counted work: ``advance(n)`` / ``update(done)``; ``note(text)`` for a message line.
 
@@ -163,7 +170,7 @@ class Progress:
         dt = time.monotonic() - self.t0
         n = self.done - self.done0
         rate = n / dt if dt > 0 else 0.0
-        each = self.unit.rstrip("s") or "each"
+        each = singular(self.unit) or "each"
         speed = ("-" if n <= 0 else f"{rate:.3g}/s" if rate >= 1.0
                  else f"{dt / n:.3g} s per {each}")
         left = max(total - self.done, 0)

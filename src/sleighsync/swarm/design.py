@@ -32,13 +32,15 @@ import math
 import shlex
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from ..limits import check_count, check_n_sleighs
 from .patterns import heading_pattern, phase_pattern
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 OBJECTIVES = ("formation-speed", "still-platform", "one-cluster", "opposed-pairs", "clusters:K")
 """The named objectives (``custom``: a callable, from the API)."""
