@@ -127,10 +127,10 @@ def test_lane_values_are_the_scalar_operations(L):
     @njit(fastmath={"contract"}, error_model="numpy")  # IEEE division by zero
     def expr(a, b, c):  # compiled once for floats and once for f64x4 values
         r = -a * b * c + 2.0 * a - b / c
-        r += a * b - c * c
-        r -= 0.5 * (a * c + b * b)
-        r *= c
-        r /= 1.0 + b * b
+        r = r + (a * b - c * c)
+        r = r - 0.5 * (a * c + b * b)
+        r = r * c
+        r = r / (1.0 + b * b)
         return 3.0 - r / 7.0 + (a - 0.5) / b - 2.0 / (c - 1.5)
 
     @njit(fastmath={"contract"}, error_model="numpy")

@@ -592,9 +592,9 @@ def _run_lanes(b, lo, hi, o, tab):
                 for r in range(s + 1):
                     for j in range(ny):
                         K1[r, j] = K[r, j, l]
-                # a runtime False, not the literal: a literal argument would make Numba
-                # compile dense_eval a second time (Literal[bool](False))
-                have_ext = isamp < 0
+                # typed bool: a literal False would compile dense_eval a second time
+                # (for Literal[bool](False); tests/test_numba_compat.py)
+                have_ext = np.bool_(False)
                 while isamp < nsamp and sample_t[isamp] <= tnew:
                     x = (sample_t[isamp] - t) / h
                     have_ext = dense_eval(tab, t, h, y1, yn1, K1, x, p, n, yout, ytmp1, work1,

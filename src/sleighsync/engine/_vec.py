@@ -11,7 +11,8 @@ Every operation is the elementwise scalar operation written the same way, carryi
 fuses the same multiply-adds and each lane's results are the bits of the scalar code
 (``tests/test_lanes.py`` holds the four-lane field and stepper to the one-lane ones, to the
 bit). Arithmetic: ``+ - * /`` and unary ``-`` between two ``f64x4`` or an ``f64x4`` and a float
-(broadcast), and the in-place forms.
+(broadcast); no in-place forms: write ``a = a + b``, not ``a += b``, which is refused
+(Numba lowers an in-place operator on an immutable type with its copying form anyway).
 
 ``lane_ops(L)`` returns ``(ld, st, splat, lane, vabs, vmax)`` for ``L`` lanes: with ``L = 4``
 the ``f64x4`` versions, with ``L = 1`` the same calls on plain floats, so one source serves
@@ -67,10 +68,6 @@ def _vec(context, builder, ty, val):
 
 _BINOPS = {operator.add: "fadd", operator.sub: "fsub", operator.mul: "fmul",
            operator.truediv: "fdiv"}
-_INPLACE = (operator.iadd, operator.isub, operator.imul, operator.itruediv)
-"""``a += b`` and the others: Numba types an in-place operator as itself, but lowers it, on an
-immutable type such as ``f64x4``, with its copying operator's implementation (``Lower.
-lower_expr``, ``expr.immutable_fn``); so they are typed here and lowered only by ``_BINOPS``."""
 _CASES = [signature(f64x4, f64x4, f64x4), signature(f64x4, types.float64, f64x4),
           signature(f64x4, f64x4, types.float64)]
 
@@ -95,8 +92,6 @@ def _register_binop(op, name):
 
 for _op, _name in _BINOPS.items():
     _register_binop(_op, _name)
-for _op in _INPLACE:
-    _register_typing(_op)
 
 
 @infer_global(operator.neg)

@@ -350,11 +350,11 @@ def make_rhs_lanes(lanes: int):
                 beta = alpha * (u * w + s * (tau - cr * w) * ld(p, d + D_INV_I * L))
                 st(work, (wl + i) * L, beta)
                 ga = g * g * alpha
-                a11 += ga * sn * sn
-                a12 -= ga * sn * ct
-                a22 += ga * ct * ct
-                r1 += c * u * ct + g * beta * sn
-                r2 += c * u * sn - g * beta * ct
+                a11 = a11 + ga * sn * sn
+                a12 = a12 - ga * sn * ct
+                a22 = a22 + ga * ct * ct
+                r1 = r1 + (c * u * ct + g * beta * sn)
+                r2 = r2 + (c * u * sn - g * beta * ct)
             inv_det = 1.0 / (a11 * a22 - a12 * a12)
             AX = (a22 * r1 - a12 * r2) * inv_det
             AY = (a11 * r2 - a12 * r1) * inv_det
@@ -405,7 +405,7 @@ def make_rhs_lanes(lanes: int):
             lam = ld(work, (wl + i) * L)
             st(dy, q + Q_SLIP * L, lam * ld(p, d + D_INV_M * L) - (-AX * sn + AY * ct) - u * w
                - b * ld(dy, k + S_W * L))
-            power += ld(work, (wt + i) * L) * w - c * u * u - cr * w * w
+            power = power + (ld(work, (wt + i) * L) * w - c * u * u - cr * w * w)
         q = (qs + N_SLEIGH_Q * n) * L
         st(dy, q + G_INT_X * L, ld(y, Y_X * L))
         st(dy, q + G_INT_Y * L, ld(y, Y_Y * L))
@@ -436,7 +436,7 @@ def rhs(t, y, p, n, dy, work):
         raise ValueError("rhs: `work` must hold n_work_lanes(n) values")
     tt = np.empty(1)
     tt[0] = t
-    stage = n - n  # stage 0 as a runtime int: the literal 0 would compile the field again
+    stage = np.int64(0)  # typed int64: a literal 0 would compile the field again (Literal[int])
     _rhs_one(tt, y.reshape((y.shape[0], 1)), p.reshape((p.shape[0], 1)), n,
              dy.reshape((1, dy.shape[0], 1)), stage, work.reshape((work.shape[0], 1)))
     a0 = work_rows(n)[5]

@@ -333,11 +333,11 @@ def make_lane_stepper(fun, lanes: int):
             c = w[k]
             if c != 0.0 or k == last:
                 o = k * ny
-                a0 += c * ld(K, (o + j0) * L)
-                a1 += c * ld(K, (o + j1) * L)
-                a2 += c * ld(K, (o + j2) * L)
-                a3 += c * ld(K, (o + j3) * L)
-                a4 += c * ld(K, (o + j4) * L)
+                a0 = a0 + c * ld(K, (o + j0) * L)
+                a1 = a1 + c * ld(K, (o + j1) * L)
+                a2 = a2 + c * ld(K, (o + j2) * L)
+                a3 = a3 + c * ld(K, (o + j3) * L)
+                a4 = a4 + c * ld(K, (o + j4) * L)
         return a0, a1, a2, a3, a4
 
     @njit(cache=True, fastmath={"contract"}, forceinline=True)
@@ -404,9 +404,9 @@ def make_lane_stepper(fun, lanes: int):
                 if r < m:
                     sc = atol + rtol * vmax(vabs(ld(y, jr * L)), vabs(ld(ynew, jr * L)))
                     acc5 = br / sc
-                    e5v += acc5 * acc5
+                    e5v = e5v + acc5 * acc5
                     acc3 = cr / sc
-                    e3v += acc3 * acc3
+                    e3v = e3v + acc3 * acc3
         for l in range(L):
             e5 = lane(e5v, l)
             e3 = lane(e3v, l)
