@@ -13,7 +13,7 @@ from types import FunctionType
 import numpy as np
 
 from ._jitcache import njit  # numba.njit, the cache stamped with the sources
-from ._simd import borrowed
+from ._numba_compat import borrowed
 from .layout import (
     G_INT_X,
     G_INT_Y,

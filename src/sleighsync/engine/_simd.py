@@ -1,4 +1,4 @@
-"""Vector sine and cosine on contiguous float64 data, and borrowed arrays, as Numba intrinsics.
+"""Vector sine and cosine on contiguous float64 data, as a Numba intrinsic.
 
 ``make_vsincos(W)`` returns ``vsincos(x, i, s, j, c, k)``: the sine and cosine of ``W``
 values at once, :func:`sleighsync.engine.trig.sincos_reduced` written as vector operations
@@ -6,15 +6,6 @@ values at once, :func:`sleighsync.engine.trig.sincos_reduced` written as vector 
 forcing phase, four at a time: LLVM did not vectorise the scalar function inside the field's
 loops (the arrays might overlap), and the four-wide form made the Fig. 5 sweep about 15 %
 faster (``docs/performance.md``).
-
-``borrowed(a)`` (any width) is the array ``a`` without its reference: the same data, shape and
-strides, a NULL meminfo. A compiled function increfs every array argument on entry and
-decrefs it on exit, each an atomic read-modify-write (a full fence), and Numba's reference-count
-pruning leaves those pairs in place in the large kernels (the lane field, the lane stepper):
-120 atomic operations per DOP853 step of the field alone. Passed a borrowed array they test
-for NULL and do nothing. The caller must keep the owning array alive for as long as the view
-is used, so the runner passes borrowed views only as call arguments, made at the call from
-arrays it still uses afterwards; a callee must not keep or return one.
 """
 
 from __future__ import annotations
@@ -34,41 +25,6 @@ def _check(arrays, offsets=()):
     for o in offsets:
         if not isinstance(o, types.Integer):
             raise TypingError(f"vector op offsets must be integers, got {o}")
-
-
-def _borrow(context, builder, ty, val):
-    if isinstance(ty, types.Array):
-        src = context.make_array(ty)(context, builder, val)
-        dst = context.make_array(ty)(context, builder)
-        for field in ("nitems", "itemsize", "data", "shape", "strides"):
-            setattr(dst, field, getattr(src, field))
-        dst.meminfo = ir.Constant(dst.meminfo.type, None)
-        dst.parent = ir.Constant(dst.parent.type, None)
-        return dst._getvalue()
-    if not isinstance(ty, types.BaseTuple):  # an integer of the tableau: as it is
-        return val
-    for k, t in enumerate(ty.types):  # a tuple (the tableau): its arrays borrowed
-        val = builder.insert_value(val, _borrow(context, builder, t,
-                                                builder.extract_value(val, k)), k)
-    return val
-
-
-def _borrowable(ty):
-    return isinstance(ty, types.Array) or (isinstance(ty, types.BaseTuple) and all(
-        _borrowable(t) or isinstance(t, types.Integer) for t in ty.types))
-
-
-@intrinsic
-def borrowed(typingctx, a):
-    """``a`` as a view that holds no reference to its memory (see the module docstring); of
-    a tuple (a :class:`~sleighsync.engine.tableaux.Tableau`), its arrays."""
-    if not _borrowable(a):
-        raise TypingError(f"borrowed needs an array or a tuple of arrays, got {a}")
-
-    def codegen(context, builder, sig, args):
-        return _borrow(context, builder, sig.args[0], args[0])
-
-    return a(a), codegen
 
 
 @cache
