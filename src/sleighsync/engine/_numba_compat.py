@@ -1,13 +1,20 @@
 """Every use of Numba's internals or of its undocumented behaviour in the engine, in one place.
 
-Each item here says what it relies on. (The compile cache's internals are :mod:`._jitcache`'s.)
+Each item here says what it relies on, and ``tests/test_numba_compat.py`` fails loudly, with the
+item's name, when a Numba release changes it. Moving the tested Numba range (``pyproject.toml``)
+means running that test file first. (The compile cache's internals are :mod:`._jitcache`'s.)
 
 * :func:`borrowed`: an array passed without its reference. It relies on Numba's array data
   model having exactly the fields it copies, and on NRT's incref and decref doing nothing for a
   NULL meminfo.
+* :func:`clone_function`: one kernel compiled under several names with different globals. It
+  relies on Numba's on-disk cache keying each function by its ``__qualname__`` (a clone under
+  its own name gets its own cache entry).
 """
 
 from __future__ import annotations
+
+from types import FunctionType
 
 from llvmlite import ir
 from numba import types
@@ -63,3 +70,22 @@ def borrowed(typingctx, a):
         return _borrow(context, builder, sig.args[0], args[0])
 
     return a(a), codegen
+
+
+def clone_function(func, name: str, **globals_):
+    """A copy of the plain function ``func`` named ``name``, whose globals are ``func``'s with
+    ``globals_`` replaced: one source compiled as several kernels (say, per lane count).
+
+    A module-level function with its variant's values in its globals, not a closure: Numba
+    keys a cached closure on its pickled cells, and a compiled function pickles with a
+    per-process id, so a closure over a kernel would be compiled again in every process. Each
+    clone's own ``__qualname__`` gives it its own cache entry; two clones under one name would
+    share an index, and one could load the other's machine code.
+    """
+    env = dict(func.__globals__)
+    env.update(globals_)
+    f = FunctionType(func.__code__, env, name)
+    f.__qualname__ = name
+    f.__doc__ = func.__doc__
+    f.__module__ = func.__module__
+    return f

@@ -8,12 +8,11 @@ whose trajectory ends takes the next one. The Python API around it is :mod:`.ens
 from __future__ import annotations
 
 import math
-from types import FunctionType
 
 import numpy as np
 
 from ._jitcache import njit  # numba.njit, the cache stamped with the sources
-from ._numba_compat import borrowed
+from ._numba_compat import borrowed, clone_function
 from .layout import (
     G_INT_X,
     G_INT_Y,
@@ -638,24 +637,13 @@ def _run_lanes(b, lo, hi, o, tab):
 
 def make_runner(lanes: int):
     """``_run_lanes`` compiled for ``lanes`` lanes (1 or 4, as the lane values of
-    :mod:`._vec` allow): its own field and stepper, its own name.
-
-    A module-level function with the lane count and the stepper in its globals, not a closure:
-    Numba keys a cached closure on its pickled cells, and a compiled function pickles with a
-    per-process id, so a closure over the stepper would be compiled again in every process.
-    Each variant gets its own name, hence its own cache file. The globals are a snapshot of
-    this module's at import (everything ``_run_lanes`` calls is defined above it).
-    """
-    name = f"run_lanes_{lanes}"
-    env = dict(_run_lanes.__globals__)
+    :mod:`._vec` allow): its own field and stepper, its own name (hence its own cache entry:
+    :func:`._numba_compat.clone_function`). The globals are a snapshot of this module's at
+    import (everything ``_run_lanes`` calls is defined above it)."""
     # one lane: the field of model.rhs itself (one dispatcher, one compile for both)
     field = {LANES: rhs_lanes, 1: _rhs_one}.get(lanes) or make_rhs_lanes(lanes)
     step = rk_step_lanes if lanes == LANES else make_lane_stepper(field, lanes)
-    env.update(_L=lanes, _STEP=step)
-    f = FunctionType(_run_lanes.__code__, env, name)
-    f.__qualname__ = name
-    f.__doc__ = _run_lanes.__doc__
-    f.__module__ = _run_lanes.__module__
+    f = clone_function(_run_lanes, f"run_lanes_{lanes}", _L=lanes, _STEP=step)
     return njit(cache=True, nogil=True)(f)  # nogil: chunks run in Python threads
 
 
