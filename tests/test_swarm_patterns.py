@@ -83,3 +83,40 @@ def test_scaling_keeps_the_mass_ratio_and_the_platform_frequency():
         assert math.sqrt(Ks / Ms) == pytest.approx(math.sqrt(K / M))  # so beta keeps its meaning
     with pytest.raises(ValueError, match="`scale` must be one of fixed, per-sleigh"):
         scaled_platform("linear", 3, M, K)
+
+
+def test_build_system_takes_patterns_by_name():
+    from sleighsync import build_system
+
+    s = build_system(n_sleighs=4, phases="splay", theta0="random:3")
+    assert np.allclose(s.sleigh_values("phi"), phase_pattern("splay", 4))
+    assert list(s.sleigh_values("theta0")) == heading_pattern("random:3", 4)
+    assert build_system(n_sleighs=3, phi="alternating").sleigh_values("phi") == (0.0, PI, 0.0)
+    assert build_system(theta0="0.5,2.5").sleigh_values("theta0") == (0.5, 2.5)
+    with pytest.raises(ValueError, match="give one of `dphi`, `phases` and `phi`"):
+        build_system(phases="splay", dphi=1.0)
+    with pytest.raises(ValueError, match="`theta0` must be one of equal, random"):
+        build_system(theta0="sideways")
+
+
+def test_simulate_takes_patterns_and_prints_the_collective_measures(capsys):
+    import json
+
+    from sleighsync import cli
+
+    assert cli.main(["simulate", "--n-sleighs", "4", "--phases", "splay", "--theta0",
+                     "random:3", "--t-end", "200", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert np.allclose(d["params"]["sleighs"][1]["phi"], PI / 2) if "sleighs" in d["params"] \
+        else True
+    c = d["collective"]
+    for key in ("R1", "R2", "mean_heading", "n_clusters", "cluster_sizes", "cluster_headings",
+                "formation_speed", "formation_efficiency", "drifting", "speed_spread"):
+        assert key in c, key
+    z = np.mean(np.exp(1j * np.array(d["thetabar"])))
+    assert c["R1"] == pytest.approx(abs(z), abs=1e-12)
+    assert sum(c["cluster_sizes"]) == 4
+    assert cli.main(["simulate", "--n-sleighs", "3", "--phases", "groups:4"]) == 2
+    assert "groups:K needs an integer K in [1, 3]" in capsys.readouterr().err
+    assert cli.main(["simulate", "--phases", "splay", "--dphi", "1"]) == 2
+    assert "give one of --dphi, --phases" in capsys.readouterr().err

@@ -528,17 +528,37 @@ def _per_sleigh(name: str, value: Any, n: int) -> list[float]:
     return [p.check(value)] * n
 
 
+_PATTERN = re.compile(r"\s*[A-Za-z][A-Za-z-]*(:[^,]{0,40})?\s*")
+
+
+def _pattern(value: Any) -> str | None:
+    """``value`` as the name of a pattern (``"splay"``, ``"groups:3"``, ``"random:3"``), or
+    None for a value or a list of values (``"pi/2"``, ``"0,1"``)."""
+    if not isinstance(value, str) or len(value) > 64 or not _PATTERN.fullmatch(value) \
+            or value.strip().lower() in ("nan", "inf", "infinity"):
+        return None
+    try:
+        parse_number(value)
+    except NumberError:
+        return value
+    return None
+
+
 def build_system(
     n_sleighs: int | None = None,
     model: str = "consistent",
     dphi: float | str | None = None,
+    phases: str | Sequence[Any] | None = None,
     **params: Any,
 ) -> System:
     """Build a :class:`System` from flat keyword parameters.
 
     A per-sleigh parameter takes a scalar (every sleigh) or a list with one value per sleigh;
-    ``dphi`` sets ``phi = (0, dphi, 2 dphi, ...)`` unless ``phi`` is given. Raises
-    ``ValueError`` naming the offending input.
+    ``dphi`` sets ``phi = (0, dphi, 2 dphi, ...)`` unless ``phi`` is given; ``phases`` names a
+    pattern of phases instead (``equal``, ``splay``, ``alternating``, ``groups:K``,
+    ``random[:SEED]``: :mod:`sleighsync.swarm.patterns`), and ``theta0`` may name one of
+    initial headings (``equal``, ``random[:SEED]``). Raises ``ValueError`` naming the
+    offending input.
     """
     for name in params:
         if name not in ALL_PARAMS:
@@ -557,6 +577,18 @@ def build_system(
     n = check_n_sleighs(n_sleighs)  # before anything of size n is built
     if model not in MODELS:
         raise ValueError(f"`model` must be one of {', '.join(MODELS)}; got {short_repr(model)}")
+    named = {k: params.pop(k) for k in ("theta0", "phi") if _pattern(params.get(k)) is not None}
+    if phases is not None:
+        if dphi is not None or "phi" in params or named.get("phi") is not None:
+            raise ValueError("give one of `dphi`, `phases` and `phi`, not two")
+        named["phi"] = phases
+    if named:
+        from .swarm.patterns import heading_pattern, phase_pattern
+
+        if "theta0" in named:
+            params["theta0"] = heading_pattern(named["theta0"], n)
+        if "phi" in named:
+            params["phi"] = phase_pattern(named["phi"], n)
     per = {name: _per_sleigh(name, params[name], n) for name in SLEIGH_PARAMS if name in params}
     per.setdefault("theta0", default_theta0(n))
     if dphi is not None:

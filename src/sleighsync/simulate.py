@@ -176,13 +176,27 @@ class Summary:
                        f"<td>{html.escape(str(v))}</td></tr>" for k, v in rows)
         return f"<table>{body}</table>"
 
+    @property
+    def collective(self) -> Any:
+        """The collective measures of the run (:class:`sleighsync.swarm.Collective`: R1, R2,
+        heading clusters, the formation, the drifting sleighs), or None for one sleigh or a run
+        without averages."""
+        if self.status != "ok" or len(self.ubar) < 2:
+            return None
+        from .swarm.collective import collective
+
+        return collective(self.thetabar, self.ubar, self.omegabar, self.platform_amplitude)
+
     def to_dict(self) -> dict[str, Any]:
         """Every field as plain data (tuples become lists), for JSON
-        (``sleighsync simulate --json``)."""
+        (``sleighsync simulate --json``), and ``collective``: the collective measures as one
+        object (sleighs numbered from 1), or None."""
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}
         for k, v in d.items():
             if isinstance(v, tuple):
                 d[k] = list(v)
+        c = self.collective
+        d["collective"] = None if c is None else c.to_dict()
         return d
 
 
@@ -271,6 +285,12 @@ def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
         status=row["status"],  # "ok", or why the run stopped early at t_reached
         t_reached=row["t_reached"], n_steps=row["n_steps"], quality=row["quality"],
         converged=int(row["converged"]))
+    if n >= 2 and row["status"] == "ok":  # the collective measures, as scalar attributes
+        from .swarm.collective import of_row
+
+        c = of_row(row, n)
+        ds.attrs.update({f"collective_{k}": float(v) for k, v in c.scalars().items()})
+        ds.attrs["collective_cluster_sizes"] = np.array(c.cluster_sizes, dtype=np.int64)
     return ds
 
 

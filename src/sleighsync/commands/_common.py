@@ -17,6 +17,7 @@ from ..params import (
     MODELS,
     SLEIGH_PARAMS,
     System,
+    _pattern,
     build_system,
     parse_number,
     short_repr,
@@ -101,6 +102,9 @@ class PerSleighValues(argparse.Action):
     :data:`~sleighsync.limits.MAX_SLEIGHS` values are refused before any is parsed."""
 
     def __call__(self, parser, namespace, values, option_string=None):
+        if len(values) == 1 and _pattern(values[0]) is not None:  # a named pattern: random:3
+            setattr(namespace, self.dest, values[0])
+            return
         if len(values) > MAX_SLEIGHS:
             parser.error(f"argument {option_string}: takes one value per sleigh, at most "
                          f"{MAX_SLEIGHS} (sleighsync.limits.MAX_SLEIGHS); got {len(values):,}")
@@ -122,13 +126,17 @@ def add_system_options(p: argparse.ArgumentParser, *, t_end: float = 1000.0,
                                      f"1 with --model fixed; at most {MAX_SLEIGHS})")),
         (g, "--theta0", dict(action=PerSleighValues, nargs="+", metavar="TH",
                              help="initial headings [rad], one per sleigh (pi expressions "
-                                  "allowed, |TH| <= 1e6); default 0.5 + 2 (i - 1) wrapped to "
-                                  "[0, 2 pi), "
+                                  "allowed, |TH| <= 1e6), or a pattern: equal, random[:SEED]; "
+                                  "default 0.5 + 2 (i - 1) wrapped to [0, 2 pi), "
                                   "(0.5, 2.5) for two sleighs: generic, never a symmetric "
                                   "invariant set")),
         (g, "--dphi", dict(type=number, default=None,
                            help="torque phase difference [rad]: phi = (0, dphi, 2 dphi, ...); "
                                 "default 0")),
+        (g, "--phases", dict(default=None, metavar="PATTERN",
+                             help="the torque phases by name instead of --dphi: equal, splay "
+                                  "(2 pi i / N), alternating (0, pi, 0, ...), groups:K, "
+                                  "random[:SEED], or a comma list (docs/swarm.md)")),
         (g, "--param", dict(action="append", default=[], metavar="NAME=VALUE",
                             help=f"set a parameter (repeatable). NAME one of: "
                                  f"{' '.join(CLI_PARAMS)}. A comma list gives one value per "
@@ -179,7 +187,11 @@ def system_from_args(args: argparse.Namespace) -> System:
             params[name] = value.strip()
     n = args.n_sleighs
     theta0 = getattr(args, "theta0", None)
-    if theta0 is not None:
+    if isinstance(theta0, str):  # a pattern: one value per sleigh, however many there are
+        if "theta0" in params:
+            raise ValueError("give either --theta0 or --param theta0=..., not both")
+        params["theta0"] = theta0
+    elif theta0 is not None:
         if "theta0" in params:
             raise ValueError("give either --theta0 or --param theta0=..., not both")
         if n is not None and len(theta0) != n:
@@ -193,10 +205,12 @@ def system_from_args(args: argparse.Namespace) -> System:
         lens = [len(v) for v in params.values() if isinstance(v, list)]
         n = lens[0] if lens else 2
     dphi = getattr(args, "dphi", None)
-    if "phi" in params and dphi is not None:
-        raise ValueError("give either --dphi or --param phi=..., not both")
-    dphi = dphi if dphi is not None else (None if "phi" in params else 0.0)
-    system = build_system(n_sleighs=n, model=args.model, dphi=dphi, **params)
+    phases = getattr(args, "phases", None)
+    if sum(x is not None for x in (dphi, phases, params.get("phi"))) > 1:
+        raise ValueError("give one of --dphi, --phases and --param phi=..., not two")
+    if dphi is None and phases is None and "phi" not in params:
+        dphi = 0.0
+    system = build_system(n_sleighs=n, model=args.model, dphi=dphi, phases=phases, **params)
     for line in system_notes(system, params):
         print(f"sleighsync: note: {line}", file=sys.stderr)
     return system

@@ -157,6 +157,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"  heading difference thetabar_2 - thetabar_1 = {s.heading_difference:.10g} rad "
               f"({math.degrees(s.heading_difference):.4f} deg)")
     print(f"  platform amplitude max|(X, Y)| = {s.platform_amplitude:.6g} m")
+    c = s.collective
+    if c is not None and system.n > 2:
+        drift = ", ".join(str(i + 1) for i in c.drifting) or "none"
+        print(f"  swarm: R1 {c.R1:.4g}, R2 {c.R2:.4g}; {c.n_clusters} heading cluster(s) of "
+              f"{'+'.join(map(str, c.cluster_sizes))}; formation speed "
+              f"{c.formation_speed:.6g} m/s (efficiency {c.formation_efficiency:.4g}); "
+              f"drifting: {drift}")
     r = s.residuals
     print(f"  residuals: momentum {_fmt(r['momentum'])} (relative), power {_fmt(r['power'])} "
           f"(relative), constraint {_fmt(r['constraint'])} m/s")
