@@ -9,6 +9,7 @@ own atomic writer, then killed).
 
 from __future__ import annotations
 
+import glob
 import hashlib
 import json
 import os
@@ -345,20 +346,24 @@ def test_rerun_with_the_spec_keeps_chunks_of_another_sweep_untouched(store, tmp_
     assert os.listdir(tmp_path / "plain") == ["notes.txt"]  # nothing made in a stranger folder
 
 
-def test_older_store_without_checksums_is_refused_then_upgraded(store, reference, capsys):
+def test_a_store_of_the_unreleased_first_format_is_refused_untouched(store, capsys):
+    """sleighsync-sweep/1 (chunks without identity or checksum) was never released: its stores
+    are not upgraded, and nothing in them is changed."""
     for c in range(6):  # what sleighsync-sweep/1 wrote: the table and pandas metadata only
         t = pq.read_table(chunk(store, c))
         keep = {k: v for k, v in t.schema.metadata.items() if k == b"pandas"}
         pq.write_table(t.replace_schema_metadata(keep), chunk(store, c))
     edit_manifest(store, lambda m: (m.update(format="sleighsync-sweep/1"), m.pop("chunks")))
-    with pytest.raises(StoreError, match="older sleighsync.*sweep-repair"):
+    before = {p: open(p, "rb").read() for p in sorted(glob.glob(os.path.join(store, "**"),
+                                                                 recursive=True))
+              if os.path.isfile(p)}
+    with pytest.raises(StoreError):
         load_sweep(store)
     one_line_exit_2(["sweep", "--resume", "--out", store], capsys)
-    assert main(["sweep-repair", store]) == 0
-    out = capsys.readouterr().out
-    assert "upgraded 6 chunk file(s)" in out and "verified 6 of 6" in out
-    assert os.path.exists(os.path.join(store, ".replaced-manifest.json"))
-    assert_equals_reference(store, reference)
+    after = {p: open(p, "rb").read() for p in sorted(glob.glob(os.path.join(store, "**"),
+                                                                recursive=True))
+             if os.path.isfile(p)}
+    assert after == before
 
 
 # ------------------------------------------------------------------------------ killed writers

@@ -108,15 +108,12 @@ def read_part(path: str, limit: int) -> bytes:
 class ChunkError(PartError):
     """A chunk file that fails verification; the message says what failed.
 
-    ``foreign``: the spec digest it names when that is another sweep's; ``legacy``: it has no
-    sleighsync metadata at all (written before chunks carried checksums, or by something else).
+    ``foreign``: the spec digest it names when that is another sweep's.
     """
 
-    def __init__(self, message: str, *, foreign: str | None = None,
-                 legacy: bool = False) -> None:
+    def __init__(self, message: str, *, foreign: str | None = None) -> None:
         super().__init__(message)
         self.foreign = foreign
-        self.legacy = legacy
 
 
 def chunk_name(chunk: int, n_chunks: int) -> str:
@@ -315,8 +312,7 @@ def read_identity(table: pa.Table) -> dict[str, Any]:
     """The chunk metadata of a decoded chunk file, or :class:`ChunkError`."""
     raw = (table.schema.metadata or {}).get(META_KEY)
     if raw is None:
-        raise ChunkError("no sleighsync chunk metadata (written by a sleighsync from before "
-                         "chunks carried checksums, or not by sleighsync)", legacy=True)
+        raise ChunkError("no sleighsync chunk metadata (not a chunk written by sleighsync)")
     try:
         ident = json.loads(raw)
     except (ValueError, UnicodeDecodeError):

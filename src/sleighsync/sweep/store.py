@@ -67,7 +67,6 @@ from .spec import SpecError, SweepSpec
 from .tasks import Tasks
 
 FORMAT = "sleighsync-sweep/2"
-LEGACY_FORMAT = "sleighsync-sweep/1"  # chunks without identity or checksum
 MANIFEST = "manifest.json"
 RESULTS = "results"
 LOCK = ".lock"
@@ -76,7 +75,6 @@ MARKER_TEXT = ("sleighsync sweep store: manifest.json and results/ are written b
                "`sleighsync sweep --force` and `sweep-repair` act only on a folder that holds "
                "this file\n")
 MISSING = "missing"
-LEGACY = "legacy"
 REPLACED = ".replaced-"  # prefix of an intact manifest that repair replaced (older, contradicted)
 MAX_MANIFEST_BYTES = 2**26
 """The largest a manifest can be [bytes]: a record of about 300 bytes for each of at most
@@ -154,21 +152,19 @@ def manifest_json(path: str) -> tuple[dict[str, Any] | None, str | None]:
         return None, f"not valid JSON ({str(exc)[:80]})"
     if not isinstance(m, dict):
         return None, f"not a JSON object (a {type(m).__name__})"
-    if m.get("format") not in (FORMAT, LEGACY_FORMAT):
+    if m.get("format") != FORMAT:
         return None, f"not a {FORMAT} manifest (format {short_repr(m.get('format'), 40)})"
     return m, None
 
 
 def read_manifest(path: str) -> tuple[dict[str, Any] | None, SweepSpec | None, str | None]:
     """``(manifest, its spec, None)`` for an intact manifest in store ``path``, else
-    ``(manifest or None, None, what is wrong)``: ``MISSING``, ``LEGACY`` (an older format, the
-    manifest dict is returned) or a description (empty, not JSON, no spec, a spec that does not
-    match its digest, an entry of the wrong type, ...)."""
+    ``(manifest or None, None, what is wrong)``: ``MISSING`` or a description (empty, not
+    JSON, another format, no spec, a spec that does not match its digest, an entry of the wrong
+    type, ...)."""
     m, problem = manifest_json(path)
     if m is None:
         return None, None, problem
-    if m["format"] == LEGACY_FORMAT:
-        return m, None, LEGACY
     if "spec" not in m:
         return None, None, "it holds no `spec`"
     if not isinstance(m["spec"], dict):
@@ -274,9 +270,6 @@ def _damaged(path: str, problem: str) -> StoreError:
                               "from the chunks")
         return StoreError(f"{path} holds no results: a sweep started there stopped before "
                           f"its first chunk; rerun `sleighsync sweep SPEC.toml --out {path}`")
-    if problem == LEGACY:
-        return StoreError(f"{path} was written by an older sleighsync ({LEGACY_FORMAT}: chunks "
-                          f"without checksums); {repair} checks its chunks and upgrades it")
     return StoreError(f"{mp} is damaged: {problem}; {repair} rebuilds it from the spec and the "
                       "chunks")
 
@@ -323,8 +316,6 @@ class SweepStore:
         manifest, spec, problem = read_manifest(path)
         if spec is not None:
             return spec
-        if problem == LEGACY:
-            raise _damaged(path, problem)
         spec, why = spec_from_chunks(os.path.join(path, RESULTS))
         if spec is None:
             raise StoreError(f"{path}: no spec to resume: the manifest is "
@@ -408,10 +399,6 @@ class SweepStore:
             scan = self.scan()
             self._check_chunks_belong(scan)
             resumed = True
-        elif problem == LEGACY:
-            raise StoreError(f"{self.path} was written by an older sleighsync ({LEGACY_FORMAT}:"
-                             f" chunks without checksums); `sleighsync sweep-repair {self.path}`"
-                             " checks its chunks and upgrades it, --force discards them")
         else:  # a store whose manifest was lost or damaged: its chunks say whether they are ours
             scan = self.scan()
             if not scan.verified and scan.foreign:
