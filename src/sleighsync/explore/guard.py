@@ -128,6 +128,7 @@ class MalformedMessage(logging.Filter):
     keeps its traceback."""
 
     def filter(self, record: logging.LogRecord) -> bool:
+        """False for a record this filter turns into its one warning line, else True."""
         exc = record.exc_info[1] if record.exc_info else None
         if exc is None or not record.getMessage().startswith("error handling message"):
             return True

@@ -223,6 +223,7 @@ class Evaluator:
 
     def systems(self, phases: Sequence[float], amps: Sequence[float] | None,
                 heads: np.ndarray) -> list:
+        """One system of the candidate per initial-heading set of ``heads``."""
         from ..params import build_system
 
         B = list(amps) if amps is not None else self.B
@@ -230,6 +231,7 @@ class Evaluator:
                              **self.system_kw) for h in heads]
 
     def run(self, systems: list, **kw: Any) -> pd.DataFrame:
+        """The summary table of ``systems`` run as one ensemble batch (``kw``: its options)."""
         from ..engine.ensemble import run_ensemble
 
         return run_ensemble(systems, errors="ignore", **kw).table()
