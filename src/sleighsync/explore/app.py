@@ -22,6 +22,7 @@ import numpy as np
 import panel as pn
 from panel.io.state import set_curdoc
 
+from ..engine.ensemble import APERIODIC
 from ..params import MODELS
 from ..style import sleigh_color
 from . import widgets as cw
@@ -35,12 +36,14 @@ from .state import (
     MAX_FIG5_STEPS,
     MAX_SLEIGHS,
     PER_SLEIGH,
+    PLATFORM_REST,
     Fig5View,
     Inputs,
     OrbitView,
     RunView,
     angle_text,
     cli_command,
+    collective_of,
     compute_fig5,
     compute_orbit,
     compute_run,
@@ -52,10 +55,12 @@ from .worker import Latest
 log = logging.getLogger("sleighsync.explore")
 
 FRAME_MS = int(round(1e3 * FRAME_DT))  # the scene plays in real time
-FIELDS = ("theta0", "B", "m", "c", "c_r", "K", "M", "t_end")
+FIELDS = ("theta0", "B", "m", "c", "c_r", "dOmega", "K", "M", "t_end")
 HELP = {"B": "torque amplitude B [N m]: one value, or one per sleigh (1, 0.8)",
         "m": "sleigh mass m [kg]", "c": "damping of u, c [N s/m]",
-        "c_r": "damping of ω, c_r [N m s/rad]", "K": "spring stiffness K [N/m]",
+        "c_r": "damping of ω, c_r [N m s/rad]",
+        "dOmega": "detuning dΩ [rad/s]: one value, or one per sleigh (0, 0.01)",
+        "K": "spring stiffness K [N/m]",
         "M": "platform mass M [kg]", "theta0": "initial headings θ(0) [rad], one per sleigh",
         "t_end": "run length t_end [s]"}
 
@@ -209,7 +214,8 @@ class Explorer(pn.viewable.Viewer):
                          "drift", width=280),
             self.dphi_slider, self.fields["dphi"], self.n_sleighs, self.fields["theta0"],
             self.randomise, self.fields["B"], self.fields["m"], self.fields["c"],
-            self.fields["c_r"], self.freq_kind, self.fields["freq"], self.fields["K"],
+            self.fields["c_r"], self.fields["dOmega"], self.freq_kind, self.fields["freq"],
+            self.fields["K"],
             self.fields["M"], self.model, self.fields["t_end"],
             pn.pane.HTML("<b>display</b>", width=280), pn.Row(self.play, self.gain),
             self.recentre, pn.pane.HTML("time plots over", width=280), self.span, width=300)
@@ -395,19 +401,19 @@ class Explorer(pn.viewable.Viewer):
     def _apply_run(self, view: RunView) -> None:
         self.view = view
         self._frame = 0
-        with pn.io.hold():
+        dt = self._elapsed("run")
+        self._shown["run"] += 1
+        with pn.io.hold():  # plots, readout and status: one document update
             self.scene.show(view.scene, view.system.model, float(self.gain.value))
             self._show_curves()
             self.readout.object = readout_html(view)
             self.errors.pop("run", None)
             self._show_errors()
-        dt = self._elapsed("run")
-        self._shown["run"] += 1
-        self.status.object = (f'<span class="ss-updated" data-dphi="{view.system.dphi:.12g}" '
-                              f'data-relation="{view.relation}" data-shown="{self._shown["run"]}">'
-                              f"updated {1e3 * dt:.0f} ms after "
-                              f"the change (run of {view.inputs.t_end:g} s computed in "
-                              f"{1e3 * view.seconds:.0f} ms)</span>")
+            self.status.object = (
+                f'<span class="ss-updated" data-dphi="{view.system.dphi:.12g}" '
+                f'data-relation="{view.relation}" data-shown="{self._shown["run"]}">'
+                f"updated {1e3 * dt:.0f} ms after the change (run of {view.inputs.t_end:g} s "
+                f"computed in {1e3 * view.seconds:.0f} ms)</span>")
 
     def _show_curves(self) -> None:
         if self.view is not None:
@@ -416,6 +422,10 @@ class Explorer(pn.viewable.Viewer):
             self.cycles.show(self.view)
 
     def _apply_fig5(self, view: Fig5View) -> None:
+        with pn.io.hold():  # the points and their status line: one document update
+            self._show_fig5(view)
+
+    def _show_fig5(self, view: Fig5View) -> None:
         self.fig5_view = view
         self.fig5.show(view)
         self.fig5.mark(self.inputs.dphi)
@@ -423,16 +433,21 @@ class Explorer(pn.viewable.Viewer):
         dt = self._elapsed("fig5")
         self._shown["fig5"] += 1
         n = int(view.ok.sum())
-        unsettled = int((view.ok & ~view.converged).sum())
-        capped = int(view.capped.sum()) if view.capped is not None else 0
-        capped_text = (f", {capped} stopped at their share of the bound of "
-                       f"{MAX_FIG5_STEPS:,} integrator steps (not shown)" if capped else "")
+        aperiodic = int((view.ok & view.aperiodic).sum())
+        unsettled = n - aperiodic - int((view.ok & view.converged).sum())
+        kinds = [f"{unsettled} not settled (red crosses)"] if unsettled or not aperiodic else []
+        if aperiodic:
+            kinds.append(f"{aperiodic} aperiodic (grey triangles: the sleighs are detuned, "
+                         "no certificate applies)")
+        if view.capped is not None and view.capped.any():
+            kinds.append(f"{int(view.capped.sum())} stopped at their share of the bound of "
+                         f"{MAX_FIG5_STEPS:,} integrator steps (not shown)")
         self.fig5_status.object = (
             f'<span class="ss-fig5-done" data-rows="{len(view.dphi)}" '
+            f'data-aperiodic="{aperiodic}" data-unsettled="{unsettled}" '
             f'data-shown="{self._shown["fig5"]}">Fig. 5: {view.n_dphi} Δφ × {view.n_draws} '
-            f"draws, {n} runs, {unsettled} not settled (red crosses){capped_text}; computed in "
-            f"{view.seconds:.2f} s, shown {dt:.2f} s after the change. Tap a point to set "
-            "Δφ.</span>")
+            f"draws, {n} runs, {', '.join(kinds)}; computed in {view.seconds:.2f} s, shown "
+            f"{dt:.2f} s after the change. Tap a point to set Δφ.</span>")
         self._show_texts()
 
     def _apply_orbit(self, view: OrbitView) -> None:
@@ -441,10 +456,12 @@ class Explorer(pn.viewable.Viewer):
         self._elapsed("orbit")
         verdict = "stable" if view.stable else ("unstable" if view.converged else
                                                 "Newton did not converge")
+        headings = (f"; headings 1, 2 {view.headings}"
+                    if self.inputs.n_sleighs == 2 else "")
         self.orbit_readout.object = (
             f'<div class="ss-orbit-result">largest Floquet multiplier (the rotation symmetry\'s '
-            f"1 left out): |μ| = {view.max_modulus:.6f}, <b>{verdict}</b>; sync state "
-            f"{view.sync_state}; {1e3 * view.seconds:.0f} ms</div>")
+            f"1 left out): |μ| = {view.max_modulus:.6f}, <b>{verdict}</b>; limit cycles (u, ω) "
+            f"{view.sync_state}{headings}; {1e3 * view.seconds:.0f} ms</div>")
 
     def _apply_error(self, kind: str, exc: Exception) -> None:
         if not isinstance(exc, ValueError):  # a defect, not bad input: keep the traceback
@@ -476,6 +493,38 @@ def _fmt(v: Any, spec: str = ".6g") -> str:
     return format(v, spec)
 
 
+HEADING_WORDS = {"drift+": "drifting (both turning, ω̄ > 0)",
+                 "drift-": "drifting (both turning, ω̄ < 0)",
+                 "other": "other (neither aligned, opposed nor drifting together)"}
+"""How the readout writes the headings' states that are not already words of the docs
+(aligned, opposed, drifting)."""
+
+
+def platform_text(amplitude: float) -> str:
+    """The platform amplitude [m] as the readout writes it: below :data:`.state.PLATFORM_REST`
+    it is round-off, and the platform is at rest."""
+    if math.isfinite(amplitude) and amplitude < PLATFORM_REST:
+        return (f"<b>at rest</b>: max |(X, Y)| = {amplitude:.1e} m, below {PLATFORM_REST:g} m "
+                "(round-off)")
+    return f"max |(X, Y)| = {_fmt(1e3 * amplitude)} mm"
+
+
+def collective_rows(view: RunView, relation: str) -> list[tuple[str, str]]:
+    """The readout's lines on the collective state of more than two sleighs
+    (:func:`sleighsync.swarm.collective.of_row`), ``relation`` a format string for the word."""
+    c = collective_of(view.row, view.system.n)
+    if c is None:
+        return [("headings", relation.format("failed") + ": the run has no averages")]
+    sizes = " + ".join(str(k) for k in c.cluster_sizes)
+    drifting = (f"; drifting: sleigh{'s' * (len(c.drifting) > 1)} "
+                f"{', '.join(str(i + 1) for i in c.drifting)}" if c.drifting else "")
+    return [("headings", f"{relation.format(view.relation)}: {c.n_clusters} cluster"
+             f"{'s' * (c.n_clusters > 1)} of {sizes} sleighs, R1 = {c.R1:.3f}, R2 = {c.R2:.3f}"
+             f"{drifting}"),
+            ("formation", f"speed {c.formation_speed:.4g} m/s, efficiency "
+             f"{c.formation_efficiency:.3f} (1: all move one way, 0: going nowhere)")]
+
+
 def readout_html(view: RunView) -> str:
     """The numbers of a run as a small table (one row per quantity)."""
     r, s = view.row, view.system
@@ -485,21 +534,28 @@ def readout_html(view: RunView) -> str:
                 "</span> ū, ω̄")
         rows.append((name, f"{_fmt(r[f'ubar_{i + 1}'], '.8f')} m/s, "
                      f"{_fmt(r[f'omegabar_{i + 1}'], '.3g')} rad/s"))
-    if s.n > 1:
+    relation = f'<b class="ss-relation" data-relation="{view.relation}">{{}}</b>'
+    if s.n == 2:
         hd = r["heading_difference"]
         deg = f" ({math.degrees(hd):.3f}°)" if math.isfinite(hd) else ""
-        rows.append(("headings 1, 2", f'<b class="ss-relation" data-relation="{view.relation}">'
-                     f"{view.relation}</b>: θ̄₂ − θ̄₁ = {_fmt(hd)} rad{deg}"))
-    rows.append(("platform amplitude", f"max |(X, Y)| = {_fmt(1e3 * r['platform_amplitude'])} "
-                 "mm"))
+        word = HEADING_WORDS.get(view.relation, view.relation)
+        rows.append(("headings 1, 2", f"{relation.format(word)}: θ̄₂ − θ̄₁ = {_fmt(hd)} "
+                     f"rad{deg}"))
+    elif s.n > 2:
+        rows += collective_rows(view, relation)
+    rows.append(("platform amplitude", platform_text(r["platform_amplitude"])))
     rows.append(("residuals", f"momentum {_fmt(r['res_momentum'], '.2g')}, power "
                  f"{_fmt(r['res_power'], '.2g')}, constraint {_fmt(r['res_constraint'], '.2g')}"
                  " m/s"))
     rows.append(("quality", r["quality"]))
-    conv = "converged" if r["converged"] else "<b>not converged</b>"
-    rows.append(("steady state", f"{conv}: ū within {_fmt(r['steady_residual'], '.2g')} m/s "
-                 f"of its limit ({r['steady_state']}); drift "
-                 f"{_fmt(r['drift_per_period'], '.2g')} rad/period"))
+    if r["steady_state"] == APERIODIC:
+        rows.append(("steady state", "<b>aperiodic</b>: the sleighs are detuned (dΩ), the "
+                     "forcing has no common period, and no certificate applies"))
+    else:
+        conv = "converged" if r["converged"] is True else "<b>not converged</b>"
+        rows.append(("steady state", f"{conv}: ū within {_fmt(r['steady_residual'], '.2g')} "
+                     f"m/s of its limit ({r['steady_state']}); drift "
+                     f"{_fmt(r['drift_per_period'], '.2g')} rad/period"))
     w0, w1 = view.window
     rows.append(("averages over", f"[{w0:.5g}, {w1:.5g}] s ({view.average_periods} periods of "
                  f"{s.period:.4g} s)"))

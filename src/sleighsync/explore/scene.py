@@ -17,6 +17,7 @@ from bokeh.plotting import figure
 from ..animate.frames import dphi_label
 from ..animate.geometry import FrameShapes, SceneGeometry
 from ..style import PLATFORM_COLOR, SPRING_COLOR, WALL_COLOR, sleigh_color
+from .state import PLATFORM_REST
 
 EMPTY_LINE = {"x": [], "y": []}
 
@@ -135,5 +136,7 @@ class Scene:
                             "x1": seg[:, 1, 0].tolist(), "y1": seg[:, 1, 1].tolist(),
                             "color": [colors[i] for i, t in enumerate(segs) for _ in t],
                             "alpha": alpha.tolist()}
-        self.clock.text = f"t = {sh.t:7.2f} s   |(X, Y)| = {1e3 * sh.displacement:.3g} mm"
+        shift = (f"|(X, Y)| = {1e3 * sh.displacement:.3g} mm"
+                 if sh.displacement >= PLATFORM_REST else "platform at rest")
+        self.clock.text = f"t = {sh.t:7.2f} s   {shift}"
         return sh

@@ -26,7 +26,7 @@ import xarray as xr
 
 from ..angles import wrap_angle
 from ..animate.geometry import SceneGeometry
-from ..engine.ensemble import average_periods_for, run_ensemble
+from ..engine.ensemble import APERIODIC, average_periods_for, run_ensemble
 from ..engine.layout import ST_MAX_STEPS, STATUS
 from ..params import (
     ALL_PARAMS,
@@ -39,6 +39,7 @@ from ..params import (
 )
 from ..simulate import trajectory_dataset
 from ..stability.basins import CLASSES, classify_row
+from ..swarm.collective import Collective, of_row
 from .worker import Superseded
 
 # ---------------------------------------------------------------------------------------------
@@ -73,12 +74,17 @@ second)."""
 RUN_SAMPLES = 2000  # samples over the whole run for the time plots (the window has its own)
 WINDOW_SAMPLES_PER_PERIOD = 64
 
-PER_SLEIGH = ("B", "m", "c", "c_r")
+PLATFORM_REST = 1e-9  # m: far above the integrator's round-off (1e-15 m at dphi = 0), far
+# below any motion the scene can show
+"""Platform displacement [m] below which the page shows the platform as at rest: an amplitude
+smaller than this is round-off, not motion."""
+
+PER_SLEIGH = ("B", "m", "c", "c_r", "dOmega")
 """The per-sleigh parameters the page controls: one value (every sleigh) or one per sleigh."""
 
-LABELS = {"dphi": "Δφ", "B": "B", "m": "m", "c": "c", "c_r": "c_r", "beta": "β", "Omega": "Ω",
-          "K": "K", "M": "M", "n_sleighs": "sleighs", "theta0": "initial headings",
-          "model": "equation set", "t_end": "t_end"}
+LABELS = {"dphi": "Δφ", "B": "B", "m": "m", "c": "c", "c_r": "c_r", "dOmega": "dΩ",
+          "beta": "β", "Omega": "Ω", "K": "K", "M": "M", "n_sleighs": "sleighs",
+          "theta0": "initial headings", "model": "equation set", "t_end": "t_end"}
 
 
 def angle_text(v: float) -> str:
@@ -112,6 +118,7 @@ class Inputs:
     m: tuple[float, ...] = (1.0,)
     c: tuple[float, ...] = (1.0,)
     c_r: tuple[float, ...] = (1.0,)
+    dOmega: tuple[float, ...] = (0.0,)  # noqa: N815 - Omega is the paper's symbol
     freq_name: str = "beta"  # "beta" or "Omega": which one the frequency field sets
     freq: float = 1.0
     K: float = 1.0
@@ -336,7 +343,7 @@ def inputs_from_system(system: System, t_end: float = 1000.0) -> Inputs:
     freq_name = "Omega" if system.forcing.Omega is not None else "beta"
     freq = system.forcing.Omega if freq_name == "Omega" else system.forcing.beta
     inputs = Inputs(dphi=dphi if n > 1 else 0.0, B=per("B"), m=per("m"), c=per("c"),
-                    c_r=per("c_r"), freq_name=freq_name, freq=float(freq),
+                    c_r=per("c_r"), dOmega=per("dOmega"), freq_name=freq_name, freq=float(freq),
                     K=system.platform.K, M=system.platform.M, n_sleighs=n,
                     theta0=system.sleigh_values("theta0"), model=system.model,
                     t_end=float(parse_field("t_end", t_end, Inputs())), extra=extra)
@@ -454,12 +461,35 @@ def scene_geometry(system: System, ds: xr.Dataset, t_end: float, *, gain: float,
 
 
 def relation_of(row: dict, n: int) -> str:
-    """``aligned`` / ``opposed`` / ``drift+`` / ``drift-`` / ``other`` / ``failed`` for sleighs
-    1 and 2 (the classes of :func:`sleighsync.stability.basins.classify_row`: headings within
-    1e-3 rad of 0 or pi, no drift), ``single`` for one sleigh."""
+    """The headings' state: for two sleighs ``aligned`` / ``opposed`` / ``drift+`` / ``drift-``
+    / ``other`` / ``failed`` (the classes of :func:`sleighsync.stability.basins.classify_row`:
+    headings within 1e-3 rad of 0 or pi, no drift); for more, from the collective measures
+    (:func:`collective_of`): ``drifting`` (a sleigh turns), ``aligned`` (one cluster),
+    ``opposed`` (two clusters pi apart), ``clusters`` (any other), ``failed``; ``single`` for
+    one sleigh."""
     if n < 2:
         return "single"
-    return CLASSES[classify_row(row)]
+    if n == 2:
+        return CLASSES[classify_row(row)]
+    c = collective_of(row, n)
+    if c is None:
+        return "failed"
+    if c.drifting:
+        return "drifting"
+    if c.n_clusters == 1:
+        return "aligned"
+    return "opposed" if c.n_clusters == 2 and c.opposed_clusters else "clusters"
+
+
+def collective_of(row: dict, n: int) -> Collective | None:
+    """The collective measures (:func:`sleighsync.swarm.collective.of_row`) of a run of ``n``
+    sleighs, ``None`` for a run without averages (it stopped early)."""
+    if row["status"] != "ok":
+        return None
+    try:
+        return of_row(row, n)
+    except ValueError:  # no finite averages: nothing to measure
+        return None
 
 
 def compute_run(inputs: Inputs, *, gain: float = 10.0, recentre: bool = True) -> RunView:
@@ -507,6 +537,7 @@ class Fig5View:
     dtheta: np.ndarray  # wrap(thetabar_1 - thetabar_2)
     converged: np.ndarray  # bool: the certificate says the averages had settled
     ok: np.ndarray  # bool: the run finished
+    aperiodic: np.ndarray  # bool: detuned forcing, no certificate applies
     toml: str
     seconds: float
     capped: np.ndarray | None = None  # bool: the run stopped at its share of the step bound
@@ -549,11 +580,13 @@ def compute_fig5(inputs: Inputs, n_dphi: int, n_draws: int, seed: int = FIG5_SEE
                        max_steps=MAX_FIG5_STEPS // len(systems))
     tab = res.table()
     dphi = np.array([s.dphi for s in systems])
+    aperiodic = (tab["steady_state"] == APERIODIC).to_numpy(bool)
     return Fig5View(
         n_dphi=n_dphi, n_draws=n_draws, dphi=dphi,
         du=(tab["ubar_1"] - tab["ubar_2"]).to_numpy(float),
         dtheta=np.asarray(wrap_angle(-tab["heading_difference"].to_numpy(float))),
-        converged=tab["converged"].to_numpy(bool), ok=(tab["status"] == "ok").to_numpy(bool),
+        converged=tab["converged"].eq(True).to_numpy(bool) & ~aperiodic,
+        ok=(tab["status"] == "ok").to_numpy(bool), aperiodic=aperiodic,
         toml=spec.to_toml(), seconds=time.perf_counter() - t0,
         capped=(tab["status"] == STATUS[ST_MAX_STEPS]).to_numpy(bool))
 
@@ -566,8 +599,11 @@ class OrbitView:
 
     ``converged``: whether Newton converged; ``max_modulus``: the largest modulus of the
     non-symmetry Floquet multipliers; ``stable``: converged and ``max_modulus < 1``; ``moduli``:
-    the moduli of the non-symmetry multipliers, largest first; ``sync_state``: the orbit's
-    synchronization state; ``seconds``: wall time of the computation [s].
+    the moduli of the non-symmetry multipliers, largest first; ``sync_state``: how the limit
+    cycles (u, omega) lie (``in-phase``, ``anti-phase``, ``neither``); ``headings``:
+    the mean headings of sleighs 1 and 2 (:attr:`~sleighsync.stability.floquet.Orbit.regime`:
+    ``aligned``, ``opposed``, ``drifting``, ``other``); ``seconds``: wall time of the
+    computation [s].
     """
 
     converged: bool
@@ -575,6 +611,7 @@ class OrbitView:
     stable: bool
     moduli: tuple[float, ...]
     sync_state: str
+    headings: str
     seconds: float
 
 
@@ -589,4 +626,5 @@ def compute_orbit(inputs: Inputs) -> OrbitView:
     return OrbitView(converged=orbit.converged, max_modulus=orbit.max_modulus,
                      stable=orbit.stable,
                      moduli=tuple(float(abs(z)) for z in orbit.nontrivial),
-                     sync_state=orbit.sync_state, seconds=time.perf_counter() - t0)
+                     sync_state=orbit.sync_state, headings=orbit.regime,
+                     seconds=time.perf_counter() - t0)
