@@ -156,7 +156,7 @@ def test_nav_lists_every_page_and_the_tutorials():
     on_disk = {p.relative_to(DOCS).as_posix() for p in DOCS.rglob("*")
                if p.suffix in (".md", ".ipynb") and "hooks" not in p.parts}
     assert listed == on_disk
-    assert {f"tutorials/{p.name}" for p in NOTEBOOKS} <= listed and len(NOTEBOOKS) == 3
+    assert {f"tutorials/{p.name}" for p in NOTEBOOKS} <= listed and len(NOTEBOOKS) == 4
 
 
 def test_the_docs_use_commands_that_work_from_any_folder():

@@ -290,7 +290,7 @@ def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
 
         c = of_row(row, n)
         ds.attrs.update({f"collective_{k}": float(v) for k, v in c.scalars().items()})
-        ds.attrs["collective_cluster_sizes"] = np.array(c.cluster_sizes, dtype=np.int64)
+        ds.attrs["collective_cluster_sizes"] = "+".join(map(str, c.cluster_sizes))  # "2+1"
     return ds
 
 
