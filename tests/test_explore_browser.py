@@ -306,6 +306,61 @@ def test_dphi_from_zero_to_pi_in_the_browser(server, driver):
     _legs(err)
 
 
+# one look at the page: the readout's relation and, per plot, the rows of its data and
+# whether its axes span them, read in one script (both of one moment). A data range
+# (DataRange1d) is computed when the browser draws the plot: a range that spans the data says
+# the plot has been drawn with it; rows -1: the page has no such source
+SNAPSHOT = DEEP_QUERY.replace("return attr ?", "const rel = attr ?") + """
+const plots = {};
+for (const doc of (window.Bokeh && window.Bokeh.documents) || []) {
+  for (const [fig, src] of arguments[2]) {
+    const f = doc.get_model_by_name(fig), s = doc.get_model_by_name(src);
+    if (!f || !s) continue;
+    const y = Array.from(s.data.get ? s.data.get("y") : s.data["y"]);
+    const lo = Math.min(...y), hi = Math.max(...y), r = f.y_range;
+    plots[fig] = [y.length, y.length > 0 && r.start <= lo && r.end >= hi];
+  }
+}
+return [rel.length ? rel[0] : null, plots];
+"""
+PLOTS = [["ss-u-plot", "ss-u-1"], ["ss-theta-plot", "ss-theta-1"],
+         ["ss-cycle-plot", "ss-cycle-1"]]
+
+
+@pytest.mark.slow
+def test_the_readout_and_the_plots_arrive_together(server, driver):
+    """Issue #28: the readout arrived seconds before the plots (empty axes). In the first look
+    at the page in which the readout shows a relation, every plot has its data and has been
+    drawn with it. The page starts at Δφ = 0, where the platform comes to rest: its panel
+    says so, and the screenshot of that (``explore-dphi0.png``) is one of the issue's."""
+    url, proc = server
+    driver.get(url)
+    deadline = time.monotonic() + START_TIMEOUT
+    looks = []
+    while time.monotonic() < deadline:
+        looks.append((time.monotonic(), *driver.execute_script(
+            SNAPSHOT, ".ss-relation", "data-relation", PLOTS)))
+        if looks[-1][1] is not None and all(d for _, d in looks[-1][2].values()):
+            break
+        time.sleep(0.02)
+    first = next((k for k, look in enumerate(looks) if look[1] is not None), None)
+    assert first is not None, f"no readout after {len(looks)} looks"
+    t, relation, plots = looks[first]
+    log.info("readout first seen in look %d with the plots %s; all drawn %.2f s later",
+             first, plots, looks[-1][0] - t)
+    assert relation == "opposed"
+    assert plots.keys() == {fig for fig, _ in PLOTS}, plots
+    late = [fig for fig, (rows, drawn) in plots.items() if not (rows and drawn)]
+    assert not late, f"the readout is shown while these plots are not drawn with data: {late}"
+    rest = driver.execute_script(
+        "for (const doc of Bokeh.documents) { const m = doc.get_model_by_name(arguments[0]);"
+        " if (m) return m.visible; } return null;", "ss-platform-rest")
+    assert rest is True  # Δφ = 0: the platform is at rest, its panel says so
+    _wait_for(lambda: _shown(driver, ".ss-fig5-done"), START_TIMEOUT, "the first Fig. 5")
+    time.sleep(1.0)  # the scene animates a few frames for the picture
+    driver.save_screenshot(str(_artifacts() / "explore-dphi0.png"))
+
+
 EVIL_PAGE = """<!doctype html><title>loading</title>
 <p>a page of another site that tries to make the explorer compute</p>
 <img id="img" src="{url}">

@@ -59,7 +59,7 @@ FIELDS = ("theta0", "B", "m", "c", "c_r", "dOmega", "K", "M", "t_end")
 HELP = {"B": "torque amplitude B [N m]: one value, or one per sleigh (1, 0.8)",
         "m": "sleigh mass m [kg]", "c": "damping of u, c [N s/m]",
         "c_r": "damping of ω, c_r [N m s/rad]",
-        "dOmega": "detuning dΩ [rad/s]: one value, or one per sleigh (0, 0.01)",
+        "dOmega": "detuning dΩ [rad/s]: one value, or one per sleigh",
         "K": "spring stiffness K [N/m]",
         "M": "platform mass M [kg]", "theta0": "initial headings θ(0) [rad], one per sleigh",
         "t_end": "run length t_end [s]"}
