@@ -46,6 +46,53 @@ COUNTS: dict[str, str] = {
     "n_sleighs": "number of sleighs",
     "average_periods": "whole forcing periods in the averaging window",
 }
+SHORT_NAMES: dict[str, str] = {
+    # summary fields
+    "ubar": "mean forward speed", "omegabar": "mean yaw rate", "thetabar": "mean heading",
+    "u2bar": "mean squared speed", "omega2bar": "mean squared yaw rate",
+    "umin": "least forward speed", "umax": "largest forward speed",
+    "platform_amplitude": "platform amplitude", "res_momentum": "momentum residual",
+    "res_power": "power residual", "res_constraint": "constraint residual",
+    "res_momentum_abs": "momentum residual", "res_power_abs": "power residual",
+    "n_steps": "accepted steps", "n_rejected": "rejected steps", "n_fev": "field evaluations",
+    "t_reached": "time reached", "average_window_start": "averaging window start",
+    "steady_residual": "steady-state residual", "decay_rate": "decay rate per period",
+    "drift_per_period": "heading drift per period", "steady_class": "steady-state class",
+    "heading_difference": "heading difference", "converged": "converged",
+    # inputs
+    "dphi": "torque phase difference", "m": "sleigh mass", "I": "moment of inertia",
+    "b": "contact to centre of mass", "c": "speed damping", "c_r": "yaw-rate damping",
+    "B": "torque amplitude", "phi": "torque phase", "dOmega": "detuning",
+    "theta0": "initial heading", "u0": "initial forward speed", "omega0": "initial yaw rate",
+    "x0": "initial x", "y0": "initial y", "M": "platform mass", "K": "spring stiffness",
+    "X0": "initial platform X", "Y0": "initial platform Y", "Xdot0": "initial platform Xdot",
+    "Ydot0": "initial platform Ydot", "beta": "frequency ratio beta",
+    "Omega": "forcing frequency",
+    # the trajectory's variables
+    "X": "platform X", "Y": "platform Y", "Xdot": "platform velocity X",
+    "Ydot": "platform velocity Y", "u": "forward speed", "omega": "yaw rate",
+    "theta": "heading", "x": "sleigh x", "y": "sleigh y", "tau": "rotor torque",
+    "time": "time",
+    # labels and counts
+    "model": "equation set", "status": "run status", "steady_state": "steady-state class",
+    "quality": "balance checks", "n_sleighs": "number of sleighs",
+    "average_periods": "periods averaged", "sleigh": "sleigh", "run": "run",
+}
+"""A ``long_name`` of a few words for every variable sleighsync writes (what a plot's axis
+says); the full explanation goes in the variable's ``description``."""
+MAX_SHORT_NAME = 30
+"""The longest ``long_name`` [characters]: xarray's plots wrap an axis label at 30."""
+
+
+def cf_attrs(name: str, text: str, units: str | None = None) -> dict[str, str]:
+    """The CF attributes of variable ``name``: its short ``long_name`` (:data:`SHORT_NAMES`,
+    else ``text``), ``text`` as the ``description`` and ``units`` when given."""
+    out = {"long_name": SHORT_NAMES.get(name, text), "description": text}
+    if units is not None:
+        out["units"] = units
+    return out
+
+
 FLAGS = {"steady_class": ((0, 1, 2), "geometric no_decay too_short"),
          "status_code": ((0, 1, 2, 3),
                          "ok non_finite_state step_size_underflow too_many_steps")}
@@ -102,20 +149,20 @@ def _attrs_of(name: str) -> dict[str, Any]:
     base = name.rsplit("_", 1)[0] if name.rsplit("_", 1)[-1].isdigit() else name
     if base in SUMMARY:
         u, ln = SUMMARY[base]
-        return {"units": u, "long_name": ln}
+        return cf_attrs(base, ln, u)
     for decl in (SLEIGH_PARAMS, PLATFORM_PARAMS, FORCING_PARAMS):
         if base in decl:
-            return {"units": cf_units(decl[base].unit), "long_name": decl[base].description}
+            return cf_attrs(base, decl[base].description, cf_units(decl[base].unit))
     if base == "dphi":
-        return {"units": "rad", "long_name": "torque phase difference phi_2 - phi_1"}
+        return cf_attrs("dphi", "torque phase difference phi_2 - phi_1", "rad")
     if name in LABELS:
-        return {"long_name": LABELS[name]}
+        return cf_attrs(name, LABELS[name])
     if name in COUNTS:
-        return {"units": "1", "long_name": COUNTS[name]}
+        return cf_attrs(name, COUNTS[name], "1")
     if name == "sleigh":
-        return {"units": "1", "long_name": "sleigh number (1-based)"}
+        return cf_attrs(name, "sleigh number (1-based)", "1")
     if name == "run":
-        return {"units": "1", "long_name": "run number (0-based, the order of the inputs)"}
+        return cf_attrs(name, "run number (0-based, the order of the inputs)", "1")
     return {}
 
 
@@ -202,7 +249,7 @@ def sleigh_variables(system: System) -> dict[str, Any]:
     out = {}
     for name, decl in SLEIGH_PARAMS.items():
         out[name] = xr.Variable("sleigh", np.array(system.sleigh_values(name), dtype=float),
-                                {"units": cf_units(decl.unit), "long_name": decl.description})
+                                cf_attrs(name, decl.description, cf_units(decl.unit)))
     return out
 
 

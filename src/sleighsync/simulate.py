@@ -244,7 +244,7 @@ def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
     system = res.systems[k]
     import xarray as xr
 
-    from .metadata import CONVENTIONS, scalar_attrs, sleigh_variables
+    from .metadata import CONVENTIONS, cf_attrs, scalar_attrs, sleigh_variables
 
     n = system.n
     tr = res.traj[k]
@@ -272,9 +272,9 @@ def trajectory_dataset(res: EnsembleResult, k: int) -> xr.Dataset:
         },
         coords={"time": ("time", t), "sleigh": sl},
     )
-    for name, (unit, long_name) in TRAJECTORY_META.items():
-        ds[name].attrs.update(units=unit, long_name=long_name)
-    ds["sleigh"].attrs.update(long_name="sleigh number (1-based)", units="1")
+    for name, (unit, text) in TRAJECTORY_META.items():
+        ds[name].attrs.update(cf_attrs(name, text, unit))
+    ds["sleigh"].attrs.update(cf_attrs("sleigh", "sleigh number (1-based)", "1"))
     row = res.row(k)
     ds.attrs.update(
         Conventions=CONVENTIONS, title=f"sleighsync trajectory ({system.model} equations)",
