@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from sleighsync import build_system, run_ensemble, simulate  # noqa: E402
-from sleighsync.metadata import MAX_SHORT_NAME, SUMMARY, SHORT_NAMES  # noqa: E402
+from sleighsync.metadata import MAX_SHORT_NAME, SHORT_NAMES, SUMMARY  # noqa: E402
 from sleighsync.params import ALL_PARAMS  # noqa: E402
 
 
