@@ -190,7 +190,7 @@ def test_the_atlas_figure_draws_what_was_computed(two_betas, tmp_path):
     (["--vary", "beta"], "NAME=START:STOP:NUM"),
     (["--vary", "beta=x:3:4"], "numbers"),
     (["--vary", "beta=-1:3:4"], "beta"),
-    (["--vary", "B[3]=0.5:1:2"], "B[3]"),
+    (["--vary", "B[3]=0.5:1:2"], "B_3"),  # the one spelling, B[3] read the same
     (["--vary", "beta=0.5:3:4", "--output", "a.txt"], "--output"),
     (["--vary", "beta=0.5:3:4", "--plot", "a.txt"], "--plot"),
     (["--vary", "beta=0.5:3:4", "--step", "0"], "--step"),

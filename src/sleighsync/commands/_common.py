@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from typing import Any
 
@@ -167,11 +168,19 @@ def add_system_options(p: argparse.ArgumentParser, *, t_end: float = 1000.0,
 
 def system_from_args(args: argparse.Namespace) -> System:
     params: dict[str, Any] = {}
+    one: dict[tuple[str, int], str] = {}  # B_2=0.8 (or B[2]=0.8): one sleigh's value
     for item in args.param:
         if "=" not in item:
             raise ValueError(f"--param expects NAME=VALUE, got {item!r}")
         name, value = item.split("=", 1)
         name = name.strip()
+        m = re.fullmatch(r"(\w+?)(?:_(\d+)|\[(\d+)\])", name)
+        if name not in CLI_PARAMS and m and m.group(1) in SLEIGH_PARAMS:
+            key = (m.group(1), int(m.group(2) or m.group(3)))
+            if key in one:
+                raise ValueError(f"--param: `{key[0]}_{key[1]}` given twice")
+            one[key] = value.strip()
+            continue
         if name not in CLI_PARAMS:
             raise ValueError(f"--param: unknown parameter `{name}`; allowed: "
                              f"{', '.join(CLI_PARAMS)}")
@@ -204,6 +213,15 @@ def system_from_args(args: argparse.Namespace) -> System:
     if n is None:
         lens = [len(v) for v in params.values() if isinstance(v, list)]
         n = lens[0] if lens else 2
+    for (name, i), value in sorted(one.items()):
+        if not 1 <= i <= n:
+            raise ValueError(f"--param {name}_{i}: the system has {n} sleighs (indices 1..{n})")
+        base = params.get(name, SLEIGH_PARAMS[name].default)
+        per = list(base) if isinstance(base, list) else [base] * n
+        if len(per) != n:
+            raise ValueError(f"--param {name}: one value or one per sleigh ({n}), got {len(per)}")
+        per[i - 1] = value
+        params[name] = per
     dphi = getattr(args, "dphi", None)
     phases = getattr(args, "phases", None)
     if sum(x is not None for x in (dphi, phases, params.get("phi"))) > 1:

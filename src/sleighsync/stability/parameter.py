@@ -1,11 +1,12 @@
 """Named handles on the parameters a continuation or an atlas may vary.
 
-``parameter("beta", system)``, ``parameter("B[2]", system)``: a :class:`Parameter` reads its
+``parameter("beta", system)``, ``parameter("B_2", system)``: a :class:`Parameter` reads its
 value from a :class:`~sleighsync.params.System` and returns a new, validated system with
 another value. Names are those of :mod:`sleighsync.params` (one declaration each) plus
 ``dphi``, the torque phase difference (``phi_i = phi_1 + (i - 1) dphi``). A per-sleigh name
-takes a 1-based sleigh index in brackets (``B[1]`` is the first sleigh, as in every message of
-the package); without an index it sets every sleigh. Initial values (``theta0``, ``u0``, ...)
+takes a 1-based sleigh index after an underscore, ``B_2`` for the second sleigh, the spelling of
+the tables' columns and the sweep axes (``B[2]`` is read the same); without an index it sets
+every sleigh. Initial values (``theta0``, ``u0``, ...)
 are refused: they choose an orbit, they do not change one.
 """
 
@@ -18,7 +19,7 @@ from dataclasses import dataclass, replace
 from ..params import FORCING_PARAMS, PLATFORM_PARAMS, SLEIGH_PARAMS, System, short_repr
 
 SLEIGH_NAMES = ("m", "I", "b", "c", "c_r", "B", "phi")
-"""Per-sleigh parameters that enter the vector field (an index ``[i]`` picks one sleigh)."""
+"""Per-sleigh parameters that enter the vector field (an index, ``B_2``, picks one sleigh)."""
 PLATFORM_NAMES = ("M", "K")
 FORCING_NAMES = ("beta", "Omega")
 NAMES = ("dphi",) + FORCING_NAMES + PLATFORM_NAMES + SLEIGH_NAMES
@@ -29,6 +30,7 @@ INITIAL_VALUES = tuple(k for k in (*SLEIGH_PARAMS, *PLATFORM_PARAMS)
                        if k not in SLEIGH_NAMES + PLATFORM_NAMES + DETUNING)
 
 _PATTERN = re.compile(r"^\s*([A-Za-z_][A-Za-z_0-9]*)\s*(?:\[\s*([^\]]*)\s*\])?\s*$")
+_SUFFIX = re.compile(r"^(.+)_(\d+)$")  # B_2, c_r_1: a name and a 1-based sleigh index
 
 
 @dataclass(frozen=True)
@@ -41,8 +43,8 @@ class Parameter:
 
     @property
     def label(self) -> str:
-        """The name as the user writes it: ``beta``, ``B``, ``B[2]`` (1-based)."""
-        return self.name if self.index is None else f"{self.name}[{self.index + 1}]"
+        """The name as tables and sweep axes spell it: ``beta``, ``B``, ``B_2`` (1-based)."""
+        return self.name if self.index is None else f"{self.name}_{self.index + 1}"
 
     @property
     def unit(self) -> str:
@@ -91,11 +93,12 @@ class Parameter:
 def allowed_text() -> str:
     """The names :func:`parameter` accepts, as one line for messages and ``--help``."""
     return (", ".join(NAMES) + " (per-sleigh ones, " + ", ".join(SLEIGH_NAMES)
-            + ", also with a 1-based sleigh index, e.g. B[2])")
+            + ", also with a 1-based sleigh index, e.g. B_2)")
 
 
 def parameter(text: str | Parameter, system: System | None = None) -> Parameter:
-    """Parse ``text`` (``"beta"``, ``"B[2]"``) into a :class:`Parameter` valid for ``system``.
+    """Parse ``text`` (``"beta"``, ``"B_2"`` or ``"B[2]"``) into a :class:`Parameter` valid for
+    ``system``.
 
     Raises ``ValueError`` naming the input and what is allowed: an unknown name, an initial
     value, an index on a global parameter or outside ``1..n``, ``dphi`` for a single sleigh,
@@ -111,6 +114,11 @@ def parameter(text: str | Parameter, system: System | None = None) -> Parameter:
         if m is None:
             raise ValueError(f"unknown parameter {short_repr(text)}; allowed: {allowed_text()}")
         name, idx = m.group(1), m.group(2)
+        suffixed = _SUFFIX.match(name)
+        if idx is None and name not in NAMES and suffixed and suffixed.group(1) in (
+                *SLEIGH_NAMES, *DETUNING, *INITIAL_VALUES, *PLATFORM_NAMES, *FORCING_NAMES,
+                "dphi"):
+            name, idx = suffixed.group(1), suffixed.group(2)
         if name in DETUNING:
             raise ValueError(f"`{name}` detunes the sleighs' forcing, and orbits and their "
                              "continuation need periodic forcing (one frequency); vary "
@@ -156,9 +164,9 @@ def check(p: Parameter, system: System) -> None:
         if any(v != vals[0] for v in vals):
             raise ValueError(f"`{p.name}` differs between the sleighs "
                              f"({', '.join(f'{v:g}' for v in vals)}): name one, e.g. "
-                             f"`{p.name}[1]`")
+                             f"`{p.name}_1`")
     if p.name == "phi" and p.index is None:
-        raise ValueError("`phi` needs a sleigh index (e.g. `phi[2]`); for the phase difference "
+        raise ValueError("`phi` needs a sleigh index (e.g. `phi_2`); for the phase difference "
                          "vary `dphi`")
     if p.name == "dphi" and system.n > 2:
         ph = system.sleigh_values("phi")
@@ -166,4 +174,4 @@ def check(p: Parameter, system: System) -> None:
         if any(abs(math.remainder(ph[i] - ph[0] - i * d, 2 * math.pi)) > 1e-12
                for i in range(system.n)):
             raise ValueError("`dphi` sets phi_i = phi_1 + (i - 1) dphi, but the phases of this "
-                             "system are not equally spaced; vary one `phi[i]` instead")
+                             "system are not equally spaced; vary one `phi_i` instead")
