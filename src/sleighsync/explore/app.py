@@ -458,10 +458,12 @@ class Explorer(pn.viewable.Viewer):
                                                 "Newton did not converge")
         headings = (f"; headings 1, 2 {view.headings}"
                     if self.inputs.n_sleighs == 2 else "")
+        cycles = {"neither": "neither in-phase nor anti-phase"}.get(view.sync_state,
+                                                                    view.sync_state)
         self.orbit_readout.object = (
             f'<div class="ss-orbit-result">largest Floquet multiplier (the rotation symmetry\'s '
             f"1 left out): |μ| = {view.max_modulus:.6f}, <b>{verdict}</b>; limit cycles (u, ω) "
-            f"{view.sync_state}{headings}; {1e3 * view.seconds:.0f} ms</div>")
+            f"{cycles}{headings}; {1e3 * view.seconds:.0f} ms</div>")
 
     def _apply_error(self, kind: str, exc: Exception) -> None:
         if not isinstance(exc, ValueError):  # a defect, not bad input: keep the traceback
