@@ -335,34 +335,43 @@ def simulate(
 
     Parameters
     ----------
-    system
+    system : System
         A :class:`~sleighsync.params.System` (see :func:`~sleighsync.params.build_system`).
-    t_end
-        Duration [s] (default 1000, the paper's); not used with ``steady``.
-    average_periods
-        Averages over the last this-many whole forcing periods (default 30, or as many as fit
-        in the second half of a shorter run; the summary says which).
-    rtol, atol, method, max_steps
-        Integrator options; the defaults (DOP853, rtol = atol = 1e-8) give ubar to 3e-10 or
-        better in the paper's 1000 s runs
-        (``docs/performance.md``).
-    sample_interval
+    t_end : float or None, default 1000
+        Duration [s] (``None``: 1000, the paper's); not used with ``steady``.
+    average_periods : int or None, default 30
+        Averages over the last this-many whole forcing periods (``None``: 30, or as many as
+        fit in the second half of a shorter run; the summary says which).
+    rtol : float, default 1e-8
+        Relative tolerance; with the default ``atol`` and ``method`` it gives ubar to 3e-10 or
+        better in the paper's 1000 s runs (``docs/performance.md``).
+    atol : float, default 1e-8
+        Absolute tolerance.
+    method : str, default "dop853"
+        The Runge-Kutta pair: ``"dop853"`` or ``"dopri5"``.
+    max_steps : int, default 2000000
+        The run stops (status ``too many steps``) after this many accepted steps.
+    sample_interval : float or None, default 0.05
         Interval of the sampled trajectory [s] (dense output; it never changes the steps).
         ``None``: no trajectory.
-    sample
+    sample : str, default "interval"
         ``"interval"`` (every ``sample_interval`` seconds) or ``"stroboscopic"``: the state once
         per forcing period, at ``t = k T`` (forcing phase 0), the stroboscopic map.
-    sample_times
+    sample_times : array_like or None, default None
         Sample at these times instead (1-d, non-decreasing; ``solve_ivp``'s ``t_eval``).
-    steady, steady_tol, t_max
+    steady : bool, default False
         Run until steady: until the certificate says the window's ``ubar`` is within
-        ``steady_tol`` [m/s] of its limit, or until ``t_max`` [s] (then ``converged`` is
-        False); see :func:`~sleighsync.run_ensemble`.
-    errors
-        ``"warn"`` (default): a :class:`~sleighsync.errors.SleighsyncWarning` when the run
+        ``steady_tol`` of its limit, or until ``t_max`` (then ``converged`` is False); see
+        :func:`~sleighsync.run_ensemble`.
+    steady_tol : float, default 1e-8
+        The certificate's tolerance of a run until steady [m/s].
+    t_max : float, default 20000
+        The longest run until steady [s].
+    errors : str, default "warn"
+        ``"warn"``: a :class:`~sleighsync.errors.SleighsyncWarning` when the run
         stopped early, has a quality flag or had not settled; ``"raise"``: raise
         :class:`~sleighsync.errors.RunError` instead; ``"ignore"``: neither.
-    progress
+    progress : bool, default False
         ``True``: say when the run waits for the engine to load or compile (the first run of a
         process), and show the run as a one-step bar (in a notebook, a ``tqdm.auto`` bar); see
         :func:`~sleighsync.run_ensemble`.

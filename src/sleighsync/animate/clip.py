@@ -186,26 +186,40 @@ def render_clip(system: System, out_path: str, t0: float | None = None,
 
     Parameters
     ----------
-    system
+    system : System
         What to simulate (:func:`~sleighsync.build_system`).
-    out_path
+    out_path : str
         ``.mp4`` (needs ffmpeg), ``.gif`` or ``.html``; written atomically.
-    t0, t1
-        The window [s]. Defaults: ``t1 = t_end``, ``t0 = max(0, t1 - 20)``.
-    fps
+    t0 : float or None, default None
+        The window's start [s]; ``None``: ``max(0, t1 - 20)``.
+    t1 : float or None, default None
+        The window's end [s]; ``None``: ``t_end``.
+    fps : float, default 30
         Frames per second of the clip.
-    t_end
-        Duration of the simulation [s]; default ``t1`` if given, else 100 s (long enough for
+    t_end : float or None, default None
+        Duration of the simulation [s]; ``None``: ``t1`` if given, else 100 s (long enough for
         the paper's sleighs to settle on their limit cycles, short enough that diverging sleighs
         stay in one view).
-    speed
+    speed : float, default 1
         Simulation seconds per clip second.
-    trail, fixed_view, view_size, platform_gain, size
-        See :class:`FrameRenderer`.
-    rtol, atol, method
-        Integrator options of :func:`~sleighsync.simulate`.
-    progress
-        ``progress(done, total)`` after every frame.
+    trail : float, default 5
+        Length of each centre of mass's fading trail [s]; 0: none (:class:`FrameRenderer`).
+    fixed_view : bool, default False
+        Show the whole platform, fixed, instead of a view that follows the sleighs.
+    view_size : float or None, default None
+        Half-width [m] of the following view; ``None``: fit every sleigh over the window.
+    platform_gain : float, default 1
+        Draw the platform's displacement this many times larger.
+    size : tuple of int, default (960, 540)
+        Frame size ``(width, height)`` in pixels.
+    rtol : float, default 1e-8
+        Relative tolerance of the run (:func:`~sleighsync.simulate`).
+    atol : float, default 1e-8
+        Absolute tolerance of the run.
+    method : str, default "dop853"
+        The Runge-Kutta pair of the run.
+    progress : Progress or None, default None
+        Called as ``progress(done, total)`` after every frame.
 
     Returns
     -------

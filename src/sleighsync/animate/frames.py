@@ -73,11 +73,22 @@ class FrameRenderer(SceneGeometry):
 
     Parameters
     ----------
-    system
+    system : System
         The simulated :class:`~sleighsync.params.System` (sizes ``b`` and the title).
-    trajectory, times, trail, fixed_view, view_size, platform_gain
-        As for :class:`~sleighsync.animate.geometry.SceneGeometry`, which places the scene.
-    size
+    trajectory : xarray.Dataset
+        The trajectory (:class:`~sleighsync.animate.geometry.SceneGeometry`, which places the
+        scene, says what it must hold).
+    times : numpy.ndarray
+        Simulation times of the frames.
+    trail : float, default 5
+        Length of each centre of mass's fading trail [s]; 0: none.
+    fixed_view : bool, default False
+        Show the whole platform, fixed, instead of a view that follows the sleighs.
+    view_size : float or None, default None
+        Half-width [m] of the following view; ``None``: fit every sleigh over the window.
+    platform_gain : float, default 1
+        Draw the platform's displacement this many times larger.
+    size : tuple of int, default (960, 540)
         Frame size ``(width, height)`` in pixels.
     """
 

@@ -92,7 +92,7 @@ class SceneGeometry:
         sampled at the frame interval or finer (trails and cycles use its samples).
     times
         Simulation times of the frames (see :func:`~sleighsync.animate.frame_times`).
-    trail
+    trail : float, default 5
         Length of the fading trail of each centre of mass [s of simulation]; 0: none.
     fixed_view
         Show the whole platform with its springs and walls, fixed; default: a view of constant

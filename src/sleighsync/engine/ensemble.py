@@ -464,35 +464,47 @@ def run_ensemble(
 
     Parameters
     ----------
-    systems
+    systems : sequence of System
         :class:`System` objects; they may differ in any parameter, the number of sleighs and the
         equation set.
-    t_end
-        Duration of every run [s] (default 1000, the paper's); not used with ``steady``.
-    average_periods
-        Averages are taken over the last this-many whole forcing periods; default: 30 (the
+    t_end : float or None, default 1000
+        Duration of every run [s] (``None``: 1000, the paper's); not used with ``steady``.
+    average_periods : int or None, default 30
+        Averages are taken over the last this-many whole forcing periods; ``None``: 30 (the
         paper's protocol), or as many as fit in the second half of a shorter run (each row's
         ``average_window_start`` says where its window began).
-    rtol, atol, method, max_steps
-        Integrator options (``method`` one of ``dopri5``, ``dop853``).
-    sample_interval, sample_times
-        Keep sampled trajectories (dense output, which never changes a step) every
-        ``sample_interval`` seconds from 0, or at the given ``sample_times`` (1-d,
-        non-decreasing, like ``solve_ivp``'s ``t_eval``); default none.
-    steady
+    rtol : float, default 1e-8
+        Relative tolerance.
+    atol : float, default 1e-8
+        Absolute tolerance.
+    method : str, default "dop853"
+        The Runge-Kutta pair: ``"dop853"`` or ``"dopri5"``.
+    max_steps : int, default 2000000
+        A run stops (status ``too many steps``) after this many accepted steps.
+    sample_interval : float or None, default None
+        Keep sampled trajectories (dense output, which never changes a step) every this many
+        seconds from 0.
+    sample_times : array_like or None, default None
+        Keep samples at these times instead (1-d, non-decreasing, like ``solve_ivp``'s
+        ``t_eval``).
+    steady : bool, default False
         Run until steady: each trajectory goes on until the certificate of its last
         ``average_periods`` periods says that their mean speeds are within ``steady_tol`` of
         their limits, then stops (``converged``), or until ``t_max`` (then ``converged`` is
         False). Every row carries the certificate either way (``steady_residual``,
         ``converged``, ``steady_state``, ``decay_rate``, ``drift_per_period``).
-    steady_tol
-        [m/s] the bound on ``|ubar_window - ubar_limit|`` for ``converged`` (default 1e-8).
-    t_max
-        [s] the longest run with ``steady`` (default 20,000).
-    threads
-        Number of threads (default: all cores, or ``NUMBA_NUM_THREADS``).
-    errors
-        ``"warn"`` (default): one warning (:mod:`sleighsync.errors`) per kind of problem in the
+    steady_tol : float, default 1e-8
+        [m/s] the bound on ``|ubar_window - ubar_limit|`` for ``converged``.
+    t_max : float, default 20000
+        [s] the longest run with ``steady``.
+    threads : int or None, default None
+        Number of threads (``None``: all cores, or ``NUMBA_NUM_THREADS``).
+    progress : bool, Progress or callable, default False
+        ``True``: a progress bar of the runs (``tqdm.auto`` in a notebook), and a line when the
+        first run of a process waits for the engine to load or compile; or a
+        :class:`~sleighsync.progress.Progress`, or a ``callable(done, total)``.
+    errors : str, default "warn"
+        ``"warn"``: one warning (:mod:`sleighsync.errors`) per kind of problem in the
         batch: rows that stopped early, rows with a quality flag, rows that had not settled;
         ``"raise"``: :class:`~sleighsync.errors.RunError` instead; ``"ignore"``: nothing (the
         columns ``status``, ``quality`` and ``converged`` still say it).

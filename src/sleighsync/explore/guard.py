@@ -96,6 +96,8 @@ def refusal(headers, allowed: Sequence[str], *, token: str | None = None,
         argument ``token`` (the printed address) or in cookie ``cookie`` (set by the first).
     arguments
         The request's query arguments (Tornado's ``query_arguments``).
+    cookie
+        The name of the cookie that carries the token.
     """
     host = headers.get("Host", "")
     if not _allowed(host, allowed):

@@ -510,26 +510,44 @@ def atlas(system: System | None = None, vary: str | Parameter = "beta",
 
     Parameters
     ----------
-    system
-        Two (or more) sleighs; every parameter but ``dphi`` and ``vary`` is held.
-    vary, values
-        The second parameter (a name of :mod:`.parameter`, not ``dphi``) and its values.
-    starts, step, width, guess_time
-        Of each row's continuation in dphi (:func:`continue_dphi`).
-    trace
+    system : System or None, default None
+        Two sleighs (the paper's when ``None``); every parameter but ``dphi`` and ``vary`` is
+        held.
+    vary : str or Parameter, default "beta"
+        The second parameter (a name of :mod:`.parameter`, not ``dphi``).
+    values : array_like
+        Its values (at most :data:`~sleighsync.limits.MAX_LIST`).
+    starts : sequence of float, default (0, pi/2, pi, 3pi/2)
+        The dphi values each row's continuation in dphi seeds its branches at
+        (:func:`continue_dphi`).
+    step : float, default 2 pi / 64
+        The continuation's step in dphi [rad].
+    width : float, default 1e-7
+        Each stability boundary is located until its bracket is this narrow [rad].
+    guess_time : float, default 1000
+        The run [s] that gives each branch's first orbit.
+    trace : bool, default True
         Continue every boundary as a curve between the rows (:mod:`.curves`).
-    overlay_draws, overlay_n_dphi, overlay_t_max
-        The brute-force overlay (:func:`overlay`): ``overlay_draws`` random initial heading
-        pairs at each of ``overlay_n_dphi`` dphi values per row, each run until steady or
-        ``overlay_t_max`` s (0 draws: none).
-    lyapunov_t_end
+    overlay_draws : int, default 4
+        The brute-force overlay (:func:`overlay`): random initial heading pairs at each of
+        ``overlay_n_dphi`` dphi values per row (0: no overlay).
+    overlay_n_dphi : int, default 36
+        The overlay's dphi values per row.
+    overlay_t_max : float, default 20000
+        Each overlay run goes until steady or this long [s].
+    lyapunov_t_end : float, default 2000
         Each overlay run that did not converge is continued this long [s] for its largest
         Lyapunov exponent and rotation number, which tell a quasi-periodic torus and chaos
         from a slow decay (:func:`overlay`; 0: not examined).
-    workers
-        Processes for the rows (default: one per core, at most one per row).
-    progress
+    seed : int, default 2021
+        Seeds the overlay's initial headings.
+    workers : int or None, default None
+        Processes for the rows (``None``: one per core, at most one per row; at most 4 per
+        core).
+    progress : callable or None, default None
         Called as ``progress(stage, done, total)``.
+    max_tasks : int, default 10000000
+        Refuse an atlas of more orbits and runs than this.
 
     Returns
     -------

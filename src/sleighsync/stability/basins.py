@@ -81,11 +81,27 @@ def basins(system: System, n_theta: int = 32, *, X0: Sequence[float] | None = No
         Grid points per heading over ``[0, 2 pi)``.
     X0
         Optional initial platform displacements (a third grid axis); default: the system's.
-    chunks
+    t_end : float, default 1000
+        Length of each run [s].
+    average_periods : int or None, default None
+        Forcing periods of each run's averages (``None``: as :func:`~sleighsync.run_ensemble`).
+    rtol : float, default 1e-10
+        Relative tolerance of the runs.
+    atol : float, default 1e-12
+        Absolute tolerance of the runs.
+    heading_tol : float, default 1e-3
+        Headings within this [rad] of 0 or pi are aligned or opposed (:func:`classify_row`).
+    drift_tol : float, default 1e-6
+        A mean yaw rate beyond this [rad/s] is drift.
+    chunks : int, default 8
         The grid runs in this many ensemble batches, with ``progress(done, total)`` after each.
-    max_tasks
-        Refuse a grid of more points (default :data:`~sleighsync.limits.MAX_TASKS`), and one
-        whose memory estimate exceeds half of this machine's, before anything is allocated.
+    threads : int or None, default None
+        Threads of each batch (``None``: every core).
+    progress : callable or None, default None
+        Called as ``progress(done, total)``.
+    max_tasks : int, default 10000000
+        Refuse a grid of more points (:data:`~sleighsync.limits.MAX_TASKS`), and one whose
+        memory estimate exceeds half of this machine's, before anything is allocated.
 
     Returns
     -------

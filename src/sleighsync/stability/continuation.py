@@ -401,32 +401,52 @@ def continue_orbits(system: System | None = None, vary: str | Parameter = "dphi"
 
     Parameters
     ----------
-    system
-        The system at which every parameter but ``vary`` is held (default: the paper's).
-    vary
+    system : System or None, default None
+        The system at which every parameter but ``vary`` is held (``None``: the paper's).
+    vary : str or Parameter, default "dphi"
         A name of :mod:`.parameter`: ``dphi``, ``beta``, ``Omega``, ``K``, ``M``, ``m``,
-        ``I``, ``b``, ``c``, ``c_r``, ``B``, ``phi[i]``; per-sleigh ones with an optional
-        1-based index (``B[2]``).
-    span
-        The parameter range (default ``(0, 2 pi)`` for ``dphi``; required otherwise).
-    starts
+        ``I``, ``b``, ``c``, ``c_r``, ``B``, ``phi_i``; per-sleigh ones with an optional
+        1-based index (``B_2``).
+    span : tuple of float or None, default None
+        The parameter range (``None``: ``(0, 2 pi)`` for ``dphi``; required otherwise).
+    starts : sequence of float or None, default None
         Values that seed one branch each: the orbit reached after ``guess_time`` seconds from
-        the system's initial state there, refined by Newton (default: the four quarters for
+        the system's initial state there, refined by Newton (``None``: the four quarters for
         ``dphi``, the system's own value otherwise).
-    method
+    method : str, default "arclength"
         ``"arclength"`` (pseudo-arclength: around folds) or ``"natural"`` (stops at a fold).
-    step, min_step
-        Largest and smallest step (arclength units, about the parameter's; default
-        ``span / 64`` and ``step / 1024``; ``step`` at most the span's width). For a
-        parameter that is not a phase a step is also at most :data:`~.arclength.REL_STEP`
-        (10 %) of the larger of ``|value|`` and the parameter's value in ``system``
-        (:func:`step_rule`): on a span of decades the steps are even in ``log(value)``, so
-        that a pair of bifurcations close together at small values is not jumped over.
-    width
+    step : float or None, default None
+        Largest step (arclength units, about the parameter's; ``None``: ``span / 64``, at
+        most the span's width). For a parameter that is not a phase a step is also at most
+        :data:`~.arclength.REL_STEP` (10 %) of the larger of ``|value|`` and the parameter's
+        value in ``system`` (:func:`step_rule`): on a span of decades the steps are even in
+        ``log(value)``, so that a pair of bifurcations close together at small values is not
+        jumped over.
+    width : float, default 1e-7
         Every event is located until its bracket in the parameter is this narrow.
-    switch
+    min_step : float or None, default None
+        Smallest step (``None``: ``step / 1024``).
+    switch : bool, default True
         At a pitchfork of a symmetric branch that no branch followed so far ends at, start the
         drifting branch born there (one of the mirror pair) and follow it too.
+    tol : float, default 1e-10
+        Newton's tolerance on the orbit's residual (:func:`~.floquet.find_orbit`).
+    max_iter : int, default 12
+        Newton iterations per orbit (at most 100).
+    rtol : float, default 1e-12
+        Relative tolerance of the orbit's integrations.
+    atol : float, default 1e-14
+        Absolute tolerance of the orbit's integrations.
+    guess_time : float, default 1000
+        The run [s] that gives each branch's first orbit.
+    n_samples : int, default 64
+        Samples per period of the sync classification (even).
+    progress : callable or None, default None
+        Called as ``progress(branch, value, orbit)`` after every orbit.
+    max_tasks : int, default 10000000
+        Refuse a continuation of more orbits than this.
+    quiet : bool, default False
+        No warning when a continuation does not cover its span.
 
     Returns
     -------

@@ -496,11 +496,19 @@ def find_orbit(system: System, guess: np.ndarray | None = None, *, alpha: Sequen
         Drift angle(s) per orbit period; ``None`` takes it from one period of the guess.
     periods
         Orbit period in forcing periods (1 for the harmonic orbits of the paper).
-    tol
+    tol : float, default 1e-10
         Newton stops when ``max |g_{-a} P(r) - r| < tol``.
-    jacobian
+    max_iter : int, default 12
+        Newton iterations, at most :data:`MAX_NEWTON_ITER`.
+    rtol : float, default 1e-12
+        Relative tolerance of the integrations (shooting and monodromy).
+    atol : float, default 1e-14
+        Absolute tolerance of the integrations.
+    jacobian : str, default "variational"
         ``"variational"`` (tangent-linear field) or ``"fd"`` (central differences, fallback).
-    n_samples
+    guess_time : float, default 1000
+        The run [s] from the system's initial state that gives the first guess.
+    n_samples : int, default 256
         Samples per period for the sync classification (even).
 
     Returns

@@ -272,33 +272,39 @@ def design(n_sleighs: int, objective: str | Callable = "formation-speed", *,
 
     Parameters
     ----------
-    n_sleighs
+    n_sleighs : int
         Number of sleighs, 2 to :data:`~sleighsync.limits.MAX_SLEIGHS`.
-    objective
+    objective : str or callable, default "formation-speed"
         One of :data:`OBJECTIVES`, or a callable on the summary table (one score per row).
-    vary
+    vary : str, default "phases"
         ``"phases"`` or ``"phases,B"`` (amplitudes within ``B_bounds`` too).
-    starts
+    starts : int, default 8
         Random initial-heading sets every candidate is scored on (the worst counts).
-    budget
+    budget : int, default 600
         Candidate designs the search may evaluate, at most (whole generations; each costs
         ``starts`` runs).
-    seed
+    seed : int, default 0
         Seeds the search and the starts: the same seed gives the same design.
-    quantile
+    quantile : float or None, default None
         Score a candidate by this quantile of its starts instead of the worst (e.g. 0.25).
-    B
+    B : float, default 1
         Every sleigh's amplitude when only the phases vary.
-    t_max, steady_tol
-        Every run of the search goes until its window average of u is within ``steady_tol``
-        [m/s] of its limit (the steady-state certificate) or ``t_max`` [s]; the certificate's
-        runs to the default tolerance (1e-8 m/s) or ``2 t_max``.
-    speed_floor
+    B_bounds : tuple of float, default (0.5, 1.5)
+        The amplitudes' bounds with ``vary="phases,B"``.
+    t_max : float, default 3000
+        The longest run of the search [s]; the certificate's runs go to ``2 t_max``.
+    steady_tol : float, default 1e-6
+        Every run of the search goes until its window average of u is within this [m/s] of its
+        limit (the steady-state certificate) or ``t_max``; the certificate's runs to the
+        default tolerance (1e-8 m/s).
+    speed_floor : float, default 0.01
         ``still-platform``: the least mean speed [m/s] every sleigh must keep.
-    certify
+    certify : bool, default True
         Re-run the best design from ``basin_starts`` fresh starts until steady, find its
         periodic orbit and multipliers, and score the named patterns.
-    progress
+    basin_starts : int, default 64
+        The certificate's fresh starts.
+    progress : bool, callable or None, default None
         ``True`` for a progress bar (generation, best score, evaluations), or a callable
         ``(generation, best_score, evaluations)``.
     system_kw

@@ -91,33 +91,43 @@ def run_sweep(spec: SweepSpec | str | os.PathLike | None, out: str | os.PathLike
 
     Parameters
     ----------
-    spec
+    spec : SweepSpec, path or None
         A :class:`SweepSpec` or the path of a TOML spec; ``None`` with ``resume=True`` takes the
         spec stored in ``out``.
-    out
+    out : path
         The store directory: a new or empty folder, or a sweep store (any other folder is
         refused, and nothing in it touched). Same spec: resumed. Different spec: refused unless
-        ``force`` (which discards the files the store wrote, and nothing else).
-    backend, workers, scheduler, dask_local
-        ``local`` runs chunk after chunk on ``workers`` threads (default all cores). ``dask``
-        joins ``scheduler`` or starts a LocalCluster of ``dask_local`` (or ``workers``) workers.
-    resume
+        ``force``.
+    backend : str, default "local"
+        ``"local"`` runs chunk after chunk on ``workers`` threads; ``"dask"`` joins
+        ``scheduler`` or starts a LocalCluster of ``dask_local`` (or ``workers``) workers.
+    workers : int or None, default None
+        Threads of the local backend (``None``: every core), or Dask workers.
+    scheduler : str or None, default None
+        ``dask``: the address of a running scheduler to join.
+    dask_local : int or None, default None
+        ``dask``: start a LocalCluster of this many worker processes (at most 4 per core).
+    resume : bool, default False
         Require an existing store in ``out``.
-    allow_version_mix
+    force : bool, default False
+        Discard the results of a store of another spec (only the files the store wrote).
+    allow_version_mix : bool, default False
         Resume a store whose chunks were computed by another sleighsync version or engine
         (refused otherwise: one table would mix results of both; ``sweep-info`` lists them).
-    progress
+    progress : bool, Progress, callable or None, default None
         ``True``: a progress bar of the trajectories (in a notebook a ``tqdm.auto`` bar, on
         stderr elsewhere); or an object that receives ``start(total, done)``,
         ``advance(n_rows)`` and ``close()`` (:class:`sleighsync.progress.Progress`); or a
         ``callable(done, total)``.
-    manifest_interval
+    manifest_interval : float, default 2
         Rewrite the manifest at most this often [s] while running (the chunk files are the
         record of what is done; the manifest is always rewritten at the end).
-    max_tasks
-        Refuse a sweep of more tasks (default :data:`~sleighsync.limits.MAX_TASKS`); the other
-        size limits are in :meth:`SweepSpec.check_size`.
-    worker_timeout
+    connect_timeout : float, default 30
+        ``dask``: how long to wait for the scheduler [s].
+    max_tasks : int, default 10000000
+        Refuse a sweep of more tasks (:data:`~sleighsync.limits.MAX_TASKS`); the other size
+        limits are in :meth:`SweepSpec.check_size`.
+    worker_timeout : float, default 120
         ``dask``: stop (:class:`~sleighsync.sweep.backends.ClusterLost`, the finished chunks
         stored) when the scheduler has had no worker for this long [s]; a lost scheduler stops
         the sweep at once, the same way.
