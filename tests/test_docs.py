@@ -260,3 +260,11 @@ def test_the_tutorial_runs_from_any_folder(path, tmp_path):
     images = sum("image/png" in o.get("data", {}) for c in code for o in c.outputs)
     assert images >= 2, f"{path.name}: {images} figures"
     assert list(tmp_path.iterdir()) == [], "a tutorial writes no files where it runs"
+
+
+def test_the_core_api_page_opens_with_the_front_doors():
+    api = _hook("api_pages")
+    api._claimed.clear()
+    order = api._expand("sleighsync")
+    assert order[:2] == ["sleighsync.params", "sleighsync.simulate"], order[:4]
+    assert set(order[2:]) >= {"sleighsync.angles", "sleighsync.cli"}

@@ -62,10 +62,17 @@ def on_files(files, config, **kwargs):
     return files
 
 
+FIRST = ("params", "simulate")
+"""The top-level modules a page of them opens with: the front doors (build_system, simulate),
+before the helpers the rest of the package shares."""
+
+
 def _expand(package: str) -> list[str]:
     if package != PACKAGE:
         return _tree(package)
     modules, packages = _children(PACKAGE)
+    first = [f"{PACKAGE}.{m}" for m in FIRST]
+    modules = [m for m in first if m in modules] + [m for m in modules if m not in first]
     unclaimed = [p for p in packages if p not in _claimed]
     return [*modules, *(m for p in unclaimed for m in _tree(p))]
 
