@@ -38,6 +38,7 @@ from .engine.layout import (
     Y_YD,
 )
 from .errors import SymmetricStartWarning, check_errors
+from .options import RunOptions
 from .params import System, symmetric_start
 
 if TYPE_CHECKING:
@@ -330,6 +331,7 @@ def simulate(
     t_max: float = DEFAULT_T_MAX,
     errors: str = "warn",
     progress: Any = False,
+    options: RunOptions | None = None,
 ) -> SimulationResult:
     """Integrate one system and summarise it.
 
@@ -375,6 +377,10 @@ def simulate(
         ``True``: say when the run waits for the engine to load or compile (the first run of a
         process), and show the run as a one-step bar (in a notebook, a ``tqdm.auto`` bar); see
         :func:`~sleighsync.run_ensemble`.
+    options : RunOptions or None, default None
+        The run options as one :class:`~sleighsync.options.RunOptions` instead of ``t_end``,
+        ``average_periods``, ``rtol``, ``atol``, ``method``, ``max_steps``, ``steady``,
+        ``steady_tol`` and ``t_max`` (which must then keep their defaults).
 
     Returns
     -------
@@ -389,23 +395,23 @@ def simulate(
         raise TypeError(f"`system` must be a System, got {type(system).__name__}")
     if sample not in ("interval", "stroboscopic"):
         raise ValueError(f"`sample` must be 'interval' or 'stroboscopic', got {sample!r}")
-    t_run = (t_max if steady else (1000.0 if t_end is None else t_end))
+    opts = RunOptions.of_call(options, t_end=t_end, average_periods=average_periods, rtol=rtol,
+                              atol=atol, method=method, max_steps=max_steps, steady=steady,
+                              steady_tol=steady_tol, t_max=t_max).replace(threads=1)
+    t_run = opts.run_length
     if sample_times is not None:
         sample_interval = None
     elif sample == "stroboscopic":
         system.require_periodic_forcing("`sample` = 'stroboscopic' (once per forcing period)")
-        if isinstance(t_run, (int, float)) and math.isfinite(t_run) and t_run > 0:
-            q = t_run / system.period * (1 + 1e-12)  # periods: t_end = 1e300 gives 1.6e299
-            check_sample_count(math.floor(q) + 1.0 if math.isfinite(q) else q, 1,
-                               n_state(system.n), "a shorter `t_end` (one sample per forcing "
-                                                  "period)")
-            k = math.floor(q)
-            sample_times = np.minimum(np.arange(k + 1) * system.period, float(t_run))
+        q = t_run / system.period * (1 + 1e-12)  # periods: t_end = 1e300 gives 1.6e299
+        check_sample_count(math.floor(q) + 1.0 if math.isfinite(q) else q, 1,
+                           n_state(system.n), "a shorter `t_end` (one sample per forcing "
+                                              "period)")
+        k = math.floor(q)
+        sample_times = np.minimum(np.arange(k + 1) * system.period, float(t_run))
         sample_interval = None
-    res = run_ensemble([system], t_end, average_periods=average_periods, rtol=rtol, atol=atol,
-                       method=method, max_steps=max_steps, sample_interval=sample_interval,
-                       sample_times=sample_times, steady=steady, steady_tol=steady_tol,
-                       t_max=t_max, threads=1, errors="ignore", progress=progress)
+    res = run_ensemble([system], sample_interval=sample_interval, sample_times=sample_times,
+                       errors="ignore", progress=progress, options=opts)
     report_flags(res, errors, what="run")
     summary = Summary.from_row(res.row(0), system, float(res.t_end))
     if summary.symmetric_start and errors != "ignore":

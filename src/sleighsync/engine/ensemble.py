@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import html
 import math
-import numbers
 import os
 import warnings
 from collections.abc import Sequence
@@ -40,9 +39,9 @@ from ..errors import (
     RunFailedWarning,
     check_errors,
 )
-from ..limits import check_tolerances
 from ..metadata import input_columns, summary_dataset
-from ..params import System, short_repr
+from ..options import RunOptions
+from ..params import System
 from ..progress import as_progress
 from ._runner import RUNNERS
 from .layout import (
@@ -346,38 +345,6 @@ def average_window_start(system: System, t_end: float, average_periods: int) -> 
     return max(t_avg, 0.0)
 
 
-def _real(name: str, v: Any) -> float:
-    """``v`` as a float: any real number (Python or NumPy scalar, 0-d array), not a bool."""
-    if isinstance(v, np.ndarray) and v.ndim == 0:
-        v = v.item()
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) \
-            or not math.isfinite(v):
-        raise ValueError(f"`{name}` must be a finite number > 0, got {short_repr(v)}")
-    return float(v)
-
-
-MAX_STEPS_LIMIT = 2**63 - 1
-"""The largest ``max_steps``: the kernels count steps in int64."""
-
-
-def check_run_options(t_end, rtol, atol, method, max_steps) -> tuple[float, float, float, int]:
-    """Validate the run options; returns ``(t_end, rtol, atol, max_steps)`` as Python numbers
-    (NumPy scalars are accepted)."""
-    t_end, rtol, atol = (_real(k, v) for k, v in (("t_end", t_end), ("rtol", rtol),
-                                                   ("atol", atol)))
-    if t_end <= 0:
-        raise ValueError(f"`t_end` must be > 0, got {t_end:g}")
-    check_tolerances(rtol, atol)  # what double precision can honour (one place for all runs)
-    if method not in TABLEAUX:
-        raise ValueError(f"`method` must be one of {', '.join(TABLEAUX)}; got {method!r}")
-    if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, numbers.Real) \
-            or not math.isfinite(max_steps) or int(max_steps) != max_steps or max_steps < 1 \
-            or max_steps > MAX_STEPS_LIMIT:
-        raise ValueError(f"`max_steps` must be an integer from 1 to 2**63 - 1, got "
-                         f"{short_repr(max_steps)}")
-    return t_end, rtol, atol, int(max_steps)
-
-
 def _sample_times(sample_interval, sample_times, t_run: float, ntraj: int, nsd: int):
     """The sample times of a batch: every ``sample_interval`` from 0, or ``sample_times``."""
     if sample_interval is not None and sample_times is not None:
@@ -459,6 +426,7 @@ def run_ensemble(
     threads: int | None = None,
     errors: str = "warn",
     progress: Any = False,
+    options: RunOptions | None = None,
 ) -> EnsembleResult:
     """Integrate every system in ``systems``; one summary row each.
 
@@ -508,36 +476,28 @@ def run_ensemble(
         batch: rows that stopped early, rows with a quality flag, rows that had not settled;
         ``"raise"``: :class:`~sleighsync.errors.RunError` instead; ``"ignore"``: nothing (the
         columns ``status``, ``quality`` and ``converged`` still say it).
+    options : RunOptions or None, default None
+        The run options as one validated :class:`~sleighsync.options.RunOptions`, instead of
+        ``t_end``, ``average_periods``, ``rtol``, ``atol``, ``method``, ``max_steps``,
+        ``steady``, ``steady_tol``, ``t_max`` and ``threads`` (which must then keep their
+        defaults).
     """
     check_errors(errors)
+    opts = RunOptions.of_call(options, t_end=t_end, average_periods=average_periods, rtol=rtol,
+                              atol=atol, method=method, max_steps=max_steps, steady=steady,
+                              steady_tol=steady_tol, t_max=t_max, threads=threads)
     if numba.config.DISABLE_JIT:  # (the vector intrinsics have no pure-Python form)
         raise ValueError("the engine needs its compiled kernels: unset NUMBA_DISABLE_JIT")
     systems = check_systems(systems)
     if not systems:
         raise ValueError("`systems` must hold at least one System")
-    if steady:
+    if opts.steady:
         for s in systems:
             s.require_periodic_forcing("`steady` (run until the certificate holds)")
-        if t_end is not None:
-            raise ValueError("with `steady` the run length is set by `t_max` (and the "
-                             "certificate), not `t_end`")
-        t_run = t_max
-        name = "t_max"
-    else:
-        t_run = 1000.0 if t_end is None else t_end
-        name = "t_end"
-    t_run, rtol, atol, max_steps = check_run_options(t_run, rtol, atol, method, max_steps)
-    if steady:
-        t_max = t_run
-    elif t_end is not None:
-        t_end = t_run
-    if isinstance(steady_tol, np.ndarray) and steady_tol.ndim == 0:
-        steady_tol = steady_tol.item()
-    if isinstance(steady_tol, (bool, np.bool_)) or not isinstance(steady_tol, numbers.Real) \
-            or not (steady_tol > 0 and math.isfinite(steady_tol)):
-        raise ValueError(f"`steady_tol` must be a number > 0 [m/s], got "
-                         f"{short_repr(steady_tol)}")
-    steady_tol = float(steady_tol)
+    steady, steady_tol, rtol, atol = opts.steady, opts.steady_tol, opts.rtol, opts.atol
+    method, max_steps, average_periods = opts.method, opts.max_steps, opts.average_periods
+    t_run = opts.run_length
+    name = "t_max" if steady else "t_end"
     tab = TABLEAUX[method]
     n_max = max(s.n for s in systems)
     ntraj = len(systems)
@@ -559,11 +519,8 @@ def run_ensemble(
     groups: dict[tuple[str, int], list[int]] = {}
     for k, s in enumerate(systems):
         groups.setdefault((s.model, s.n), []).append(k)
-    if threads is None:
-        threads = default_threads()
-    if isinstance(threads, bool) or int(threads) != threads or threads < 1:
-        raise ValueError(f"`threads` must be an integer >= 1, got {threads!r}")
-    threads = min(int(threads), max(numba.config.NUMBA_NUM_THREADS, 1))  # at most the cores
+    threads = opts.threads if opts.threads is not None else default_threads()
+    threads = min(threads, max(numba.config.NUMBA_NUM_THREADS, 1))  # at most the cores
     parts = []
     for (_, n), idx in groups.items():
         m = len(idx)

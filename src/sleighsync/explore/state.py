@@ -28,6 +28,7 @@ from ..angles import wrap_angle
 from ..animate.geometry import SceneGeometry
 from ..engine.ensemble import APERIODIC, average_periods_for, run_ensemble
 from ..engine.layout import ST_MAX_STEPS, STATUS
+from ..options import RunOptions
 from ..params import (
     ALL_PARAMS,
     MODELS,
@@ -500,8 +501,8 @@ def compute_run(inputs: Inputs, *, gain: float = 10.0, recentre: bool = True) ->
     t_avg = max(0.0, inputs.t_end - k * system.period)
     ts = _sample_times(inputs.t_end, system.period, t_avg)
     check_steps(system, inputs.t_end)
-    res = run_ensemble([system], inputs.t_end, average_periods=k, sample_times=ts, threads=1,
-                       errors="ignore", max_steps=MAX_RUN_STEPS)
+    opts = RunOptions(t_end=inputs.t_end, average_periods=k, threads=1, max_steps=MAX_RUN_STEPS)
+    res = run_ensemble([system], sample_times=ts, errors="ignore", options=opts)
     row = res.row(0)
     if row["status"] == STATUS[ST_MAX_STEPS]:  # the estimate was low: the bound holds anyway
         raise ValueError(f"the run stopped at t = {row['t_reached']:.4g} s of {inputs.t_end:g} "
@@ -575,9 +576,8 @@ def compute_fig5(inputs: Inputs, n_dphi: int, n_draws: int, seed: int = FIG5_SEE
             raise Superseded(f"Fig. 5 panel stopped after {done} of {total} runs")
 
     # each run's share of the panel's bound: all of them together can take no more
-    res = run_ensemble(systems, spec.system.t_end, average_periods=spec.system.average_periods,
-                       threads=threads, errors="ignore", progress=check,
-                       max_steps=MAX_FIG5_STEPS // len(systems))
+    opts = spec.system.run_options(threads).replace(max_steps=MAX_FIG5_STEPS // len(systems))
+    res = run_ensemble(systems, options=opts, errors="ignore", progress=check)
     tab = res.table()
     dphi = np.array([s.dphi for s in systems])
     aperiodic = (tab["steady_state"] == APERIODIC).to_numpy(bool)

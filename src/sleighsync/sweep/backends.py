@@ -67,10 +67,7 @@ def compute_chunk(spec: SweepSpec, chunk: int, threads: int | None = None) -> Ch
     s = spec.system
     t0 = time.perf_counter()
     with _ENGINE_LOCK:
-        res = run_ensemble(systems, None if s.steady else s.t_end,
-                           average_periods=s.average_periods, rtol=s.rtol, atol=s.atol,
-                           method=s.method, max_steps=s.max_steps, steady=s.steady,
-                           steady_tol=s.steady_tol, t_max=s.t_max, threads=threads,
+        res = run_ensemble(systems, options=s.run_options(threads),
                            errors="ignore")  # the rows say it; the sweep counts them
     frame = tasks.frame(chunk, res.table(inputs=False))  # the tasks know the inputs
     return ChunkResult(chunk, frame, time.perf_counter() - t0,

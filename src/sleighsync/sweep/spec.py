@@ -37,7 +37,6 @@ from ..engine.ensemble import (
     DEFAULT_STEADY_TOL,
     DEFAULT_T_MAX,
 )
-from ..engine.tableaux import TABLEAUX
 from ..limits import (
     MAX_CHUNKS,
     MAX_LIST,
@@ -46,8 +45,8 @@ from ..limits import (
     check_memory,
     check_n_sleighs,
     check_tasks,
-    check_tolerances,
 )
+from ..options import RunOptions
 from ..params import (
     ALL_PARAMS,
     DEFAULT_THETA0_RULE,
@@ -202,35 +201,35 @@ class SystemSpec:
         """The longest run of a task: ``t_max`` with ``steady``, else ``t_end``."""
         return self.t_max if self.steady else self.t_end
 
+    def run_options(self, threads: int | None = None) -> RunOptions:
+        """How every task runs, as the one validated :class:`~sleighsync.options.RunOptions`
+        (its messages name the spec's keys, ``system.rtol``)."""
+        return RunOptions(t_end=None if self.steady else self.t_end,
+                          average_periods=self.average_periods, rtol=self.rtol, atol=self.atol,
+                          method=self.method, max_steps=self.max_steps, steady=self.steady,
+                          steady_tol=self.steady_tol, t_max=self.t_max, threads=threads,
+                          where="system.")
+
     def __post_init__(self) -> None:
         k = "system"
         if not isinstance(self.steady, bool):
             raise SpecError(f"`{k}.steady` must be true or false, got {short_repr(self.steady)}")
-        for name in ("steady_tol", "t_max"):
-            v = _number(getattr(self, name), f"{k}.{name}")
-            if v <= 0:
-                raise SpecError(f"`{k}.{name}` must be > 0, got {v:g}")
-            object.__setattr__(self, name, v)
         object.__setattr__(self, "n_sleighs", _sleighs(self.n_sleighs, f"{k}.n_sleighs"))
         if self.model not in MODELS:
             raise SpecError(f"`{k}.model` must be one of {', '.join(MODELS)}; "
                             f"got {short_repr(self.model)}")
-        t_end = _number(self.t_end, f"{k}.t_end")
-        if t_end <= 0:
-            raise SpecError(f"`{k}.t_end` must be > 0, got {t_end:g}")
-        object.__setattr__(self, "t_end", t_end)
-        object.__setattr__(self, "average_periods",
-                           _int(self.average_periods, f"{k}.average_periods", 1))
-        for name in ("rtol", "atol"):
+        # the TOML values as numbers (pi expressions, bounded counts), then the run options'
+        # own checks, the same as every run's (RunOptions), naming the spec's keys
+        for name in ("steady_tol", "t_max", "t_end", "rtol", "atol"):
             object.__setattr__(self, name, _number(getattr(self, name), f"{k}.{name}"))
-        try:  # what double precision can honour, as every run checks it
-            check_tolerances(self.rtol, self.atol, (f"{k}.rtol", f"{k}.atol"))
-        except ValueError as exc:
+        for name in ("average_periods", "max_steps"):
+            object.__setattr__(self, name, _int(getattr(self, name), f"{k}.{name}", 1))
+        if self.t_end <= 0:  # (unused, but kept in the spec, when steady)
+            raise SpecError(f"`{k}.t_end` must be > 0, got {self.t_end:g}")
+        try:
+            self.run_options()
+        except (ValueError, TypeError) as exc:
             raise SpecError(str(exc)) from None
-        if self.method not in TABLEAUX:
-            raise SpecError(f"`{k}.method` must be one of {', '.join(TABLEAUX)}; "
-                            f"got {short_repr(self.method)}")
-        object.__setattr__(self, "max_steps", _int(self.max_steps, f"{k}.max_steps", 1))
         params = dict(_table(self.params, f"{k}.params"))
         out: dict[str, Any] = {}
         for name, value in params.items():
