@@ -8,7 +8,8 @@ Jobs
 * the Fig. 5 sweep: 20 random heading pairs x 360 dphi = 7,200 trajectories, every ubar checked
   against the engine's DOP853 at rtol 1e-13 (itself checked against SciPy DOP853 at 1e-12);
 * cold and warm start (a fresh process with an empty / the warm compile cache; a single run,
-  which uses the one-lane runner, and a batch of four, which uses the four-lane runner) and the sweep's peak memory, each in a subprocess.
+  which uses the one-lane runner, and a batch of four, which uses the four-lane runner) and
+  the sweep's peak memory, each in a subprocess.
 
 Prints seconds per trajectory, right-hand-side evaluations, the ubar error against a SciPy
 DOP853 rtol 1e-12 reference and speed-up ratios against SciPy RK45. ``--quick`` shrinks the sweep.
