@@ -13,7 +13,7 @@ import pytest
 
 from sleighsync import build_system, parse_number, run_ensemble
 from sleighsync.cli import main
-from sleighsync.params import MAX_EXPRESSION_DEPTH, MAX_EXPRESSION_LENGTH, NumberError
+from sleighsync.expressions import MAX_EXPRESSION_DEPTH, MAX_EXPRESSION_LENGTH, NumberError
 
 EXE = [sys.executable, "-m", "sleighsync"]
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -17,7 +17,8 @@ import importlib
 import importlib.util
 from typing import TYPE_CHECKING, Any
 
-from .params import MODELS, Forcing, Platform, Sleigh, System, build_system, parse_number, vary
+from .expressions import parse_number
+from .params import MODELS, Forcing, Platform, Sleigh, System, build_system, vary
 from .simulate import SimulationResult, Summary, simulate
 
 __version__ = "0.1.0"

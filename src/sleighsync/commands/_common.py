@@ -12,6 +12,7 @@ from typing import Any
 from .._io import write_atomic  # noqa: F401 - re-exported for the commands
 from ..defaults import DEFAULT_ATOL, DEFAULT_AVERAGE_PERIODS, DEFAULT_METHOD, DEFAULT_RTOL
 from ..engine.tableaux import METHODS
+from ..expressions import parse_number, short_repr
 from ..limits import MAX_SLEIGHS, check_n_sleighs
 from ..params import (
     ALL_PARAMS,
@@ -20,8 +21,6 @@ from ..params import (
     System,
     _pattern,
     build_system,
-    parse_number,
-    short_repr,
     symmetric_start,
 )
 

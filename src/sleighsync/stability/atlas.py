@@ -100,7 +100,7 @@ def split_range(text: str) -> tuple[str, float, float, int]:
     """``NAME=START:STOP:NUM`` -> ``(NAME, START, STOP, NUM)``, checked as :func:`parse_range`
     checks it, but with no values made: a caller can check the size of what NUM values would
     cost first."""
-    from ..params import NumberError, parse_number
+    from ..expressions import NumberError, parse_number
 
     if not isinstance(text, str) or "=" not in text:
         raise ValueError(f"--vary expects NAME=START:STOP:NUM, got {text!r}")

@@ -16,7 +16,8 @@ import math
 import re
 from dataclasses import dataclass, replace
 
-from ..params import FORCING_PARAMS, PLATFORM_PARAMS, SLEIGH_PARAMS, System, short_repr
+from ..expressions import short_repr
+from ..params import FORCING_PARAMS, PLATFORM_PARAMS, SLEIGH_PARAMS, System
 
 SLEIGH_NAMES = ("m", "I", "b", "c", "c_r", "B", "phi")
 """Per-sleigh parameters that enter the vector field (an index, ``B_2``, picks one sleigh)."""

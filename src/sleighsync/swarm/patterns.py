@@ -32,8 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from ..expressions import parse_number
 from ..limits import MAX_SLEIGHS, check_n_sleighs
-from ..params import parse_number
 
 PHASE_PATTERNS = ("equal", "splay", "alternating", "groups:K", "random[:SEED]")
 """The named phase patterns (or a comma-separated list of values)."""

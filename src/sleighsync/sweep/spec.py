@@ -37,6 +37,7 @@ from ..engine.ensemble import (
     DEFAULT_STEADY_TOL,
     DEFAULT_T_MAX,
 )
+from ..expressions import NumberError, parse_number, short_repr
 from ..limits import (
     MAX_CHUNKS,
     MAX_LIST,
@@ -47,15 +48,7 @@ from ..limits import (
     check_tasks,
 )
 from ..options import RunOptions
-from ..params import (
-    ALL_PARAMS,
-    DEFAULT_THETA0_RULE,
-    MODELS,
-    SLEIGH_PARAMS,
-    NumberError,
-    parse_number,
-    short_repr,
-)
+from ..params import ALL_PARAMS, DEFAULT_THETA0_RULE, MODELS, SLEIGH_PARAMS
 from .canonical import _toml_value
 
 COMBINE = ("product", "zip")

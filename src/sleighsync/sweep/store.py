@@ -42,7 +42,7 @@ import pandas as pd
 import pyarrow as pa
 
 from .._io import TMP_PREFIX, write_atomic
-from ..params import short_repr
+from ..expressions import short_repr
 from .canonical import spec_difference
 from .chunks import (
     CHUNK_RE,
