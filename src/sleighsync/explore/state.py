@@ -1,9 +1,10 @@
 """The explorer's inputs and computations, without any user interface.
 
 Every control of the page is a field here. A field's text goes through the parameter
-declarations the CLI uses (:data:`sleighsync.params.ALL_PARAMS`, :func:`~sleighsync.expressions.parse_number`:
-expressions in ``pi`` are parsed, never evaluated), and a bad value raises ``ValueError`` with
-one line naming the field and what is allowed. Work is bounded by the limits below: a request
+declarations the CLI uses (:data:`sleighsync.params.ALL_PARAMS`,
+:func:`~sleighsync.expressions.parse_number`: expressions in ``pi`` are parsed, never
+evaluated), and a bad value raises ``ValueError`` with one line naming the field and what is
+allowed. Work is bounded by the limits below: a request
 beyond them is refused with a message instead of being run.
 
 The computations (:func:`compute_run`, :func:`compute_fig5`, :func:`compute_orbit`) are pure
@@ -90,7 +91,8 @@ LABELS = {"dphi": "Δφ", "B": "B", "m": "m", "c": "c", "c_r": "c_r", "dOmega": 
 
 def angle_text(v: float) -> str:
     """An angle as typed: ``pi``, ``3*pi/4``, ``-pi/2`` for simple fractions of pi (a
-    denominator up to 12), else the number to 10 digits; :func:`~sleighsync.expressions.parse_number` reads it back."""
+    denominator up to 12), else the number to 10 digits;
+    :func:`~sleighsync.expressions.parse_number` reads it back."""
     f = Fraction(v / math.pi).limit_denominator(12)
     if abs(float(f) * math.pi - v) > 1e-12 * max(1.0, abs(v)):
         return f"{v:.10g}"
