@@ -46,7 +46,7 @@ chunk_size = 8
 """  # 48 tasks in 6 chunks of 8, 20 s each: a fraction of a second
 
 
-MARKER = ".sleighsync-store"  # a store's own marker (sleighsync.sweep.store.MARKER)
+MARKER = ".sleighsync-store"  # a store's own marker (sleighsync.sweep.manifest.MARKER)
 
 
 def chunk(store, c: int) -> str:

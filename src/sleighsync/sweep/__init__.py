@@ -30,8 +30,9 @@ from .backends import (
     compute_chunk,
     make_backend,
 )
+from .manifest import StoreError, not_a_store, now, what_is
 from .spec import GridAxis, RandomAxis, SpecError, SweepSpec, SystemSpec
-from .store import StoreError, SweepStore, load_sweep, not_a_store, now, what_is
+from .store import SweepStore, load_sweep
 from .tasks import Tasks
 
 

@@ -3,7 +3,7 @@
 The chunks are the record of what was computed, and each carries its sweep's spec: a missing,
 truncated, emptied or edited manifest is rebuilt from them; files that fail verification or
 whose chunk name no task range explains are set aside under hidden names, only in a folder
-that is a store (:func:`~sleighsync.sweep.store.what_is`; nothing is deleted but the temporary
+that is a store (:func:`~sleighsync.sweep.manifest.what_is`; nothing is deleted but the temporary
 files of dead writers; a damaged manifest is kept as ``.damaged-manifest.json``, an intact
 one that is replaced as ``.replaced-manifest.json``).
 """
@@ -15,20 +15,20 @@ from dataclasses import dataclass, field
 
 from .canonical import spec_difference
 from .chunks import DAMAGED, Expect, read_journal, set_aside, spec_from_chunks
-from .spec import SweepSpec
-from .store import (
+from .manifest import (
     FORMAT,
     MANIFEST,
     MISSING,
     REPLACED,
     StoreError,
-    SweepStore,
     not_a_store,
     now,
     package_version,
     read_manifest,
     what_is,
 )
+from .spec import SweepSpec
+from .store import SweepStore
 from .tasks import Tasks
 
 
