@@ -38,8 +38,9 @@ def _study():
     rows = []
     for n in (2, 3, 4):
         rows += [_row([0.4] * n, t=100.0 * n), _row([2.0] * n, t=200.0 * n)]
-    rows += [_row([0.0, PI], pattern="equal"), _row([0.0, PI, 0.0, PI], pattern="equal"),
-             _row([0.0, 2 * PI / 3, 4 * PI / 3], pattern="equal")]
+    rows += [_row([0.0, PI], pattern="equal", amp=0.0),
+             _row([0.0, PI, 0.0, PI], pattern="equal", amp=0.0),
+             _row([0.0, 2 * PI / 3, 4 * PI / 3], pattern="equal", amp=0.0)]
     return rows
 
 
@@ -63,8 +64,8 @@ def test_states_of_hand_built_runs():
 def test_the_findings_follow_the_data():
     df = collective_columns(_table(_study()))
     text = findings(df)
-    assert ("With pattern alternating, scale fixed, every settled start of every N (2, 3 and 4) "
-            "ends in one cluster moving as a formation.") in text
+    assert ("With pattern alternating, scale fixed, every settled start of N = 2, 3 and 4 ends "
+            "in one cluster moving as a formation.") in text
     assert "Cluster counts other than 1 and 2 occur: 3." in text
     # equal phases: every locked swarm balanced (R1 = 0), alternating ones not
     assert any(s.startswith("With pattern equal, scale fixed, every locked swarm is balanced")
@@ -78,7 +79,7 @@ def test_the_findings_follow_the_data():
     rows[5] = _row([0.0, 0.0, PI, PI])
     text2 = findings(collective_columns(_table(rows)))
     assert ("With pattern alternating, scale fixed, every settled start of N <= 3 ends in one "
-            "cluster moving as a formation; from N = 4 on not every one.") in text2
+            "cluster moving as a formation; at N = 4 not every one does.") in text2
     assert text2 != text
 
 
@@ -121,3 +122,23 @@ def test_real_runs_of_three_sleighs_get_their_states():
 def test_a_table_without_runs_is_refused():
     with pytest.raises(ValueError, match="no ubar_1"):
         collective_columns(pd.DataFrame({"x": [1]}))
+
+
+def test_sizes_without_a_settled_run_are_named_not_counted_as_failures():
+    rows = [_row([0.4] * 2), _row([0.4] * 3), _row([0.1] * 4, converged=False)]
+    text = findings(collective_columns(_table(rows)))
+    assert ("With pattern alternating, scale fixed, every settled start of N = 2 and 3 ends in "
+            "one cluster moving as a formation; no run of N = 4 settled.") in text
+
+
+def test_unequal_opposed_clusters_are_clusters_not_pairs():
+    df = collective_columns(_table([_row([0.0, 0.0, 0.0, PI])]))
+    assert df["state"].iloc[0] == "clusters" and df["cluster_pattern"].iloc[0] == "3+1"
+
+
+def test_no_power_law_from_three_sizes():
+    rows = [_row([0.4] * n, amp=1e-3 * n ** 2) for n in (2, 3, 4)]
+    assert not any("varies as N^" in s for s in findings(collective_columns(_table(rows))))
+    rows = [_row([0.4] * n, amp=1e-3 * n) for n in (2, 4, 8, 16)]  # amplitude 1e-3 N^2 overall
+    line = [s for s in findings(collective_columns(_table(rows))) if "varies as N^" in s][0]
+    assert "platform amplitude varies as N^2.00 over N = 2, 4, 8 and 16" in line

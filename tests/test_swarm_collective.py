@@ -10,13 +10,13 @@ import pytest
 
 from sleighsync import build_system, run_ensemble
 from sleighsync.stability.basins import CLASSES, classify_row
-from sleighsync.swarm import collective, heading_clusters, of_row, pair_relation
+from sleighsync.swarm import heading_clusters, measure, of_row, pair_relation
 
 PI = math.pi
 
 
 def test_all_aligned_is_one_cluster_moving_as_a_formation():
-    c = collective([0.3] * 5, [0.02] * 5, [0.0] * 5, 1e-3)
+    c = measure([0.3] * 5, [0.02] * 5, [0.0] * 5, 1e-3)
     assert c.R1 == pytest.approx(1.0) and c.R2 == pytest.approx(1.0)
     assert c.n_clusters == 1 and c.cluster_sizes == (5,)
     assert c.mean_heading == pytest.approx(0.3) and c.cluster_headings[0] == pytest.approx(0.3)
@@ -27,7 +27,7 @@ def test_all_aligned_is_one_cluster_moving_as_a_formation():
 
 
 def test_balanced_opposed_pairs_go_nowhere():
-    c = collective([0.0, PI, 0.0, PI], [0.01] * 4, [0.0] * 4)
+    c = measure([0.0, PI, 0.0, PI], [0.01] * 4, [0.0] * 4)
     assert c.R1 == pytest.approx(0.0, abs=1e-15) and c.R2 == pytest.approx(1.0)
     assert c.n_clusters == 2 and c.cluster_sizes == (2, 2)
     assert c.cluster_members == ((0, 2), (1, 3))
@@ -38,7 +38,7 @@ def test_balanced_opposed_pairs_go_nowhere():
 
 def test_three_clusters_at_120_degrees_cancel_both_harmonics():
     th = [0.0, 0.0, 2 * PI / 3, 2 * PI / 3, 4 * PI / 3, 4 * PI / 3]
-    c = collective(th, [0.01] * 6, [0.0] * 6)
+    c = measure(th, [0.01] * 6, [0.0] * 6)
     assert c.n_clusters == 3 and c.cluster_sizes == (2, 2, 2)
     assert c.R1 == pytest.approx(0.0, abs=1e-15) and c.R2 == pytest.approx(0.0, abs=1e-15)
     assert c.opposed_clusters == ()
@@ -46,7 +46,7 @@ def test_three_clusters_at_120_degrees_cancel_both_harmonics():
 
 
 def test_one_drifting_sleigh_is_named_and_numbered_from_one():
-    c = collective([0.1, 0.1, 2.0], [0.02, 0.02, 0.015], [0.0, -1e-9, 0.05])
+    c = measure([0.1, 0.1, 2.0], [0.02, 0.02, 0.015], [0.0, -1e-9, 0.05])
     assert c.drifting == (2,) and c.n_drifting == 1
     d = c.to_dict()
     assert d["drifting"] == [3] and d["cluster_members"] == [[1, 2], [3]]
@@ -54,7 +54,7 @@ def test_one_drifting_sleigh_is_named_and_numbered_from_one():
 
 
 def test_a_cluster_across_zero_is_one_cluster():
-    c = collective([2 * PI - 2e-4, 3e-4, 1e-4], [0.01] * 3, [0.0] * 3)
+    c = measure([2 * PI - 2e-4, 3e-4, 1e-4], [0.01] * 3, [0.0] * 3)
     assert c.n_clusters == 1
     assert abs(math.remainder(c.cluster_headings[0], 2 * PI)) < 1e-4
 
@@ -79,8 +79,8 @@ def test_a_relabelling_changes_no_measure(seed):
     rng = np.random.default_rng(seed)
     th, u, w = _random_state(rng, 9)
     perm = rng.permutation(9)
-    a = collective(th, u, w, 0.01)
-    b = collective(th[perm], u[perm], w[perm], 0.01)
+    a = measure(th, u, w, 0.01)
+    b = measure(th[perm], u[perm], w[perm], 0.01)
     for name, value in a.scalars().items():
         assert getattr(b, name) == pytest.approx(value, abs=1e-14), name
     assert a.cluster_sizes == b.cluster_sizes and a.opposed_clusters == b.opposed_clusters
@@ -96,8 +96,8 @@ def test_rotating_every_heading_turns_only_the_headings(seed):
     rng = np.random.default_rng(100 + seed)
     th, u, w = _random_state(rng, 7)
     alpha = rng.uniform(0, 2 * PI)
-    a = collective(th, u, w)
-    b = collective(th + alpha, u, w)
+    a = measure(th, u, w)
+    b = measure(th + alpha, u, w)
     for name in ("R1", "R2", "formation_speed", "formation_efficiency", "speed_spread"):
         assert getattr(b, name) == pytest.approx(getattr(a, name), abs=1e-13), name
     assert a.n_clusters == b.n_clusters
@@ -130,11 +130,11 @@ def test_on_runs_of_a_pair_the_measures_say_what_the_pair_classes_say():
 ])
 def test_bad_input_is_refused_in_one_line(args, match):
     with pytest.raises(ValueError, match=match):
-        collective(*args)
+        measure(*args)
 
 
 def test_tolerances_out_of_range_are_refused():
     with pytest.raises(ValueError, match="heading_tol"):
-        collective([0.0], [0.1], [0.0], heading_tol=4.0)
+        measure([0.0], [0.1], [0.0], heading_tol=4.0)
     with pytest.raises(ValueError, match="drift_tol"):
-        collective([0.0], [0.1], [0.0], drift_tol=-1.0)
+        measure([0.0], [0.1], [0.0], drift_tol=-1.0)

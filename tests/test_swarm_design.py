@@ -91,3 +91,21 @@ def test_bad_input_exits_2_in_one_line(capsys, argv, match):
 def test_bad_amplitude_bounds_are_refused():
     with pytest.raises(ValueError, match="B_bounds"):
         design(2, vary="phases,B", B_bounds=(1.0, 0.5), certify=False)
+
+
+def test_the_budget_bounds_the_evaluations_at_any_size():
+    for n, budget in ((4, 10), (8, 30)):
+        d = design(n, "one-cluster", starts=1, budget=budget, certify=False, t_max=200.0)
+        assert d.evaluations <= budget, (n, d.evaluations)
+
+
+def test_the_reproducing_command_holds_every_held_parameter():
+    d = design(2, "one-cluster", starts=1, budget=10, certify=False, t_max=200.0, B=0.8, K=2.0)
+    cmd = d.command()
+    assert "--param B=0.8" in cmd and "--param K=2" in cmd and "--param phi=0," in cmd
+    assert "B = 0.8" in d.toml() and "K = 2" in d.toml()
+    s = build_system(**d.params())
+    assert s.sleigh_values("B") == (0.8, 0.8) and s.platform.K == 2.0
+    import json
+
+    json.dumps(d.to_dict(), allow_nan=False)  # no -inf or NaN written as JSON

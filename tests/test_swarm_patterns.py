@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from sleighsync.swarm.collective import collective
+from sleighsync.swarm.collective import measure
 from sleighsync.swarm.patterns import heading_pattern, phase_pattern, scaled_platform
 
 PI = math.pi
@@ -34,7 +34,7 @@ def test_two_sleighs_alternating_and_equal_are_the_papers_dphi():
 
 def test_splay_phases_have_no_first_or_second_harmonic():
     for n in (3, 5, 8):
-        c = collective(phase_pattern("splay", n), [1.0] * n, [0.0] * n)
+        c = measure(phase_pattern("splay", n), [1.0] * n, [0.0] * n)
         assert c.R1 == pytest.approx(0.0, abs=1e-14)
         assert c.R2 == pytest.approx(0.0, abs=1e-14) and c.n_clusters == n
 

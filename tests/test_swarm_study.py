@@ -75,3 +75,21 @@ def test_cells_and_their_specs():
     # one N starts every pattern and scaling from the same headings
     a = cell_spec(3, "alternating", "fixed", cfg).axes[0]
     assert (a.seed, a.samples) == (spec.axes[0].seed, spec.axes[0].samples)
+
+
+def test_a_pattern_that_needs_more_sleighs_is_skipped_not_refused(tmp_path):
+    cfg = StudyConfig(name="t", ns=(2,), patterns=("alternating", "groups:3"),
+                      scales=("fixed",), starts=2, t_max=500.0)
+    assert cfg.cells() == [(2, "alternating", "fixed")]
+    assert cfg.skipped() == [(2, "groups:3")]
+
+
+def test_resuming_with_other_options_names_them(tmp_path, capsys):
+    out = str(tmp_path / "s")
+    args = ["swarm", "--out", out, "--n", "2", "--patterns", "equal", "--scales", "fixed",
+            "--t-max", "300", "--no-clip", "--quiet"]
+    assert cli.main([*args, "--starts", "2"]) == 0
+    capsys.readouterr()
+    assert cli.main([*args, "--starts", "3"]) == 2
+    err = capsys.readouterr().err
+    assert "starts 2 -> 3" in err and err.count("\n") == 1

@@ -184,9 +184,9 @@ class Summary:
         without averages."""
         if self.status != "ok" or len(self.ubar) < 2:
             return None
-        from .swarm.collective import collective
+        from .swarm.collective import measure
 
-        return collective(self.thetabar, self.ubar, self.omegabar, self.platform_amplitude)
+        return measure(self.thetabar, self.ubar, self.omegabar, self.platform_amplitude)
 
     def to_dict(self) -> dict[str, Any]:
         """Every field as plain data (tuples become lists), for JSON

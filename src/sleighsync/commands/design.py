@@ -82,8 +82,10 @@ def run(args: argparse.Namespace) -> int:
         json.dump(doc, sys.stdout)
         print()
         return 0
+    how = (f"the worst of {args.starts} starts" if args.quantile is None
+           else f"the {args.quantile:g} quantile of {args.starts} starts")
     print(f"design for {d.n_sleighs} sleighs, objective {d.objective}: score {d.score:.6g} "
-          f"(the worst of {args.starts} starts; {d.evaluations} evaluations, "
+          f"({how}; {d.evaluations} evaluations, "
           f"{d.generations} generations, {d.wall_seconds:.0f} s)")
     print("phases [rad]: " + ", ".join(f"{p:.6f}" for p in d.phases))
     if d.amplitudes is not None:

@@ -160,7 +160,8 @@ def run(args: argparse.Namespace) -> int:
     c = s.collective
     if c is not None and system.n > 2:
         drift = ", ".join(str(i + 1) for i in c.drifting) or "none"
-        print(f"  swarm: R1 {c.R1:.4g}, R2 {c.R2:.4g}; {c.n_clusters} heading cluster(s) of "
+        print(f"  swarm{'' if s.converged else ' (NOT settled: the averages of a transient)'}: "
+              f"R1 {c.R1:.4g}, R2 {c.R2:.4g}; {c.n_clusters} heading cluster(s) of "
               f"{'+'.join(map(str, c.cluster_sizes))}; formation speed "
               f"{c.formation_speed:.6g} m/s (efficiency {c.formation_efficiency:.4g}); "
               f"drifting: {drift}")

@@ -6,6 +6,7 @@ import argparse
 
 from .._io import check_out_dir
 from ..swarm.patterns import PHASE_PATTERNS, SCALINGS
+from ..swarm.study import FULL, QUICK
 
 
 def _ints(text: str) -> tuple[int, ...]:
@@ -34,9 +35,9 @@ def register(sub) -> None:
                     "DIR/swarm-*.png, a clip of the largest swarm and DIR/report.md, whose "
                     "sentences are computed from the data. Every cell is a resumable sweep "
                     "store in DIR/runs/: run the same command again to continue. The default "
-                    "study has 1,664 runs (about a quarter of an hour on 2 cores); --quick is a "
-                    "first look in about two minutes. Example: sleighsync swarm --out swarm "
-                    "--quick",
+                    f"study has {len(FULL.cells()) * FULL.starts:,} runs; --quick "
+                    f"{len(QUICK.cells()) * QUICK.starts} (a first look). Example: sleighsync "
+                    "swarm --out swarm --quick",
     )
     p.add_argument("--out", required=True, metavar="DIR",
                    help="the study's folder (new, empty, or an earlier study's to resume)")
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from ..swarm import report
-    from ..swarm.study import FULL, QUICK, run_study
+    from ..swarm.study import run_study
 
     check_out_dir(args.out, "--out")
     config = QUICK if args.quick else FULL

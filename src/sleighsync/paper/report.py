@@ -300,24 +300,17 @@ TABLE2_TEXT = ("Checks of the equation sets on the Fig. 5 sweep: runs that ended
           "largest relative residuals of the momentum and power balances (kept when both are "
           "within {limit:.0e}) and how periodic the trajectories are at the end.")
 
-FIGURE_CAPTIONS = {
-    "fig3": "Fig. 3 of the paper: time series of u, omega, theta and the platform at the four "
-            "quarter phase differences dphi = 0, pi/2, pi, 3pi/2.",
-    "fig4": "Fig. 4 of the paper: the sleighs' paths in the plane at the quarter phase "
-            "differences.",
-    "fig5": "Fig. 5 of the paper: (a) the mean heading difference and (b) the mean speed "
-            "difference against dphi, every initial condition a dot.",
-    "fig6": "Fig. 6 of the paper: at dphi = pi, the mean heading against the mean of the "
-            "initial headings.",
-    "fig7": "Fig. 7 of the paper: the platform amplitude against dphi.",
-}
-"""The caption of each figure (by the start of its file name)."""
-
-
 def figure_caption(name: str, model: str) -> str:
-    """The caption of figure ``name`` (a file name such as ``fig5``) of equation set ``model``."""
-    key = next((k for k in FIGURE_CAPTIONS if name.startswith(k)), None)
-    text = FIGURE_CAPTIONS[key] if key else f"{name}."
+    """The caption of figure ``name`` (a file name such as ``fig5``) of equation set ``model``:
+    the first paragraph of its figure module's docstring, so the caption says what the module
+    draws."""
+    import importlib
+
+    key = next((k for k in ("fig3", "fig4", "fig5", "fig6", "fig7") if name.startswith(k)), None)
+    if key is None:
+        return f"{name}. Equations: {model}."
+    doc = importlib.import_module(f".figures.{key}", __package__).__doc__ or ""
+    text = " ".join(doc.strip().split("\n\n")[0].split())
     return f"{text} Equations: {model}."
 
 

@@ -15,12 +15,12 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from .collective import DRIFT_TOL, HEADING_TOL, SCALAR_FIELDS, collective
+from .collective import DRIFT_TOL, HEADING_TOL, SCALAR_FIELDS, measure
 
 STATES = ("formation", "opposed pairs", "clusters", "drifting", "not periodic", "not settled",
           "failed")
 """The collective state of a run: ``formation`` (one cluster, no sleigh drifting), ``opposed
-pairs`` (two clusters pi apart, no drift), ``clusters`` (any other locked pattern: the
+pairs`` (two clusters of equal size pi apart, no drift), ``clusters`` (any other locked pattern: the
 ``cluster_pattern`` column says which), ``drifting`` (some sleighs turn), ``not periodic``
 (the run ended without its certificate, which found no decay toward a periodic orbit),
 ``not settled`` (it ended while still decaying, or the certificate does not apply),
@@ -28,7 +28,12 @@ pairs`` (two clusters pi apart, no drift), ``clusters`` (any other locked patter
 UNSETTLED = ("not periodic", "not settled", "failed")
 """The states that carry no collective measures."""
 BALANCED = 1e-6
-"""A locked state with R1 below this is balanced: its sleighs' pulls on the platform cancel."""
+"""A locked state is balanced when its R1 [1], formation speed [m/s] and platform amplitude [m]
+are all below this: its sleighs' pulls on the platform cancel, and nothing moves on average."""
+POWER_LAW_POINTS = 4
+"""A power law in N is fitted only over at least this many sizes ..."""
+POWER_LAW_SPAN = 4
+"""... spanning at least this factor in N (from 2 to 8, say)."""
 
 FORMATION_EFFICIENCY = 0.99
 """A one-cluster state moves as a formation when its formation efficiency is at least this."""
@@ -48,7 +53,7 @@ def _state(c, settled: bool, ok: bool, decay: str = "") -> str:
         return "drifting"
     if c.n_clusters == 1:
         return "formation"
-    if c.n_clusters == 2 and c.opposed_clusters:
+    if c.n_clusters == 2 and c.opposed_clusters and c.cluster_sizes[0] == c.cluster_sizes[1]:
         return "opposed pairs"
     return "clusters"
 
@@ -74,7 +79,7 @@ def collective_columns(table: pd.DataFrame, *, heading_tol: float = HEADING_TOL,
         out = dict.fromkeys(SCALAR_FIELDS, math.nan)
         out.update(cluster_pattern="", state="failed")
         if ok and all(math.isfinite(v) for v in vals):
-            c = collective(vals[:k], vals[k:2 * k], vals[2 * k:],
+            c = measure(vals[:k], vals[k:2 * k], vals[2 * k:],
                            rec.get("platform_amplitude", math.nan),
                            heading_tol=heading_tol, drift_tol=drift_tol)
             state = _state(c, settled, ok, str(rec.get("steady_state", "")))
@@ -131,24 +136,26 @@ def findings(df: pd.DataFrame, *, group: Sequence[str] = ("pattern", "scale")) -
         if settled.empty:
             out.append(f"{lead}: no run of N = {_list(ns)} settled ({len(sub)} runs).")
             continue
-        formation = (settled["state"] == "formation") & (
-            settled["formation_efficiency"] >= FORMATION_EFFICIENCY)
+        formation = settled["state"] == "formation"
         per_n = formation.groupby(settled["n_sleighs"]).all()
-        all_n = [n for n in ns if per_n.get(n, False)]
+        seen = [n for n in ns if n in per_n.index]  # the N with a settled run
+        none = [n for n in ns if n not in per_n.index]
         upto = 0
-        for n in ns:
-            if not per_n.get(n, False):
+        for n in seen:
+            if not per_n[n]:
                 break
             upto = n
-        if upto == ns[-1]:
-            out.append(f"{lead}, every settled start of every N ({_list(ns)}) ends in one "
-                       "cluster moving as a formation.")
+        if upto and upto == seen[-1]:
+            out.append(f"{lead}, every settled start of N = {_list(seen)} ends in one cluster "
+                       "moving as a formation"
+                       + (f"; no run of N = {_list(none)} settled." if none else "."))
         elif upto:
+            nxt = seen[seen.index(upto) + 1]
             out.append(f"{lead}, every settled start of N <= {upto} ends in one cluster moving "
-                       f"as a formation; from N = {ns[ns.index(upto) + 1]} on not every one.")
-        elif all_n:
+                       f"as a formation; at N = {nxt} not every one does.")
+        elif per_n.any():
             out.append(f"{lead}, every settled start ends in one formation only for N = "
-                       f"{_list(all_n)}.")
+                       f"{_list([n for n in seen if per_n[n]])}.")
         states = settled["state"].value_counts()
         parts = [f"{states[s]} {s}" for s in STATES if states.get(s, 0)]
         patterns = sorted({p for p in settled["cluster_pattern"] if p and "+" in p},
@@ -164,8 +171,9 @@ def findings(df: pd.DataFrame, *, group: Sequence[str] = ("pattern", "scale")) -
             text += f"; {unsettled} without a certified state ({', '.join(why)})"
         out.append(text + ".")
         locked = settled[settled["state"] != "drifting"]
-        balanced = locked[locked["R1"] < BALANCED]
-        if len(locked) and len(balanced) == len(locked) and balanced["n_clusters"].max() > 2:
+        balanced = locked[(locked["R1"] < BALANCED) & (locked["formation_speed"] < BALANCED)
+                          & (locked["platform_amplitude"] < BALANCED)]
+        if len(locked) and len(balanced) == len(locked):
             out.append(f"{lead}, every locked swarm is balanced (R1 < {BALANCED:g}): its "
                        "sleighs spread their headings so that their pulls on the platform "
                        "cancel, the platform stays still (median amplitude "
@@ -176,7 +184,10 @@ def findings(df: pd.DataFrame, *, group: Sequence[str] = ("pattern", "scale")) -
         for name, col in (("the median platform amplitude", "platform_amplitude"),
                           ("the median formation speed", "formation_speed")):
             above = med[col][med[col] > NOISE_FLOOR]
-            s = loglog_slope(above.index, above.values, min_points=3)
+            # a power law only over enough sizes and a range of N that can show one
+            enough = len(above) >= POWER_LAW_POINTS and above.index.max() >= \
+                POWER_LAW_SPAN * above.index.min()
+            s = loglog_slope(above.index, above.values) if enough else math.nan
             if math.isfinite(s):
                 words.append(f"{name} varies as N^{s:.2f} over N = {_list(above.index)}")
             elif len(above) < len(med) and len(med) >= 2:

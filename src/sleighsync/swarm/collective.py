@@ -15,10 +15,16 @@ clusters
     circular mean heading in ``[0, 2 pi)``; two clusters are *opposed* when their mean
     headings differ by pi within ``heading_tol``.
 formation
-    each sleigh's mean velocity is taken as ``v_i = ubar_i exp(i thetabar_i)``; the formation
-    velocity is their mean (``formation_speed`` its magnitude, ``formation_heading`` its
-    direction) and ``formation_efficiency = |sum v_i| / sum |v_i|`` (1: every sleigh moving the
-    same way, 0: going nowhere; 0 when no sleigh moves).
+    each sleigh's velocity is taken as its mean speed along its mean heading,
+    ``v_i = ubar_i exp(i thetabar_i)`` (what the period averages give; the true mean velocity,
+    the mean of ``u exp(i theta)``, is smaller by the heading's swing over a period: for the
+    pair at dphi = pi 0.0912 m/s against this 0.0972, and 4-7 % on the runs measured); the
+    formation velocity is their mean (``formation_speed`` its magnitude,
+    ``formation_heading`` its direction) and ``formation_efficiency = |sum v_i| / sum |v_i|``
+    (1: every sleigh moving the same way, 0: going nowhere; 0 when no sleigh moves). For a
+    drifting sleigh the mean heading is that of a turning heading: read the heading-based
+    measures of a run with drifting sleighs with that in mind (:mod:`.analysis` names such
+    runs ``drifting`` and measures no formation for them).
 drifting
     the sleighs whose mean yaw rate exceeds ``drift_tol`` in magnitude (they turn, their mean
     heading is not locked); ``speed_spread = max ubar - min ubar``.
@@ -135,7 +141,7 @@ def heading_clusters(thetabar, heading_tol: float = HEADING_TOL) -> list[np.ndar
     return sorted(groups, key=lambda g: (circular_mean(th[g]), int(g[0])))
 
 
-def collective(thetabar, ubar, omegabar, platform_amplitude: float = math.nan, *,
+def measure(thetabar, ubar, omegabar, platform_amplitude: float = math.nan, *,
                heading_tol: float = HEADING_TOL, drift_tol: float = DRIFT_TOL) -> Collective:
     """The collective measures of one run from its sleighs' mean headings [rad], mean speeds
     [m/s] and mean yaw rates [rad/s] (one value per sleigh) and its platform amplitude [m].
@@ -175,12 +181,12 @@ def collective(thetabar, ubar, omegabar, platform_amplitude: float = math.nan, *
 
 
 def of_row(row: dict, n: int, **tols) -> Collective:
-    """:func:`collective` of one summary row (``thetabar_1`` ... ``omegabar_N``,
+    """:func:`measure` of one summary row (``thetabar_1`` ... ``omegabar_N``,
     ``platform_amplitude``) of ``n`` sleighs."""
     def col(name: str) -> list[float]:
         return [row[f"{name}_{i}"] for i in range(1, n + 1)]
 
-    return collective(col("thetabar"), col("ubar"), col("omegabar"),
+    return measure(col("thetabar"), col("ubar"), col("omegabar"),
                       row.get("platform_amplitude", math.nan), **tols)
 
 

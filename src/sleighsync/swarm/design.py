@@ -15,7 +15,8 @@ starts.
 Objectives (each maximised; ``v_i = ubar_i exp(i thetabar_i)``, ``R_k = |mean exp(i k
 thetabar)|``):
 
-``formation-speed``  ``|sum v_i| / N``, the swarm's mean velocity [m/s];
+``formation-speed``  ``|sum v_i| / N`` [m/s], the mean speeds projected on the mean headings
+                     (:mod:`.collective`: a few per cent above the displacement's speed);
 ``still-platform``   ``-A``, the platform amplitude [m], while every ``ubar_i`` is at least
                      ``speed_floor`` (else ``-A - 1`` m: a still platform of sleighs that do not
                      move does not count);
@@ -24,6 +25,9 @@ thetabar)|``):
 ``clusters:K``       ``R_K - max_{k<K} R_k`` (1 for K equal clusters evenly round the circle);
 ``custom``           (API only) a callable that maps the summary table of the runs (one row per
                      run, the engine's columns) to one score per row.
+
+A run with a drifting sleigh (``|omegabar_i|`` above the drift tolerance: its mean heading
+turns) scores 0 for every objective but ``still-platform``: its headings lock into nothing.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..limits import check_count, check_n_sleighs
+from .collective import DRIFT_TOL
 from .patterns import heading_pattern, phase_pattern
 
 if TYPE_CHECKING:
@@ -72,6 +77,8 @@ def objective_scores(objective: str | Callable, table: pd.DataFrame, n: int, *,
                              f"got shape {s.shape}")
     else:
         th, u = _col(table, "thetabar", n), _col(table, "ubar", n)
+        # a turning sleigh's mean heading is no heading: no formation, cluster or pattern
+        drifting = np.any(np.abs(_col(table, "omegabar", n)) > DRIFT_TOL, axis=1)
         if objective == "formation-speed":
             s = np.abs(np.mean(u * np.exp(1j * th), axis=1))
         elif objective == "still-platform":
@@ -85,6 +92,8 @@ def objective_scores(objective: str | Callable, table: pd.DataFrame, n: int, *,
             k = clusters_k(objective, n)
             lower = np.max([_harmonic(th, j) for j in range(1, k)], axis=0) if k > 1 else 0.0
             s = _harmonic(th, k) - lower
+        if objective != "still-platform":
+            s = np.where(drifting, 0.0, s)
     ok = (table["status"] == "ok").to_numpy() & np.isfinite(s)
     return np.where(ok, s, -np.inf)
 
@@ -160,38 +169,50 @@ class Design:
     basin_share: float = math.nan
     patterns: dict[str, float] = field(default_factory=dict)
     wall_seconds: float = math.nan
+    system: dict[str, Any] = field(default_factory=dict)  # the held parameters (B, K, model...)
 
     def params(self) -> dict[str, Any]:
-        """The design's parameters, as :func:`sleighsync.build_system` takes them."""
-        p: dict[str, Any] = {"n_sleighs": self.n_sleighs, "phi": list(self.phases)}
+        """The design's system, as :func:`sleighsync.build_system` takes it: the held
+        parameters of the search (``system``) with the designed phases (and amplitudes)."""
+        p: dict[str, Any] = {**self.system, "n_sleighs": self.n_sleighs, "phi": list(self.phases)}
         if self.amplitudes is not None:
             p["B"] = list(self.amplitudes)
         return p
 
+    def _values(self) -> list[tuple[str, Any]]:
+        return [(k, v) for k, v in self.params().items() if k not in ("n_sleighs", "model")]
+
     def toml(self) -> str:
-        """A ``[system]`` snippet of a sweep spec with the design's phases (and amplitudes)."""
-        lines = ["[system]", f"n_sleighs = {self.n_sleighs}", "", "[system.params]",
-                 "phi = [" + ", ".join(f"{p:.12g}" for p in self.phases) + "]"]
-        if self.amplitudes is not None:
-            lines.append("B = [" + ", ".join(f"{b:.12g}" for b in self.amplitudes) + "]")
+        """A ``[system]`` snippet of a sweep spec that holds the design."""
+        def val(v: Any) -> str:
+            return "[" + ", ".join(f"{x:.12g}" for x in v) + "]" if isinstance(v, list) \
+                else f"{v:.12g}"
+
+        lines = ["[system]", f"n_sleighs = {self.n_sleighs}"]
+        if "model" in self.system:
+            lines.append(f'model = "{self.system["model"]}"')
+        lines += ["", "[system.params]"] + [f"{k} = {val(v)}" for k, v in self._values()]
         return "\n".join(lines) + "\n"
 
     def command(self) -> str:
         """A ``sleighsync simulate`` command that runs the design until steady."""
-        args = ["sleighsync", "simulate", "--n-sleighs", str(self.n_sleighs), "--param",
-                "phi=" + ",".join(f"{p:.12g}" for p in self.phases)]
-        if self.amplitudes is not None:
-            args += ["--param", "B=" + ",".join(f"{b:.12g}" for b in self.amplitudes)]
+        args = ["sleighsync", "simulate", "--n-sleighs", str(self.n_sleighs)]
+        if "model" in self.system:
+            args += ["--model", str(self.system["model"])]
+        for k, v in self._values():
+            text = ",".join(f"{x:.12g}" for x in v) if isinstance(v, list) else f"{v:.12g}"
+            args += ["--param", f"{k}={text}"]
         return " ".join(shlex.quote(a) for a in args + ["--steady"])
 
     def to_dict(self) -> dict[str, Any]:
         """The design as JSON types: ``phases``, ``amplitudes``, ``objective``, ``score``,
         ``converged``, ``multipliers``, ``basin_share``, ``patterns`` and the rest."""
         return {"n_sleighs": self.n_sleighs, "objective": self.objective,
-                "phases": self.phases, "amplitudes": self.amplitudes, "score": self.score,
-                "certified_score": _json(self.certified_score), "converged": self.converged,
-                "multipliers": self.multipliers, "stable": self.stable,
-                "basin_share": _json(self.basin_share), "patterns": self.patterns,
+                "phases": self.phases, "amplitudes": self.amplitudes,
+                "score": _json(self.score), "certified_score": _json(self.certified_score),
+                "converged": self.converged, "multipliers": self.multipliers,
+                "stable": self.stable, "basin_share": _json(self.basin_share),
+                "patterns": {k: _json(v) for k, v in self.patterns.items()},
                 "evaluations": self.evaluations, "generations": self.generations,
                 "wall_seconds": _json(self.wall_seconds), "toml": self.toml(),
                 "command": self.command()}
@@ -325,6 +346,8 @@ def design(n_sleighs: int, objective: str | Callable = "formation-speed", *,
     budget = check_count(budget, "budget", MAX_BUDGET, low=10)
     basin_starts = check_count(basin_starts, "basin_starts", 10_000)
     seed = check_count(seed, "seed", 2 ** 32 - 1, low=0)
+    if not (isinstance(speed_floor, (int, float)) and 0 <= speed_floor < 1e3):
+        raise ValueError(f"`speed_floor` must be a speed in [0, 1000) m/s, got {speed_floor!r}")
     if quantile is not None and not (isinstance(quantile, (int, float)) and 0 <= quantile <= 1):
         raise ValueError(f"`quantile` must be a number in [0, 1], got {quantile!r}")
     lo, hi = B_bounds
@@ -341,8 +364,9 @@ def design(n_sleighs: int, objective: str | Callable = "formation-speed", *,
                    B=B, speed_floor=speed_floor,
                    quantile=quantile, system_kw=system_kw)
     bounds = [(0.0, _TWO_PI)] * (n - 1) + ([(lo, hi)] * n if vary == "phases,B" else [])
-    popsize = max(5, min(15, budget // (10 * ev.dims)))  # DE's population per dimension
-    pop = popsize * ev.dims
+    # a population of up to 15 per dimension, small enough that two generations fit the budget
+    pop = max(5, min(15 * ev.dims, budget // 10))
+    popsize = max(1, pop // ev.dims)  # (ignored beside init, which sets the population)
     maxiter = max(1, budget // pop - 1)
     # the first members of the population are the named patterns (every amplitude B), so the
     # design is never worse than the best of them; the rest a Latin hypercube over the bounds
@@ -369,8 +393,11 @@ def design(n_sleighs: int, objective: str | Callable = "formation-speed", *,
     if report is not None and hasattr(report, "close"):
         report.close()
     phases, amps = ev.unpack(res.x)
+    held = dict(system_kw)
+    if vary == "phases":
+        held["B"] = B
     out = Design(n, objective if isinstance(objective, str) else "custom", phases, amps,
-                 float(-res.fun), ev.evaluations, gen[0])
+                 float(-res.fun), ev.evaluations, gen[0], system=held)
     if certify:
         _certify(out, ev, seed=seed, basin_starts=basin_starts, t_max=2.0 * t_max)
     out.wall_seconds = time.perf_counter() - t0

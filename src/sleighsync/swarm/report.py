@@ -65,8 +65,9 @@ def write_figures(df: pd.DataFrame, out: str) -> list[str]:
 
 
 def write_clip(df: pd.DataFrame, out: str, seconds: float = 20.0) -> str | None:
-    """A clip (gif) of the largest swarm of the study, its first pattern and scaling, from the
-    first start's initial headings; None when the study has no run."""
+    """A clip (gif) of the largest swarm of the study: a settled run of it where there is one
+    (else its first), the last ``seconds`` before the run's end (its state, not its transient);
+    None when the study has no run."""
     from ..animate import render_clip
     from ..params import ALL_PARAMS, build_system
     from .patterns import phase_pattern, scaled_platform
@@ -74,7 +75,9 @@ def write_clip(df: pd.DataFrame, out: str, seconds: float = 20.0) -> str | None:
     if df.empty:
         return None
     n = int(df["n_sleighs"].max())
-    row = df[df["n_sleighs"] == n].iloc[0]
+    rows = df[df["n_sleighs"] == n]
+    settled = rows[rows["state"].isin(("formation", "opposed pairs", "clusters"))]
+    row = (settled if len(settled) else rows).iloc[0]
     M, K = scaled_platform(row["scale"], n, ALL_PARAMS["M"].default, ALL_PARAMS["K"].default)
     theta0 = [float(row[f"theta0_{i}"]) for i in range(1, n + 1)] \
         if all(f"theta0_{i}" in row for i in range(1, n + 1)) else None
@@ -82,7 +85,9 @@ def write_clip(df: pd.DataFrame, out: str, seconds: float = 20.0) -> str | None:
         all(pd.notna(theta0)) else {}
     system = build_system(n_sleighs=n, phi=phase_pattern(row["pattern"], n), M=M, K=K, **kw)
     path = os.path.join(out, f"swarm-n{n}.gif")
-    render_clip(system, path, t_end=100.0, t0=100.0 - seconds, fps=10.0, size=(640, 400))
+    t_end = float(row["t_reached"]) if pd.notna(row.get("t_reached")) else 100.0
+    render_clip(system, path, t_end=t_end, t0=max(0.0, t_end - seconds), fps=10.0,
+                size=(640, 400))
     return path
 
 
@@ -121,8 +126,8 @@ def write_report(df: pd.DataFrame, out: str, images: list[str], clip: str | None
                       "starts ending in each number of clusters.", ""]
         if clip:
             lines += [f"![the largest swarm]({os.path.basename(clip)})", "",
-                      f"**Figure {len(images) + 1}.** The largest swarm of the study, the last "
-                      "20 s of a 100 s run.", ""]
+                      f"**Figure {len(images) + 1}.** The largest swarm of the study (a settled "
+                      "run where there is one), the last 20 s before the run's end.", ""]
     path = os.path.join(out, "report.md")
     text = "\n".join(lines)
 

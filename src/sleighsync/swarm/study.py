@@ -17,17 +17,26 @@ import re
 import stat
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-
-import pandas as pd
+from typing import TYPE_CHECKING
 
 from .._io import write_atomic
 from ..params import ALL_PARAMS
 from ..progress import as_progress
-from .analysis import UNSETTLED, collective_columns
 from .patterns import SCALINGS, phase_pattern, scaled_platform
+
+if TYPE_CHECKING:  # pandas loads when a table is made: `sleighsync --help` stays light
+    import pandas as pd
 
 MARKER = "study.json"
 """The study folder's marker and record: written first, before any run."""
+
+
+def _exists(pattern: str, n: int) -> bool:
+    try:
+        phase_pattern(pattern, n)
+    except ValueError:
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -52,8 +61,13 @@ class StudyConfig:
         if not self.ns or not self.patterns or not self.scales:
             raise ValueError("the study needs at least one N, one pattern and one scaling")
         object.__setattr__(self, "ns", tuple(sorted({check_n_sleighs(n) for n in self.ns})))
-        for p in self.patterns:
-            phase_pattern(p, max(self.ns))  # a bad pattern fails here, in one line
+        from ..limits import MAX_SLEIGHS
+
+        for p in self.patterns:  # a bad pattern fails here, in one line; one that does not
+            phase_pattern(p, MAX_SLEIGHS)  # exist for some N (groups:3 of two) is skipped
+        if not self.cells():
+            raise ValueError("no pattern exists for any of the numbers of sleighs: "
+                             + "; ".join(f"{p} for N = {n}" for n, p in self.skipped()))
         for s in self.scales:
             if s not in SCALINGS:
                 raise ValueError(f"`scales` must be among {', '.join(SCALINGS)}, got {s!r}")
@@ -77,14 +91,6 @@ QUICK = StudyConfig(name="quick", ns=(2, 3, 4, 6), patterns=("equal", "alternati
 """A first look in about two minutes."""
 FULL = StudyConfig()
 """The study of the swarm issue: 10 sizes, 6 patterns, 2 scalings, 16 starts each."""
-
-
-def _exists(pattern: str, n: int) -> bool:
-    try:
-        phase_pattern(pattern, n)
-    except ValueError:
-        return False
-    return True
 
 
 def cell_name(n: int, pattern: str, scale: str) -> str:
@@ -147,6 +153,22 @@ def _write_marker(out: str, config: StudyConfig) -> None:
     write_atomic(os.path.join(out, MARKER), write)
 
 
+def _check_resumable(out: str, config: StudyConfig) -> None:
+    """Refuse to resume a study in ``out`` whose cells were run with other options than
+    ``config`` (naming them): the cells' stores would refuse them one by one."""
+    if not _is_study(out):
+        return
+    with open(os.path.join(out, MARKER), encoding="utf-8") as fh:
+        old = json.load(fh).get("config", {})
+    changed = [k for k in ("starts", "t_max", "steady_tol", "seed")
+               if k in old and old[k] != getattr(config, k)]
+    if changed and os.path.isdir(os.path.join(out, "runs")) and os.listdir(
+            os.path.join(out, "runs")):
+        diff = ", ".join(f"{k} {old[k]!r} -> {getattr(config, k)!r}" for k in changed)
+        raise ValueError(f"--out {out!r} holds a study run with other options ({diff}): give "
+                         "the same options to resume it, or another --out")
+
+
 class _Cell:
     """One cell's sweep reporting into the study's bar (runs already stored count as done)."""
 
@@ -174,6 +196,11 @@ def run_study(out: str, config: StudyConfig = FULL, *, workers: int | None = Non
     ``callable(done, total)``)."""
     from ..sweep import run_sweep
 
+    if workers is not None:
+        from ..limits import check_workers
+
+        check_workers(workers, "--workers")
+    _check_resumable(out, config)
     claim_out(out, config)
     os.makedirs(os.path.join(out, "runs"), exist_ok=True)
     cells = config.cells()
@@ -215,10 +242,14 @@ def load_study(out: str) -> pd.DataFrame:
         df.insert(0, "n_sleighs_", n)
         df.insert(1, "pattern", pattern)
         df.insert(2, "scale", scale)
-        df.insert(3, "start", range(len(df)))
+        df.insert(3, "start", df["theta0_draw"].to_numpy())  # the draw: the same at every N
         parts.append(df)
     if not parts:
         raise ValueError(f"the study in {out!r} has no stored runs yet")
+    import pandas as pd
+
+    from .analysis import collective_columns
+
     table = pd.concat(parts, ignore_index=True)
     table["n_sleighs"] = table.pop("n_sleighs_")
     out = collective_columns(table)
@@ -229,6 +260,10 @@ def load_study(out: str) -> pd.DataFrame:
 
 def settle_stats(df: pd.DataFrame) -> pd.DataFrame:
     """Per N: runs, settled runs, and the median and longest time to the certificate."""
+    import pandas as pd
+
+    from .analysis import UNSETTLED
+
     settled = df[~df["state"].isin(UNSETTLED)]
     g = settled.groupby("n_sleighs")["t_reached"]
     out = pd.DataFrame({"runs": df.groupby("n_sleighs").size(),
