@@ -18,7 +18,7 @@ from sleighsync.stability.basins import basins
 from sleighsync.stability.continuation import continue_dphi
 from sleighsync.stability.floquet import find_orbit
 from sleighsync.stability.lyapunov import largest_lyapunov
-from sleighsync.sweep.spec import SpecError, SweepSpec
+from sleighsync.sweep import SpecError, SweepSpec
 from sleighsync.sweep.tasks import Tasks
 
 

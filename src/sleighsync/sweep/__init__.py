@@ -31,9 +31,10 @@ from .backends import (
     make_backend,
 )
 from .manifest import StoreError, not_a_store, now, what_is
-from .spec import GridAxis, RandomAxis, SpecError, SweepSpec, SystemSpec
+from .spec import GridAxis, RandomAxis, SweepSpec, SystemSpec
 from .store import SweepStore, load_sweep
 from .tasks import Tasks
+from .values import SpecError
 
 
 class Progress(Protocol):

@@ -400,7 +400,8 @@ def spec_json_of(path: str) -> tuple[str | None, str | None]:
 def spec_from_chunks(folder: str) -> tuple[Any, str]:
     """``(SweepSpec, "")`` carried by the chunk files of ``folder`` when they all name the same
     one, else ``(None, why not)``. A spec counts only if its JSON hashes to the digest."""
-    from .spec import SpecError, SweepSpec  # late: spec imports nothing from here, keep it so
+    from .spec import SweepSpec  # late: spec imports nothing from here, keep it so
+    from .values import SpecError
 
     found: dict[str, tuple[str, int]] = {}
     names = sorted(os.listdir(folder)) if os.path.isdir(folder) else []

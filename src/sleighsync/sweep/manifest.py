@@ -18,7 +18,8 @@ import pyarrow as pa
 
 from ..expressions import short_repr
 from .chunks import CHUNK_RE, PartError, read_part
-from .spec import SpecError, SweepSpec
+from .spec import SweepSpec
+from .values import SpecError
 
 FORMAT = "sleighsync-sweep/2"
 MANIFEST = "manifest.json"

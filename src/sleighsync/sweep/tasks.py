@@ -18,7 +18,8 @@ import pyarrow as pa
 from ..engine.ensemble import average_window_start
 from ..engine.layout import GLOBAL_FIELDS, INT_FIELDS, SLEIGH_FIELDS
 from ..params import SLEIGH_PARAMS, System, build_system, default_theta0
-from .spec import GridAxis, RandomAxis, SpecError, SweepSpec, sleigh_axis
+from .spec import GridAxis, RandomAxis, SweepSpec
+from .values import SpecError, sleigh_axis
 
 DRAW_BLOCK = 4096  # random draws are made (and kept) this many rows at a time
 REPRESENTATIVE_ALL = 1000  # validation builds every value of an axis this long or shorter
