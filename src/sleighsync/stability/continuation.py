@@ -25,6 +25,7 @@ from ..defaults import DEFAULT_STARTS
 from ..limits import MAX_TASKS, check_count, check_memory, check_tasks, check_tolerances
 from ..params import System, build_system
 from . import arclength as al
+from . import branch as bp
 from .floquet import (
     DEFAULT_ATOL,
     DEFAULT_RTOL,
@@ -343,13 +344,13 @@ def check_size(n_starts: int, span: tuple[float, float], step: float,
 @dataclass
 class _Branch:
     index: int
-    prob: al.Problem
-    points: list[al.Point]  # in arclength order
-    events: list[al.Event]
+    prob: bp.Problem
+    points: list[bp.Point]  # in arclength order
+    events: list[bp.Event]
     ends: tuple[BranchEnd, BranchEnd]  # going down, going up from the seed
 
 
-def _point_row(branch: int, pt: al.Point) -> dict[str, Any]:
+def _point_row(branch: int, pt: bp.Point) -> dict[str, Any]:
     row = _row(branch, pt.orbit.system.dphi, pt.orbit)
     row["value"] = pt.lam
     row["s"] = pt.s
@@ -374,7 +375,7 @@ def _on_existing(branches: list[_Branch], lam: float, row: dict, mirror: bool) -
     return False
 
 
-def _boundary(br: _Branch, ev: al.Event, label: str) -> Boundary:
+def _boundary(br: _Branch, ev: bp.Event, label: str) -> Boundary:
     out = ev.hi if ev.hi.n_unstable >= ev.lo.n_unstable else ev.lo
     # an end or a fold bounds a stable stretch only where the branch is stable next to it
     change = ev.lo.orbit.stable != ev.hi.orbit.stable \
@@ -512,7 +513,7 @@ def continue_orbits(system: System | None = None, vary: str | Parameter = "dphi"
             return None
         return lambda pt: progress(b, pt.lam, pt.orbit)
 
-    def run(prob: al.Problem, seed: al.Point) -> _Branch:
+    def run(prob: bp.Problem, seed: bp.Point) -> _Branch:
         b = len(branches)
         if progress is not None:
             progress(b, seed.lam, seed.orbit)
@@ -544,7 +545,7 @@ def continue_orbits(system: System | None = None, vary: str | Parameter = "dphi"
         row0["value"] = d0
         if _on_existing(branches, d0, row0, mirror=False):
             continue  # this start converged onto a branch already followed
-        prob = al.Problem(system, param, o0.state[al.held_columns(system)], **kw)
+        prob = bp.Problem(system, param, o0.state[bp.held_columns(system)], **kw)
         e_lam = np.zeros(len(prob.act_idx) + 1)
         e_lam[-1] = 1.0
         seed = prob.correct(prob.pack(o0.state, o0.alpha, d0), e_lam, d0)
@@ -583,7 +584,7 @@ def _switch_branches(branches: list[_Branch], run, width: float, step: float) ->
     while done < len(branches):
         br = branches[done]
         done += 1
-        if br.points[0].orbit.regime not in al.SYMMETRIC:
+        if br.points[0].orbit.regime not in bp.SYMMETRIC:
             continue
         for ev in br.events:
             if not ev.kind.startswith("pitchfork"):
@@ -600,7 +601,7 @@ def _switch_branches(branches: list[_Branch], run, width: float, step: float) ->
             for sign in (1.0, -1.0):
                 x0 = pt.x + sign * eps * v
                 new = al.solve_at_drift(br.prob, float(x0[br.prob.pos[0]]), x0)
-                if new is not None and new.orbit.regime not in al.SYMMETRIC \
+                if new is not None and new.orbit.regime not in bp.SYMMETRIC \
                         and abs(new.drift) > 1e-9:
                     row = _point_row(-1, new)
                     if not _on_existing(branches, new.lam, row, mirror=True):

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from . import arclength as al
+from . import branch as bp
 from . import symmetric as sym
 from .parameter import Parameter, parameter
 
@@ -61,15 +61,15 @@ class _Plane:
         self.v0, self.v1 = v_range
         self.scale = np.array([2 * math.pi, max(self.v1 - self.v0, 1e-12)])
         self.symmetric, self.kw = symmetric, kw
-        self._probs: dict[float, al.Problem] = {}
+        self._probs: dict[float, bp.Problem] = {}
         self.evals = 0
 
-    def problem(self, v: float) -> al.Problem:
+    def problem(self, v: float) -> bp.Problem:
         p = self._probs.get(v)
         if p is None:
             if len(self._probs) > 16:
                 self._probs.clear()
-            p = al.Problem(self.param.set(self.system, v), Parameter("dphi"), self.theta_hold,
+            p = bp.Problem(self.param.set(self.system, v), Parameter("dphi"), self.theta_hold,
                            **self.kw)
             self._probs[v] = p
         return p
@@ -275,7 +275,7 @@ def trace_curves(at, *, step: float | None = None, max_points: int = 400,
             continue
         if _on_traced(traced, sd):
             continue
-        symmetric = sd["regime"] in al.SYMMETRIC and at.system.model != "fixed"
+        symmetric = sd["regime"] in bp.SYMMETRIC and at.system.model != "fixed"
         plane = _Plane(at.system, param, np.asarray(sd["theta_hold"]), (grid[0], grid[-1]),
                        symmetric, kw)
         v0, d0 = float(sd["value"]), float(sd["dphi"])
