@@ -45,7 +45,10 @@ def test_after_warm_nothing_is_compiled(tmp_path):
     empty = tmp_path / "empty"
     empty.mkdir()
     env2 = dict(env, NUMBA_CACHE_DIR=str(empty))
-    subprocess.run([sys.executable, "-c", "import sleighsync as ss; ss.simulate("
-                    "ss.build_system(), t_end=50.0)"], env=env2, check=True,
-                   capture_output=True, timeout=600)
+    first = subprocess.run([sys.executable, "-c", "import sleighsync as ss; ss.simulate("
+                            "ss.build_system(), t_end=50.0)"], env=env2, check=True,
+                           capture_output=True, text=True, timeout=600)
     assert any("run_lanes_1" in f for f in _files(empty))
+    # the wait said why, in one line; a run from the cache says nothing
+    assert first.stderr.count("compiling the engine once") == 1, first.stderr
+    assert "compiling" not in use.stderr

@@ -13,6 +13,7 @@ from __future__ import annotations
 import html
 import math
 import os
+import sys
 import warnings
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -106,6 +107,22 @@ def _dealt(idx: list[int], n_chunks: int) -> list[int]:
     return [idx[j] for c in range(n_chunks) for j in range(c, len(idx), n_chunks)]
 
 
+COMPILING = ("compiling the engine once, about 20-30 s (`sleighsync warm` does it ahead, "
+             "`make install` runs it)")
+"""What a run says on stderr when its kernels are neither loaded nor in the on-disk cache."""
+
+
+def _cached(run) -> bool:
+    """Whether Numba's on-disk cache holds an index of runner ``run`` (a dispatcher)."""
+    from ._jitcache import cache_dir
+
+    prefix = f"_runner.{run.py_func.__name__}-"
+    try:
+        return any(f.startswith(prefix) and f.endswith(".nbi") for f in os.listdir(cache_dir()))
+    except OSError:
+        return False
+
+
 def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sample_t, threads,
               advance=None, note=None):
     """``run_lanes`` over contiguous chunks of every group's rows on ``threads`` Python threads
@@ -138,9 +155,15 @@ def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sam
         return (Batch(g.Pm, g.Y0, int(g.n), g.t_avg, g.n_avg, sample_t, g.traj, g.summ, g.final,
                       g.status), lo, hi, opts, tab)
 
-    if note is not None and not all(run.signatures for _, run, _, _ in jobs):
-        note("first run in this process: loading the compiled engine from its cache (about a "
-             "second), or compiling it once (tens of seconds)")
+    waiting = {run for _, run, _, _ in jobs if not run.signatures}  # not loaded in this process
+    if waiting:
+        compiling = not all(_cached(run) for run in waiting)
+        text = (COMPILING if compiling else
+                "loading the compiled engine from its cache (about a second)")
+        if note is not None:
+            note(text)
+        elif compiling:  # a wait of tens of seconds says why, even with no progress shown
+            print(f"sleighsync: {text}", file=sys.stderr, flush=True)
 
     def chunk(job):
         job[1](*args(job))
