@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba.extending import register_jitable
 
 from ._jitcache import njit  # numba.njit, the cache stamped with the sources
 from ._numba_compat import borrowed, clone_function
@@ -91,6 +92,10 @@ from .stepper import (
     trial_error,
 )
 
+# The kernels that take records are register_jitable: compiled into the kernel that calls
+# them, with no Python entry point (whose unboxing of every array of the records was about a
+# third of a first run's compile; from Python they would run as plain Python).
+
 _STEPPER = make_stepper(rhs)
 rk_step = _STEPPER.rk_step
 initial_step = _STEPPER.initial_step
@@ -98,7 +103,7 @@ dense_eval = _STEPPER.dense_eval
 rk_step_lanes = make_lane_stepper(rhs_lanes, LANES)
 
 
-@njit(cache=True)
+@register_jitable
 def _make_state(n, L):
     z = np.zeros
     b = np.bool_
@@ -109,7 +114,7 @@ def _make_state(n, L):
     return State(lane, bal, make_strobes(n, L))
 
 
-@njit(cache=True)
+@register_jitable
 def _make_work(n, npar, s, n_ext, L):
     ny = n_total(n)
     z = np.zeros
@@ -225,7 +230,7 @@ def _cubic_extrema(y0, v0, y1, v1, h):
     return lo, hi
 
 
-@njit(cache=True)
+@register_jitable
 def _load_lane(l, k, b, o, tab, w, s):
     """Start trajectory ``k`` in lane ``l``: state, first derivative (``K[0]``), starting
     step, invariants at t = 0, the samples at t = 0, the lane's accumulators and the grid of
@@ -300,7 +305,7 @@ def _load_lane(l, k, b, o, tab, w, s):
     lane.n_fev[l] = 2  # the derivative at the start and the starting-step probe
 
 
-@njit(cache=True)
+@register_jitable
 def _finish_lane(l, b, w, s):
     """Write the summary (with the steady-state certificate), final state and status of the
     trajectory in lane ``l``."""
@@ -347,7 +352,7 @@ def _finish_lane(l, b, w, s):
     b.status[k] = lane.status[l]
 
 
-@njit(cache=True, forceinline=True)  # every accepted step: inlined (LLVM did not on its own)
+@register_jitable(forceinline=True)  # every accepted step: inlined (LLVM did not on its own)
 def _record_invariants(l, p, n, w, bal):
     """After an accepted step from ``w.y1`` to ``w.yn1``: the momentum balance (total momentum
     plus the springs' impulse is conserved), the power balance (energy minus the work done and
@@ -370,7 +375,7 @@ def _record_invariants(l, p, n, w, bal):
         bal.res_con[l] = max(bal.res_con[l], abs(yn1[qs + N_SLEIGH_Q * i + Q_SLIP]))
 
 
-@njit(cache=True, forceinline=True)  # every accepted step: inlined (LLVM did not on its own)
+@register_jitable(forceinline=True)  # every accepted step: inlined (LLVM did not on its own)
 def _record_extrema(l, k, h, n, w, bal, summ):
     """Inside the averaging window: the largest platform displacement and each sleigh's speed
     extremes over the accepted step from ``w.y1`` to ``w.yn1``, from Hermite interpolants of
@@ -394,7 +399,7 @@ def _record_extrema(l, k, h, n, w, bal, summ):
         summ[k, i * N_SF + SF_UMAX] = max(summ[k, i * N_SF + SF_UMAX], hi_)
 
 
-@njit(cache=True)
+@register_jitable
 def _open_window(l, b, w, s):
     """The lane is at the start of an averaging window (a sample of the stroboscopic grid):
     restart the window quadratures, the speed extremes, the amplitude and the certificate's
@@ -424,7 +429,7 @@ _STEP = rk_step_lanes
 STROBE_SLACK = 1e-9  # a sample this fraction of a block past a step's end belongs to it
 
 
-@njit(cache=True)
+@register_jitable
 def _window_ended(l, b, o, w, s):
     """A lane has reached the end of its averaging window. Returns True when its trajectory is
     done: always for a fixed-length run; when running until steady, once the window's
@@ -447,45 +452,35 @@ def _window_ended(l, b, o, w, s):
     return False
 
 
-@njit(cache=True)
-def _start_lanes(b, lo, hi, o, tab, w, s):
-    """Every lane takes a row from ``lo`` on (while below ``hi``); returns the next row."""
-    nxt = lo
-    for l in range(w.tt.shape[0]):
-        if nxt < hi:
-            _load_lane(l, nxt, b, o, tab, w, s)
-            nxt += 1
-            s.lane.active[l] = True  # a start that failed is finished at once, below
-        else:
-            for j in range(w.P.shape[0]):
-                w.P[j, l] = w.P[j, 0]
-    return nxt
-
-
-@njit(cache=True)
+@register_jitable
 def _hand_over(b, nxt, hi, o, tab, w, s):
     """Lanes whose trajectory is done write its row and take the next one (``nxt``, while
-    below ``hi``). Returns the next row to start, and whether any lane is still active."""
+    below ``hi``); an empty lane takes one too (the first call fills every lane). Returns the
+    next row to start, and whether any lane is active."""
     lane = s.lane
     any_active = False
     for l in range(w.tt.shape[0]):
-        while lane.active[l] and (lane.status[l] != ST_OK or not (lane.t[l] < lane.t_end[l])):
-            if lane.status[l] == ST_OK and not _window_ended(l, b, o, w, s):
-                break  # a new window: the lane goes on
-            _finish_lane(l, b, w, s)
-            if nxt < hi:
-                _load_lane(l, nxt, b, o, tab, w, s)
-                nxt += 1
-            else:
+        while True:
+            if lane.active[l]:
+                if lane.status[l] == ST_OK and lane.t[l] < lane.t_end[l]:
+                    break
+                if lane.status[l] == ST_OK and not _window_ended(l, b, o, w, s):
+                    break  # a new window: the lane goes on
+                _finish_lane(l, b, w, s)
                 lane.active[l] = False
                 for j in range(w.Y.shape[0]):  # an idle lane steps a harmless state, h = 0
                     w.Y[j, l] = 0.0
                     w.K[0, j, l] = 0.0
+            if nxt >= hi:
+                break
+            _load_lane(l, nxt, b, o, tab, w, s)  # a start that fails is finished at once
+            nxt += 1
+            lane.active[l] = True
         any_active = any_active or lane.active[l]
     return nxt, any_active
 
 
-@njit(cache=True, forceinline=True)
+@register_jitable(forceinline=True)
 def _reject(l, hnew, last_trial_nonfinite, lane):
     """The trial step of lane ``l`` failed the error test: try ``hnew`` next, or stop."""
     lane.n_rej[l] += 1
@@ -526,8 +521,11 @@ def _run_lanes(b, lo, hi, o, tab):
     y1, yn1, K1, yout, ytmp1, work1, Kx = w.y1, w.yn1, w.K1, w.yout, w.ytmp1, w.work1, w.Kx
     Pm, sample_t, traj, summ = b.Pm, b.sample_t, b.traj, b.summ
     nsamp = sample_t.shape[0]
-    nxt = _start_lanes(b, lo, hi, o, tab, w, state)
-    any_active = nxt > lo
+    nxt, any_active = _hand_over(b, lo, hi, o, tab, w, state)
+    for l in range(L):
+        if not active[l]:  # never loaded: the parameters of a real row, for a harmless field
+            for j in range(P.shape[0]):
+                P[j, l] = P[j, 0]
     while True:
         for l in range(L):  # checked here, the call only when a lane is done (once a run)
             if active[l] and (status[l] != ST_OK or not (tl_[l] < t_end[l])):

@@ -40,7 +40,9 @@ could ever be fitted: a decay too fast to see); a fitted ``rho >= RHO_NO_DECAY``
 floor means no geometric decay (quasi-periodic or chaotic motion, or a decay too slow to
 certify), which is reported as such and never as converged.
 
-Per-lane storage: a :class:`Strobes` record, one entry per lane in each of its arrays.
+Per-lane storage: a :class:`Strobes` record, one entry per lane in each of its arrays. The
+functions that take one are compiled into their caller (``register_jitable``, as in
+:mod:`._runner`).
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numba.extending import register_jitable
 
 from ._jitcache import njit  # numba.njit, the cache stamped with the sources
 from .layout import (
@@ -124,7 +127,7 @@ class Strobes(NamedTuple):
     """The change of the block means per unit distance then."""
 
 
-@njit(cache=True)
+@register_jitable
 def make_strobes(n, lanes):
     """A zeroed :class:`Strobes` for ``lanes`` lanes of ``n`` sleighs."""
     return Strobes(np.zeros((strobe_rows(n), lanes)), np.zeros((M_FIT, lanes)),
@@ -171,7 +174,7 @@ def _sr_d(n):  # N_DHIST rows of n: the last |Delta| of each sleigh (ring by str
     return R_SLEIGH + N_SLEIGH_R * n + 3 * n
 
 
-@njit(cache=True)
+@register_jitable
 def reset_strobes(st, l, n):
     """A new trajectory in lane ``l``: no sample yet."""
     sr = st.prev
@@ -186,7 +189,7 @@ def reset_strobes(st, l, n):
     st.cratio[l] = np.nan
 
 
-@njit(cache=True)
+@register_jitable
 def window_opened(st, l, n):
     """The window's quadratures restart at this sample: its ``int u`` is 0 from here, and the
     window's sum and block count start afresh."""
@@ -196,7 +199,7 @@ def window_opened(st, l, n):
     st.win_blocks[l] = 0
 
 
-@njit(cache=True)
+@register_jitable
 def record_strobe(st, l, n, ys, p, in_window, rtol, atol):
     """Take the full state ``ys`` at a sample time (``st.block[l]`` seconds after the
     previous)."""
@@ -272,7 +275,7 @@ def record_strobe(st, l, n, ys, p, in_window, rtol, atol):
         sr[_sr_q(n) + i, l] = ys[qs + N_SLEIGH_Q * i + Q_U]
 
 
-@njit(cache=True)
+@register_jitable
 def decay_rate(st, l):
     """``(rho, n_above)``: the geometric rate fitted to the samples above the noise floor among
     the last ``M_FIT`` (NaN with fewer than ``M_MIN`` of them: the floor is reached)."""
@@ -304,7 +307,7 @@ def decay_rate(st, l):
     return math.exp((cnt * sxy - sx * sy) / den), cnt
 
 
-@njit(cache=True)
+@register_jitable
 def _recent_change(st, l, n, i):
     d = 0.0
     for h in range(min(N_DHIST, st.count[l])):
@@ -314,7 +317,7 @@ def _recent_change(st, l, n, i):
     return d
 
 
-@njit(cache=True)
+@register_jitable
 def _tail(st, l, n, i):
     """``(tail [m/s], class, rho)`` of sleigh ``i``: the bound on the changes of its block mean
     beyond the latest sample (see the module docstring)."""
@@ -338,7 +341,7 @@ def _tail(st, l, n, i):
     return d_transient * rho / (1.0 - rho) + se, SC_GEOMETRIC, rho
 
 
-@njit(cache=True)
+@register_jitable
 def certificate(st, l, n):
     """``(residual [m/s], steady class, rho per block)`` of the window of ``st.n_blocks[l]``
     blocks that has just ended (see the module docstring)."""
@@ -354,7 +357,7 @@ def certificate(st, l, n):
     return res, cls, rho
 
 
-@njit(cache=True)
+@register_jitable
 def settled_before_window(st, l, n, tol):
     """Run until steady: True when the tail beyond the latest sample is at most
     ``CHECK_MARGIN tol`` for every sleigh (the window may open at the next sample)."""

@@ -348,7 +348,8 @@ def make_lane_stepper(fun, lanes: int):
             j0, j1, j2, j3, j4 = group(g, nr)
             if rows.shape[0] != 0:
                 j0, j1, j2, j3, j4 = rows[j0], rows[j1], rows[j2], rows[j3], rows[j4]
-            a0, a1, a2, a3, a4 = sums(A[i], i, -1, K, ny, j0, j1, j2, j3, j4)
+            # np.int64: a literal -1 would compile sums a second time (Literal[int](-1))
+            a0, a1, a2, a3, a4 = sums(A[i], i, np.int64(-1), K, ny, j0, j1, j2, j3, j4)
             st(dst, j0 * L, ld(y, j0 * L) + hv * a0)
             st(dst, j1 * L, ld(y, j1 * L) + hv * a1)
             st(dst, j2 * L, ld(y, j2 * L) + hv * a2)

@@ -160,7 +160,9 @@ def _dopri5() -> Tableau:
 
 def _dop853() -> Tableau:
     s = _d8.N_STAGES
-    A = np.array(_d8.A)[: s + 1, : s + 1]
+    # contiguous, as every tableau's: its rows are then the same array type as B and E (one
+    # compiled specialisation of the stepper's sums for both)
+    A = np.ascontiguousarray(np.array(_d8.A)[: s + 1, : s + 1])
     C = np.array(_d8.C)[: s + 1]
     E5 = np.zeros(s + 1)
     E5[: len(_d8.E5)] = _d8.E5
