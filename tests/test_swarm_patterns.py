@@ -120,3 +120,19 @@ def test_simulate_takes_patterns_and_prints_the_collective_measures(capsys):
     assert "groups:K needs an integer K in [1, 3]" in capsys.readouterr().err
     assert cli.main(["simulate", "--phases", "splay", "--dphi", "1"]) == 2
     assert "give one of --dphi, --phases" in capsys.readouterr().err
+
+
+def test_a_sweep_spec_takes_a_named_pattern(tmp_path):
+    from sleighsync.sweep import SpecError, SweepSpec
+    from sleighsync.sweep.tasks import Tasks
+
+    text = ('[system]\nn_sleighs = 4\nt_end = 200.0\n[system.params]\nphi = "{phi}"\n'
+            'theta0 = "random:3"\n')
+    spec = SweepSpec.from_toml(text.format(phi="splay"))
+    assert spec.system.params == {"phi": "splay", "theta0": "random:3"}
+    s = Tasks(spec).system(0)
+    assert np.allclose(s.sleigh_values("phi"), phase_pattern("splay", 4))
+    assert list(s.sleigh_values("theta0")) == heading_pattern("random:3", 4)
+    assert SweepSpec.from_dict(spec.to_dict()) == spec  # the name is the canonical form
+    with pytest.raises(SpecError, match=r"`system\.params\.phi`: .*groups:K needs an integer"):
+        SweepSpec.from_toml(text.format(phi="groups:9"))

@@ -46,7 +46,7 @@ from ..limits import (
     check_tasks,
 )
 from ..options import RunOptions
-from ..params import ALL_PARAMS, DEFAULT_THETA0_RULE, MODELS, SLEIGH_PARAMS
+from ..params import ALL_PARAMS, DEFAULT_THETA0_RULE, MODELS, SLEIGH_PARAMS, _pattern
 from .canonical import _toml_value
 from .values import (
     SpecError,
@@ -78,6 +78,18 @@ mistake)."""
 # table row): measured 4.0-4.3 kB with tracemalloc for two sleighs (chunks of 256 and 2048)
 CHUNK_BYTES_PER_TASK = 3000
 CHUNK_BYTES_PER_SLEIGH = 1000
+def _named(name: str, value: str, key: str, n: int) -> str:
+    """A pattern of phases (``phi = "splay"``) or initial headings (``theta0 = "random:3"``),
+    checked for ``n`` sleighs: the spec keeps the name, each task's system resolves it."""
+    from ..swarm.patterns import heading_pattern, phase_pattern
+
+    try:
+        (phase_pattern if name == "phi" else heading_pattern)(value, n)
+    except ValueError as exc:
+        raise SpecError(f"`{key}`: {exc}") from None
+    return value.strip()
+
+
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class SystemSpec:
@@ -143,6 +155,9 @@ class SystemSpec:
             if name not in ALL_PARAMS and name != "dphi":
                 raise SpecError(f"`{key}`: unknown parameter; allowed: "
                                 f"{', '.join(ALL_PARAMS)}, dphi")
+            if name in ("phi", "theta0") and _pattern(value) is not None:
+                out[name] = _named(name, value, key, self.n_sleighs)  # "splay", "random:3"
+                continue
             out[name] = _param_value(name, value, key)
             if isinstance(out[name], tuple) and len(out[name]) != self.n_sleighs:
                 raise SpecError(f"`{key}` takes one value or one per sleigh ({self.n_sleighs}), "
