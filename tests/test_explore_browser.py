@@ -4,7 +4,7 @@ The server runs as the command a user types (a subprocess on a free port of 127.
 test opens the page, types π into the Δφ entry where 0 was, and checks that the readout goes
 from opposed to aligned headings and that the scene is drawn anew (a screenshot of the paused
 scene differs). It logs the latency from the key press to the new readout, and saves a
-screenshot (``SLEIGHSYNC_ARTIFACTS``, default ``test-artifacts/``; the README's is one).
+screenshot (``SLEIGHSYNC_ARTIFACTS``, default a temporary folder; the README's is one).
 
 Skipped only where no browser can be had: Chromium and chromedriver are Debian packages that
 ``make install`` / ``make test`` install with apt-get when they are missing.
@@ -20,10 +20,13 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import pytest
+
+pytestmark = pytest.mark.browser  # headless Debian chromium; `-m "not browser"` leaves it out
 
 log = logging.getLogger(__name__)
 
@@ -177,7 +180,10 @@ def _scene_png(driver):
 
 
 def _artifacts() -> Path:
-    d = Path(os.environ.get("SLEIGHSYNC_ARTIFACTS", ROOT / "test-artifacts"))
+    """Where the screenshots go: ``SLEIGHSYNC_ARTIFACTS`` (``docs/images`` renews the README's),
+    else a folder of the system's temporary directory, never the source tree."""
+    d = Path(os.environ.get("SLEIGHSYNC_ARTIFACTS",
+                            Path(tempfile.gettempdir()) / "sleighsync-test-artifacts"))
     d.mkdir(parents=True, exist_ok=True)
     return d
 

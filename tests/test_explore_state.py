@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import math
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -144,19 +143,20 @@ def test_recentring_keeps_the_motion_relative_to_the_platform():
 # ---------------------------------------------------------------------------------------------
 def test_latest_drops_stale_results_and_skips_superseded_jobs():
     applied, ran = [], []
-    gate = threading.Event()
+    gate, started = threading.Event(), threading.Event()
     w = Latest("test")
 
     def job(k, wait=False):
         def run():
             ran.append(k)
             if wait:
+                started.set()
                 gate.wait(5)
             return k
         return run
 
     w.submit(job(1, wait=True), applied.append, pytest.fail)  # running, will be stale
-    time.sleep(0.05)
+    assert started.wait(5)  # job 1 runs before the next two are submitted
     w.submit(job(2), applied.append, pytest.fail)  # waits behind 1, superseded by 3
     w.submit(job(3), applied.append, pytest.fail)
     gate.set()
