@@ -139,13 +139,17 @@ def _damage(cache: Path, kind: str) -> list[Path]:
             p.write_bytes(data[: len(data) // 2])
         elif kind == "nbi":
             p.write_bytes(b"\x80\x04garbage, not a pickle" * 10)
+        elif kind == "dir":  # a folder in the file's place
+            p.unlink()
+            p.mkdir()
+            (p / "x").write_text("x")
         else:
             p.unlink()
             os.mkfifo(p)
     return files
 
 
-@pytest.mark.parametrize("kind", ["nbc", "nbi", "fifo"])
+@pytest.mark.parametrize("kind", ["nbc", "nbi", "fifo", "dir"])
 def test_a_damaged_cache_is_removed_and_compiled_again_with_one_warning(tmp_path, kind):
     """A truncated data file gave an UnpicklingError traceback, a garbage index another, a FIFO
     hung the reader: now the file is removed, the kernel compiled again (the same numbers), one
@@ -176,6 +180,8 @@ def test_a_damaged_cache_is_removed_and_compiled_again_with_one_warning(tmp_path
     third = run()  # the recompiled kernel was saved anew, checksummed
     assert third.returncode == 0 and third.stderr == "" and third.stdout == first.stdout
     assert not any(p.is_fifo() for p in (tmp_path / "cache").rglob("*"))
+    assert not any(p.is_dir() and p.suffix in (".nbi", ".nbc")
+                   for p in (tmp_path / "cache").rglob("*"))
 
 
 @pytest.mark.slow  # compiles the engine in a fresh cache, then its runner again

@@ -448,3 +448,32 @@ def test_force_resume_and_repair_leave_any_folder_that_is_not_a_store_unchanged(
             err = capsys.readouterr().err
             assert rc == 2 and "Traceback" not in err, (i, args, err)
             assert snapshot(tmp_path) == before, (i, args, err)
+
+
+# ------------------------------------------------------------------ found by the probes' re-run
+def test_a_dangling_link_as_out_is_one_line_not_a_recursion(tmp_path, spec_path, capsys):
+    link = tmp_path / "dlink"
+    link.symlink_to(tmp_path / "nowhere")
+    for force in ([], ["--force"]):
+        err = one_line(["sweep", spec_path, "--out", str(link), *force], capsys)
+        assert "symbolic link to nothing" in err
+    assert link.is_symlink() and not (tmp_path / "nowhere").exists()
+
+
+def test_force_sets_a_folder_named_like_a_chunk_aside(store, spec_path, reference, capsys):
+    os.unlink(chunk(store, 1))
+    os.mkdir(chunk(store, 1))
+    with open(os.path.join(chunk(store, 1), "notes.txt"), "w") as fh:
+        fh.write("mine")
+    assert main(["sweep", spec_path, "--out", store, "--force", "--quiet"]) == 0
+    assert_equals_reference(store, reference)
+    kept = os.path.join(store, "results", ".damaged-" + os.path.basename(chunk(store, 1)))
+    assert open(os.path.join(kept, "notes.txt")).read() == "mine"  # kept, out of the way
+
+
+def test_a_marker_that_is_a_link_says_so(tmp_path, spec_path, capsys):
+    d = tmp_path / "s"
+    d.mkdir()
+    (d / MARKER).symlink_to("/dev/zero")
+    err = one_line(["sweep", spec_path, "--out", str(d), "--force"], capsys)
+    assert f"its {MARKER} is not a sleighsync marker" in err and f"no {MARKER}" not in err

@@ -93,3 +93,19 @@ def test_resuming_with_other_options_names_them(tmp_path, capsys):
     assert cli.main([*args, "--starts", "3"]) == 2
     err = capsys.readouterr().err
     assert "starts 2 -> 3" in err and err.count("\n") == 1
+
+
+def test_a_study_never_writes_through_a_linked_runs_folder(tmp_path, capsys):
+    out = tmp_path / "s"
+    args = ["swarm", "--out", str(out), "--n", "2", "--patterns", "equal", "--scales", "fixed",
+            "--starts", "1", "--t-max", "300", "--no-clip", "--quiet"]
+    assert cli.main(args) == 0
+    victim = tmp_path / "victim"
+    victim.mkdir()
+    import shutil
+
+    shutil.rmtree(out / "runs")
+    (out / "runs").symlink_to(victim)
+    assert cli.main(args) == 2
+    assert "never followed" in capsys.readouterr().err
+    assert os.listdir(victim) == []

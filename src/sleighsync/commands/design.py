@@ -48,6 +48,8 @@ def register(sub) -> None:
     p.add_argument("--basin-starts", type=int, default=64, metavar="K",
                    help="fresh starts of the certificate (default 64)")
     p.add_argument("--no-certify", action="store_true", help="the search alone")
+    p.add_argument("--max-tasks", type=int, default=10_000_000, metavar="N",
+                   help="refuse a design of more runs than this (default 10,000,000)")
     p.add_argument("--json", action="store_true", help="print the design as one JSON object")
     p.add_argument("--out", metavar="DIR",
                    help="also write DIR/design.json and DIR/design.toml (DIR new or empty)")
@@ -67,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
     d = design(args.n_sleighs, args.objective, vary=args.vary, starts=args.starts,
                budget=args.budget, seed=args.seed, quantile=args.quantile,
                speed_floor=args.speed_floor, basin_starts=args.basin_starts,
-               certify=not args.no_certify, progress=not (args.quiet or args.json))
+               certify=not args.no_certify, progress=not (args.quiet or args.json),
+               max_tasks=args.max_tasks)
     doc = d.to_dict()
     if args.out is not None:
         os.makedirs(args.out, exist_ok=True)

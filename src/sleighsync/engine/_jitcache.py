@@ -29,6 +29,7 @@ from __future__ import annotations
 import hashlib
 import os
 import pickle
+import shutil
 import stat
 import threading
 import warnings
@@ -103,9 +104,13 @@ def install_locator(folder: Path, digest: str) -> None:
 
 
 def _damaged(path: str, why: str) -> None:
-    """Remove the damaged cache file ``path`` and say so, once per process."""
+    """Remove the damaged cache file ``path`` (a folder in its place too: it is the cache's
+    name, never a user's) and say so, once per process."""
     try:
-        os.unlink(path)
+        if os.path.isdir(path) and not os.path.islink(path):
+            shutil.rmtree(path)
+        else:
+            os.unlink(path)
     except OSError:
         pass
     if not _WARNED.is_set():

@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..limits import check_count, check_n_sleighs
+from ..limits import MAX_TASKS, check_count, check_n_sleighs
 from .collective import DRIFT_TOL
 from .patterns import heading_pattern, phase_pattern
 
@@ -287,7 +287,8 @@ def design(n_sleighs: int, objective: str | Callable = "formation-speed", *,
            quantile: float | None = None, B: float = 1.0,
            B_bounds: tuple[float, float] = (0.5, 1.5), t_max: float = 3000.0,
            steady_tol: float = 1e-6, speed_floor: float = 0.01, certify: bool = True,
-           basin_starts: int = 64, progress: Any = None, **system_kw: Any) -> Design:
+           basin_starts: int = 64, progress: Any = None, max_tasks: int = MAX_TASKS,
+           **system_kw: Any) -> Design:
     """Find the phases (and amplitudes) of ``n_sleighs`` sleighs that maximise ``objective``
     (module docstring), robustly over ``starts`` random initial-heading sets.
 
@@ -325,6 +326,8 @@ def design(n_sleighs: int, objective: str | Callable = "formation-speed", *,
         periodic orbit and multipliers, and score the named patterns.
     basin_starts : int, default 64
         The certificate's fresh starts.
+    max_tasks : int, default 10000000
+        Refuse a design of more runs than this (every candidate's starts, the certificate's).
     progress : bool, callable or None, default None
         ``True`` for a progress bar (generation, best score, evaluations), or a callable
         ``(generation, best_score, evaluations)``.
@@ -359,6 +362,14 @@ def design(n_sleighs: int, objective: str | Callable = "formation-speed", *,
     if not (isinstance(steady_tol, (int, float)) and 1e-12 <= steady_tol <= 1e-2):
         raise ValueError(f"`steady_tol` must be a speed [m/s] in [1e-12, 1e-2], got "
                          f"{steady_tol!r}")
+    from ..limits import check_memory, check_tasks
+
+    runs = budget * starts + (basin_starts + len(NAMED) * starts if certify else 0)
+    check_tasks(runs, f"a design of {budget:,} candidates x {starts} starts", max_tasks,
+                advice="a smaller --budget or fewer --starts", unit="runs")
+    batch = min(budget, 15 * (n - 1 + (n if vary == "phases,B" else 0))) * starts
+    check_memory(batch * (4000 + 1000 * n), f"one generation of {batch:,} runs of {n} sleighs",
+                 "a smaller --budget or fewer --starts")
     heads = np.array([heading_pattern(f"random:{seed * 1000 + k}", n) for k in range(starts)])
     ev = Evaluator(n, objective, vary, heads, t_max=float(t_max), steady_tol=float(steady_tol),
                    B=B, speed_floor=speed_floor,
@@ -379,6 +390,9 @@ def design(n_sleighs: int, objective: str | Callable = "formation-speed", *,
         init[j] = [p % _TWO_PI for p in phase_pattern(name, n)[1:]] + \
             [min(max(a, lo), hi) for a in amps]
     report = _progress(progress, maxiter)  # the callback runs once a generation after the first
+    if report is not None and hasattr(report, "note"):
+        report.note(f"design: {pop} candidates a generation x {starts} starts; the first "
+                    f"generation runs now, then {maxiter} more")
     gen = [0]
 
     def callback(intermediate_result) -> None:
@@ -417,6 +431,7 @@ def _progress(progress: Any, total: int) -> Any:
         bar.update(g, text=f"best {best:.6g}, {evals} evaluations")
 
     report.close = bar.close  # type: ignore[attr-defined]
+    report.note = bar.note  # type: ignore[attr-defined]
     return report
 
 

@@ -135,9 +135,10 @@ def claim_out(out: str, config: StudyConfig) -> None:
         if _is_study(out):
             return
         names = sorted(os.listdir(out))
+        why = (f"its {MARKER} is not a study's" if MARKER in names else f"no {MARKER}")
         raise ValueError(f"--out {out!r} holds files that are no sleighsync swarm study "
-                         f"({', '.join(names[:3])}{' ...' if len(names) > 3 else ''}; no "
-                         f"{MARKER}): choose an empty or new folder")
+                         f"({', '.join(names[:3])}{' ...' if len(names) > 3 else ''}; {why}): "
+                         "choose an empty or new folder")
     os.makedirs(out, exist_ok=True)
     _write_marker(out, config)
 
@@ -202,7 +203,11 @@ def run_study(out: str, config: StudyConfig = FULL, *, workers: int | None = Non
         check_workers(workers, "--workers")
     _check_resumable(out, config)
     claim_out(out, config)
-    os.makedirs(os.path.join(out, "runs"), exist_ok=True)
+    runs = os.path.join(out, "runs")
+    if os.path.islink(runs) or (os.path.lexists(runs) and not os.path.isdir(runs)):
+        raise ValueError(f"{runs} is not the study's folder of runs (a link or a file: never "
+                         "followed); move it away to resume the study")
+    os.makedirs(runs, exist_ok=True)
     cells = config.cells()
     total = len(cells) * config.starts
     prog = as_progress(progress, "swarm", "runs")
@@ -233,6 +238,8 @@ def load_study(out: str) -> pd.DataFrame:
     with open(os.path.join(out, MARKER), encoding="utf-8") as fh:
         config = StudyConfig(**{k: tuple(v) if isinstance(v, list) else v
                                 for k, v in json.load(fh)["config"].items()})
+    if os.path.islink(os.path.join(out, "runs")):
+        raise ValueError(f"{out}/runs is a symbolic link: a study's runs are never followed")
     parts = []
     for n, pattern, scale in config.cells():
         path = os.path.join(out, "runs", cell_name(n, pattern, scale))

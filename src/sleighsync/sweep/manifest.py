@@ -188,10 +188,10 @@ def what_is(path: str) -> str | None:
     manifest, problem = manifest_json(path)
     if manifest is not None:
         return None
-    if problem == MISSING:
-        problem = f"no {MARKER}, no {MANIFEST}"
-    elif MARKER in names:
+    if MARKER in names:  # (a link, a FIFO, another file of that name)
         problem = f"its {MARKER} is not a sleighsync marker"
+    elif problem == MISSING:
+        problem = f"no {MARKER}, no {MANIFEST}"
     else:
         problem = f"no {MARKER}; {MANIFEST}: {problem}"
 

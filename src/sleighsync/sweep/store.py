@@ -140,13 +140,19 @@ class SweepStore:
         marker written before anything else); any other folder is refused before anything is
         written there. The folder's parent must exist."""
         store = cls(path)
+        if os.path.islink(store.path) and not os.path.exists(store.path):
+            raise StoreError(f"{doing} {store.path} is a symbolic link to nothing "
+                             f"({os.readlink(store.path)!r}); give a folder")
         if os.path.exists(store.path) and not os.path.isdir(store.path):
             raise StoreError(f"{doing} {store.path} exists and is not a directory")
         what = what_is(store.path)
         if what == MISSING:
             try:
                 os.mkdir(store.path)
-            except FileExistsError:  # made meanwhile: look again
+            except FileExistsError:  # made meanwhile by another writer: look once more
+                if not os.path.isdir(store.path):
+                    raise StoreError(f"{doing} {store.path} exists and is not a directory") \
+                        from None
                 return cls.claim(path, doing)
             except FileNotFoundError:
                 parent = os.path.dirname(os.path.abspath(store.path))
@@ -310,9 +316,11 @@ class SweepStore:
         if os.path.isdir(self.results):
             for f in os.listdir(self.results):
                 p = os.path.join(self.results, f)
-                if (CHUNK_RE.match(f) or f == JOURNAL or f.startswith((DAMAGED, TMP_PREFIX))) \
-                        and not os.path.isdir(p):
+                ours = CHUNK_RE.match(f) or f == JOURNAL or f.startswith((DAMAGED, TMP_PREFIX))
+                if ours and not os.path.isdir(p):
                     os.unlink(p)
+                elif ours and not f.startswith(DAMAGED):  # a folder where a chunk goes: kept,
+                    set_aside(self.results, f, DAMAGED)  # out of the chunk's way
 
     def _check_chunks_belong(self, scan: Scan) -> None:
         """Refuse a manifest that none of the chunk files agrees with (edited or replaced)."""
