@@ -410,7 +410,7 @@ def _cpu_seconds() -> float:
 
 class StageClock:
     """Wall and CPU time of consecutive stages: :meth:`mark` ends the open stage and opens the
-    next; :attr:`rows` holds ``(label, wall seconds, CPU seconds)`` of every ended stage."""
+    next; ``rows`` holds ``(label, wall seconds, CPU seconds)`` of every ended stage."""
 
     def __init__(self) -> None:
         self.rows: list[tuple[str, float, float]] = []
