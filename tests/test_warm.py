@@ -35,6 +35,7 @@ def test_after_warm_nothing_is_compiled(tmp_path):
     out = subprocess.run([*exe, "warm"], env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     assert "kernels cached in" in out.stderr and "warning" not in out.stderr
+    assert "compiling the engine once" not in out.stderr  # warm says its stages instead
     cached = _files(tmp_path)
     assert any(f.endswith(".nbc") for f in cached)
     use = subprocess.run([sys.executable, "-c", USES], env=env,

@@ -57,15 +57,21 @@ def warm(say=None) -> list[tuple[str, float]]:
     seconds)]``. ``say(text)`` is told each stage as it starts."""
     import warnings
 
+    from ..engine.ensemble import SAY_COMPILING
+
     out = []
-    for label, name in STAGES:
-        if say:
-            say(label)
-        t0 = time.perf_counter()
-        with warnings.catch_warnings():  # the tiny runs do not settle, and need not
-            warnings.simplefilter("ignore")
-            STEPS[name]()
-        out.append((label, time.perf_counter() - t0))
+    SAY_COMPILING.off = True  # warm says what it compiles, stage by stage
+    try:
+        for label, name in STAGES:
+            if say:
+                say(label)
+            t0 = time.perf_counter()
+            with warnings.catch_warnings():  # the tiny runs do not settle, and need not
+                warnings.simplefilter("ignore")
+                STEPS[name]()
+            out.append((label, time.perf_counter() - t0))
+    finally:
+        SAY_COMPILING.off = False
     return out
 
 

@@ -14,6 +14,7 @@ import html
 import math
 import os
 import sys
+import threading
 import warnings
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -110,6 +111,9 @@ def _dealt(idx: list[int], n_chunks: int) -> list[int]:
 COMPILING = ("compiling the engine once, about 20-30 s (`sleighsync warm` does it ahead, "
              "`make install` runs it)")
 """What a run says on stderr when its kernels are neither loaded nor in the on-disk cache."""
+SAY_COMPILING = threading.local()
+"""``SAY_COMPILING.off = True`` in a thread silences :data:`COMPILING` there (``sleighsync warm``
+says what it compiles itself)."""
 
 
 def _cached(run) -> bool:
@@ -162,7 +166,8 @@ def run_batch(groups, t_end, steady, steady_tol, rtol, atol, max_steps, tab, sam
                 "loading the compiled engine from its cache (about a second)")
         if note is not None:
             note(text)
-        elif compiling:  # a wait of tens of seconds says why, even with no progress shown
+        elif compiling and not getattr(SAY_COMPILING, "off", False):  # a wait of tens of
+            # seconds says why, even with no progress shown
             print(f"sleighsync: {text}", file=sys.stderr, flush=True)
 
     def chunk(job):
