@@ -10,6 +10,7 @@ callback animates the scene over the last :data:`.state.SCENE_WINDOW` seconds of
 
 from __future__ import annotations
 
+import asyncio
 import html
 import logging
 import math
@@ -70,6 +71,21 @@ def _one_line(exc: BaseException) -> str:
     return text[0] if text else type(exc).__name__
 
 
+def _served_doc():
+    """The document of the session this runs in, when it runs on a server's event loop; else
+    None. Bokeh's current document outlives a server that ran in this process (a test, a
+    script that served first): an explorer made later, outside any session, must not send its
+    updates to that server's stopped loop."""
+    doc = pn.state.curdoc
+    if doc is None or doc.session_context is None:
+        return doc
+    try:
+        asyncio.get_running_loop()
+    except RuntimeError:  # no event loop runs here: not inside a served session
+        return None
+    return doc
+
+
 class Explorer(pn.viewable.Viewer):
     """The live explorer of one system: ``Explorer(inputs)`` or ``sleighsync.explorer(...)``.
 
@@ -92,7 +108,7 @@ class Explorer(pn.viewable.Viewer):
         self._syncing = False
         self._started: dict[str, float] = {}
         self._callback = None
-        self._doc = pn.state.curdoc
+        self._doc = _served_doc()
         self._runs = Latest("run", self._dispatch)
         self._fig5 = Latest("fig5", self._dispatch)
         self._orbits = Latest("orbit", self._dispatch)
@@ -108,7 +124,7 @@ class Explorer(pn.viewable.Viewer):
 
     def _start(self) -> None:
         """The first run and Fig. 5 panel (when the page is loaded in a browser)."""
-        self._doc = pn.state.curdoc or self._doc
+        self._doc = _served_doc() or self._doc
         self._submit_run(time.perf_counter())
         self._submit_fig5(FIG5_COARSE, time.perf_counter())
 
@@ -233,7 +249,7 @@ class Explorer(pn.viewable.Viewer):
 
     def __panel__(self) -> pn.viewable.Viewable:
         if self._callback is None:
-            self._doc = pn.state.curdoc or self._doc
+            self._doc = _served_doc() or self._doc
             self._callback = pn.state.add_periodic_callback(self._tick, period=FRAME_MS)
             if self._doc is not None and self._doc.session_context is not None:
                 pn.state.on_session_destroyed(lambda ctx: self.close())
@@ -274,7 +290,7 @@ class Explorer(pn.viewable.Viewer):
     def _on_field(self, name: str, text: Any) -> None:
         """Check the change; show one line if bad (the last good result stays), else run."""
         started = time.perf_counter()
-        self._doc = pn.state.curdoc or self._doc
+        self._doc = _served_doc() or self._doc
         key = "freq" if name in ("beta", "Omega") else name
         try:
             new = with_field(self.inputs, name, text)
@@ -386,7 +402,7 @@ class Explorer(pn.viewable.Viewer):
 
     def _on_orbit(self, event) -> None:
         inputs = self.inputs
-        self._doc = pn.state.curdoc or self._doc
+        self._doc = _served_doc() or self._doc
         self.orbit_busy.value = True
         self.orbit_readout.object = "shooting for the orbit ..."
         self._started["orbit"] = time.perf_counter()
