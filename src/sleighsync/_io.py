@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import tempfile
 from collections.abc import Callable
+from typing import Any
 
 TMP_PREFIX = ".tmp-"
 PROBE_PREFIX = ".probe-"  # check_writable's probe: not a writer's temporary file
@@ -86,3 +87,48 @@ def check_out_dir(path: str, option: str) -> None:
         check_writable(os.path.join(full, "probe"), option)
     else:
         check_writable(full, option)  # the folder to be made: its parent must exist
+
+
+def read_json_marker(path: str, limit: int = 1 << 24) -> Any:
+    """The JSON of the marker file ``path`` (a regular file, never a link, at most ``limit``
+    bytes), or None when there is no such file or it does not parse."""
+    import json
+    import stat
+
+    try:
+        st = os.lstat(path)
+        if not stat.S_ISREG(st.st_mode) or st.st_size > limit:
+            return None
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return None
+
+
+def claim_folder(out: str, marker: str, is_ours: Callable[[str], bool], doc: Any,
+                 what: str) -> bool:
+    """Make ``out`` a folder of ``what`` (a reproduction, a swarm study), or refuse with
+    ``ValueError``: a new or empty folder gets the JSON ``doc`` as ``out/marker`` before anything
+    else is written (returns True); a folder that ``is_ours`` is taken as it is (False); any
+    other folder is refused, none of its files touched."""
+    import json
+
+    if os.path.lexists(out) and not os.path.isdir(out):
+        raise ValueError(f"--out {out!r} is a file, not a folder")
+    if os.path.isdir(out) and os.listdir(out):
+        if is_ours(out):
+            return False
+        names = sorted(os.listdir(out))
+        more = f" and {len(names) - 3} more" if len(names) > 3 else ""
+        why = f"its {marker} is not a {what}'s" if marker in names else f"no {marker}"
+        raise ValueError(f"--out {out!r} holds files that are no {what} "
+                         f"({', '.join(names[:3])}{more}; {why}): choose an empty or new folder")
+    os.makedirs(out, exist_ok=True)
+    text = json.dumps(doc, indent=1) + "\n"
+
+    def write(tmp: str) -> None:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+
+    write_atomic(os.path.join(out, marker), write)
+    return True

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import stat
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -24,7 +23,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from .._io import write_atomic
+from .._io import claim_folder, read_json_marker, write_atomic
 from ..defaults import (
     DEFAULT_LYAP_T_END,
     DEFAULT_OVERLAY_DPHI,
@@ -474,14 +473,7 @@ def _replace_manifest(out: str, files: list[str], models: list[str], config: str
 
 def _is_reproduction(out: str) -> bool:
     """Whether ``out/manifest.json`` is a reproduction's manifest (its marker)."""
-    path = os.path.join(out, MANIFEST)
-    try:
-        if not stat.S_ISREG(os.lstat(path).st_mode) or os.path.getsize(path) > 1 << 24:
-            return False
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except (OSError, ValueError):
-        return False
+    doc = read_json_marker(os.path.join(out, MANIFEST))
     return isinstance(doc, dict) and isinstance(doc.get("files"), list) \
         and isinstance(doc.get("models"), list)
 
@@ -491,24 +483,8 @@ def claim_out(out: str) -> None:
     (a manifest listing no file yet) before anything else is written; a folder that has one is
     an earlier reproduction, taken over; any other folder is refused with ``ValueError`` (its
     files are the user's: none is overwritten or removed)."""
-    if os.path.lexists(out) and not os.path.isdir(out):
-        raise ValueError(f"--out {out!r} is a file, not a folder")
-    if os.path.isdir(out) and os.listdir(out):
-        if _is_reproduction(out):
-            return
-        shown = sorted(os.listdir(out))
-        more = f" and {len(shown) - 3} more" if len(shown) > 3 else ""
-        raise ValueError(f"--out {out!r} holds files that are no sleighsync reproduction "
-                         f"({', '.join(shown[:3])}{more}; no manifest.json of one): choose an "
-                         f"empty or new folder")
-    os.makedirs(out, exist_ok=True)
-    doc = json.dumps({"models": [], "config": None, "files": []}, indent=1) + "\n"
-
-    def write(tmp: str) -> None:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(doc)
-
-    write_atomic(os.path.join(out, MANIFEST), write)
+    claim_folder(out, MANIFEST, _is_reproduction, {"models": [], "config": None, "files": []},
+                 "sleighsync reproduction")
 
 
 def reproduce(out: str, models: Sequence[str] = PAPER_MODELS, *, config: Config = FULL,

@@ -14,12 +14,11 @@ import json
 import math
 import os
 import re
-import stat
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING
 
-from .._io import write_atomic
+from .._io import claim_folder, read_json_marker, write_atomic
 from ..params import ALL_PARAMS
 from ..progress import as_progress
 from .patterns import SCALINGS, phase_pattern, scaled_platform
@@ -113,43 +112,34 @@ def cell_spec(n: int, pattern: str, scale: str, config: StudyConfig):
     return SweepSpec(system=system, axes=(axis,), combine="product", chunk_size=8)
 
 
+KIND = "sleighsync swarm study"
+"""The ``kind`` a study's marker says it is."""
+
+
 def _is_study(out: str) -> bool:
-    path = os.path.join(out, MARKER)
-    try:
-        if not stat.S_ISREG(os.lstat(path).st_mode) or os.path.getsize(path) > 1 << 20:
-            return False
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except (OSError, ValueError):
-        return False
-    return isinstance(doc, dict) and doc.get("kind") == "sleighsync swarm study"
+    doc = read_json_marker(os.path.join(out, MARKER), 1 << 20)
+    return isinstance(doc, dict) and doc.get("kind") == KIND
 
 
 def claim_out(out: str, config: StudyConfig) -> None:
     """Make ``out`` the study's folder: a new or empty one gets the marker first; one with the
     marker of a study is taken (resumed: its stored cells are kept); anything else is refused
     with ``ValueError`` (nothing of it is touched)."""
-    if os.path.lexists(out) and not os.path.isdir(out):
-        raise ValueError(f"--out {out!r} is a file, not a folder")
-    if os.path.isdir(out) and os.listdir(out):
-        if _is_study(out):
-            return
-        names = sorted(os.listdir(out))
-        why = (f"its {MARKER} is not a study's" if MARKER in names else f"no {MARKER}")
-        raise ValueError(f"--out {out!r} holds files that are no sleighsync swarm study "
-                         f"({', '.join(names[:3])}{' ...' if len(names) > 3 else ''}; {why}): "
-                         "choose an empty or new folder")
-    os.makedirs(out, exist_ok=True)
-    _write_marker(out, config)
+    claim_folder(out, MARKER, _is_study, _marker(config), "sleighsync swarm study")
+
+
+def _marker(config: StudyConfig) -> dict:
+    """What ``out/study.json`` holds: the marker, and the config :func:`load_study` reads."""
+    return {"kind": KIND, "config": asdict(config)}
 
 
 def _write_marker(out: str, config: StudyConfig) -> None:
-    """``out/study.json``: the marker, and the config :func:`load_study` reads the cells of."""
-    doc = json.dumps({"kind": "sleighsync swarm study", "config": asdict(config)}, indent=1)
+    """Record ``config`` in the study's marker (once every cell of it is stored)."""
+    text = json.dumps(_marker(config), indent=1) + "\n"
 
     def write(tmp: str) -> None:
         with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(doc + "\n")
+            fh.write(text)
 
     write_atomic(os.path.join(out, MARKER), write)
 
