@@ -48,8 +48,8 @@ def test_the_score_is_reproduced_from_fresh_starts_and_beats_the_patterns(n):
     if d.converged:  # every fresh start of the certificate settled: the score is the state's
         assert d.certified_score == pytest.approx(d.score, rel=1e-4)
         assert again.min() == pytest.approx(d.score, rel=1e-4)
-    else:  # the certificate says so, and then no start is counted as reaching the target
-        assert not tab["converged"].all() or d.basin_share < 1.0
+    else:  # some fresh start did not settle, and an unsettled start never counts as a hit
+        assert d.basin_share <= 11 / 12
 
 
 def test_a_seed_gives_the_same_design():

@@ -107,8 +107,7 @@ def test_simulate_takes_patterns_and_prints_the_collective_measures(capsys):
     assert cli.main(["simulate", "--n-sleighs", "4", "--phases", "splay", "--theta0",
                      "random:3", "--t-end", "200", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert np.allclose(d["params"]["sleighs"][1]["phi"], PI / 2) if "sleighs" in d["params"] \
-        else True
+    assert np.allclose(d["params"]["phi"], phase_pattern("splay", 4))  # the pattern was used
     c = d["collective"]
     for key in ("R1", "R2", "mean_heading", "n_clusters", "cluster_sizes", "cluster_headings",
                 "formation_speed", "formation_efficiency", "drifting", "speed_spread"):
