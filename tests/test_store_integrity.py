@@ -22,6 +22,8 @@ import time
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+import store_case
+from store_case import SPEC, assert_equals_reference, chunk
 
 from sleighsync import load_sweep
 from sleighsync.cli import main
@@ -30,55 +32,8 @@ from sleighsync.sweep.chunks import META_KEY, SPEC_KEY, ChunkError, read_journal
 from sleighsync.sweep.repair import repair_store
 from sleighsync.sweep.store import SweepStore
 
-SPEC = """
-[system]
-t_end = 20.0
-average_periods = 2
-[axes.dphi]
-start = 0.0
-stop = "2*pi"
-num = 12
-endpoint = false
-[axes.theta0]
-uniform = [0.0, "2*pi"]
-samples = 4
-seed = 7
-[run]
-chunk_size = 8
-"""  # 48 tasks in 6 chunks of 8, 20 s each: a fraction of a second
-
-
-def chunk(store, c: int) -> str:
-    return os.path.join(store, "results", f"chunk-{c:06d}.parquet")
-
-
-@pytest.fixture(scope="module")
-def spec_path(tmp_path_factory):
-    path = tmp_path_factory.mktemp("spec") / "small.toml"
-    path.write_text(SPEC)
-    return str(path)
-
-
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory, spec_path):
-    """An uninterrupted run and its table."""
-    out = str(tmp_path_factory.mktemp("ref") / "store")
-    run_sweep(spec_path, out)
-    return out, load_sweep(out)
-
-
-@pytest.fixture
-def store(reference, tmp_path):
-    out = str(tmp_path / "store")
-    shutil.copytree(reference[0], out)
-    return out
-
-
-def assert_equals_reference(out, reference):
-    got = load_sweep(out)
-    assert got.attrs["complete"] and got.attrs["problems"] == []
-    pd.testing.assert_frame_equal(got, reference[1], check_exact=True)
-    assert list(got["task"]) == list(range(48))
+# the fixtures of the small sweep this file damages (tests/store_case.py)
+spec_path, reference, store = store_case.spec_path, store_case.reference, store_case.store
 
 
 def resume(out, capsys) -> str:

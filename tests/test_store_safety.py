@@ -21,6 +21,8 @@ import tracemalloc
 
 import pandas as pd
 import pytest
+import store_case
+from store_case import assert_equals_reference, chunk
 
 import sleighsync.sweep.chunks as chunks_mod
 import sleighsync.sweep.store as store_mod
@@ -28,56 +30,11 @@ from sleighsync import load_sweep
 from sleighsync.cli import main
 from sleighsync.sweep import StoreError, run_sweep
 
-SPEC = """
-[system]
-t_end = 20.0
-average_periods = 2
-[axes.dphi]
-start = 0.0
-stop = "2*pi"
-num = 12
-endpoint = false
-[axes.theta0]
-uniform = [0.0, "2*pi"]
-samples = 4
-seed = 7
-[run]
-chunk_size = 8
-"""  # 48 tasks in 6 chunks of 8, 20 s each: a fraction of a second
+# the fixtures of the small sweep this file damages (tests/store_case.py)
+spec_path, reference, store = store_case.spec_path, store_case.reference, store_case.store
 
 
 MARKER = ".sleighsync-store"  # a store's own marker (sleighsync.sweep.manifest.MARKER)
-
-
-def chunk(store, c: int) -> str:
-    return os.path.join(store, "results", f"chunk-{c:06d}.parquet")
-
-
-@pytest.fixture(scope="module")
-def spec_path(tmp_path_factory):
-    path = tmp_path_factory.mktemp("spec") / "tiny.toml"
-    path.write_text(SPEC)
-    return str(path)
-
-
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory, spec_path):
-    out = str(tmp_path_factory.mktemp("ref") / "store")
-    run_sweep(spec_path, out)
-    return out, load_sweep(out)
-
-
-@pytest.fixture
-def store(reference, tmp_path):
-    out = str(tmp_path / "store")
-    shutil.copytree(reference[0], out)
-    return out
-
-
-def assert_equals_reference(out, reference):
-    got = load_sweep(out)
-    assert got.attrs["complete"] and got.attrs["problems"] == []
-    pd.testing.assert_frame_equal(got, reference[1], check_exact=True)
 
 
 def one_line(args, capsys, rc=2) -> str:
